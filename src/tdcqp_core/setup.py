@@ -1,0 +1,37 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'tdcqp_core'
+
+
+def share(subdir, pattern='*'):
+    """Install every file matching src/tdcqp_core/<subdir>/<pattern> under share/tdcqp_core/<subdir>."""
+    files = [f for f in glob(f'{subdir}/{pattern}') if not f.endswith('/')]
+    return (f'share/{PACKAGE}/{subdir}', files)
+
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
+        (f'share/{PACKAGE}', ['package.xml']),
+        share('config', '*.yaml'),
+        share('config/scenarios', '*.yaml'),
+        share('launch', '*.py'),
+        share('models', '*.xml'),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='tdcqp developers',
+    maintainer_email='dev@tdcqp.org',
+    description='ROS-free library of tdcqp: vehicle description and allocation matrix, quaternion helpers, nominal model (2), filters, reference trajectories, tracking metrics.',
+    license='BSD-3-Clause',
+    entry_points={
+        'console_scripts': [
+            
+        ],
+    },
+)

@@ -1,0 +1,51 @@
+"""Finding and reading the packages' configuration files.
+
+Installed: files are under share/<pkg>/ (ament index).  From a source tree
+(ROS-free unit tests): src/<pkg>/<relpath>.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import yaml
+
+_SRC = Path(__file__).resolve().parents[2]  # .../src when run from the source tree
+
+
+def share_file(package: str, relpath: str) -> Path:
+    """Absolute path of `relpath` in `package`'s share directory (or source tree)."""
+    try:
+        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+        try:
+            p = Path(get_package_share_directory(package)) / relpath
+            if p.exists():
+                return p
+        except (PackageNotFoundError, OSError):  # not installed, or no AMENT_PREFIX_PATH
+            pass
+    except ImportError:  # plain Python without ROS: source tree only
+        pass
+    p = _SRC / package / relpath
+    if p.exists():
+        return p
+    raise FileNotFoundError(f"{relpath} not found in package {package} (share dir or {_SRC / package})")
+
+
+def load_yaml(path: str | Path) -> dict:
+    with open(path) as f:
+        data = yaml.safe_load(f)
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: expected a mapping at top level")
+    return data
+
+
+def ros_parameters(path: str | Path, node_name: str | None = None) -> dict:
+    """The `ros__parameters` mapping of a ROS 2 params file (for ROS-free use).
+
+    Takes the `/**` block and, if given, the block of `node_name`, the latter winning.
+    """
+    data = load_yaml(path)
+    params: dict = {}
+    for key in ("/**", node_name):
+        if key and key in data:
+            params.update(data[key].get("ros__parameters", {}))
+    return params
