@@ -1,0 +1,165 @@
+"""Sensor models: IMU, motion capture, rotor-speed telemetry, and their plumbing.
+
+Every sensor samples the true state every ``period_ticks`` physics ticks, adds its
+noise and bias, stamps the sample with the time it represents (t_meas) and hands it
+out ``latency`` later (the first tick with t >= t_meas + latency; `DelayLine`).
+
+Noise comes from one numpy Generator per sensor (spawned from the run's seed, so
+turning one sensor's noise off never changes another's); standard-normal draws are
+made in blocks of `NoiseSource.BLOCK` rows so the per-tick cost is one row view.
+
+IMU (1 kHz), for body specific force f = R^T (a + g e_z) and rate omega:
+    f_meas     = f + b_a + sigma_a n_a + vib_a          b_a += sigma_ba sqrt(T) n
+    omega_meas = omega + b_g + sigma_g n_g + vib_g      b_g += sigma_bg sqrt(T) n
+(T the IMU period, n ~ N(0, I) white).  Optional vibration from rotor imbalance:
+    vib_axis = A / n_p * sum_i (w_i / w_max)^2 sin(theta_i + psi_axis,i),  theta_i' = w_i,
+with fixed random phases psi.  Mocap (200 Hz): p + sigma_p n, q (x) exp(sigma_q n / 2)
+(rotation-vector noise in the body frame).  Rotor speeds: w + sigma_w n.
+"""
+from __future__ import annotations
+
+import collections
+import math
+
+import numpy as np
+
+
+class NoiseSource:
+    """Standard-normal vectors of fixed width, drawn in blocks (allocation-free per call)."""
+
+    BLOCK = 1024
+
+    def __init__(self, rng: np.random.Generator, width: int, enabled: bool = True):
+        self.rng = rng
+        self.width = width
+        self.enabled = enabled
+        self._buf = np.zeros((self.BLOCK, width))
+        self._i = self.BLOCK
+
+    def next(self) -> np.ndarray:
+        """A row of N(0, 1) draws (a view: use before the next call, do not keep)."""
+        if not self.enabled:
+            return self._buf[0]  # zeros
+        if self._i >= self.BLOCK:
+            self.rng.standard_normal(out=self._buf)
+            self._i = 0
+        row = self._buf[self._i]
+        self._i += 1
+        return row
+
+
+class DelayLine:
+    """Holds samples until their delivery tick: k_deliver = k_meas + ceil(latency / dt)."""
+
+    def __init__(self, latency: float, dt: float):
+        self.delay_ticks = int(math.ceil(latency / dt - 1e-9)) if latency > 0.0 else 0
+        self._queue: collections.deque = collections.deque()
+
+    def clear(self) -> None:
+        self._queue.clear()
+
+    def push(self, tick: int, sample):
+        """Store a sample measured at `tick`; returns it at once if the delay is zero."""
+        if self.delay_ticks == 0:
+            return sample
+        self._queue.append((tick + self.delay_ticks, sample))
+        return None
+
+    def pop(self, tick: int):
+        """The oldest sample due at `tick` (or None)."""
+        q = self._queue
+        if q and q[0][0] <= tick:
+            return q.popleft()[1]
+        return None
+
+
+class Imu:
+    """Accelerometer + gyro at the `imu` site (MuJoCo sensors give the exact values)."""
+
+    def __init__(self, p, dt: float, rng: np.random.Generator, noise_enabled: bool, n_rotors: int,
+                 speed_max: float):
+        self.p = p
+        self.period_ticks = int(round(1.0 / (p.rate * dt)))
+        T = self.period_ticks * dt
+        self.dt = dt
+        on = noise_enabled
+        self.white_std = np.array([p.accel_noise_std] * 3 + [p.gyro_noise_std] * 3) * on
+        self.bias_step_std = np.array([p.accel_bias_random_walk] * 3 + [p.gyro_bias_random_walk] * 3) * \
+            math.sqrt(T) * on
+        self.bias0 = np.array(list(p.accel_bias) + list(p.gyro_bias)) * on
+        self.bias = self.bias0.copy()
+        self.noise = NoiseSource(rng, 12, enabled=on and bool(np.any(self.white_std) or np.any(self.bias_step_std)))
+        self.vibration = on and (p.vibration_accel_amplitude > 0.0 or p.vibration_gyro_amplitude > 0.0)
+        self.vib_amp = np.array([p.vibration_accel_amplitude] * 3 + [p.vibration_gyro_amplitude] * 3) / n_rotors
+        self.vib_phase_offset = rng.uniform(0.0, 2.0 * math.pi, size=(6, n_rotors))
+        self.rotor_angle = np.zeros(n_rotors)
+        self.inv_wmax2 = 1.0 / (speed_max * speed_max)
+        self._tmp = np.zeros(6)
+        self._n2 = np.zeros(n_rotors)
+
+    def reset(self) -> None:
+        self.bias[:] = self.bias0
+        self.rotor_angle[:] = 0.0
+
+    def advance_rotors(self, w: np.ndarray) -> None:
+        """Rotor angles for the vibration model: theta += w dt (every tick)."""
+        if self.vibration:
+            self.rotor_angle += w * self.dt
+
+    def measure(self, true6: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """[f(3), omega(3)] measured from the exact [f, omega] (a fresh array)."""
+        n = self.noise.next()
+        out = np.multiply(self.white_std, n[:6])
+        out += true6
+        out += self.bias
+        if self.vibration:
+            np.multiply(w, w, out=self._n2)
+            self._n2 *= self.inv_wmax2
+            out += self.vib_amp * (np.sin(self.rotor_angle + self.vib_phase_offset) @ self._n2)
+        np.multiply(self.bias_step_std, n[6:], out=self._tmp)
+        self.bias += self._tmp
+        return out
+
+
+class Mocap:
+    """Motion-capture pose of the body (geometric) frame: position and quaternion [w,x,y,z]."""
+
+    def __init__(self, p, dt: float, rng: np.random.Generator, noise_enabled: bool):
+        self.period_ticks = int(round(1.0 / (p.rate * dt)))
+        self.pos_std = p.position_noise_std * noise_enabled
+        self.att_std = p.attitude_noise_std * noise_enabled
+        self.noise = NoiseSource(rng, 6, enabled=bool(noise_enabled and (self.pos_std > 0 or self.att_std > 0)))
+        self.delay = DelayLine(p.latency, dt)
+
+    def measure(self, pos: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        n = self.noise.next()
+        p_meas = pos + self.pos_std * n[:3]
+        if self.att_std > 0.0:
+            # q (x) dq, dq = [1, delta/2] normalised, delta ~ N(0, sigma^2 I) (body-frame rotation vector)
+            dx, dy, dz = (0.5 * self.att_std) * n[3:6]
+            dw = 1.0
+            w, x, y, z = q
+            qm = np.array([w * dw - x * dx - y * dy - z * dz,
+                           w * dx + x * dw + y * dz - z * dy,
+                           w * dy - x * dz + y * dw + z * dx,
+                           w * dz + x * dy - y * dx + z * dw])
+            qm /= math.sqrt(qm @ qm)
+        else:
+            qm = q.copy()
+        return p_meas, qm
+
+
+class RotorSpeedSensor:
+    """ESC rotor-speed telemetry: w + sigma n at a lower rate."""
+
+    def __init__(self, p, dt: float, rng: np.random.Generator, noise_enabled: bool, n_rotors: int):
+        self.period_ticks = int(round(1.0 / (p.rate * dt)))
+        self.std = p.noise_std * noise_enabled
+        self.noise = NoiseSource(rng, n_rotors, enabled=bool(noise_enabled and self.std > 0))
+        self.delay = DelayLine(p.latency, dt)
+
+    def measure(self, w: np.ndarray) -> np.ndarray:
+        return w + self.std * self.noise.next()
+
+
+__all__ = ["NoiseSource", "DelayLine", "Imu", "Mocap", "RotorSpeedSensor"]

@@ -1,0 +1,307 @@
+"""sim_node: the ROS 2 face of HexaSim (DESIGN.md "The graph", "Time").
+
+Publishes /clock, imu, mocap/pose, rotor_speeds, ground_truth, /diagnostics;
+subscribes rotor_speed_cmd (and, in lockstep, watches mpc/horizon).
+
+clock_mode:
+  lockstep  tick k -> k+1 only when the command stamped t_k has arrived (and,
+            on NMPC ticks, the horizon stamped t_k): results do not depend on
+            the machine's speed.  Event driven, so the whole graph can spin in
+            one executor.
+  realtime  the physics follows the wall clock; commands are applied as they
+            come; a tick whose command has not arrived is a counted deadline miss.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import Imu
+
+from tdcqp_core import rosio
+from tdcqp_core.config import ros_parameters, share_file
+from tdcqp_core.node_util import (RejectCounter, declare_parameters_from_defaults, diagnostic_array,
+                                  reject_unknown_overrides, spin_node)
+from tdcqp_core.vehicle import load_vehicle
+from tdcqp_msgs.msg import MpcHorizon, RotorSpeeds
+
+from hexa_sim.params import sim_params_from_dict
+from hexa_sim.sim import HexaSim
+
+#: node-level parameters (the simulator's own are in config/sim.yaml)
+NODE_DEFAULTS = {
+    "clock_mode": "lockstep",          # lockstep | realtime
+    "duration": 0.0,                   # s of sim time, then stop (0: run until shut down)
+    "vehicle_file": "",                # vehicle YAML (empty: tdcqp_core's tilthex.yaml)
+    "lockstep.wait_for_horizon": True, # on NMPC ticks also wait for the horizon of that tick
+    "lockstep.nmpc_period": 0.01,      # s, NMPC period (ticks whose time is a multiple of it)
+    "lockstep.start_timeout": 30.0,    # s wall, to wait for the controllers before giving up
+    "lockstep.resend_period": 1.0,     # s wall without progress -> re-send the current tick
+    "frame_id.world": "world",
+    "frame_id.body": "base_link",
+    "frame_id.imu": "imu_link",
+}
+NODE_DESCRIPTIONS = {
+    "clock_mode": "lockstep | realtime (DESIGN.md Time)",
+    "duration": "s of sim time after which the simulation stops; 0 runs until shutdown",
+    "vehicle_file": "nominal vehicle description YAML; the scenario's mismatch.* perturbs it",
+}
+STATE_WAITING, STATE_RUNNING, STATE_FINISHED, STATE_CRASHED, STATE_FAILED = (
+    "waiting", "running", "finished", "crashed", "failed")
+
+
+def _qos(depth=10):
+    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+
+
+class SimNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__("sim_node", **kwargs)
+        sim_defaults = ros_parameters(share_file("hexa_sim", "config/sim.yaml"), "sim_node")
+        overlap = set(sim_defaults) & set(NODE_DEFAULTS)
+        assert not overlap, overlap
+        node_p = declare_parameters_from_defaults(self, NODE_DEFAULTS, NODE_DESCRIPTIONS)
+        sim_p = declare_parameters_from_defaults(self, sim_defaults)
+        reject_unknown_overrides(self, {**node_p, **sim_p})
+        if node_p["clock_mode"] not in ("lockstep", "realtime"):
+            raise ValueError(f"parameter clock_mode = {node_p['clock_mode']!r}; allowed: lockstep, realtime")
+        if not node_p["duration"] >= 0.0:
+            raise ValueError(f"parameter duration = {node_p['duration']}; allowed: >= 0")
+        if not node_p["lockstep.nmpc_period"] > 0.0:
+            raise ValueError("parameter lockstep.nmpc_period must be > 0")
+        self.p = node_p
+        self.params = sim_params_from_dict(sim_p)
+        nominal = load_vehicle(node_p["vehicle_file"] or None)
+        self.sim = HexaSim(nominal, self.params, seed=self.params.seed)
+        self.sim.reset()
+        self.n_rotors = nominal.n_rotors
+        self.dt = self.params.physics.dt
+        self.nmpc_every = max(1, rosio.tick_of(node_p["lockstep.nmpc_period"], self.dt))
+        self.lockstep = node_p["clock_mode"] == "lockstep"
+
+        self.pub_clock = self.create_publisher(ClockMsg, "/clock", _qos())
+        self.pub_imu = self.create_publisher(Imu, "imu", _qos())
+        self.pub_mocap = self.create_publisher(PoseStamped, "mocap/pose", _qos())
+        self.pub_rotors = self.create_publisher(RotorSpeeds, "rotor_speeds", _qos())
+        self.pub_truth = self.create_publisher(Odometry, "ground_truth", _qos())
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", _qos())
+        self.create_subscription(RotorSpeeds, "rotor_speed_cmd", self._on_cmd, _qos())
+        self.create_subscription(MpcHorizon, "mpc/horizon", self._on_horizon, _qos())
+
+        self.rejects = RejectCounter(self.get_logger())
+        self.k = 0                                   # index of the tick last published
+        self.cmd = np.zeros(self.n_rotors)           # rad/s, applied until replaced
+        self.cmd_tick = -1                           # tick of the last command received
+        self.horizon_tick = -1
+        self.deadline_misses = 0
+        self.ticks_stepped = 0
+        self.state = STATE_WAITING
+        self.published = {t: 0 for t in ("/clock", "imu", "mocap/pose", "rotor_speeds", "ground_truth")}
+        self._wall_start = time.monotonic()
+        self._last_progress = time.monotonic()
+        self._last_outputs = None
+        self._step_wall = []
+        self._msgs = (ClockMsg(), Imu(), PoseStamped(), RotorSpeeds(), Odometry())
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._diag_timer = self.create_timer(1.0, self._publish_diagnostics, clock=steady)
+        if self.lockstep:
+            self._watchdog = self.create_timer(0.05, self._lockstep_watchdog, clock=steady)
+        else:
+            self._rt_next = None
+            self._rt_timer = self.create_timer(self.dt, self._realtime_tick, clock=steady)
+        self.get_logger().info(
+            f"sim_node ready: {node_p['clock_mode']}, dt={self.dt * 1e3:.1f} ms, duration={node_p['duration']} s, "
+            f"true mass {self.sim.vehicle_true.mass:.3f} kg ({len(self.params.payloads)} payloads)")
+
+    # --- inputs -------------------------------------------------------------
+    def _on_cmd(self, msg: RotorSpeeds) -> None:
+        speeds = np.asarray(msg.speeds, dtype=float)
+        tick = rosio.tick_of(rosio.stamp_to_sec(msg.header.stamp), self.dt)
+        if speeds.shape != (self.n_rotors,) or not np.all(np.isfinite(speeds)) or np.any(speeds < 0.0):
+            # the motors keep their last valid command; in lockstep the tick still counts as answered
+            self.rejects.reject("rotor_speed_cmd", f"need {self.n_rotors} finite non-negative speeds, got {list(speeds)}")
+        else:
+            self.cmd = speeds
+        self.cmd_tick = max(self.cmd_tick, tick)
+        if self.lockstep:
+            self._lockstep_advance()
+
+    def _on_horizon(self, msg: MpcHorizon) -> None:
+        self.horizon_tick = max(self.horizon_tick, rosio.tick_of(rosio.stamp_to_sec(msg.header.stamp), self.dt))
+        if self.lockstep:
+            self._lockstep_advance()
+
+    # --- lockstep -----------------------------------------------------------
+    def _ready(self) -> bool:
+        if self.cmd_tick < self.k:
+            return False
+        if self.p["lockstep.wait_for_horizon"] and self.k % self.nmpc_every == 0:
+            return self.horizon_tick >= self.k
+        return True
+
+    def _lockstep_advance(self) -> None:
+        if self.state == STATE_RUNNING and self._ready():
+            self._step_and_publish()
+
+    def _controllers_present(self) -> bool:
+        if self.pub_imu.get_subscription_count() < 1:
+            return False
+        if self.p["lockstep.wait_for_horizon"] and self.count_publishers("mpc/horizon") < 1:
+            return False
+        return True
+
+    def _lockstep_watchdog(self) -> None:
+        now = time.monotonic()
+        if self.state == STATE_WAITING:
+            if self._controllers_present():
+                self.state = STATE_RUNNING
+                self._wall_start = now
+                self._step_and_publish()  # tick 1 from the reset state, idle motors
+            elif now - self._wall_start > self.p["lockstep.start_timeout"]:
+                self._fail(f"no controllers after {self.p['lockstep.start_timeout']} s")
+        elif self.state == STATE_RUNNING and now - self._last_progress > self.p["lockstep.resend_period"]:
+            # a lost message must not stall the run: re-send the current tick
+            self.get_logger().warning(f"lockstep: no answer for tick {self.k} (t={self.k * self.dt:.3f} s), re-sending")
+            self._publish_outputs(self._last_outputs)
+            self._last_progress = now
+
+    # --- realtime -----------------------------------------------------------
+    def _realtime_tick(self) -> None:
+        if self.state == STATE_WAITING:
+            if self.pub_imu.get_subscription_count() < 1:
+                return
+            self.state = STATE_RUNNING
+            self._rt_next = time.monotonic()
+            self._wall_start = self._rt_next
+            self._step_and_publish()
+        if self.state != STATE_RUNNING:
+            return
+        now = time.monotonic()
+        # catch up on every tick that is due, so sim time tracks the wall clock
+        while self.state == STATE_RUNNING and now >= self._rt_next + self.dt:
+            if self.cmd_tick < self.k:
+                self.deadline_misses += 1
+            self._step_and_publish()
+            self._rt_next += self.dt
+
+    # --- stepping -----------------------------------------------------------
+    def _step_and_publish(self) -> None:
+        w0 = time.perf_counter()
+        out = self.sim.step(self.cmd)
+        self._step_wall.append(time.perf_counter() - w0)
+        self.k += 1
+        self.ticks_stepped += 1
+        self._last_progress = time.monotonic()
+        self._publish_outputs(out)
+        if self.sim.crashed:
+            self.state = STATE_CRASHED
+            self.get_logger().error(f"CRASH at t={self.sim.crash_time:.3f} s: {self.sim.crash_reason}")
+            self._publish_diagnostics()
+        elif self.p["duration"] > 0.0 and self.k * self.dt >= self.p["duration"] - 0.5 * self.dt:
+            self.state = STATE_FINISHED
+            self.get_logger().info(f"finished at t={self.k * self.dt:.3f} s")
+            self._publish_diagnostics()
+
+    def _publish_outputs(self, out) -> None:
+        self._last_outputs = out
+        t = self.k * self.dt
+        clock, imu, pose, rotors, truth = self._msgs
+        rosio.sec_to_stamp(t, clock.clock)
+        self.pub_clock.publish(clock)
+        self.published["/clock"] += 1
+        if out is None:
+            return
+        if out.rotor_speeds is not None:
+            ts, speeds = out.rotor_speeds
+            rosio.sec_to_stamp(ts, rotors.header.stamp)
+            rotors.header.frame_id = self.p["frame_id.body"]
+            rotors.speeds = [float(s) for s in speeds]
+            self.pub_rotors.publish(rotors)
+            self.published["rotor_speeds"] += 1
+        if out.ground_truth is not None:
+            ts, p, q, v, w = out.ground_truth[:5]
+            rosio.fill_odometry(truth, ts, p, q, v, w, self.p["frame_id.world"], self.p["frame_id.body"])
+            self.pub_truth.publish(truth)
+            self.published["ground_truth"] += 1
+        if out.mocap is not None:
+            ts, p, q = out.mocap
+            rosio.sec_to_stamp(ts, pose.header.stamp)
+            pose.header.frame_id = self.p["frame_id.world"]
+            rosio.set_vector3(pose.pose.position, p)
+            rosio.set_quaternion(pose.pose.orientation, q)
+            self.pub_mocap.publish(pose)
+            self.published["mocap/pose"] += 1
+        if out.imu is not None:  # last: the inner loop steps on it
+            ts, f, w = out.imu
+            rosio.sec_to_stamp(ts, imu.header.stamp)
+            imu.header.frame_id = self.p["frame_id.imu"]
+            rosio.set_vector3(imu.linear_acceleration, f)
+            rosio.set_vector3(imu.angular_velocity, w)
+            imu.orientation_covariance[0] = -1.0  # no orientation estimate (REP 145)
+            self.pub_imu.publish(imu)
+            self.published["imu"] += 1
+
+    def _fail(self, why: str) -> None:
+        self.state = STATE_FAILED
+        self.get_logger().error(why)
+        self._publish_diagnostics()
+
+    # --- diagnostics --------------------------------------------------------
+    def summary(self) -> dict:
+        wall = time.monotonic() - self._wall_start
+        t = self.k * self.dt
+        steps = np.asarray(self._step_wall[-20000:]) * 1e6
+        return {
+            "state": self.state, "sim_time": t, "wall_time": wall,
+            "realtime_factor": t / wall if wall > 0 else 0.0,
+            "crashed": self.state == STATE_CRASHED,
+            "crash_time": self.sim.crash_time if self.sim.crashed else None,
+            "crash_reason": self.sim.crash_reason if self.sim.crashed else "",
+            "deadline_misses": self.deadline_misses, "ticks": self.ticks_stepped,
+            "rejected": dict(self.rejects.counts),
+            "step_us_p50": float(np.percentile(steps, 50)) if steps.size else 0.0,
+            "published": dict(self.published),
+        }
+
+    def _publish_diagnostics(self) -> None:
+        s = self.summary()
+        level = {STATE_CRASHED: 2, STATE_FAILED: 2}.get(self.state, 0)
+        msg = f"{self.state} at t={s['sim_time']:.3f} s" + (f": CRASH {s['crash_reason']}" if s["crashed"] else "")
+        flat = {k: v for k, v in s.items() if not isinstance(v, dict)}
+        flat.update({f"published.{k}": v for k, v in s["published"].items()})
+        flat.update({f"rejected.{k}": v for k, v in s["rejected"].items()})
+        self.pub_diag.publish(diagnostic_array(self, rosio.sec_to_stamp(s["sim_time"]), "hexa_sim", level, msg, flat))
+
+
+def main(args=None) -> int:
+    rclpy.init(args=args)
+    code = 0
+    node = None
+    try:
+        node = SimNode()
+        spin_node(node)
+    except ValueError as e:  # bad parameter: say which, stop
+        print(f"sim_node: {e}", file=sys.stderr)
+        code = 2
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,99 @@
+"""Small helpers shared by the nodes (rclpy): parameters from a dict of
+defaults with descriptors, throttled rejection counters, diagnostics.
+
+Imported by nodes only; algorithms never import rclpy.
+"""
+from __future__ import annotations
+
+import time
+
+from rcl_interfaces.msg import ParameterDescriptor
+
+
+def declare_parameters_from_defaults(node, defaults: dict, descriptions: dict | None = None) -> dict:
+    """Declare one ROS parameter per (flat) key of `defaults` with its default's type;
+    return the values in effect (defaults overridden by params files / CLI).
+
+    Parameters given by the user that are not declared are rejected by the node
+    (automatically_declare_parameters_from_overrides stays False), so a typo
+    in a params file is reported, not ignored: see `reject_unknown_overrides`.
+    """
+    descriptions = descriptions or {}
+    values = {}
+    for name, default in defaults.items():
+        desc = ParameterDescriptor(description=descriptions.get(name, ""))
+        if isinstance(default, list) and not default:
+            raise ValueError(f"parameter {name}: empty list default has no type")
+        param = node.declare_parameter(name, default, desc)
+        values[name] = param.value
+    return values
+
+
+def reject_unknown_overrides(node, declared: dict) -> None:
+    """Raise ValueError if the user set parameters this node does not know."""
+    overrides = node._parameter_overrides if hasattr(node, "_parameter_overrides") else {}
+    unknown = sorted(k for k in overrides if k not in declared and k != "use_sim_time")
+    if unknown:
+        raise ValueError(f"{node.get_name()}: unknown parameter(s) {unknown}; known: {sorted(declared)}")
+
+
+class RejectCounter:
+    """Counts rejected inputs by reason and logs at most once per `period` s per reason."""
+
+    def __init__(self, logger, period: float = 1.0):
+        self.logger = logger
+        self.period = period
+        self.counts: dict[str, int] = {}
+        self._last: dict[str, float] = {}
+
+    def reject(self, reason: str, detail: str) -> None:
+        self.counts[reason] = self.counts.get(reason, 0) + 1
+        now = time.monotonic()
+        if now - self._last.get(reason, -1e9) >= self.period:
+            self._last[reason] = now
+            self.logger.warning(f"rejected {reason} (#{self.counts[reason]}): {detail}")
+
+    @property
+    def total(self) -> int:
+        return sum(self.counts.values())
+
+
+def diagnostic_array(node, stamp, name: str, level: int, message: str, values: dict):
+    """A diagnostic_msgs/DiagnosticArray with one status."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    arr = DiagnosticArray()
+    arr.header.stamp = stamp
+    st = DiagnosticStatus()
+    st.level = bytes([level]) if isinstance(DiagnosticStatus().level, bytes) else level
+    st.name = name
+    st.message = message
+    st.hardware_id = node.get_fully_qualified_name()
+    st.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
+    arr.status = [st]
+    return arr
+
+
+def make_executor(kind: str | None = None):
+    """The executor for tdcqp's nodes: 'events' (rclpy.experimental.EventsExecutor)
+    or 'single' (SingleThreadedExecutor); default from $TDCQP_EXECUTOR, else events.
+    See README "Executors" for the measurement behind the default."""
+    import os
+    import rclpy.executors
+    kind = kind or os.environ.get("TDCQP_EXECUTOR", "events")
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    if kind == "single":
+        return rclpy.executors.SingleThreadedExecutor()
+    raise ValueError(f"executor {kind!r}: allowed events, single")
+
+
+def spin_node(node, executor=None) -> None:
+    """Spin one node until shutdown (SIGINT/SIGTERM end it cleanly)."""
+    executor = executor or make_executor()
+    executor.add_node(node)
+    try:
+        executor.spin()
+    finally:
+        executor.remove_node(node)
+        executor.shutdown()

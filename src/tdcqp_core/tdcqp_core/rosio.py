@@ -1,0 +1,124 @@
+"""The ROS boundary: message <-> core conversions, in one place.
+
+Only nodes import this module (it imports message packages and, for the
+parameter helpers, rclpy); the algorithms never do.  Quaternions: messages
+x, y, z, w <-> core [w, x, y, z] via tdcqp_core.quaternion; inputs: messages
+carry squared rotor speeds in (rad/s)^2, the core Hz^2 (tdcqp_core.units).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from tdcqp_core import quaternion as quat
+from tdcqp_core import units
+from tdcqp_core.horizon import Horizon
+from tdcqp_core.model import NX
+
+
+# --- time -------------------------------------------------------------------
+def stamp_to_sec(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def sec_to_stamp(t: float, stamp=None):
+    from builtin_interfaces.msg import Time
+    stamp = stamp if stamp is not None else Time()
+    ns = int(round(t * 1e9))
+    stamp.sec, stamp.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
+    return stamp
+
+
+def tick_of(t: float, dt: float) -> int:
+    """Index of the tick at time t on a grid of step dt (robust to float error)."""
+    return int(math.floor(t / dt + 0.5))
+
+
+# --- vectors and quaternions ------------------------------------------------------
+def vector3(msg) -> np.ndarray:
+    return np.array([msg.x, msg.y, msg.z], dtype=float)
+
+
+def set_vector3(msg, v) -> None:
+    msg.x, msg.y, msg.z = float(v[0]), float(v[1]), float(v[2])
+
+
+def quaternion_from_msg(msg) -> np.ndarray:
+    """geometry_msgs/Quaternion -> core [w, x, y, z]."""
+    return quat.from_ros_xyzw(msg.x, msg.y, msg.z, msg.w)
+
+
+def set_quaternion(msg, q) -> None:
+    msg.x, msg.y, msg.z, msg.w = quat.to_ros_xyzw(q)
+
+
+def finite(*arrays) -> bool:
+    return all(np.all(np.isfinite(a)) for a in arrays)
+
+
+# --- odometry ----------------------------------------------------------------
+def fill_odometry(msg, t, p, q, v_world, omega_body, frame_id="world", child_frame_id="base_link"):
+    """nav_msgs/Odometry with REP 105 semantics: pose in `frame_id`, twist in the child (body) frame.
+
+    The world-frame linear velocity is rotated into the body frame for the message.
+    """
+    sec_to_stamp(t, msg.header.stamp)
+    msg.header.frame_id = frame_id
+    msg.child_frame_id = child_frame_id
+    set_vector3(msg.pose.pose.position, p)
+    set_quaternion(msg.pose.pose.orientation, q)
+    R = quat.to_rotation_matrix(q)
+    set_vector3(msg.twist.twist.linear, R.T @ np.asarray(v_world))
+    set_vector3(msg.twist.twist.angular, omega_body)
+    return msg
+
+
+def odometry_to_state(msg) -> tuple[float, np.ndarray]:
+    """nav_msgs/Odometry -> (t, x = [p, q, v_world, omega_body]); ValueError if not finite or not unit."""
+    p = vector3(msg.pose.pose.position)
+    q = quaternion_from_msg(msg.pose.pose.orientation)
+    v_body = vector3(msg.twist.twist.linear)
+    omega = vector3(msg.twist.twist.angular)
+    if not finite(p, q, v_body, omega):
+        raise ValueError("odometry contains NaN or Inf")
+    n = float(np.linalg.norm(q))
+    if abs(n - 1.0) > 1e-3:
+        raise ValueError(f"odometry quaternion norm {n:.6f} is not 1")
+    q = q / n
+    x = np.concatenate((p, q, quat.to_rotation_matrix(q) @ v_body, omega))
+    return stamp_to_sec(msg.header.stamp), x
+
+
+# --- horizon -----------------------------------------------------------------
+def horizon_to_msg(h: Horizon, msg, frame_id="world"):
+    """Core Horizon (inputs Hz^2) -> tdcqp_msgs/MpcHorizon (inputs (rad/s)^2)."""
+    sec_to_stamp(h.t0, msg.header.stamp)
+    msg.header.frame_id = frame_id
+    msg.dt = float(h.dt)
+    msg.nx = int(h.states.shape[1])
+    msg.nu = int(h.inputs.shape[1])
+    msg.states = np.ascontiguousarray(h.states, dtype=float).ravel().tolist()
+    msg.inputs = (np.ascontiguousarray(h.inputs, dtype=float).ravel() * units.RAD2_PER_HZ2).tolist()
+    msg.status = int(h.status)
+    msg.status_message = h.status_message
+    msg.cost = float(h.cost)
+    msg.solve_time = float(h.solve_time)
+    msg.iterations = int(h.iterations)
+    return msg
+
+
+def horizon_from_msg(msg, n_rotors: int) -> Horizon:
+    """tdcqp_msgs/MpcHorizon -> validated core Horizon; ValueError says what is wrong."""
+    if msg.nx != NX or msg.nu != n_rotors:
+        raise ValueError(f"horizon nx={msg.nx}, nu={msg.nu}; expected nx={NX}, nu={n_rotors}")
+    states = np.asarray(msg.states, dtype=float)
+    inputs = np.asarray(msg.inputs, dtype=float)
+    if states.size % NX or inputs.size % n_rotors or states.size // NX != inputs.size // n_rotors + 1:
+        raise ValueError(f"horizon sizes inconsistent: {states.size} state values, {inputs.size} input values")
+    h = Horizon(t0=stamp_to_sec(msg.header.stamp), dt=float(msg.dt),
+                states=states.reshape(-1, NX), inputs=inputs.reshape(-1, n_rotors) / units.RAD2_PER_HZ2,
+                status=int(msg.status), status_message=msg.status_message, cost=float(msg.cost),
+                solve_time=float(msg.solve_time), iterations=int(msg.iterations))
+    h.validate(n_rotors)
+    return h

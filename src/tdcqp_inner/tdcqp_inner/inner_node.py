@@ -1,0 +1,221 @@
+"""inner_node: the 1 kHz inner loop (paper Sec. IV) as a ROS 2 node.
+
+Subscribes imu, mocap/pose, mpc/horizon; publishes rotor_speed_cmd, odometry
+(the estimate the NMPC starts from), inner/status and /diagnostics.
+One tick per IMU sample (1 kHz, stamped by the simulator's clock): the law
+runs in the IMU callback, the command carries the IMU's stamp.
+
+Everything received is checked at this boundary; a malformed message is
+rejected with a throttled log line and a counter, and never reaches a law.
+"""
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Imu
+
+from tdcqp_core import rosio, units
+from tdcqp_core.config import ros_parameters, share_file
+from tdcqp_core.node_util import (RejectCounter, declare_parameters_from_defaults, diagnostic_array,
+                                  reject_unknown_overrides, spin_node)
+from tdcqp_core.vehicle import load_vehicle
+from tdcqp_msgs.msg import InnerLoopStatus, MpcHorizon, RotorSpeeds
+
+from tdcqp_inner.inner_loop import InnerLoop
+from tdcqp_inner.params import inner_params_from_dict
+
+NODE_DEFAULTS = {
+    "vehicle_file": "",                 # nominal vehicle YAML (empty: tdcqp_core's tilthex.yaml)
+    "odometry_period": 0.01,            # s; odometry is published on ticks that are multiples of it
+    "mocap_fusion_delay": 0.007,        # s; a mocap sample stamped t is fused at the first tick >= t + this
+    "tick_period": 0.001,               # s; the IMU period (grid of the stamps)
+    "publish_status": True,             # inner/status every tick
+    "frame_id.world": "world",
+    "frame_id.body": "base_link",
+}
+NODE_DESCRIPTIONS = {
+    "mocap_fusion_delay": "s; fuse a mocap sample at a fixed tick after its stamp so that lockstep runs "
+                          "are repeatable (must exceed the mocap latency)",
+}
+
+
+def _qos(depth=10):
+    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+
+
+class InnerNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__("inner_node", **kwargs)
+        law_defaults = ros_parameters(share_file("tdcqp_inner", "config/inner.yaml"), "inner_node")
+        node_p = declare_parameters_from_defaults(self, NODE_DEFAULTS, NODE_DESCRIPTIONS)
+        law_p = declare_parameters_from_defaults(self, law_defaults)
+        reject_unknown_overrides(self, {**node_p, **law_p})
+        for name in ("odometry_period", "tick_period"):
+            if not node_p[name] > 0.0:
+                raise ValueError(f"parameter {name} = {node_p[name]}; allowed: > 0")
+        if not node_p["mocap_fusion_delay"] >= 0.0:
+            raise ValueError(f"parameter mocap_fusion_delay = {node_p['mocap_fusion_delay']}; allowed: >= 0")
+        self.p = node_p
+        self.vehicle = load_vehicle(node_p["vehicle_file"] or None)
+        self.params = inner_params_from_dict(law_p)
+        self.loop = InnerLoop(self.vehicle, self.params)
+        self.n_rotors = self.vehicle.n_rotors
+        self.dt = node_p["tick_period"]
+        self.odom_every = max(1, rosio.tick_of(node_p["odometry_period"], self.dt))
+
+        self.pub_cmd = self.create_publisher(RotorSpeeds, "rotor_speed_cmd", _qos())
+        self.pub_odom = self.create_publisher(Odometry, "odometry", _qos())
+        self.pub_status = self.create_publisher(InnerLoopStatus, "inner/status", _qos(100))
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", _qos())
+        self.create_subscription(Imu, "imu", self._on_imu, _qos(100))
+        self.create_subscription(PoseStamped, "mocap/pose", self._on_mocap, _qos(100))
+        self.create_subscription(MpcHorizon, "mpc/horizon", self._on_horizon, _qos())
+
+        self.rejects = RejectCounter(self.get_logger())
+        self._mocap_buffer: list[tuple[float, np.ndarray, np.ndarray]] = []
+        self._last_imu = None
+        self._last_tick = None
+        self._cmd_msg, self._status_msg, self._odom_msg = RotorSpeeds(), InnerLoopStatus(), Odometry()
+        self._compute = []
+        self.ticks = 0
+        self.qp_failures = 0
+        self.hover_ticks = 0
+        self.create_timer(1.0, self._publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(f"inner_node ready: mode {self.params.inner_mode}")
+
+    # --- inputs -------------------------------------------------------------
+    def _on_mocap(self, msg: PoseStamped) -> None:
+        p = rosio.vector3(msg.pose.position)
+        q = rosio.quaternion_from_msg(msg.pose.orientation)
+        n = float(np.linalg.norm(q))
+        if not rosio.finite(p, q) or abs(n - 1.0) > 1e-3:
+            self.rejects.reject("mocap/pose", f"non-finite or non-unit pose p={p}, |q|={n}")
+            return
+        self._mocap_buffer.append((rosio.stamp_to_sec(msg.header.stamp), p, q / n))
+
+    def _on_horizon(self, msg: MpcHorizon) -> None:
+        try:
+            h = rosio.horizon_from_msg(msg, self.n_rotors)
+        except ValueError as e:
+            self.rejects.reject("mpc/horizon", str(e))
+            return
+        self.loop.on_horizon(h)
+
+    def _on_imu(self, msg: Imu) -> None:
+        t = rosio.stamp_to_sec(msg.header.stamp)
+        tick = rosio.tick_of(t, self.dt)
+        if self._last_tick is not None and tick <= self._last_tick:
+            if tick == self._last_tick:  # the simulator re-sent this tick: answer it again
+                self.pub_cmd.publish(self._cmd_msg)
+                if tick % self.odom_every == 0:
+                    self.pub_odom.publish(self._odom_msg)
+            else:
+                self.rejects.reject("imu", f"stamp {t:.6f} s is older than the last tick")
+            return
+        f = rosio.vector3(msg.linear_acceleration)
+        w = rosio.vector3(msg.angular_velocity)
+        if not rosio.finite(f, w):
+            self.rejects.reject("imu", f"non-finite sample f={f}, w={w}")
+            if self._last_imu is None:
+                return
+            f, w = self._last_imu  # hold the last good sample for this tick: the loop must still answer
+        self._last_imu = (f, w)
+        self._tick(t, tick, f, w)
+
+    # --- the tick -----------------------------------------------------------
+    def _tick(self, t: float, tick: int, f: np.ndarray, w: np.ndarray) -> None:
+        w0 = time.perf_counter()
+        self.loop.on_imu(t, f, w)
+        due = t - self.p["mocap_fusion_delay"] + 1e-9
+        if self._mocap_buffer and self._mocap_buffer[0][0] <= due:
+            keep = []
+            for sample in sorted(self._mocap_buffer, key=lambda s: s[0]):
+                if sample[0] <= due:
+                    self.loop.on_mocap(*sample)
+                else:
+                    keep.append(sample)
+            self._mocap_buffer = keep
+        out = self.loop.step(t)
+        self._compute.append(time.perf_counter() - w0)
+        self._last_tick = tick
+        self.ticks += 1
+        self.qp_failures += out.qp_status == 3
+        self.hover_ticks += bool(out.holding_hover)
+
+        cmd = self._cmd_msg
+        cmd.header.stamp = msg_stamp = rosio.sec_to_stamp(t, cmd.header.stamp)
+        cmd.header.frame_id = self.p["frame_id.body"]
+        cmd.speeds = out.command_rad_s.tolist()
+        self.pub_cmd.publish(cmd)
+        if tick % self.odom_every == 0:
+            e = self.loop.estimate()
+            rosio.fill_odometry(self._odom_msg, t, e.p, e.q, e.v, e.omega,
+                                self.p["frame_id.world"], self.p["frame_id.body"])
+            self.pub_odom.publish(self._odom_msg)
+        if self.p["publish_status"]:
+            self._publish_status(msg_stamp, out)
+
+    def _publish_status(self, stamp, out) -> None:
+        s = self._status_msg
+        s.header.stamp = stamp
+        s.mode = self.params.inner_mode
+        s.nu = [float(x) for x in out.nu]
+        s.acceleration = [float(x) for x in out.acceleration]
+        s.u0 = (np.asarray(out.u0) * units.RAD2_PER_HZ2).tolist()  # Hz^2 -> (rad/s)^2
+        s.du = (np.asarray(out.du) * units.RAD2_PER_HZ2).tolist()
+        s.command = out.command_rad_s.tolist()
+        s.at_limit = [bool(b) for b in out.at_limit]
+        s.qp_status = int(out.qp_status)
+        s.qp_iterations = int(out.qp_iterations)
+        s.compute_time = float(out.compute_time)
+        s.horizon_age = float(out.horizon_age) if np.isfinite(out.horizon_age) else -1.0
+        s.holding_hover = bool(out.holding_hover)
+        s.status_message = out.status_message
+        self.pub_status.publish(s)
+
+    def summary(self) -> dict:
+        c = np.asarray(self._compute[-20000:]) * 1e6
+        return {"mode": self.params.inner_mode, "ticks": self.ticks, "qp_failures": self.qp_failures,
+                "hover_ticks": self.hover_ticks, "rejected": dict(self.rejects.counts),
+                "tick_us_p50": float(np.percentile(c, 50)) if c.size else 0.0,
+                "tick_us_p99": float(np.percentile(c, 99)) if c.size else 0.0}
+
+    def _publish_diagnostics(self) -> None:
+        s = self.summary()
+        flat = {k: v for k, v in s.items() if not isinstance(v, dict)}
+        flat.update({f"rejected.{k}": v for k, v in s["rejected"].items()})
+        level = 1 if self.rejects.total or self.qp_failures else 0
+        self.pub_diag.publish(diagnostic_array(self, self.get_clock().now().to_msg(), "tdcqp_inner", level,
+                                               f"{s['mode']}: {s['ticks']} ticks", flat))
+
+
+def main(args=None) -> int:
+    rclpy.init(args=args)
+    code, node = 0, None
+    try:
+        node = InnerNode()
+        spin_node(node)
+    except ValueError as e:
+        print(f"inner_node: {e}", file=sys.stderr)
+        code = 2
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

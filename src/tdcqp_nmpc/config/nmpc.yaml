@@ -1,0 +1,40 @@
+# NMPC outer loop (paper Sec. III, Table I).  ROS 2 params file; flat names.
+# Weights hold with the input u = w^2 in Hz^2 (see tdcqp_core/units.py and
+# src/tdcqp_nmpc/README.md); positions m, attitude error (4) dimensionless,
+# velocities m/s, rates rad/s.  Q_N = weights.terminal_scale * Q (paper: Q_N = Q).
+nmpc_node:
+  ros__parameters:
+    # --- OCP (3a)-(3d) --------------------------------------------------------
+    weights.position: [250.0, 250.0, 250.0]        # Q_p
+    weights.attitude: [10.0, 10.0, 10.0]           # Q_q, on the error vector of (4)
+    weights.velocity: [5.0, 5.0, 5.0]              # Q_v
+    weights.angular_velocity: [0.1, 0.1, 0.1]      # Q_omega
+    weights.input: [1.0e-8, 1.0e-8, 1.0e-8, 1.0e-8, 1.0e-8, 1.0e-8]  # U, on u - u_hover [1/Hz^4]
+    weights.terminal_scale: 1.0                    # Q_N = scale * Q
+    horizon.nodes: 20                              # N
+    horizon.dt: 0.05                               # s, RK4 step and node spacing (1 s horizon)
+    # --- solver ---------------------------------------------------------------
+    solver.mode: rti                               # rti (one Gauss-Newton SQP step) | converged
+    solver.rate_hz: 100.0                          # call rate of the node
+    solver.qp_solver: hpipm                        # RTI QP solver: hpipm | qrqp | osqp
+    solver.hpipm_mode: speed                       # speed_abs | speed | balance | robust
+    solver.qp_max_iter: 50                         # QP interior-point iterations
+    solver.qp_tol: 1.0e-6                          # QP residual tolerance
+    solver.initial_iterations: 5                   # SQP steps on the first call / after a reset
+    solver.converged_solver: ipopt                 # converged mode NLP solver: ipopt | fatrop
+    solver.converged_max_iter: 200
+    solver.converged_tol: 1.0e-8
+    solver.max_failures: 5                         # consecutive failures before the warm start is reset to hover
+    # --- generated code -------------------------------------------------------
+    codegen.enabled: true                          # compile the QP-data function to C (else casadi's VM)
+    codegen.cache_dir: ""                          # "" = $TDCQP_CACHE_DIR or ~/.cache/tdcqp/nmpc
+    codegen.compiler: gcc
+    codegen.flags: ["-O2"]
+    # --- nominal vehicle (the model (2) the NMPC believes in) -----------------
+    vehicle.description: ""                        # "" = tdcqp_core/config/tilthex.yaml
+    # --- reference ------------------------------------------------------------
+    trajectory.type: chirp                         # scenario 1: A = 1 m, f_m = 0.40 Hz, t_bar = 20 s
+    trajectory.amplitude: 1.0
+    trajectory.peak_frequency: 0.4
+    trajectory.duration: 20.0
+    trajectory.height: 1.0

@@ -1,0 +1,161 @@
+"""nmpc_node: the 100 Hz NMPC outer loop (paper Sec. III) as a ROS 2 node.
+
+Subscribes odometry (the inner loop's estimate); publishes mpc/horizon
+(MpcHorizon, with status, cost and solve time), reference (the desired
+state at node 0, nav_msgs/Odometry) and /diagnostics.
+
+trigger:
+  odometry  solve on each odometry stamped on the NMPC grid (lockstep: the
+            horizon for tick k is computed from the estimate of tick k, so a
+            run is repeatable);
+  timer     a 100 Hz timer on sim time solves from the latest estimate (realtime).
+A failed solve still publishes a bounded horizon with its status set, and is counted.
+"""
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from tdcqp_core import rosio
+from tdcqp_core.config import ros_parameters, share_file
+from tdcqp_core.horizon import STATUS_OK
+from tdcqp_core.node_util import (RejectCounter, declare_parameters_from_defaults, diagnostic_array,
+                                  reject_unknown_overrides, spin_node)
+from tdcqp_core.trajectories import trajectory_from_dict
+from tdcqp_core.vehicle import load_vehicle
+from tdcqp_msgs.msg import MpcHorizon
+
+from tdcqp_nmpc.params import nmpc_params_from_dict
+from tdcqp_nmpc.solver import Nmpc
+
+NODE_DEFAULTS = {
+    "vehicle_file": "",            # nominal vehicle YAML (empty: tdcqp_core's tilthex.yaml)
+    "trigger": "odometry",         # odometry | timer
+    "period": 0.01,                # s, 100 Hz
+    "max_odometry_age": 0.05,      # s; an older estimate is not solved from (timer trigger)
+    "frame_id.world": "world",
+}
+
+
+def _qos(depth=10):
+    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+
+
+class NmpcNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__("nmpc_node", **kwargs)
+        defaults = ros_parameters(share_file("tdcqp_nmpc", "config/nmpc.yaml"), "nmpc_node")
+        node_p = declare_parameters_from_defaults(self, NODE_DEFAULTS)
+        solver_p = declare_parameters_from_defaults(self, defaults)
+        reject_unknown_overrides(self, {**node_p, **solver_p})
+        if node_p["trigger"] not in ("odometry", "timer"):
+            raise ValueError(f"parameter trigger = {node_p['trigger']!r}; allowed: odometry, timer")
+        if not node_p["period"] > 0.0:
+            raise ValueError(f"parameter period = {node_p['period']}; allowed: > 0")
+        self.p = node_p
+        self.vehicle = load_vehicle(node_p["vehicle_file"] or None)
+        self.params = nmpc_params_from_dict({k: v for k, v in solver_p.items() if not k.startswith("trajectory.")})
+        self.trajectory = trajectory_from_dict({k: v for k, v in solver_p.items() if k.startswith("trajectory.")})
+        self.nmpc = Nmpc(self.vehicle, self.params)
+        self.nmpc.set_trajectory(self.trajectory)
+
+        self.pub_horizon = self.create_publisher(MpcHorizon, "mpc/horizon", _qos())
+        self.pub_reference = self.create_publisher(Odometry, "reference", _qos())
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", _qos())
+        self.create_subscription(Odometry, "odometry", self._on_odometry, _qos())
+        self.rejects = RejectCounter(self.get_logger())
+        self._x = None
+        self._t_x = None
+        self._last_solved_tick = None
+        self._horizon_msg, self._ref_msg = MpcHorizon(), Odometry()
+        self.solves = 0
+        self.failed = 0
+        self.solve_times = []
+        if node_p["trigger"] == "timer":
+            self.create_timer(node_p["period"], self._on_timer)
+        self.create_timer(1.0, self._publish_diagnostics)
+        self.get_logger().info(f"nmpc_node ready: N={self.params.N}, dt={self.params.dt}, "
+                               f"solver {self.params.solver}, trigger {node_p['trigger']}")
+
+    def _on_odometry(self, msg: Odometry) -> None:
+        try:
+            t, x = rosio.odometry_to_state(msg)
+        except ValueError as e:
+            self.rejects.reject("odometry", str(e))
+            return
+        self._t_x, self._x = t, x
+        if self.p["trigger"] != "odometry":
+            return
+        tick = rosio.tick_of(t, self.p["period"])
+        if abs(t - tick * self.p["period"]) > 1e-6:
+            return  # not on the NMPC grid
+        if self._last_solved_tick is not None and tick <= self._last_solved_tick:
+            if tick == self._last_solved_tick:  # re-sent tick: answer it again
+                self.pub_horizon.publish(self._horizon_msg)
+            return
+        self._solve(t, x, tick)
+
+    def _on_timer(self) -> None:
+        if self._x is None:
+            return
+        now = self.get_clock().now().nanoseconds * 1e-9
+        if now - self._t_x > self.p["max_odometry_age"]:
+            self.rejects.reject("odometry", f"estimate is {now - self._t_x:.3f} s old; not solving")
+            return
+        self._solve(self._t_x, self._x, rosio.tick_of(now, self.p["period"]))
+
+    def _solve(self, t: float, x: np.ndarray, tick: int) -> None:
+        h = self.nmpc.solve(t, x)
+        self._last_solved_tick = tick
+        self.solves += 1
+        self.solve_times.append(h.solve_time)
+        if h.status != STATUS_OK:
+            self.failed += 1
+            self.rejects.reject("solve", f"status {h.status}: {h.status_message}")
+        self.pub_horizon.publish(rosio.horizon_to_msg(h, self._horizon_msg, self.p["frame_id.world"]))
+        d = self.nmpc.reference_at(t)
+        rosio.fill_odometry(self._ref_msg, t, d.p, np.array([1.0, 0.0, 0.0, 0.0]), d.v, np.zeros(3),
+                            self.p["frame_id.world"], "reference")
+        self.pub_reference.publish(self._ref_msg)
+
+    def summary(self) -> dict:
+        s = np.asarray(self.solve_times[-20000:]) * 1e3
+        return {"solves": self.solves, "failed": self.failed, "rejected": dict(self.rejects.counts),
+                "solve_ms_p50": float(np.percentile(s, 50)) if s.size else 0.0,
+                "solve_ms_p99": float(np.percentile(s, 99)) if s.size else 0.0}
+
+    def _publish_diagnostics(self) -> None:
+        s = self.summary()
+        flat = {k: v for k, v in s.items() if not isinstance(v, dict)}
+        flat.update({f"rejected.{k}": v for k, v in s["rejected"].items()})
+        self.pub_diag.publish(diagnostic_array(self, self.get_clock().now().to_msg(), "tdcqp_nmpc",
+                                               1 if self.failed else 0, f"{self.solves} solves", flat))
+
+
+def main(args=None) -> int:
+    rclpy.init(args=args)
+    code, node = 0, None
+    try:
+        node = NmpcNode()
+        spin_node(node)
+    except ValueError as e:
+        print(f"nmpc_node: {e}", file=sys.stderr)
+        code = 2
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
