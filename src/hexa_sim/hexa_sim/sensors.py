@@ -94,6 +94,7 @@ class Imu:
         self.vib_phase_offset = rng.uniform(0.0, 2.0 * math.pi, size=(6, n_rotors))
         self.rotor_angle = np.zeros(n_rotors)
         self.inv_wmax2 = 1.0 / (speed_max * speed_max)
+        self.delay = DelayLine(p.latency, dt)
         self._tmp = np.zeros(6)
         self._n2 = np.zeros(n_rotors)
 

@@ -29,13 +29,12 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu
 
 from tdcqp_core import rosio
-from tdcqp_core.config import ros_parameters, share_file
 from tdcqp_core.node_util import (RejectCounter, declare_parameters_from_defaults, diagnostic_array,
                                   reject_unknown_overrides, spin_node)
 from tdcqp_core.vehicle import load_vehicle
 from tdcqp_msgs.msg import MpcHorizon, RotorSpeeds
 
-from hexa_sim.params import sim_params_from_dict
+from hexa_sim.params import default_sim_params, sim_params_from_dict, sim_params_to_dict
 from hexa_sim.sim import HexaSim
 
 #: node-level parameters (the simulator's own are in config/sim.yaml)
@@ -45,7 +44,8 @@ NODE_DEFAULTS = {
     "vehicle_file": "",                # vehicle YAML (empty: tdcqp_core's tilthex.yaml)
     "lockstep.wait_for_horizon": True, # on NMPC ticks also wait for the horizon of that tick
     "lockstep.nmpc_period": 0.01,      # s, NMPC period (ticks whose time is a multiple of it)
-    "lockstep.start_timeout": 30.0,    # s wall, to wait for the controllers before giving up
+    "startup.timeout": 120.0,   # s wall, to wait for the controllers before giving up
+    "startup.min_imu_subscribers": 1,    # start once this many nodes listen to imu (inner loop, recorder...)
     "lockstep.resend_period": 1.0,     # s wall without progress -> re-send the current tick
     "frame_id.world": "world",
     "frame_id.body": "base_link",
@@ -67,7 +67,7 @@ def _qos(depth=10):
 class SimNode(Node):
     def __init__(self, **kwargs):
         super().__init__("sim_node", **kwargs)
-        sim_defaults = ros_parameters(share_file("hexa_sim", "config/sim.yaml"), "sim_node")
+        sim_defaults = sim_params_to_dict(default_sim_params())  # every simulator parameter, config/sim.yaml
         overlap = set(sim_defaults) & set(NODE_DEFAULTS)
         assert not overlap, overlap
         node_p = declare_parameters_from_defaults(self, NODE_DEFAULTS, NODE_DESCRIPTIONS)
@@ -154,7 +154,9 @@ class SimNode(Node):
             self._step_and_publish()
 
     def _controllers_present(self) -> bool:
-        if self.pub_imu.get_subscription_count() < 1:
+        if self.pub_imu.get_subscription_count() < self.p["startup.min_imu_subscribers"]:
+            return False
+        if self.count_publishers("rotor_speed_cmd") < 1:
             return False
         if self.p["lockstep.wait_for_horizon"] and self.count_publishers("mpc/horizon") < 1:
             return False
@@ -167,7 +169,7 @@ class SimNode(Node):
                 self.state = STATE_RUNNING
                 self._wall_start = now
                 self._step_and_publish()  # tick 1 from the reset state, idle motors
-            elif now - self._wall_start > self.p["lockstep.start_timeout"]:
+            elif now - self._wall_start > self.p["startup.timeout"]:
                 self._fail(f"no controllers after {self.p['lockstep.start_timeout']} s")
         elif self.state == STATE_RUNNING and now - self._last_progress > self.p["lockstep.resend_period"]:
             # a lost message must not stall the run: re-send the current tick
@@ -178,7 +180,7 @@ class SimNode(Node):
     # --- realtime -----------------------------------------------------------
     def _realtime_tick(self) -> None:
         if self.state == STATE_WAITING:
-            if self.pub_imu.get_subscription_count() < 1:
+            if not self._controllers_present():
                 return
             self.state = STATE_RUNNING
             self._rt_next = time.monotonic()

@@ -41,11 +41,12 @@ def load_yaml(path: str | Path) -> dict:
 def ros_parameters(path: str | Path, node_name: str | None = None) -> dict:
     """The `ros__parameters` mapping of a ROS 2 params file (for ROS-free use).
 
-    Takes the `/**` block and, if given, the block of `node_name`, the latter winning.
+    Takes the `/**` block and, if given, the blocks `node_name` and `/**/node_name`
+    (the form that matches the node in any namespace), later ones winning.
     """
     data = load_yaml(path)
     params: dict = {}
-    for key in ("/**", node_name):
+    for key in ("/**", node_name, node_name and f"/**/{node_name}"):
         if key and key in data:
             params.update(data[key].get("ros__parameters", {}))
     return params

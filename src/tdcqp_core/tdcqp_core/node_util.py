@@ -11,21 +11,27 @@ from rcl_interfaces.msg import ParameterDescriptor
 
 
 def declare_parameters_from_defaults(node, defaults: dict, descriptions: dict | None = None) -> dict:
-    """Declare one ROS parameter per (flat) key of `defaults` with its default's type;
-    return the values in effect (defaults overridden by params files / CLI).
+    """Declare one ROS parameter per (flat) key of `defaults`; return the values in
+    effect (defaults overridden by params files / command line).
 
-    Parameters given by the user that are not declared are rejected by the node
-    (automatically_declare_parameters_from_overrides stays False), so a typo
-    in a params file is reported, not ignored: see `reject_unknown_overrides`.
+    Types are dynamic (an int where a float is expected is fine): the core's
+    `*_params_from_dict` validates every value with a message naming it.  An
+    empty-list default is declared as a double array.
     """
+    from rclpy.parameter import Parameter
     descriptions = descriptions or {}
     values = {}
     for name, default in defaults.items():
-        desc = ParameterDescriptor(description=descriptions.get(name, ""))
-        if isinstance(default, list) and not default:
-            raise ValueError(f"parameter {name}: empty list default has no type")
+        desc = ParameterDescriptor(description=descriptions.get(name, ""), dynamic_typing=True)
+        if isinstance(default, (list, tuple)) and len(default) == 0:
+            param = node.declare_parameter(name, Parameter.Type.DOUBLE_ARRAY, desc)
+            values[name] = list(param.value) if param.type_ != Parameter.Type.NOT_SET else []
+            continue
+        if isinstance(default, tuple):
+            default = list(default)
         param = node.declare_parameter(name, default, desc)
-        values[name] = param.value
+        v = param.value
+        values[name] = list(v) if hasattr(v, "__len__") and not isinstance(v, str) else v
     return values
 
 
@@ -73,7 +79,7 @@ def diagnostic_array(node, stamp, name: str, level: int, message: str, values: d
     return arr
 
 
-def make_executor(kind: str | None = None):
+def make_executor(kind: str | None = None, context=None):
     """The executor for tdcqp's nodes: 'events' (rclpy.experimental.EventsExecutor)
     or 'single' (SingleThreadedExecutor); default from $TDCQP_EXECUTOR, else events.
     See README "Executors" for the measurement behind the default."""
@@ -82,9 +88,9 @@ def make_executor(kind: str | None = None):
     kind = kind or os.environ.get("TDCQP_EXECUTOR", "events")
     if kind == "events":
         from rclpy.experimental import EventsExecutor
-        return EventsExecutor()
+        return EventsExecutor(context=context)
     if kind == "single":
-        return rclpy.executors.SingleThreadedExecutor()
+        return rclpy.executors.SingleThreadedExecutor(context=context)
     raise ValueError(f"executor {kind!r}: allowed events, single")
 
 

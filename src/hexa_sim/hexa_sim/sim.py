@@ -1,0 +1,330 @@
+"""HexaSim: the ROS-free MuJoCo simulator of the fully-actuated tilted hexarotor.
+
+    sim = HexaSim(nominal_vehicle, params, seed)   # true vehicle = nominal.perturbed(params.mismatch)
+    out = sim.reset()                              # standing on the ground (params.start)
+    out = sim.step(rotor_speed_cmd_rad_s)          # exactly one physics tick (params.physics.dt)
+
+One tick k -> k+1 (t_k = k dt):
+  1. motors: the command is cut to [w_min, w_max] (the ESC's hard limits: saturation
+     happens here), then the exact discretisation of the first-order lag
+         w_{k+1} = w_k + (1 - exp(-dt / tau)) (clip(cmd_k) - w_k)
+  2. rotor i pushes gamma_i = c_f w_{k+1,i}^2 along its thrust axis with drag torque
+     -s_i c_tau w_{k+1,i}^2 z_i (MuJoCo site actuators, see mjcf.py): about the CoM the
+     body wrench is exactly [f; tau] = c_f G w^{o2} of (1b);  wind / drag (disturbances.py)
+     acts on the CoM;  payloads hang on ropes (MuJoCo tendons) and pull on their anchors.
+  3. one mj_step (semi-implicit Euler by default; RK4 / implicitfast selectable).
+  4. sensors (sensors.py): the IMU sample k is the specific force f = R^T (a + g e_z) and
+     rate at t_k under the command of tick k (what MuJoCo's accelerometer computes in the
+     step), stamped t_k and handed out at t_{k+1} (or later with imu.latency): an IMU
+     latency of max(imu.latency, dt).  Mocap, rotor speeds and ground truth sample the
+     state at t_{k+1} and are handed out after their latency.
+  5. crash detection (crash.py).  After a crash the physics is frozen: further steps only
+     advance time and report the (frozen) ground truth.
+
+Poses are of the body's geometric frame (rotor-plane centre, where the mocap markers
+and the IMU are); with the nominal com_offset = 0 it is the CoM the controllers assume.
+Velocities: v in the world frame (of that point), omega in the body frame.
+"""
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+from tdcqp_core import quaternion as quat
+from tdcqp_core.vehicle import Vehicle
+from hexa_sim.crash import CrashDetector
+from hexa_sim.disturbances import Wind
+from hexa_sim.mjcf import build_mjcf
+from hexa_sim.params import SimParams, default_sim_params
+from hexa_sim.sensors import Imu, Mocap, RotorSpeedSensor
+
+
+class SimOutputs:
+    """What one tick produced.  Each sensor field is None or a tuple (see HexaSim docs):
+
+    imu:          (t, specific_force_body[3] m/s^2, angular_velocity_body[3] rad/s)
+    mocap:        (t_measured, position_world[3] m, quaternion_wxyz[4])
+    rotor_speeds: (t_measured, speeds[n] rad/s)
+    ground_truth: (t, p[3], q[4] wxyz, v_world[3], omega_body[3])
+    """
+
+    __slots__ = ("time", "imu", "mocap", "rotor_speeds", "ground_truth", "crashed")
+
+    def __init__(self, time, imu=None, mocap=None, rotor_speeds=None, ground_truth=None, crashed=False):
+        self.time = time
+        self.imu = imu
+        self.mocap = mocap
+        self.rotor_speeds = rotor_speeds
+        self.ground_truth = ground_truth
+        self.crashed = crashed
+
+    def __repr__(self) -> str:
+        have = [n for n in ("imu", "mocap", "rotor_speeds", "ground_truth") if getattr(self, n) is not None]
+        return f"SimOutputs(time={self.time:.3f}, has={have}, crashed={self.crashed})"
+
+
+class HexaSim:
+    """MuJoCo hexarotor with motors, sensors, payloads, wind and crash detection (no ROS)."""
+
+    def __init__(self, vehicle: Vehicle, params: SimParams | None = None, seed: int | None = None):
+        """vehicle: the NOMINAL vehicle; the simulated one is vehicle.perturbed(params.mismatch).
+
+        seed: overrides params.seed (noise, turbulence, vibration phases).
+        """
+        self.params = params if params is not None else default_sim_params()
+        self.seed = int(self.params.seed if seed is None else seed)
+        self.vehicle_nominal = vehicle
+        self.vehicle_true = vt = vehicle.perturbed(self.params.mismatch or None)
+        ph = self.params.physics
+        self.dt = ph.dt
+        self.gravity = ph.gravity if ph.gravity > 0.0 else vt.gravity
+        self.mjcf_xml = build_mjcf(vt, self.params.frame, self.params.payloads, ph.dt, ph.integrator,
+                                   self.gravity)
+        self.model = m = mujoco.MjModel.from_xml_string(self.mjcf_xml)
+        self.data = d = mujoco.MjData(m)
+
+        self.n_rotors = vt.n_rotors
+        self.G_true = vt.allocation_matrix()
+        self.cf = vt.thrust_coefficient
+        self.speed_min, self.speed_max = vt.speed_min, vt.speed_max
+        self.motor_alpha = 1.0 - math.exp(-self.dt / vt.time_constant)
+        self.ground_height = self.params.frame.gear_height   # body-origin z when standing
+
+        # ids and persistent numpy views into MjData (no per-tick attribute lookups)
+        self._body = m.body("hexa").id
+        jnt = m.joint("root")
+        self._qadr, self._vadr = int(jnt.qposadr[0]), int(jnt.dofadr[0])
+        self._qpos = d.qpos[self._qadr:self._qadr + 7]
+        self._qvel = d.qvel[self._vadr:self._vadr + 6]
+        self._ctrl = d.ctrl
+        self._xfrc = d.xfrc_applied[self._body]
+        acc_adr = int(m.sensor("accelerometer").adr[0])
+        gyro_adr = int(m.sensor("gyro").adr[0])
+        if gyro_adr != acc_adr + 3:
+            raise AssertionError("accelerometer and gyro must be adjacent in sensordata")
+        self._imu_true = d.sensordata[acc_adr:acc_adr + 6]
+        self._payload_qadr = [int(m.joint(f"payload{k}_free").qposadr[0]) for k in
+                              range(1, len(self.params.payloads) + 1)]
+        geom_body = m.geom_bodyid
+        vehicle_geoms = [g for g in range(m.ngeom) if geom_body[g] == self._body]
+        feet = [m.geom(f"foot{k}").id for k in range(1, 5)]
+        self._crash_detector = CrashDetector(self.params.crash, self.ground_height, vehicle_geoms, feet,
+                                             m.geom("ground").id)
+
+        self.w = np.zeros(self.n_rotors)          # true rotor speeds, rad/s
+        self._cmd = np.zeros(self.n_rotors)        # scratch
+        self.reset()
+
+    # ------------------------------------------------------------------ setup
+    def hover_rotor_speeds(self, include_payloads: bool = True) -> np.ndarray:
+        """True rotor speeds [rad/s] that hold the true vehicle level and still.
+
+        Minimum-norm solution of c_f G w^{o2} = [0, 0, m_tot g, tau_p], with the hanging
+        payloads' weight m_k g acting at their anchors a_k: tau_p = sum_k (a_k - c) x m_k g e_z.
+        """
+        vt = self.vehicle_true
+        g = self.gravity
+        wrench = np.array([0.0, 0.0, vt.mass * g, 0.0, 0.0, 0.0])
+        if include_payloads:
+            for pl in self.params.payloads:
+                wrench[2] += pl.mass * g
+                wrench[3:] += np.cross(np.asarray(pl.anchor) - vt.com_offset, [0.0, 0.0, pl.mass * g])
+        u = np.linalg.lstsq(self.G_true, wrench / self.cf, rcond=None)[0]
+        if np.any(u < 0.0):
+            raise ValueError(f"no hover with non-negative thrusts: w^2 = {u}")
+        return np.sqrt(u)
+
+    def reset(self, position=None, yaw: float | None = None, rotor_speeds=None,
+              seed: int | None = None) -> SimOutputs:
+        """Put the vehicle at `position` (body origin; default params.start: standing on the
+        ground, z = landing-gear height), level, yaw [rad], still; payloads hanging below
+        their anchors (or lying on the ground under them).  Rotors at `rotor_speeds`
+        (default: idle w_min, or the hover speeds if params.start.rotors_at_hover).
+        Re-seeds every random process (same seed -> same run).  Returns the t = 0 outputs.
+        """
+        p = self.params
+        m, d = self.model, self.data
+        if seed is not None:
+            self.seed = int(seed)
+        mujoco.mj_resetData(m, d)
+        st = p.start
+        if position is None:
+            position = (st.x, st.y, self.ground_height + st.height)
+        if yaw is None:
+            yaw = math.radians(st.yaw_deg)
+        pos = np.asarray(position, float)
+        q0 = quat.from_euler_rpy(0.0, 0.0, yaw)
+        self._qpos[:3] = pos
+        self._qpos[3:] = q0
+        R = quat.to_rotation_matrix(q0)
+        for adr, pl in zip(self._payload_qadr, p.payloads):
+            a = pos + R @ np.asarray(pl.anchor)
+            z = max(a[2] - pl.rope_length, pl.radius)
+            d.qpos[adr:adr + 3] = (a[0], a[1], z)
+            d.qpos[adr + 3:adr + 7] = quat.IDENTITY
+        if rotor_speeds is None:
+            rotor_speeds = self.hover_rotor_speeds() if st.rotors_at_hover else np.full(self.n_rotors,
+                                                                                         self.speed_min)
+        self.w[:] = np.clip(np.broadcast_to(np.asarray(rotor_speeds, float), (self.n_rotors,)),
+                            self.speed_min, self.speed_max)
+        np.multiply(self.w, self.w, out=self._ctrl)
+        self._ctrl *= self.cf
+
+        ss = np.random.SeedSequence(self.seed)
+        r_imu, r_mocap, r_rotor, r_wind = (np.random.default_rng(s) for s in ss.spawn(4))
+        on, dt = p.noise_enabled, self.dt
+        self.imu = Imu(p.imu, dt, r_imu, on, self.n_rotors, self.speed_max)
+        self.mocap = Mocap(p.mocap, dt, r_mocap, on)
+        self.rotor_sensor = RotorSpeedSensor(p.rotor_sensor, dt, r_rotor, on, self.n_rotors)
+        self.wind = Wind(p.wind, dt, r_wind) if on else Wind(_no_turbulence(p.wind), dt, r_wind)
+        self._gt_period = int(round(1.0 / (p.ground_truth.rate * dt)))
+        self._xfrc[:] = 0.0
+        if self.wind.active:
+            self.wind.apply(self._qvel[:3], self._xfrc)
+
+        self._crash_detector.reset(float(pos[2]))
+        self.crashed = False
+        self.crash_reason = ""
+        self.crash_time: float | None = None
+        self._tick = 0
+        mujoco.mj_forward(m, d)
+        return self._sample_state(0, SimOutputs(0.0))
+
+    # ------------------------------------------------------------------ the tick
+    def step(self, rotor_speed_cmd_rad_s) -> SimOutputs:
+        """Advance exactly one physics tick under the given rotor-speed command [rad/s]."""
+        k = self._tick
+        k1 = k + 1
+        self._tick = k1
+        out = SimOutputs(k1 * self.dt)
+        if self.crashed:
+            out.crashed = True
+            if k1 % self._gt_period == 0:
+                out.ground_truth = self._ground_truth(out.time)
+            return out
+        cmd = rotor_speed_cmd_rad_s
+        if type(cmd) is not np.ndarray:
+            cmd = np.asarray(cmd, dtype=float)
+        if cmd.shape != self.w.shape:
+            raise ValueError(f"rotor command needs shape {self.w.shape}, got {cmd.shape}")
+
+        # 1. motors: hard limits, then first-order lag (exact discretisation)
+        c = self._cmd
+        np.maximum(cmd, self.speed_min, out=c)
+        np.minimum(c, self.speed_max, out=c)
+        c -= self.w
+        c *= self.motor_alpha
+        self.w += c
+        # 2. rotor thrusts gamma = c_f w^2 -> site actuators; wind/drag on the CoM
+        np.multiply(self.w, self.w, out=self._ctrl)
+        self._ctrl *= self.cf
+        imu = self.imu
+        if imu.vibration:
+            imu.advance_rotors(self.w)
+        if self.wind.active:
+            self.wind.apply(self._qvel[:3], self._xfrc)
+        # 3. physics
+        mujoco.mj_step(self.model, self.data)
+        # 4. sensors: IMU of tick k (computed inside mj_step at t_k)
+        if k % imu.period_ticks == 0:
+            meas = imu.measure(self._imu_true, self.w)
+            sample = (k * self.dt, meas[:3], meas[3:])
+            if imu.delay.delay_ticks <= 1:      # measured at t_k, due by t_{k+1}: now
+                out.imu = sample
+            else:
+                imu.delay.push(k, sample)
+                out.imu = imu.delay.pop(k1)
+        elif imu.delay.delay_ticks > 1:
+            out.imu = imu.delay.pop(k1)
+        self._sample_state(k1, out)
+        # 5. crash detection
+        reason = self._crash_detector.check(self._qpos.tolist(), self._qvel.tolist(), self.data)
+        if reason is None and (not math.isfinite(self.w.sum()) or self.data.time < 0.5 * out.time):
+            reason = "non-finite rotor command" if not math.isfinite(self.w.sum()) else \
+                "MuJoCo instability (state reset)"
+        if reason is not None:
+            self.crashed = True
+            self.crash_reason = reason
+            self.crash_time = out.time
+            out.crashed = True
+        return out
+
+    def _sample_state(self, k1: int, out: SimOutputs) -> SimOutputs:
+        """Mocap, rotor-speed and ground-truth samples of the state at tick k1."""
+        t = k1 * self.dt
+        mc = self.mocap
+        if k1 % mc.period_ticks == 0:
+            pos, q = mc.measure(self._qpos[:3], self._qpos[3:])
+            ready = mc.delay.push(k1, (t, pos, q))
+            out.mocap = ready if ready is not None else mc.delay.pop(k1)
+        elif mc.delay.delay_ticks:
+            out.mocap = mc.delay.pop(k1)
+        rs = self.rotor_sensor
+        if k1 % rs.period_ticks == 0:
+            ready = rs.delay.push(k1, (t, rs.measure(self.w)))
+            out.rotor_speeds = ready if ready is not None else rs.delay.pop(k1)
+        elif rs.delay.delay_ticks:
+            out.rotor_speeds = rs.delay.pop(k1)
+        if k1 % self._gt_period == 0:
+            out.ground_truth = self._ground_truth(t)
+        return out
+
+    def _ground_truth(self, t: float):
+        qp, qv = self._qpos, self._qvel
+        return (t, qp[:3].copy(), qp[3:].copy(), qv[:3].copy(), qv[3:].copy())
+
+    # ------------------------------------------------------------------ inspection
+    @property
+    def time(self) -> float:
+        return self._tick * self.dt
+
+    @property
+    def tick(self) -> int:
+        return self._tick
+
+    @property
+    def rotor_speeds(self) -> np.ndarray:
+        """True current rotor speeds [rad/s] (a copy)."""
+        return self.w.copy()
+
+    def state(self):
+        """True (p[3], q[4] wxyz, v_world[3], omega_body[3]) of the body frame now."""
+        return self._ground_truth(self.time)[1:]
+
+    def com_position(self) -> np.ndarray:
+        """World position of the true CoM (differs from the body origin by R com_offset)."""
+        return self.data.xipos[self._body].copy()
+
+    def payload_positions(self) -> np.ndarray:
+        """(n_payloads, 3) world positions of the payload masses."""
+        return np.array([self.data.qpos[a:a + 3] for a in self._payload_qadr]).reshape(-1, 3)
+
+    def wrench_body(self) -> np.ndarray:
+        """Total rotor wrench [f(3); tau(3)] about the true CoM, body frame: c_f G_true w^{o2}."""
+        return self.cf * (self.G_true @ (self.w * self.w))
+
+    def mujoco_rotor_wrench_body(self) -> np.ndarray:
+        """The rotor wrench as MuJoCo applies it, recovered from its generalised actuator forces.
+
+        For the free joint, qfrc[0:3] is the world force and qfrc[3:6] the body-frame torque
+        about the body origin, so about the CoM c (body frame):
+            f_b = R^T qfrc[0:3],   tau_c = qfrc[3:6] - c x f_b.
+        Runs mj_forward (derived quantities only; the state is unchanged).
+        """
+        mujoco.mj_forward(self.model, self.data)
+        qf = self.data.qfrc_actuator[self._vadr:self._vadr + 6]
+        R = self.data.xmat[self._body].reshape(3, 3)
+        f_b = R.T @ qf[:3]
+        tau_c = qf[3:] - np.cross(self.vehicle_true.com_offset, f_b)
+        return np.concatenate((f_b, tau_c))
+
+
+def _no_turbulence(wp):
+    """Wind parameters with the random parts off (noise_enabled = False): mean wind and drag stay."""
+    import dataclasses
+    return dataclasses.replace(wp, turbulence_std=0.0, torque_std=0.0)
+
+
+__all__ = ["HexaSim", "SimOutputs"]

@@ -1,0 +1,38 @@
+# Scenario 2 - aggressive trajectory (paper Sec. V-C 2): chirp f_m = 0.52 Hz, t_bar = 26.9 s; only the minimal mismatch; the lateral acceleration A (2 pi f_m)^2 = 10.7 m/s^2 drives the rotors into saturation.
+#
+# A ROS 2 params file: `ros2 run hexa_sim sim_node --ros-args --params-file S2.yaml`
+# (and likewise for nmpc_node) starts the scenario by hand; `tdcqp run --scenario S2`
+# starts the whole graph with it.  Keys /**/NODE match the node in any namespace.
+#
+# The minimal, unavoidable mismatch of a real robot (paper Sec. V-A: "minimal model
+# mismatches are always present ... because of air turbulences and imprecise
+# assembly"), the same in every scenario, from physical reasons:
+#   - inertia 15-20 % above the nominal: "the inertia is one of the most uncertain
+#     parameters in MAVs, while the mass is easier to measure" (Sec. V-C 1), mass +1 %;
+#   - CoM a few mm off the geometric centre (battery placement);
+#   - each propeller's tilt off by under 1 deg (imperfect assembly: the internal
+#     forces of the tilted rotors no longer cancel, the paper's yaw offset);
+#   - thrust coefficient 3 % below the datasheet, drag 10 % above (propeller wear,
+#     air density), motors 20 % slower than the nominal time constant;
+#   - turbulence: air bouncing against the walls of an indoor arena.
+/**/sim_node:
+  ros__parameters:
+    mismatch.mass_scale: 1.01
+    mismatch.inertia_scale: [1.15, 1.15, 1.20]
+    mismatch.com_offset: [0.004, -0.003, 0.010]
+    mismatch.tilt_deg: [0.8, -0.6, 0.5, -0.9, 0.7, -0.4]
+    mismatch.thrust_coefficient_scale: 0.97
+    mismatch.drag_coefficient_scale: 1.10
+    mismatch.time_constant_scale: 1.20
+    wind.turbulence_std: 0.3
+    wind.turbulence_time_constant: 0.5
+    wind.torque_std: 0.02
+
+/**/nmpc_node:
+  ros__parameters:
+    trajectory.type: chirp
+    trajectory.axis: y
+    trajectory.amplitude: 1.0          # A, m
+    trajectory.peak_frequency: 0.52    # f_m, Hz (instantaneous frequency at t_bar/2)
+    trajectory.duration: 26.9          # t_bar, s
+    trajectory.height: 1.0             # z_bar, m

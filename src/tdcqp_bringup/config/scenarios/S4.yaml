@@ -1,0 +1,44 @@
+# Scenario 4 - heavy mismatch and saturation (paper Sec. V-C 4): the chirp of scenario 1 with two pendulum masses unknown to the controllers: 300 g slightly below the CoM and 220 g on the arm of motor 1 (on +x_R), which pull and twist the frame.
+#
+# A ROS 2 params file: `ros2 run hexa_sim sim_node --ros-args --params-file S4.yaml`
+# (and likewise for nmpc_node) starts the scenario by hand; `tdcqp run --scenario S4`
+# starts the whole graph with it.  Keys /**/NODE match the node in any namespace.
+#
+# The minimal, unavoidable mismatch of a real robot (paper Sec. V-A: "minimal model
+# mismatches are always present ... because of air turbulences and imprecise
+# assembly"), the same in every scenario, from physical reasons:
+#   - inertia 15-20 % above the nominal: "the inertia is one of the most uncertain
+#     parameters in MAVs, while the mass is easier to measure" (Sec. V-C 1), mass +1 %;
+#   - CoM a few mm off the geometric centre (battery placement);
+#   - each propeller's tilt off by under 1 deg (imperfect assembly: the internal
+#     forces of the tilted rotors no longer cancel, the paper's yaw offset);
+#   - thrust coefficient 3 % below the datasheet, drag 10 % above (propeller wear,
+#     air density), motors 20 % slower than the nominal time constant;
+#   - turbulence: air bouncing against the walls of an indoor arena.
+/**/sim_node:
+  ros__parameters:
+    mismatch.mass_scale: 1.01
+    mismatch.inertia_scale: [1.15, 1.15, 1.20]
+    mismatch.com_offset: [0.004, -0.003, 0.010]
+    mismatch.tilt_deg: [0.8, -0.6, 0.5, -0.9, 0.7, -0.4]
+    mismatch.thrust_coefficient_scale: 0.97
+    mismatch.drag_coefficient_scale: 1.10
+    mismatch.time_constant_scale: 1.20
+    wind.turbulence_std: 0.3
+    wind.turbulence_time_constant: 0.5
+    wind.torque_std: 0.02
+    # 300 g slightly below the CoM, 220 g on the arm of motor 1 (paper Fig. 5(a))
+    payload.count: 2
+    payload.mass: [0.300, 0.220]
+    payload.rope_length: [0.25, 0.20]
+    payload.anchor_x: [0.0, 0.20]
+    payload.anchor_y: [0.0, 0.0]
+    payload.anchor_z: [-0.06, -0.02]
+/**/nmpc_node:
+  ros__parameters:
+    trajectory.type: chirp
+    trajectory.axis: y
+    trajectory.amplitude: 1.0          # A, m
+    trajectory.peak_frequency: 0.40    # f_m, Hz (instantaneous frequency at t_bar/2)
+    trajectory.duration: 20.0          # t_bar, s
+    trajectory.height: 1.0             # z_bar, m

@@ -1,0 +1,144 @@
+"""tdcqp: the launcher.
+
+  tdcqp run --scenario S1..S4|hover|FILE --inner none|tdc|tdcqp|indi [--duration T]
+            [--seed N] [--clock lockstep|realtime] [--in-process] [--record] --out DIR
+  tdcqp demo [--out DIR]          the paper's headline scenario (S4) with the three controllers
+  tdcqp table2 [--out DIR]        Table II: four scenarios x three controllers
+
+Exit status: 0 on a completed run, 1 on a crash, 2 on a failed node or bad arguments.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+from tdcqp_bringup.scenario import CLOCK_MODES, INNER_MODES, RunConfig
+
+PAPER_CONTROLLERS = ("none", "tdc", "tdcqp")
+CONTROLLER_TITLES = {"none": "NMPC", "tdc": "NMPC+TDC no QP", "tdcqp": "NMPC+TDC-QP", "indi": "NMPC+INDI"}
+
+
+def _fmt_vec(v, digits):
+    return "[" + ", ".join(f"{x:.{digits}f}" for x in v) + "]"
+
+
+def cell(metrics: dict | None) -> tuple[str, str]:
+    """(e_p, e_q) cells of Table II for one run."""
+    if metrics is None:
+        return "FAILED", "FAILED"
+    if metrics["crashed"]:
+        return f"CRASH ({metrics['crash_time_s']:.1f} s)", "CRASH"
+    if metrics["rms_position_m"] is None:
+        return "n/a", "n/a"
+    return _fmt_vec(metrics["rms_position_m"], 3), _fmt_vec(metrics["rms_attitude_deg"], 3)
+
+
+def table_markdown(results: dict, scenarios, controllers) -> str:
+    head = "| Scenario | error | " + " | ".join(CONTROLLER_TITLES[c] for c in controllers) + " |"
+    lines = [head, "|" + "---|" * (2 + len(controllers))]
+    for s in scenarios:
+        cells = [cell(results.get((s, c))) for c in controllers]
+        lines.append(f"| {s} | e_p,RMS [m] | " + " | ".join(c[0] for c in cells) + " |")
+        lines.append(f"| | e_q,RMS [deg] | " + " | ".join(c[1] for c in cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def cmd_run(a) -> int:
+    from tdcqp_bringup.runner import RunFailed, run
+    try:
+        cfg = RunConfig(a.scenario, inner=a.inner, seed=a.seed, clock=a.clock, duration=a.duration,
+                        namespace=a.namespace or "")
+        m = run(cfg, Path(a.out), in_process=a.in_process, record=a.record, executor=a.executor)
+    except (ValueError, RunFailed) as e:
+        print(f"tdcqp run: {e}", file=sys.stderr)
+        return 2
+    e_p, e_q = cell(m)
+    print(f"{m['scenario']} {m['inner']}: {m['end_state']}, e_p RMS {e_p} m, e_q RMS {e_q} deg, "
+          f"bound violations {m['input_bound_violations']}, saturated {100 * m['saturated_fraction']:.1f} %, "
+          f"{m['duration_s']:.1f} s sim in {m['wall_s']:.1f} s wall (x{m['realtime_factor'] or 0:.2f})")
+    print(f"metrics: {Path(a.out) / 'metrics.json'}" + (f", bag: {m['bag']}" if m["bag"] else ""))
+    if m["failed_nodes"] or m["end_state"] in ("failed", "timeout"):
+        return 2
+    return 1 if m["crashed"] else 0
+
+
+def _launcher() -> list[str]:
+    return [sys.executable, "-m", "tdcqp_bringup.cli"]
+
+
+def run_matrix(scenarios, controllers, out: Path, jobs: int = 2, extra=()) -> dict:
+    """Every (scenario, controller) pair, one process each, `jobs` at a time, each on its own
+    ROS domain so that parallel runs do not hear each other."""
+    pairs = [(s, c) for s in scenarios for c in controllers]
+    results: dict = {}
+    t0 = time.monotonic()
+    done = [0]
+
+    def one(i_pair):
+        i, (s, c) = i_pair
+        d = out / f"{s}_{c}"
+        env = dict(os.environ, ROS_DOMAIN_ID=str(100 + i % 100))
+        cmd = _launcher() + ["run", "--scenario", s, "--inner", c, "--in-process", "--out", str(d), *extra]
+        with open(out / f"{s}_{c}.log", "w") as logf:
+            subprocess.run(cmd, stdout=logf, stderr=subprocess.STDOUT, env=env)
+        mfile = d / "metrics.json"
+        results[(s, c)] = json.loads(mfile.read_text()) if mfile.exists() else None
+        done[0] += 1
+        e_p, e_q = cell(results[(s, c)])
+        print(f"[{done[0]}/{len(pairs)}] {s} {CONTROLLER_TITLES[c]}: e_p {e_p}, e_q {e_q} "
+              f"({time.monotonic() - t0:.0f} s)", flush=True)
+
+    out.mkdir(parents=True, exist_ok=True)
+    with ThreadPoolExecutor(max_workers=jobs) as pool:
+        list(pool.map(one, enumerate(pairs)))
+    return results
+
+
+def cmd_matrix(a, scenarios) -> int:
+    out = Path(a.out)
+    t0 = time.monotonic()
+    results = run_matrix(scenarios, PAPER_CONTROLLERS, out, jobs=a.jobs)
+    md = table_markdown(results, scenarios, PAPER_CONTROLLERS)
+    wall = time.monotonic() - t0
+    (out / "table2.md").write_text(md + f"\nWall time: {wall:.0f} s for {len(results)} runs.\n")
+    (out / "table2.json").write_text(json.dumps([m for m in results.values() if m], indent=2) + "\n")
+    print(md)
+    print(f"{len(results)} runs in {wall:.0f} s wall; table: {out / 'table2.md'}, metrics: {out / 'table2.json'}")
+    return 0 if all(results.values()) else 2
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="tdcqp", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("run", help="run one scenario with one inner loop")
+    r.add_argument("--scenario", required=True, help="S1..S4, hover, or a scenario YAML file")
+    r.add_argument("--inner", default="tdcqp", choices=INNER_MODES)
+    r.add_argument("--duration", type=float, default=None, help="s of sim time (default: the whole trajectory)")
+    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--clock", default="lockstep", choices=CLOCK_MODES)
+    r.add_argument("--in-process", action="store_true", help="spin every node in one executor")
+    r.add_argument("--record", action="store_true", help="write a rosbag2 (MCAP) bag of every topic to OUT/bag")
+    r.add_argument("--namespace", default="", help="run the vehicle's graph under this namespace")
+    r.add_argument("--executor", default=None, choices=("events", "single"))
+    r.add_argument("--out", required=True)
+    for name, default, helptext in (("demo", "out/demo", "the headline scenario S4 with NMPC, TDC, TDC-QP"),
+                                    ("table2", "out/table2", "Table II: S1..S4 x NMPC, TDC, TDC-QP")):
+        p = sub.add_parser(name, help=helptext)
+        p.add_argument("--out", default=default)
+        p.add_argument("--jobs", type=int, default=2, help="runs at once (default 2: one per core)")
+    a = ap.parse_args(argv)
+    if a.cmd == "run":
+        return cmd_run(a)
+    if a.cmd == "demo":
+        return cmd_matrix(a, ["S4"])
+    return cmd_matrix(a, ["S1", "S2", "S3", "S4"])
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,148 @@
+"""RunMonitor: watches a running graph, optionally records it, and makes the metrics.
+
+One node subscribes (raw, no deserialisation unless needed) to every topic of
+the graph: it counts messages, writes them to a rosbag2 bag (MCAP storage,
+through the `rosbags` library, custom message definitions included so the bag
+is self-describing) when asked, keeps what the metrics need, and sees the
+simulator's end-of-run status on /diagnostics.
+"""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu
+
+from tdcqp_core import rosio
+from tdcqp_msgs.msg import InnerLoopStatus, MpcHorizon, RotorSpeeds
+
+#: the graph of DESIGN.md: relative name -> (type, ROS type name)
+GRAPH_TOPICS = {
+    "/clock": (Clock, "rosgraph_msgs/msg/Clock"),
+    "imu": (Imu, "sensor_msgs/msg/Imu"),
+    "mocap/pose": (PoseStamped, "geometry_msgs/msg/PoseStamped"),
+    "rotor_speeds": (RotorSpeeds, "tdcqp_msgs/msg/RotorSpeeds"),
+    "ground_truth": (Odometry, "nav_msgs/msg/Odometry"),
+    "odometry": (Odometry, "nav_msgs/msg/Odometry"),
+    "mpc/horizon": (MpcHorizon, "tdcqp_msgs/msg/MpcHorizon"),
+    "reference": (Odometry, "nav_msgs/msg/Odometry"),
+    "rotor_speed_cmd": (RotorSpeeds, "tdcqp_msgs/msg/RotorSpeeds"),
+    "inner/status": (InnerLoopStatus, "tdcqp_msgs/msg/InnerLoopStatus"),
+    "/diagnostics": (DiagnosticArray, "diagnostic_msgs/msg/DiagnosticArray"),
+}
+CUSTOM_TYPES = ("RotorSpeeds", "MpcHorizon", "InnerLoopStatus")
+
+
+def _qos():
+    return QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+
+
+def make_typestore():
+    """rosbags typestore of ROS 2 Jazzy plus tdcqp_msgs, from the installed .msg files."""
+    from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+    from tdcqp_core.config import share_file
+    store = get_typestore(Stores.ROS2_JAZZY)
+    types = {}
+    for name in CUSTOM_TYPES:
+        text = share_file("tdcqp_msgs", f"msg/{name}.msg").read_text()
+        types.update(get_types_from_msg(text, f"tdcqp_msgs/msg/{name}"))
+    store.register(types)
+    return store
+
+
+class BagRecorder:
+    """Writes serialized messages into a rosbag2 bag with MCAP storage."""
+
+    def __init__(self, path: Path, topics: dict[str, str]):
+        from rosbags.rosbag2 import StoragePlugin, Writer
+        self.typestore = make_typestore()
+        self.writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
+        self.writer.open()
+        self.connections = {name: self.writer.add_connection(name, type_name, typestore=self.typestore)
+                            for name, type_name in topics.items()}
+        self.path = path
+        self.closed = False
+
+    def write(self, topic: str, t_ns: int, data: bytes) -> None:
+        self.writer.write(self.connections[topic], t_ns, data)
+
+    def close(self) -> None:
+        if not self.closed:
+            self.writer.close()
+            self.closed = True
+
+
+class RunMonitor(Node):
+    """Counts, records and keeps the metrics' raw data; `done` once the sim says so."""
+
+    def __init__(self, bag_path: Path | None = None, **kwargs):
+        super().__init__("tdcqp_monitor", **kwargs)
+        ns = self.get_namespace().rstrip("/")
+        self.resolved = {name: (name if name.startswith("/") else f"{ns}/{name}") for name in GRAPH_TOPICS}
+        self.counts = {name: 0 for name in GRAPH_TOPICS}
+        self.recorder = BagRecorder(bag_path, {self.resolved[n]: GRAPH_TOPICS[n][1] for n in GRAPH_TOPICS}) \
+            if bag_path else None
+        self.truth_t, self.truth_p, self.truth_q = [], [], []
+        self.cmd_speeds = []
+        self.status_at_limit, self.status_compute = [], []
+        self.solve_times = []
+        self.sim_status: dict = {}
+        self.node_status: dict = {}
+        self.done = False
+        self.end_state = None
+        self.wall_start = time.monotonic()
+        for name in GRAPH_TOPICS:
+            self.create_subscription(GRAPH_TOPICS[name][0], name, self._make_cb(name), _qos(), raw=True)
+
+    def _make_cb(self, name):
+        msg_type = GRAPH_TOPICS[name][0]
+        handler = {"ground_truth": self._on_truth, "rotor_speed_cmd": self._on_cmd,
+                   "inner/status": self._on_status, "mpc/horizon": self._on_horizon,
+                   "/diagnostics": self._on_diagnostics}.get(name)
+        topic = self.resolved[name]
+
+        def cb(data: bytes) -> None:
+            self.counts[name] += 1
+            if self.recorder is not None and not self.recorder.closed:
+                self.recorder.write(topic, self.get_clock().now().nanoseconds, data)
+            if handler is not None:
+                handler(deserialize_message(data, msg_type))
+        return cb
+
+    def _on_truth(self, msg: Odometry) -> None:
+        self.truth_t.append(rosio.stamp_to_sec(msg.header.stamp))
+        self.truth_p.append(rosio.vector3(msg.pose.pose.position))
+        self.truth_q.append(rosio.quaternion_from_msg(msg.pose.pose.orientation))
+
+    def _on_cmd(self, msg: RotorSpeeds) -> None:
+        self.cmd_speeds.append(np.asarray(msg.speeds, float))
+
+    def _on_status(self, msg: InnerLoopStatus) -> None:
+        self.status_at_limit.append(any(msg.at_limit))
+        self.status_compute.append(msg.compute_time)
+
+    def _on_horizon(self, msg: MpcHorizon) -> None:
+        self.solve_times.append(msg.solve_time)
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            values = {kv.key: kv.value for kv in st.values}
+            if st.name == "hexa_sim":
+                self.sim_status = values
+                if values.get("state") in ("finished", "crashed", "failed"):
+                    self.done = True
+                    self.end_state = values["state"]
+            else:
+                self.node_status[st.name] = values
+
+    def close(self) -> None:
+        if self.recorder is not None:
+            self.recorder.close()

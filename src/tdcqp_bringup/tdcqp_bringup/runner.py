@@ -1,0 +1,224 @@
+"""Running a graph: all nodes in one process (one executor) or each node as its
+own process (as `ros2 run` would), the RunMonitor beside them; metrics.json."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+
+from tdcqp_core.metrics import percentiles, tracking_errors
+from tdcqp_core.vehicle import load_vehicle
+from tdcqp_bringup.scenario import RunConfig
+
+EXECUTABLES = {"sim_node": ("hexa_sim", "sim_node"), "nmpc_node": ("tdcqp_nmpc", "nmpc_node"),
+               "inner_node": ("tdcqp_inner", "inner_node")}
+
+
+class RunFailed(RuntimeError):
+    pass
+
+
+def _ros_args(cfg: RunConfig, overrides: Path) -> list[str]:
+    args = ["--ros-args", "--params-file", str(cfg.scenario_file), "--params-file", str(overrides)]
+    if cfg.namespace:
+        args += ["-r", f"__ns:={cfg.namespace}"]
+    return args
+
+
+def run(cfg: RunConfig, out_dir: Path, in_process: bool = False, record: bool = False,
+        wall_timeout: float | None = None, executor: str | None = None, log=print) -> dict:
+    """Run one scenario to its end (duration, crash, Ctrl-C); write and return metrics.json."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    bag = out_dir / "bag"
+    if record and bag.exists():
+        raise RunFailed(f"{bag} exists already; choose another --out")
+    overrides = cfg.write_overrides(out_dir / "run_params.yaml")
+    duration = cfg.sim_duration()
+    wall_timeout = wall_timeout or max(120.0, 20.0 * duration + 60.0)
+    log(f"run: scenario {cfg.scenario} ({cfg.scenario_file.name}), inner {cfg.inner}, clock {cfg.clock}, "
+        f"seed {cfg.seed}, {duration:.1f} s, {'in-process' if in_process else 'processes'}"
+        + (", recording" if record else ""))
+    if in_process:
+        result = _run_in_process(cfg, overrides, bag if record else None, wall_timeout, executor)
+    else:
+        result = _run_processes(cfg, overrides, bag if record else None, wall_timeout, executor, out_dir, log)
+    metrics = make_metrics(cfg, result, bag if record else None)
+    (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    return metrics
+
+
+# --- in one process -------------------------------------------------------------
+def _run_in_process(cfg, overrides, bag, wall_timeout, executor_kind):
+    import rclpy
+    from rclpy.context import Context
+    from tdcqp_core.node_util import make_executor
+    from hexa_sim.sim_node import SimNode
+    from tdcqp_inner.inner_node import InnerNode
+    from tdcqp_nmpc.nmpc_node import NmpcNode
+    from tdcqp_bringup.monitor import RunMonitor
+
+    context = Context()
+    rclpy.init(args=["tdcqp"] + _ros_args(cfg, overrides), context=context)
+    nodes, executor = [], None
+    interrupted = False
+    try:
+        kw = {"context": context}
+        if cfg.namespace:
+            kw["namespace"] = cfg.namespace
+        monitor = RunMonitor(bag, parameter_overrides=[rclpy.parameter.Parameter("use_sim_time", value=True)], **kw)
+        nodes.append(monitor)
+        nodes += [NmpcNode(**kw), InnerNode(**kw), SimNode(**kw)]
+        executor = make_executor(executor_kind, context)
+        for n in nodes:
+            executor.add_node(n)
+        t_end = time.monotonic() + wall_timeout
+        try:
+            while context.ok() and not monitor.done and time.monotonic() < t_end:
+                executor.spin_once(timeout_sec=0.1)
+        except KeyboardInterrupt:
+            interrupted = True
+        sim = nodes[-1]
+        # let the last messages of the run reach the monitor
+        t_drain = time.monotonic() + 0.5
+        while context.ok() and time.monotonic() < t_drain:
+            executor.spin_once(timeout_sec=0.05)
+        return {"monitor": monitor, "sim": sim.summary(), "nodes_ok": True, "interrupted": interrupted,
+                "timed_out": not monitor.done and not interrupted,
+                "node_summaries": {"inner_node": nodes[2].summary(), "nmpc_node": nodes[1].summary()},
+                "failed_nodes": []}
+    finally:
+        if nodes:
+            nodes[0].close()  # the monitor: close the bag
+        if executor is not None:
+            executor.shutdown()
+        for n in nodes:
+            n.destroy_node()
+        rclpy.shutdown(context=context)
+
+
+# --- separate processes -----------------------------------------------------------
+def executable(package: str, name: str) -> str:
+    from ament_index_python.packages import get_package_prefix
+    path = Path(get_package_prefix(package)) / "lib" / package / name
+    if not path.exists():
+        raise RunFailed(f"executable {path} not found: build the workspace (make build)")
+    return str(path)
+
+
+def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, log):
+    import rclpy
+    from rclpy.context import Context
+    from tdcqp_core.node_util import make_executor
+    from tdcqp_bringup.monitor import RunMonitor
+
+    env = dict(os.environ)
+    if executor_kind:
+        env["TDCQP_EXECUTOR"] = executor_kind
+    context = Context()
+    rclpy.init(args=["tdcqp"] + _ros_args(cfg, overrides), context=context)
+    procs: dict[str, subprocess.Popen] = {}
+    logs = {}
+    monitor = None
+    executor = None
+    interrupted = False
+    failed = []
+    try:
+        kw = {"context": context}
+        if cfg.namespace:
+            kw["namespace"] = cfg.namespace
+        monitor = RunMonitor(bag, parameter_overrides=[rclpy.parameter.Parameter("use_sim_time", value=True)], **kw)
+        executor = make_executor(executor_kind, context)
+        executor.add_node(monitor)
+        for node, (pkg, exe) in EXECUTABLES.items():
+            logs[node] = open(out_dir / f"{node}.log", "w")
+            procs[node] = subprocess.Popen([executable(pkg, exe)] + _ros_args(cfg, overrides),
+                                           stdout=logs[node], stderr=subprocess.STDOUT, env=env,
+                                           start_new_session=True)
+        t_end = time.monotonic() + wall_timeout
+        try:
+            while not monitor.done and time.monotonic() < t_end:
+                executor.spin_once(timeout_sec=0.1)
+                dead = [n for n, p in procs.items() if p.poll() is not None]
+                if dead:
+                    failed = [(n, procs[n].returncode) for n in dead]
+                    log(f"run: node(s) ended early: {failed}")
+                    break
+        except KeyboardInterrupt:
+            interrupted = True
+        t_drain = time.monotonic() + 0.5
+        while time.monotonic() < t_drain:
+            executor.spin_once(timeout_sec=0.05)
+        return {"monitor": monitor, "sim": None, "interrupted": interrupted,
+                "timed_out": not monitor.done and not interrupted and not failed,
+                "failed_nodes": failed, "node_summaries": {}}
+    finally:
+        codes = _stop_processes(procs)
+        for n, code in codes.items():
+            if code not in (0, None) and not any(f[0] == n for f in failed):
+                failed.append((n, code))
+        for f in logs.values():
+            f.close()
+        if monitor is not None:
+            monitor.close()
+            monitor.destroy_node()
+        if executor is not None:
+            executor.shutdown()
+        rclpy.shutdown(context=context)
+
+
+def _stop_processes(procs: dict, timeout: float = 10.0) -> dict:
+    """SIGINT every node (a clean ROS shutdown), then SIGKILL what is left."""
+    for p in procs.values():
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGINT)
+    t_end = time.monotonic() + timeout
+    codes = {}
+    for n, p in procs.items():
+        try:
+            codes[n] = p.wait(timeout=max(0.1, t_end - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            os.killpg(p.pid, signal.SIGKILL)
+            codes[n] = p.wait()
+    return codes
+
+
+# --- metrics ---------------------------------------------------------------------
+def make_metrics(cfg: RunConfig, result: dict, bag: Path | None) -> dict:
+    m = result["monitor"]
+    sim_status = m.sim_status
+    crashed = sim_status.get("crashed") == "True"
+    crash_time = float(sim_status["crash_time"]) if crashed and sim_status.get("crash_time") not in (None, "None") else None
+    traj = cfg.trajectory()
+    err = tracking_errors(m.truth_t, m.truth_p, m.truth_q, traj) if m.truth_t else {
+        "rms_position_m": None, "rms_attitude_deg": None}
+    vehicle = load_vehicle(cfg.node_parameters("inner_node").get("vehicle_file") or None)
+    tol = 1e-9 * vehicle.speed_max
+    cmds = np.asarray(m.cmd_speeds) if m.cmd_speeds else np.zeros((0, vehicle.n_rotors))
+    violations = int(np.sum(np.any((cmds < vehicle.speed_min - tol) | (cmds > vehicle.speed_max + tol), axis=1)))
+    wall = float(sim_status.get("wall_time", time.monotonic() - m.wall_start))
+    sim_time = float(sim_status.get("sim_time", 0.0))
+    return {
+        "scenario": cfg.scenario, "inner": cfg.inner, "seed": cfg.seed, "clock": cfg.clock,
+        "duration_s": sim_time,
+        "crashed": crashed, "crash_time_s": crash_time,
+        "crash_reason": sim_status.get("crash_reason") or None,
+        "rms_position_m": None if crashed else err["rms_position_m"],
+        "rms_attitude_deg": None if crashed else err["rms_attitude_deg"],
+        "input_bound_violations": violations,
+        "saturated_fraction": float(np.mean(m.status_at_limit)) if m.status_at_limit else 0.0,
+        "nmpc_solve_ms": percentiles(m.solve_times, 1e3),
+        "inner_compute_us": percentiles(m.status_compute, 1e6),
+        "deadline_misses": int(sim_status.get("deadline_misses", 0)),
+        "wall_s": wall,
+        "realtime_factor": sim_time / wall if wall > 0 else None,
+        "messages": dict(m.counts),
+        "bag": str(bag) if bag else None,
+        "end_state": m.end_state or ("interrupted" if result["interrupted"] else "timeout"),
+        "failed_nodes": [f"{n} (exit {c})" for n, c in result["failed_nodes"]],
+    }

@@ -1,0 +1,47 @@
+# Parameters of inner_node (tdcqp_inner): the 1 kHz inner loop of the paper, Sec. IV.
+# Flat names, scalar or homogeneous-list values (ROS 2 rules); validated by
+# tdcqp_inner.params.inner_params_from_dict.  Inputs u are squared rotor speeds in
+# Hz^2 (tdcqp_core.units), the unit in which Table I holds.
+inner_node:
+  ros__parameters:
+    # --- loop ------------------------------------------------------------------
+    inner_mode: tdcqp              # none | tdc (11) | tdcqp (14)-(18) | indi (13)
+    rate: 1000.0                   # Hz, tick rate; the filters are designed for it
+    nominal_vehicle_file: ""       # '' = tdcqp_core config/tilthex.yaml (the nominal model (2))
+    odometry_rate: 1000.0          # Hz, estimator odometry for the NMPC
+    horizon_timeout: 0.05          # s: horizon stale after its node-1 time + this -> hold hover
+    idle_before_first_horizon: true  # rotors at u_min until the first horizon (safe on the ground)
+    # --- Table I (TDC-QP column) -------------------------------------------------
+    gbar_fxy: [0.003, 0.003]       # Gbar = diag(gbar_fxy, gbar_fz, gbar_tau) of (7)
+    gbar_fz: 0.0006
+    gbar_tau: [0.03, 0.03, 0.03]
+    tdc_gbar_tau: [0.015, 0.015, 0.015]   # mode tdc only (paper Sec. V-C)
+    k_p: [9.0, 9.0, 9.0]           # PD action (12)
+    k_q: [9.0, 9.0, 9.0]
+    k_v: [4.242, 4.242, 4.242]
+    k_omega: [4.242, 4.242, 4.242]
+    q2: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]    # Q_2 of (14a)
+    u2: [1.0e-8, 1.0e-8, 1.0e-8, 1.0e-8, 1.0e-8, 1.0e-8]   # U_2 of (14a), one per rotor
+    lpf_cutoff: 5.0                # Hz, f: 2nd-order Butterworth on every feedback signal
+    actuator_time_constant: 0.02   # s, tau_1: A(z), estimate of u0
+    # --- input bounds (17) --------------------------------------------------------
+    use_vehicle_u_bounds: true     # the nominal vehicle's speed_min^2 / speed_max^2 (as the NMPC)
+    u_min: 400.0                   # Hz^2, only if use_vehicle_u_bounds is false (inside the vehicle's)
+    u_max: 11025.0                 # Hz^2, idem
+    # --- QP: ProxQP dense, box constraints; see src/tdcqp_inner/README.md ----------
+    qp_eps_abs: 1.0e-9             # on the scaled problem (du = s z, s = (u_max - u_min)/2)
+    qp_eps_rel: 0.0
+    qp_max_iter: 50
+    qp_initial_guess: cold         # cold | warm (warm start drifts over a flight: measured)
+    qp_reset_proximal: true        # rho, mu_in back to their defaults every tick
+    qp_check_duality_gap: false
+    qp_polish: true                # exact active-set KKT check / refinement of the answer
+    qp_polish_max_iter: 12
+    # --- estimator (match the sensors; defaults = hexa_sim's sensor noise) --------
+    estimator_accel_noise: 0.05    # m/s^2, accelerometer white noise per sample
+    estimator_gyro_noise: 0.003    # rad/s, gyro white noise per sample
+    estimator_gyro_bias_walk: 1.0e-4   # rad/s/sqrt(s)
+    estimator_accel_walk: 0.5      # m/s^2/sqrt(s), unmodelled acceleration (tuning)
+    estimator_position_noise: 0.0005   # m, mocap position noise per axis
+    estimator_attitude_noise: 0.002    # rad, mocap attitude noise per axis
+    estimator_history: 0.1         # s, late mocap samples up to this age are fused

@@ -1,0 +1,309 @@
+"""The 1 kHz inner-loop pipeline (paper Sec. IV-D, Fig. 2), ROS-free.
+
+Per tick (`step(t)`, after `on_imu` for that tick):
+
+1. estimate (StateEstimator: IMU-propagated, mocap-corrected) p, q, v, omega, a_W;
+2. feedback signals through ONE 2nd-order Butterworth (cutoff f), so they share one delay:
+   the linear acceleration a_W = R f_imu - g e_z, the angular velocity (differenced after
+   the filter into the angular acceleration) and u_A = A(z) u_prev, the first-order
+   actuator model (tau_1) applied to the most recently computed input -> u0;
+3. reference: nodes 0/1 of the latest horizon interpolated at t, x2dot_ref by the nominal
+   model (2); or, with no usable horizon, a hover reference latched at the estimate;
+4. nu of (12); the law of `inner_mode` (laws.py); the command sqrt(u) in rad/s (18).
+
+Safety: before the first horizon (and before the first mocap sample) the rotors idle
+at u_min; a non-finite value anywhere falls back to a bounded command (the last good
+one, else the interpolated NMPC input, else hover), said in status_message.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import numpy as np
+
+from tdcqp_core import units
+from tdcqp_core.filters import Butterworth2, FirstOrderLag
+from tdcqp_core.horizon import STATUS_OK, Horizon
+from tdcqp_core.vehicle import Vehicle
+from tdcqp_inner import laws
+from tdcqp_inner.estimator import EstimatedState, EstimatorParams, StateEstimator
+from tdcqp_inner.params import MODES, InnerParams
+from tdcqp_inner.reference import (HorizonInterpolator, ModelInverse, Reference, hover_reference,
+                                   pd_acceleration)
+
+
+@dataclasses.dataclass
+class InnerOutput:
+    """What the loop did on one tick. u, u0, du in Hz^2; command in rad/s."""
+
+    t: float
+    mode: str
+    command_rad_s: np.ndarray      # (n) sent to the motors, inside [speed_min, speed_max]
+    u: np.ndarray                  # (n) the law's input (tdc/indi: before the motors cut it)
+    u0: np.ndarray                 # (n) estimated applied input (A(z) then the low-pass)
+    du: np.ndarray                 # (n) u - u0
+    nu: np.ndarray                 # (6) desired acceleration (12)
+    acceleration: np.ndarray       # (6) filtered measured x2dot_0
+    at_limit: np.ndarray           # (n) bool, u at or beyond a bound
+    qp_status: int                 # 0 not used, 1 solved, 2 max iter, 3 failed
+    qp_iterations: int
+    compute_time: float            # s, on_imu (estimation) + step
+    horizon_age: float             # s, t - t0 of the horizon used (nan if none)
+    holding_hover: bool
+    status_message: str
+    qp_dual_residual: float = 0.0  # KKT residual of the QP answer (scaled problem)
+    qp_polished: bool = False      # answer passed the exact active-set KKT check
+
+
+class InnerLoop:
+    """Estimator + reference + law of `params.inner_mode`; see module docstring."""
+
+    def __init__(self, vehicle_nominal: Vehicle, params: InnerParams):
+        if params.inner_mode not in MODES:
+            raise ValueError(f"parameter 'inner_mode' = {params.inner_mode!r}; allowed: {', '.join(MODES)}")
+        n = vehicle_nominal.n_rotors
+        if len(params.u2) != n:
+            raise ValueError(f"parameter 'u2' needs {n} entries (one per rotor of '{vehicle_nominal.name}'), "
+                             f"got {len(params.u2)}")
+        self.vehicle = vehicle_nominal
+        self.params = params
+        self.mode = params.inner_mode
+        self.n = n
+        self.dt = params.dt
+        self.rate = params.rate
+        # input bounds (17), Hz^2
+        vmin, vmax = vehicle_nominal.u_min, vehicle_nominal.u_max
+        if params.use_vehicle_u_bounds:
+            self.u_min, self.u_max = vmin, vmax
+        else:
+            if not (vmin - 1e-9 <= params.u_min < params.u_max <= vmax + 1e-9):
+                raise ValueError(f"parameters 'u_min' = {params.u_min}, 'u_max' = {params.u_max} Hz^2 must satisfy "
+                                 f"{vmin:.6g} <= u_min < u_max <= {vmax:.6g} (the vehicle's speed limits)")
+            self.u_min, self.u_max = params.u_min, params.u_max
+        self.u_min_vec = np.full(n, self.u_min)
+        self.u_max_vec = np.full(n, self.u_max)
+        self._limit_tol = 1e-9 * self.u_max
+        # model pieces
+        self.G_hat = vehicle_nominal.allocation_matrix()
+        self.G_hat_pinv = np.linalg.pinv(self.G_hat)
+        self.M_hat = vehicle_nominal.generalized_inertia()
+        self.cf_hat = vehicle_nominal.thrust_coefficient_u
+        self.model_inv = ModelInverse(vehicle_nominal)
+        self.u_hover = np.clip(vehicle_nominal.hover_input(), self.u_min, self.u_max)
+        self.gbar = np.array(params.effective_gbar(), float)
+        self.q2 = np.array(params.q2, float)
+        self.u2 = np.array(params.u2, float)
+        self.k_p = np.array(params.k_p, float)
+        self.k_v = np.array(params.k_v, float)
+        self.k_q = np.array(params.k_q, float)
+        self.k_omega = np.array(params.k_omega, float)
+        # estimator, filters
+        self.estimator = StateEstimator(EstimatorParams(
+            gravity=vehicle_nominal.gravity, accel_noise=params.estimator_accel_noise,
+            gyro_noise=params.estimator_gyro_noise, gyro_bias_walk=params.estimator_gyro_bias_walk,
+            accel_walk=params.estimator_accel_walk, position_noise=params.estimator_position_noise,
+            attitude_noise=params.estimator_attitude_noise, history=params.estimator_history))
+        self.lpf = Butterworth2(params.lpf_cutoff, self.dt, 6 + n)
+        self.lag = FirstOrderLag(params.actuator_time_constant, self.dt, n)
+        self._sig = np.zeros(6 + n)
+        # QP
+        self.qp = None
+        if self.mode == "tdcqp":
+            Gt = laws.tdc_gain_matrix(self.gbar, np.eye(3), self.G_hat)
+            H, _ = laws.qp_matrices(Gt, self.q2, self.u2, np.zeros(6), np.zeros(6))
+            self.qp = laws.BoxQp(n, self.u_max - self.u_min, float(np.mean(np.diag(H))), laws.QpSettings(
+                eps_abs=params.qp_eps_abs, eps_rel=params.qp_eps_rel, max_iter=params.qp_max_iter,
+                initial_guess=params.qp_initial_guess, reset_proximal=params.qp_reset_proximal,
+                check_duality_gap=params.qp_check_duality_gap, polish=params.qp_polish,
+                polish_max_iter=params.qp_polish_max_iter))
+        # loop state
+        self._interp: HorizonInterpolator | None = None
+        self._had_horizon = False
+        self._hold: Reference | None = None
+        self._u_prev = self.u_min_vec.copy()       # most recently computed input (A(z) input)
+        self._last_good_cmd = self.u_min_vec.copy()
+        self._filters_ready = False
+        self._omega_f_prev = np.zeros(3)
+        self._imu_time = 0.0
+        self._pending: list[str] = []
+        self.counters = {"ticks": 0, "fallbacks": 0, "horizons": 0, "horizons_rejected": 0,
+                         "qp_max_iter": 0, "qp_failed": 0, "qp_not_polished": 0}
+
+    # ------------------------------------------------------------------ inputs
+    def on_imu(self, t: float, specific_force_body, angular_velocity_body) -> None:
+        t0 = time.perf_counter()
+        if not self.estimator.on_imu(t, specific_force_body, angular_velocity_body):
+            self._pending.append("IMU sample rejected (non-finite or not newer)")
+        self._imu_time = time.perf_counter() - t0
+
+    def on_mocap(self, t_measured: float, position, quaternion_wxyz) -> None:
+        c = dict(self.estimator.counters)
+        self.estimator.on_mocap(t_measured, position, quaternion_wxyz)
+        ec = self.estimator.counters
+        if ec["mocap_rejected"] > c["mocap_rejected"]:
+            self._pending.append("mocap sample rejected (non-finite or not a unit quaternion)")
+        elif ec["mocap_dropped"] > c["mocap_dropped"]:
+            self._pending.append("mocap sample older than the estimator history, dropped")
+        elif ec["resets"] > c["resets"]:
+            self._pending.append("estimator reinitialised on a mocap jump")
+
+    def on_horizon(self, h: Horizon) -> bool:
+        """Use h from now on (if valid and not older than the current one)."""
+        try:
+            h.validate(self.n)
+        except ValueError as e:
+            self.counters["horizons_rejected"] += 1
+            self._pending.append(f"horizon rejected: {e}")
+            return False
+        if self._interp is not None and h.t0 < self._interp.t0:
+            self.counters["horizons_rejected"] += 1
+            self._pending.append("horizon older than the one in use, ignored")
+            return False
+        if h.status != STATUS_OK:
+            self._pending.append(f"horizon status {h.status}: {h.status_message}")
+        self._interp = HorizonInterpolator(h)
+        self._had_horizon = True
+        self.counters["horizons"] += 1
+        return True
+
+    def estimate(self) -> EstimatedState:
+        return self.estimator.estimate()
+
+    # ------------------------------------------------------------------ the tick
+    def step(self, t: float) -> InnerOutput:
+        t_start = time.perf_counter()
+        self.counters["ticks"] += 1
+        msgs = self._pending
+        self._pending = []
+        est = self.estimator
+        n = self.n
+        if not est.valid:
+            msgs.append("waiting for motion capture: rotors idle")
+            return self._idle_output(t, msgs, t_start)
+        # --- feedback signals, one low-pass (Sec. IV-D)
+        q = est.q
+        w, x, y, z = q
+        R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                      [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                      [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+        sig = self._sig
+        sig[0:3] = est.a_world
+        sig[3:6] = est.omega
+        if not self._filters_ready:
+            self.lag.reset(self._u_prev)
+            sig[6:] = self._u_prev
+            self.lpf.reset(sig)
+            self._omega_f_prev = sig[3:6].copy()
+            self._filters_ready = True
+        sig[6:] = self.lag.step(self._u_prev)
+        yf = self.lpf.step(sig)
+        x2dot0 = np.empty(6)
+        x2dot0[:3] = yf[:3]
+        x2dot0[3:] = (yf[3:6] - self._omega_f_prev) * self.rate
+        self._omega_f_prev = yf[3:6]
+        u0 = yf[6:]
+        # --- reference
+        interp = self._interp
+        holding = interp is None or t > interp.t1() + self.params.horizon_timeout
+        age = t - interp.t0 if interp is not None else math.nan
+        p_est = np.array(est.p)
+        if holding and not self._had_horizon and self.params.idle_before_first_horizon:
+            msgs.append("no horizon yet: rotors idle")
+            return self._idle_output(t, msgs, t_start, u0=u0, x2dot0=x2dot0)
+        if holding:
+            if self._hold is None:
+                self._hold = hover_reference(p_est, np.array(q), self.u_hover)
+                Rh = _rot(self._hold.q)
+                self._hold.acceleration = self.model_inv.acceleration(Rh, self._hold.omega, self._hold.u)
+            ref = self._hold
+            msgs.append("no horizon yet: holding hover" if interp is None else
+                        f"horizon stale (age {age * 1e3:.1f} ms): holding hover")
+        else:
+            self._hold = None
+            ref = interp(t)
+            ref.acceleration = self.model_inv.acceleration(_rot(ref.q), ref.omega, ref.u)
+        om = np.array(est.omega)
+        nu = pd_acceleration(ref, p_est, q, np.array(est.v), om, self.k_p, self.k_v, self.k_q, self.k_omega)
+        # --- law
+        qp_status, qp_it, dual, polished = laws.QP_NOT_USED, 0, 0.0, False
+        mode = self.mode
+        if mode == "none" or (holding and mode == "none"):
+            u = laws.law_none(ref.u)
+        elif mode == "tdc":
+            u = laws.law_incremental(u0, x2dot0, nu, laws.tdc_gain_pinv(self.gbar, R, self.G_hat_pinv))
+        elif mode == "indi":
+            u = laws.law_incremental(u0, x2dot0, nu, laws.indi_gain_pinv(self.M_hat, self.cf_hat, R,
+                                                                         self.G_hat_pinv))
+        else:
+            Gt = laws.tdc_gain_matrix(self.gbar, R, self.G_hat)
+            u, r = laws.law_tdcqp(self.qp, Gt, self.q2, self.u2, u0, x2dot0, nu,
+                                  self.u_min_vec, self.u_max_vec)
+            qp_status, qp_it, dual, polished = r.status, r.iterations, r.dual_residual, r.polished
+            if r.message:
+                msgs.append(r.message)
+            if qp_status == laws.QP_MAX_ITER:
+                self.counters["qp_max_iter"] += 1
+            elif qp_status == laws.QP_FAILED:
+                self.counters["qp_failed"] += 1
+            if not polished and self.params.qp_polish:
+                self.counters["qp_not_polished"] += 1
+        # --- safety: never a non-finite command
+        if not (np.all(np.isfinite(u)) and np.all(np.isfinite(nu)) and np.all(np.isfinite(yf))):
+            self.counters["fallbacks"] += 1
+            u = self._fallback(ref, msgs)
+            self._filters_ready = False           # re-seed the filters from finite values
+            if mode == "tdcqp":
+                qp_status = laws.QP_FAILED
+        cmd_u = np.minimum(np.maximum(u, self.u_min), self.u_max)
+        self._last_good_cmd = cmd_u
+        self._u_prev = cmd_u if mode == "tdcqp" else u     # tdc/indi: no anti-windup (Sec. V-C)
+        tol = self._limit_tol
+        out = InnerOutput(
+            t=t, mode=mode, command_rad_s=units.u_to_rad_s(cmd_u), u=u, u0=u0.copy(), du=u - u0,
+            nu=nu, acceleration=x2dot0, at_limit=(u <= self.u_min + tol) | (u >= self.u_max - tol),
+            qp_status=int(qp_status), qp_iterations=int(qp_it), compute_time=0.0,
+            horizon_age=float(age), holding_hover=bool(holding), status_message="; ".join(msgs),
+            qp_dual_residual=float(dual), qp_polished=bool(polished))
+        out.compute_time = time.perf_counter() - t_start + self._imu_time
+        return out
+
+    # ------------------------------------------------------------------ helpers
+    def _fallback(self, ref: Reference | None, msgs: list) -> np.ndarray:
+        if np.all(np.isfinite(self._last_good_cmd)):
+            msgs.append("non-finite value in the law: last good command held")
+            return self._last_good_cmd.copy()
+        if ref is not None and np.all(np.isfinite(ref.u)):
+            msgs.append("non-finite value in the law: interpolated NMPC input used")
+            return np.clip(ref.u, self.u_min, self.u_max)
+        msgs.append("non-finite value in the law: hover input used")
+        return self.u_hover.copy()
+
+    def _idle_output(self, t, msgs, t_start, u0=None, x2dot0=None) -> InnerOutput:
+        u = self.u_min_vec.copy()
+        self._u_prev = u
+        self._last_good_cmd = u
+        if u0 is None:
+            u0 = u.copy()
+        if x2dot0 is None:
+            x2dot0 = np.zeros(6)
+        interp = self._interp
+        out = InnerOutput(
+            t=t, mode=self.mode, command_rad_s=units.u_to_rad_s(u), u=u, u0=np.array(u0), du=u - u0,
+            nu=np.zeros(6), acceleration=np.array(x2dot0), at_limit=np.ones(self.n, bool),
+            qp_status=laws.QP_NOT_USED, qp_iterations=0, compute_time=0.0,
+            horizon_age=(t - interp.t0) if interp is not None else math.nan, holding_hover=True,
+            status_message="; ".join(msgs))
+        out.compute_time = time.perf_counter() - t_start + self._imu_time
+        return out
+
+
+def _rot(q) -> np.ndarray:
+    w, x, y, z = q
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+__all__ = ["InnerLoop", "InnerOutput"]

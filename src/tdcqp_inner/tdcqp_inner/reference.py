@@ -1,0 +1,131 @@
+"""The inner loop's reference (paper Sec. IV-D) and the PD action (12).
+
+* interpolation: between shooting nodes 0 and 1 of the latest horizon at the current
+  time, linear for p, v, omega and u, spherical (slerp) for q; outside [t0, t0 + dt]
+  the node is held (s clipped to [0, 1]);
+* reference acceleration x2dot_ref: the nominal model (2) solved for [v_dot; omega_dot]
+  at the interpolated state and input (M^-1 of (2), "inverting the model");
+* nu (12) = x2dot_ref + [K_p (p_ref - p) + K_v (v_ref - v); K_q q_err + K_w (w_ref - w)],
+  q_err = vec(q^-1 (x) q_ref) with a non-negative scalar part: the attitude error (4)
+  taken in the body frame, where the angular acceleration lives.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from tdcqp_core import quaternion as quat
+from tdcqp_core.horizon import Horizon
+from tdcqp_core.vehicle import Vehicle
+
+
+@dataclasses.dataclass
+class Reference:
+    p: np.ndarray
+    q: np.ndarray          # [w, x, y, z]
+    v: np.ndarray
+    omega: np.ndarray
+    u: np.ndarray          # Hz^2
+    acceleration: np.ndarray = None   # x2dot_ref (6)
+
+
+class ModelInverse:
+    """x2dot = [R c_f G_f u / m - g e_z; J^-1 (c_f G_t u - w x J w)] of (2), precomputed."""
+
+    def __init__(self, vehicle: Vehicle):
+        G = vehicle.allocation_matrix()
+        cf = vehicle.thrust_coefficient_u
+        self.cfG_f_m = cf * G[:3] / vehicle.mass
+        self.cfJinvG_t = np.linalg.solve(vehicle.inertia, cf * G[3:])
+        self.J = np.array(vehicle.inertia)
+        self.J_inv = np.linalg.inv(vehicle.inertia)
+        self.g = vehicle.gravity
+
+    def acceleration(self, R: np.ndarray, omega: np.ndarray, u: np.ndarray) -> np.ndarray:
+        out = np.empty(6)
+        out[:3] = R @ (self.cfG_f_m @ u)
+        out[2] -= self.g
+        out[3:] = self.cfJinvG_t @ u - self.J_inv @ np.cross(omega, self.J @ omega)
+        return out
+
+
+def interpolation_fraction(h: Horizon, t: float) -> float:
+    """s in [0, 1] of t between node 0 (t0) and node 1 (t0 + dt)."""
+    s = (t - h.t0) / h.dt
+    return 0.0 if s < 0.0 else (1.0 if s > 1.0 else s)
+
+
+class HorizonInterpolator:
+    """Nodes 0 and 1 of one horizon, prepared once for per-tick interpolation."""
+
+    def __init__(self, h: Horizon):
+        self.h = h
+        self.t0 = float(h.t0)
+        self.dt = float(h.dt)
+        x0 = np.asarray(h.states[0], float)
+        x1 = np.asarray(h.states[1], float)
+        self.x0 = x0.copy()
+        self.dx = x1 - x0
+        self.q0 = x0[3:7] / np.linalg.norm(x0[3:7])
+        q1 = x1[3:7] / np.linalg.norm(x1[3:7])
+        self.q1 = q1 if float(np.dot(self.q0, q1)) >= 0.0 else -q1
+        u = np.asarray(h.inputs, float)
+        self.u0 = u[0].copy()
+        self.du = (u[1] - u[0]) if u.shape[0] > 1 else np.zeros_like(u[0])
+        d = min(1.0, float(np.dot(self.q0, self.q1)))
+        self._theta = math.acos(d)
+        self._sin = math.sin(self._theta)
+
+    def t1(self) -> float:
+        return self.t0 + self.dt
+
+    def __call__(self, t: float) -> Reference:
+        s = (t - self.t0) / self.dt
+        s = 0.0 if s < 0.0 else (1.0 if s > 1.0 else s)
+        x = self.x0 + s * self.dx
+        if self._sin < 1e-6:
+            q = self.q0 + s * (self.q1 - self.q0)
+        else:
+            th = self._theta
+            q = (math.sin((1.0 - s) * th) * self.q0 + math.sin(s * th) * self.q1) / self._sin
+        q = q / math.sqrt(float(q @ q))
+        return Reference(p=x[0:3], q=q, v=x[7:10], omega=x[10:13], u=self.u0 + s * self.du)
+
+
+def interpolate_horizon(h: Horizon, t: float) -> Reference:
+    """Reference at t from nodes 0 and 1 of h (one-shot form of HorizonInterpolator)."""
+    return HorizonInterpolator(h)(t)
+
+
+def hover_reference(position, q_current, u_hover: np.ndarray) -> Reference:
+    """Hover at `position` with the yaw of q_current, level, at rest, with the hover input."""
+    yaw = quat.to_euler_rpy(np.asarray(q_current, float))[2]
+    return Reference(p=np.array(position, float), q=quat.from_euler_rpy(0.0, 0.0, yaw),
+                     v=np.zeros(3), omega=np.zeros(3), u=np.array(u_hover, float))
+
+
+def attitude_error_body(q: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
+    """vec(q^-1 (x) q_ref), sign fixed by a non-negative scalar part (cf. (4))."""
+    w, x, y, z = q
+    rw, rx, ry, rz = q_ref
+    ew = w * rw + x * rx + y * ry + z * rz
+    ex = w * rx - x * rw - y * rz + z * ry
+    ey = w * ry + x * rz - y * rw - z * rx
+    ez = w * rz - x * ry + y * rx - z * rw
+    if ew < 0.0:
+        return np.array([-ex, -ey, -ez])
+    return np.array([ex, ey, ez])
+
+
+def pd_acceleration(ref: Reference, p, q, v, omega, k_p, k_v, k_q, k_omega) -> np.ndarray:
+    """nu of (12) (6): [world linear; body angular] acceleration."""
+    nu = np.empty(6)
+    nu[:3] = ref.acceleration[:3] + k_p * (ref.p - p) + k_v * (ref.v - v)
+    nu[3:] = ref.acceleration[3:] + k_q * attitude_error_body(q, ref.q) + k_omega * (ref.omega - omega)
+    return nu
+
+
+__all__ = ["Reference", "ModelInverse", "HorizonInterpolator", "interpolate_horizon",
+           "interpolation_fraction", "hover_reference", "attitude_error_body", "pd_acceleration"]
