@@ -3,7 +3,8 @@
   tdcqp run --scenario S1..S4|hover|FILE --inner none|tdc|tdcqp|indi [--duration T]
             [--seed N] [--clock lockstep|realtime] [--in-process] [--record] --out DIR
   tdcqp demo [--out DIR]          the paper's headline scenario (S4) with the three controllers
-  tdcqp table2 [--out DIR]        Table II: four scenarios x three controllers
+  tdcqp table2 [--out DIR]        Table II: four scenarios x three controllers, figures like Fig. 3-5
+  tdcqp report BAG --out DIR      metrics.json and figure from a recorded bag
 
 Exit status: 0 on a completed run, 1 on a crash, 2 on a failed node or bad arguments.
 """
@@ -100,16 +101,46 @@ def run_matrix(scenarios, controllers, out: Path, jobs: int = 2, extra=()) -> di
     return results
 
 
+def write_figures(results: dict, scenarios, out: Path) -> list[Path]:
+    """One figure like Fig. 3-5 per scenario, from each run's timeseries.npz."""
+    import numpy as np
+    from tdcqp_bringup.report import scenario_figure
+    figures = []
+    for s in scenarios:
+        runs = {}
+        for (s2, c), m in results.items():
+            f = out / f"{s}_{c}" / "timeseries.npz"
+            if s2 == s and m and f.exists():
+                runs[c] = {"ts": dict(np.load(f)), "metrics": m}
+        if runs:
+            figures.append(scenario_figure(s, runs, RunConfig(s).trajectory(), out / f"fig_{s}.png"))
+    return figures
+
+
+def cmd_report(a) -> int:
+    from tdcqp_bringup.report import report_bag
+    try:
+        m = report_bag(Path(a.bag), Path(a.out))
+    except (ValueError, FileNotFoundError) as e:
+        print(f"tdcqp report: {e}", file=sys.stderr)
+        return 2
+    e_p, e_q = cell(m)
+    print(f"{m['scenario']} {m['inner']}: e_p RMS {e_p} m, e_q RMS {e_q} deg; written to {a.out}")
+    return 0
+
+
 def cmd_matrix(a, scenarios) -> int:
     out = Path(a.out)
     t0 = time.monotonic()
     results = run_matrix(scenarios, PAPER_CONTROLLERS, out, jobs=a.jobs)
     md = table_markdown(results, scenarios, PAPER_CONTROLLERS)
     wall = time.monotonic() - t0
+    figures = write_figures(results, scenarios, out)
     (out / "table2.md").write_text(md + f"\nWall time: {wall:.0f} s for {len(results)} runs.\n")
     (out / "table2.json").write_text(json.dumps([m for m in results.values() if m], indent=2) + "\n")
     print(md)
     print(f"{len(results)} runs in {wall:.0f} s wall; table: {out / 'table2.md'}, metrics: {out / 'table2.json'}")
+    print("figures: " + ", ".join(str(f) for f in figures))
     return 0 if all(results.values()) else 2
 
 
@@ -132,7 +163,12 @@ def main(argv=None) -> int:
         p = sub.add_parser(name, help=helptext)
         p.add_argument("--out", default=default)
         p.add_argument("--jobs", type=int, default=2, help="runs at once (default 2: one per core)")
+    rp = sub.add_parser("report", help="metrics.json and figure from a bag recorded with tdcqp run --record")
+    rp.add_argument("bag")
+    rp.add_argument("--out", required=True)
     a = ap.parse_args(argv)
+    if a.cmd == "report":
+        return cmd_report(a)
     if a.cmd == "run":
         return cmd_run(a)
     if a.cmd == "demo":

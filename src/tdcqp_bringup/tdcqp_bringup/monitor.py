@@ -61,10 +61,12 @@ def make_typestore():
 class BagRecorder:
     """Writes serialized messages into a rosbag2 bag with MCAP storage."""
 
-    def __init__(self, path: Path, topics: dict[str, str]):
+    def __init__(self, path: Path, topics: dict[str, str], metadata: dict | None = None):
         from rosbags.rosbag2 import StoragePlugin, Writer
         self.typestore = make_typestore()
         self.writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
+        for key, value in (metadata or {}).items():  # metadata.yaml custom_data: what `tdcqp report` needs
+            self.writer.set_custom_data(key, value)
         self.writer.open()
         self.connections = {name: self.writer.add_connection(name, type_name, typestore=self.typestore)
                             for name, type_name in topics.items()}
@@ -80,42 +82,28 @@ class BagRecorder:
             self.closed = True
 
 
-class RunMonitor(Node):
-    """Counts, records and keeps the metrics' raw data; `done` once the sim says so."""
+class RunData:
+    """What the metrics and figures need from a run, fed message by message
+    (live by RunMonitor, or from a bag by tdcqp_bringup.report)."""
 
-    def __init__(self, bag_path: Path | None = None, **kwargs):
-        super().__init__("tdcqp_monitor", **kwargs)
-        ns = self.get_namespace().rstrip("/")
-        self.resolved = {name: (name if name.startswith("/") else f"{ns}/{name}") for name in GRAPH_TOPICS}
+    def __init__(self):
         self.counts = {name: 0 for name in GRAPH_TOPICS}
-        self.recorder = BagRecorder(bag_path, {self.resolved[n]: GRAPH_TOPICS[n][1] for n in GRAPH_TOPICS}) \
-            if bag_path else None
         self.truth_t, self.truth_p, self.truth_q = [], [], []
-        self.cmd_speeds = []
+        self.cmd_t, self.cmd_speeds = [], []
         self.status_at_limit, self.status_compute = [], []
         self.solve_times = []
         self.sim_status: dict = {}
         self.node_status: dict = {}
-        self.done = False
         self.end_state = None
-        self.wall_start = time.monotonic()
-        for name in GRAPH_TOPICS:
-            self.create_subscription(GRAPH_TOPICS[name][0], name, self._make_cb(name), _qos(), raw=True)
+        self._handlers = {"ground_truth": self._on_truth, "rotor_speed_cmd": self._on_cmd,
+                          "inner/status": self._on_status, "mpc/horizon": self._on_horizon,
+                          "/diagnostics": self._on_diagnostics}
 
-    def _make_cb(self, name):
-        msg_type = GRAPH_TOPICS[name][0]
-        handler = {"ground_truth": self._on_truth, "rotor_speed_cmd": self._on_cmd,
-                   "inner/status": self._on_status, "mpc/horizon": self._on_horizon,
-                   "/diagnostics": self._on_diagnostics}.get(name)
-        topic = self.resolved[name]
+    def wants(self, name: str) -> bool:
+        return name in self._handlers
 
-        def cb(data: bytes) -> None:
-            self.counts[name] += 1
-            if self.recorder is not None and not self.recorder.closed:
-                self.recorder.write(topic, self.get_clock().now().nanoseconds, data)
-            if handler is not None:
-                handler(deserialize_message(data, msg_type))
-        return cb
+    def add(self, name: str, msg) -> None:
+        self._handlers[name](msg)
 
     def _on_truth(self, msg: Odometry) -> None:
         self.truth_t.append(rosio.stamp_to_sec(msg.header.stamp))
@@ -123,6 +111,7 @@ class RunMonitor(Node):
         self.truth_q.append(rosio.quaternion_from_msg(msg.pose.pose.orientation))
 
     def _on_cmd(self, msg: RotorSpeeds) -> None:
+        self.cmd_t.append(rosio.stamp_to_sec(msg.header.stamp))
         self.cmd_speeds.append(np.asarray(msg.speeds, float))
 
     def _on_status(self, msg: InnerLoopStatus) -> None:
@@ -138,10 +127,48 @@ class RunMonitor(Node):
             if st.name == "hexa_sim":
                 self.sim_status = values
                 if values.get("state") in ("finished", "crashed", "failed"):
-                    self.done = True
                     self.end_state = values["state"]
             else:
                 self.node_status[st.name] = values
+
+    def save(self, path: Path) -> None:
+        """The time series of the figures, as .npz."""
+        np.savez_compressed(path, truth_t=np.asarray(self.truth_t), truth_p=np.asarray(self.truth_p),
+                            truth_q=np.asarray(self.truth_q), cmd_t=np.asarray(self.cmd_t),
+                            cmd_speeds=np.asarray(self.cmd_speeds))
+
+
+class RunMonitor(Node):
+    """Counts, records and keeps the run's data; `done` once the simulator says the run ended."""
+
+    def __init__(self, bag_path: Path | None = None, bag_metadata: dict | None = None, **kwargs):
+        super().__init__("tdcqp_monitor", **kwargs)
+        ns = self.get_namespace().rstrip("/")
+        self.resolved = {name: (name if name.startswith("/") else f"{ns}/{name}") for name in GRAPH_TOPICS}
+        self.data = RunData()
+        self.recorder = BagRecorder(bag_path, {self.resolved[n]: GRAPH_TOPICS[n][1] for n in GRAPH_TOPICS},
+                                    bag_metadata) if bag_path else None
+        self.wall_start = time.monotonic()
+        for name in GRAPH_TOPICS:
+            self.create_subscription(GRAPH_TOPICS[name][0], name, self._make_cb(name), _qos(), raw=True)
+
+    @property
+    def done(self) -> bool:
+        return self.data.end_state is not None
+
+    def _make_cb(self, name):
+        msg_type = GRAPH_TOPICS[name][0]
+        topic = self.resolved[name]
+        data = self.data
+        wanted = data.wants(name)
+
+        def cb(raw: bytes) -> None:
+            data.counts[name] += 1
+            if self.recorder is not None and not self.recorder.closed:
+                self.recorder.write(topic, self.get_clock().now().nanoseconds, raw)
+            if wanted:
+                data.add(name, deserialize_message(raw, msg_type))
+        return cb
 
     def close(self) -> None:
         if self.recorder is not None:

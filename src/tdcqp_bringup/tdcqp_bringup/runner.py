@@ -50,6 +50,7 @@ def run(cfg: RunConfig, out_dir: Path, in_process: bool = False, record: bool = 
         result = _run_processes(cfg, overrides, bag if record else None, wall_timeout, executor, out_dir, log)
     metrics = make_metrics(cfg, result, bag if record else None)
     (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    result["monitor"].data.save(out_dir / "timeseries.npz")
     return metrics
 
 
@@ -71,7 +72,7 @@ def _run_in_process(cfg, overrides, bag, wall_timeout, executor_kind):
         kw = {"context": context}
         if cfg.namespace:
             kw["namespace"] = cfg.namespace
-        monitor = RunMonitor(bag, parameter_overrides=[rclpy.parameter.Parameter("use_sim_time", value=True)], **kw)
+        monitor = RunMonitor(bag, cfg.bag_metadata(), parameter_overrides=[rclpy.parameter.Parameter("use_sim_time", value=True)], **kw)
         nodes.append(monitor)
         nodes += [NmpcNode(**kw), InnerNode(**kw), SimNode(**kw)]
         executor = make_executor(executor_kind, context)
@@ -132,7 +133,7 @@ def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, lo
         kw = {"context": context}
         if cfg.namespace:
             kw["namespace"] = cfg.namespace
-        monitor = RunMonitor(bag, parameter_overrides=[rclpy.parameter.Parameter("use_sim_time", value=True)], **kw)
+        monitor = RunMonitor(bag, cfg.bag_metadata(), parameter_overrides=[rclpy.parameter.Parameter("use_sim_time", value=True)], **kw)
         executor = make_executor(executor_kind, context)
         executor.add_node(monitor)
         for node, (pkg, exe) in EXECUTABLES.items():
@@ -190,7 +191,13 @@ def _stop_processes(procs: dict, timeout: float = 10.0) -> dict:
 
 # --- metrics ---------------------------------------------------------------------
 def make_metrics(cfg: RunConfig, result: dict, bag: Path | None) -> dict:
-    m = result["monitor"]
+    return metrics_from_data(cfg, result["monitor"].data, result["monitor"].wall_start, bag,
+                             interrupted=result["interrupted"], failed_nodes=result["failed_nodes"])
+
+
+def metrics_from_data(cfg: RunConfig, m, wall_start: float | None, bag: Path | None,
+                      interrupted: bool = False, failed_nodes=()) -> dict:
+    """metrics.json (README "metrics.json") from a run's data."""
     sim_status = m.sim_status
     crashed = sim_status.get("crashed") == "True"
     crash_time = float(sim_status["crash_time"]) if crashed and sim_status.get("crash_time") not in (None, "None") else None
@@ -201,7 +208,7 @@ def make_metrics(cfg: RunConfig, result: dict, bag: Path | None) -> dict:
     tol = 1e-9 * vehicle.speed_max
     cmds = np.asarray(m.cmd_speeds) if m.cmd_speeds else np.zeros((0, vehicle.n_rotors))
     violations = int(np.sum(np.any((cmds < vehicle.speed_min - tol) | (cmds > vehicle.speed_max + tol), axis=1)))
-    wall = float(sim_status.get("wall_time", time.monotonic() - m.wall_start))
+    wall = float(sim_status.get("wall_time", time.monotonic() - wall_start if wall_start else 0.0))
     sim_time = float(sim_status.get("sim_time", 0.0))
     return {
         "scenario": cfg.scenario, "inner": cfg.inner, "seed": cfg.seed, "clock": cfg.clock,
@@ -219,6 +226,6 @@ def make_metrics(cfg: RunConfig, result: dict, bag: Path | None) -> dict:
         "realtime_factor": sim_time / wall if wall > 0 else None,
         "messages": dict(m.counts),
         "bag": str(bag) if bag else None,
-        "end_state": m.end_state or ("interrupted" if result["interrupted"] else "timeout"),
-        "failed_nodes": [f"{n} (exit {c})" for n, c in result["failed_nodes"]],
+        "end_state": m.end_state or ("interrupted" if interrupted else "timeout"),
+        "failed_nodes": [f"{n} (exit {c})" for n, c in failed_nodes],
     }

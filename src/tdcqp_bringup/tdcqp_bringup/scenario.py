@@ -7,6 +7,7 @@ as `--ros-args --params-file A --params-file B` applies them.
 from __future__ import annotations
 
 import dataclasses
+import json
 from pathlib import Path
 
 import yaml
@@ -87,6 +88,13 @@ class RunConfig:
             "/**/nmpc_node": {"ros__parameters": {"use_sim_time": True, "trigger": "odometry" if lock else "timer"}},
             "/**/inner_node": {"ros__parameters": {"use_sim_time": True, "inner_mode": self.inner}},
         }
+
+    def bag_metadata(self) -> dict:
+        """custom_data of a recorded bag: enough to rebuild this RunConfig (tdcqp report)."""
+        return {"tdcqp.run": json.dumps({"scenario": self.scenario, "inner": self.inner, "seed": self.seed,
+                                         "clock": self.clock, "duration": self.duration,
+                                         "namespace": self.namespace}),
+                "tdcqp.scenario_yaml": self.scenario_file.read_text()}
 
     def write_overrides(self, path: Path, **kw) -> Path:
         path.parent.mkdir(parents=True, exist_ok=True)

@@ -55,6 +55,7 @@ class InnerOutput:
     status_message: str
     qp_dual_residual: float = 0.0  # KKT residual of the QP answer (scaled problem)
     qp_polished: bool = False      # answer passed the exact active-set KKT check
+    qp_method: str = ""            # '' (no QP) | unconstrained | proxqp | proxqp+polish
 
 
 class InnerLoop:
@@ -117,7 +118,7 @@ class InnerLoop:
                 eps_abs=params.qp_eps_abs, eps_rel=params.qp_eps_rel, max_iter=params.qp_max_iter,
                 initial_guess=params.qp_initial_guess, reset_proximal=params.qp_reset_proximal,
                 check_duality_gap=params.qp_check_duality_gap, polish=params.qp_polish,
-                polish_max_iter=params.qp_polish_max_iter))
+                polish_max_iter=params.qp_polish_max_iter, skip_unconstrained=params.qp_skip_unconstrained))
         # loop state
         self._interp: HorizonInterpolator | None = None
         self._had_horizon = False
@@ -227,9 +228,9 @@ class InnerLoop:
         om = np.array(est.omega)
         nu = pd_acceleration(ref, p_est, q, np.array(est.v), om, self.k_p, self.k_v, self.k_q, self.k_omega)
         # --- law
-        qp_status, qp_it, dual, polished = laws.QP_NOT_USED, 0, 0.0, False
+        qp_status, qp_it, dual, polished, method = laws.QP_NOT_USED, 0, 0.0, False, ""
         mode = self.mode
-        if mode == "none" or (holding and mode == "none"):
+        if mode == "none":
             u = laws.law_none(ref.u)
         elif mode == "tdc":
             u = laws.law_incremental(u0, x2dot0, nu, laws.tdc_gain_pinv(self.gbar, R, self.G_hat_pinv))
@@ -240,17 +241,14 @@ class InnerLoop:
             Gt = laws.tdc_gain_matrix(self.gbar, R, self.G_hat)
             u, r = laws.law_tdcqp(self.qp, Gt, self.q2, self.u2, u0, x2dot0, nu,
                                   self.u_min_vec, self.u_max_vec)
-            qp_status, qp_it, dual, polished = r.status, r.iterations, r.dual_residual, r.polished
-            if r.message:
+            qp_status, qp_it, dual, polished, method = r.status, r.iterations, r.dual_residual, r.polished, r.method
+            if qp_status != laws.QP_SOLVED:
                 msgs.append(r.message)
-            if qp_status == laws.QP_MAX_ITER:
-                self.counters["qp_max_iter"] += 1
-            elif qp_status == laws.QP_FAILED:
-                self.counters["qp_failed"] += 1
+                self.counters["qp_max_iter" if qp_status == laws.QP_MAX_ITER else "qp_failed"] += 1
             if not polished and self.params.qp_polish:
                 self.counters["qp_not_polished"] += 1
         # --- safety: never a non-finite command
-        if not (np.all(np.isfinite(u)) and np.all(np.isfinite(nu)) and np.all(np.isfinite(yf))):
+        if not math.isfinite(float(u.sum()) + float(nu.sum()) + float(yf.sum())):
             self.counters["fallbacks"] += 1
             u = self._fallback(ref, msgs)
             self._filters_ready = False           # re-seed the filters from finite values
@@ -261,11 +259,11 @@ class InnerLoop:
         self._u_prev = cmd_u if mode == "tdcqp" else u     # tdc/indi: no anti-windup (Sec. V-C)
         tol = self._limit_tol
         out = InnerOutput(
-            t=t, mode=mode, command_rad_s=units.u_to_rad_s(cmd_u), u=u, u0=u0.copy(), du=u - u0,
+            t=t, mode=mode, command_rad_s=units.TWO_PI * np.sqrt(cmd_u), u=u, u0=u0, du=u - u0,
             nu=nu, acceleration=x2dot0, at_limit=(u <= self.u_min + tol) | (u >= self.u_max - tol),
-            qp_status=int(qp_status), qp_iterations=int(qp_it), compute_time=0.0,
-            horizon_age=float(age), holding_hover=bool(holding), status_message="; ".join(msgs),
-            qp_dual_residual=float(dual), qp_polished=bool(polished))
+            qp_status=int(qp_status), qp_iterations=qp_it, compute_time=0.0,
+            horizon_age=float(age), holding_hover=holding, status_message="; ".join(msgs) if msgs else "",
+            qp_dual_residual=dual, qp_polished=polished, qp_method=method)
         out.compute_time = time.perf_counter() - t_start + self._imu_time
         return out
 

@@ -82,8 +82,8 @@ def qp_matrices(G_tilde: np.ndarray, q2: np.ndarray, u2: np.ndarray,
     """H and g of (16) for (15): cost du^T H du + g^T du (+ const) == (14a)."""
     QG = q2[:, None] * G_tilde
     H = G_tilde.T @ QG
-    H[np.diag_indices_from(H)] += u2
-    g = 2.0 * (QG.T @ (x2dot0 - nu))
+    H.flat[::H.shape[0] + 1] += u2
+    g = QG.T @ (2.0 * (x2dot0 - nu))
     return H, g
 
 
@@ -103,6 +103,7 @@ class QpSettings:
     check_duality_gap: bool = False
     polish: bool = True
     polish_max_iter: int = 12
+    skip_unconstrained: bool = True   # exact shortcut: the unconstrained minimiser is inside the box
 
 
 @dataclasses.dataclass
@@ -113,6 +114,7 @@ class QpResult:
     primal_residual: float     # max violation of the box, unscaled Hz^2
     dual_residual: float       # inf-norm of the KKT stationarity residual, scaled problem
     polished: bool             # the answer passed the exact active-set KKT check
+    method: str = "proxqp"     # proxqp | proxqp+polish | unconstrained
     message: str = ""
 
 
@@ -157,13 +159,21 @@ class BoxQp:
 
     def solve(self, H: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> QpResult:
         """du* of (15)-(17) (Hz^2)."""
+        st = self.settings
+        if st.skip_unconstrained:
+            # (15) without (17): 2 H du = -g.  Inside the box it satisfies the KKT conditions of
+            # (15)-(17) with zero multipliers, i.e. it IS the constrained minimiser (H > 0).
+            du = np.linalg.solve(H, -0.5 * g)
+            if ((du > lo) & (du < hi)).all():
+                return QpResult(du=du, status=QP_SOLVED, iterations=0, primal_residual=0.0,
+                                dual_residual=0.0, polished=True, method="unconstrained")
         P = self._kH * H
         q = self._kg * g
         inv_s = 1.0 / self.s
         lz = lo * inv_s
         uz = hi * inv_s
         qp = self.qp
-        if self.settings.reset_proximal:
+        if st.reset_proximal:
             qp.update(H=P, g=q, l_box=lz, u_box=uz, rho=self._rho, mu_in=self._mu_in)
         else:
             qp.update(H=P, g=q, l_box=lz, u_box=uz)
@@ -181,62 +191,66 @@ class BoxQp:
         else:
             status = QP_FAILED
             msg = f"ProxQP: {info.status.name}"
-        if not np.all(np.isfinite(z)):
-            z = np.clip(np.zeros(self.n), lz, uz)
+        if not np.isfinite(z).all():
+            z = np.zeros(self.n)
             status = QP_FAILED
             msg = "ProxQP returned non-finite x"
+        primal = float(max(0.0, (z - uz).max(), (lz - z).max())) * self.s
         z = np.minimum(np.maximum(z, lz), uz)          # the box holds on every tick
         polished = False
-        if self.settings.polish:
-            zp = polish_box_qp(P, q, lz, uz, z, self.settings.polish_max_iter)
+        method = "proxqp"
+        if st.polish:
+            zp = polish_box_qp(P, q, lz, uz, z, st.polish_max_iter)
             if zp is not None:
                 z = zp
                 polished = True
+                method = "proxqp+polish"
                 if status != QP_SOLVED:
                     msg += "; exact active-set solution used"
-        grad = P @ z + q
-        dual = float(np.max(np.abs(_projected_gradient(grad, z, lz, uz))))
-        du = self.s * z
-        return QpResult(du=du, status=status, iterations=it, primal_residual=0.0,
-                        dual_residual=dual, polished=polished, message=msg)
+        dual = float(np.abs(_projected_gradient(P @ z + q, z, lz, uz)).max())
+        return QpResult(du=self.s * z, status=status, iterations=it, primal_residual=primal,
+                        dual_residual=dual, polished=polished, method=method, message=msg)
 
 
 def _projected_gradient(grad, z, lz, uz, tol=1e-12):
     """KKT stationarity residual of a box QP: gradient components not blocked by an active bound."""
     r = grad.copy()
-    at_lo = (z <= lz + tol) & (grad > 0.0)
-    at_hi = (z >= uz - tol) & (grad < 0.0)
-    r[at_lo | at_hi] = 0.0
+    r[((z <= lz + tol) & (grad > 0.0)) | ((z >= uz - tol) & (grad < 0.0))] = 0.0
     return r
+
+
+_EYE = {}
 
 
 def polish_box_qp(P, q, lz, uz, z, max_iter: int = 12):
     """Exact minimiser of 1/2 z^T P z + q^T z on lz <= z <= uz, started from z.
 
     Primal-dual active set iterations (Hintermueller, Ito, Kunisch 2003, c = 1) seeded
-    by z and its multiplier estimate; each iteration is one solve with the free block
-    of P.  Returns the minimiser once the KKT conditions hold (to round-off), or None
-    if they do not within max_iter iterations (or the active set cycles).
+    by z and its multiplier estimate.  Each iteration solves the KKT system of the
+    current active set (active rows replaced by z_i = bound_i).  Returns the minimiser
+    once the KKT conditions hold to round-off, or None if they do not within max_iter
+    iterations (or the active set cycles).
     """
+    n = z.size
+    eye = _EYE.get(n)
+    if eye is None:
+        eye = _EYE[n] = np.eye(n)
     lam = -(P @ z + q)                 # multiplier estimate: lam = lam_hi - lam_lo
-    scale = 1e-10 * (1.0 + float(np.max(np.abs(q))) + float(np.max(np.abs(P))))
+    tol = 1e-10 * (1.0 + float(np.abs(q).max()) + float(np.abs(P).max()))
+    slack = 1e-12 * (1.0 + np.abs(uz) + np.abs(lz))
     prev = None
     for _ in range(max_iter + 1):
         hi = lam + (z - uz) > 0.0
         lo = (lam + (z - lz) < 0.0) & ~hi
         act = hi | lo
-        free = ~act
-        zn = np.where(hi, uz, lz)
-        if not act.any():
-            zn = np.linalg.solve(P, -q)
-        elif free.any():
-            rhs = -(q[free] + P[np.ix_(free, act)] @ zn[act])
-            zn[free] = np.linalg.solve(P[np.ix_(free, free)], rhs)
+        zA = np.where(hi, uz, np.where(lo, lz, 0.0))
+        K = np.where(act[:, None] | act[None, :], eye, P)
+        rhs = np.where(act, zA, -q - P @ zA)
+        zn = np.linalg.solve(K, rhs)
         lam = -(P @ zn + q)
-        lam[free] = 0.0
-        slack = 1e-12 * (1.0 + np.abs(uz) + np.abs(lz))
-        if (np.all(zn >= lz - slack) and np.all(zn <= uz + slack)
-                and np.all(lam[hi] >= -scale) and np.all(lam[lo] <= scale)):
+        lam[~act] = 0.0
+        if ((zn >= lz - slack).all() and (zn <= uz + slack).all()
+                and (lam[hi] >= -tol).all() and (lam[lo] <= tol).all()):
             return np.minimum(np.maximum(zn, lz), uz)
         key = (hi.tobytes(), lo.tobytes())
         if key == prev:

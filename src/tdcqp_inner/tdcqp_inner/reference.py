@@ -24,7 +24,7 @@ from tdcqp_core.vehicle import Vehicle
 @dataclasses.dataclass
 class Reference:
     p: np.ndarray
-    q: np.ndarray          # [w, x, y, z]
+    q: tuple | np.ndarray  # [w, x, y, z]
     v: np.ndarray
     omega: np.ndarray
     u: np.ndarray          # Hz^2
@@ -47,7 +47,10 @@ class ModelInverse:
         out = np.empty(6)
         out[:3] = R @ (self.cfG_f_m @ u)
         out[2] -= self.g
-        out[3:] = self.cfJinvG_t @ u - self.J_inv @ np.cross(omega, self.J @ omega)
+        wx, wy, wz = omega
+        hx, hy, hz = self.J @ omega
+        gyro = np.array([wy * hz - wz * hy, wz * hx - wx * hz, wx * hy - wy * hx])   # w x J w
+        out[3:] = self.cfJinvG_t @ u - self.J_inv @ gyro
         return out
 
 
@@ -77,6 +80,8 @@ class HorizonInterpolator:
         d = min(1.0, float(np.dot(self.q0, self.q1)))
         self._theta = math.acos(d)
         self._sin = math.sin(self._theta)
+        self._q0t = tuple(float(c) for c in self.q0)
+        self._q1t = tuple(float(c) for c in self.q1)
 
     def t1(self) -> float:
         return self.t0 + self.dt
@@ -86,12 +91,15 @@ class HorizonInterpolator:
         s = 0.0 if s < 0.0 else (1.0 if s > 1.0 else s)
         x = self.x0 + s * self.dx
         if self._sin < 1e-6:
-            q = self.q0 + s * (self.q1 - self.q0)
+            a, b = 1.0 - s, s
         else:
             th = self._theta
-            q = (math.sin((1.0 - s) * th) * self.q0 + math.sin(s * th) * self.q1) / self._sin
-        q = q / math.sqrt(float(q @ q))
-        return Reference(p=x[0:3], q=q, v=x[7:10], omega=x[10:13], u=self.u0 + s * self.du)
+            a, b = math.sin((1.0 - s) * th) / self._sin, math.sin(s * th) / self._sin
+        q0, q1 = self._q0t, self._q1t
+        q = (a * q0[0] + b * q1[0], a * q0[1] + b * q1[1], a * q0[2] + b * q1[2], a * q0[3] + b * q1[3])
+        nq = 1.0 / math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+        return Reference(p=x[0:3], q=(q[0] * nq, q[1] * nq, q[2] * nq, q[3] * nq), v=x[7:10],
+                         omega=x[10:13], u=self.u0 + s * self.du)
 
 
 def interpolate_horizon(h: Horizon, t: float) -> Reference:

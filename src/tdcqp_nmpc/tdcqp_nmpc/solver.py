@@ -305,6 +305,7 @@ class Nmpc:
             self._A_sp = f.sparsity_out(2)
             self._qp = make_qp_solver(ocp, self._H_sp, self._A_sp, params)
             self._ix, self._iu = qp_layout(self.N, self.nx, self.nu)
+            self._bind_buffers()
         else:
             self._nlp, self._wx, self._wu, self._lbw, self._ubw = build_nlp(ocp, params)
             self._lam_g = None
@@ -420,29 +421,60 @@ class Nmpc:
         _normalize_quaternions(X)
         return X, S
 
+    def _bind_buffers(self):
+        """Zero-copy evaluation: numpy arrays bound to the functions' inputs and outputs.
+
+        qp_data's outputs are the QP solver's inputs, so no numpy <-> DM conversion happens
+        per call (a conversion costs ~40 us per argument; the whole QP-data call ~40 us)."""
+        f, q = self._qp_data, self._qp
+        self._qd_in = [np.zeros(f.nnz_in(i)) for i in range(f.n_in())]
+        self._qd_out = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
+        self._qd_in[3][:] = self.Sd.T.reshape(-1)
+        self._qd_in[4][:] = self.W
+        self._qd_in[5][:] = self.WN
+        self._qd_buf, self._qd_eval = f.buffer()
+        for i, a in enumerate(self._qd_in):
+            self._qd_buf.set_arg(i, memoryview(a))
+        for i, a in enumerate(self._qd_out):
+            self._qd_buf.set_res(i, memoryview(a))
+        H, g, A, b, lbz, ubz, _ = self._qd_out
+        bound = {"h": H, "g": g, "a": A, "lba": b, "uba": b, "lbx": lbz, "ubx": ubz}
+        self._qp_in = [bound.get(name, np.zeros(q.nnz_in(i))) for i, name in enumerate(q.name_in())]
+        self._qp_out = [np.zeros(q.nnz_out(i)) for i in range(q.n_out())]
+        self._qp_buf, self._qp_eval = q.buffer()
+        for i, a in enumerate(self._qp_in):
+            self._qp_buf.set_arg(i, memoryview(a))
+        for i, a in enumerate(self._qp_out):
+            self._qp_buf.set_res(i, memoryview(a))
+
     def _rti(self, X, S, Xd, iterations):
-        Sd, W, WN = self.Sd, self.W, self.WN
         status, msg, cost, qp_iters = STATUS_OK, "", 0.0, 0
+        x_in, s_in, xd_in = self._qd_in[0], self._qd_in[1], self._qd_in[2]
+        xd_in[:] = Xd.reshape(-1)
+        name = self.params.qp_solver
+        st = {}
         for _ in range(iterations):
-            H, g, A, b, lbz, ubz, c = self._qp_data(X.T, S.T, Xd.T, Sd, W, WN)
-            sol = self._qp(h=H, g=g, a=A, lba=b, uba=b, lbx=lbz, ubx=ubz)
-            st = self._qp.stats()
-            z = np.asarray(sol["x"]).reshape(-1)
+            x_in[:] = X.reshape(-1)
+            s_in[:] = S.reshape(-1)
+            self._qd_eval()
+            self._qp_eval()
+            st = self._qp_buf.stats()
+            z = self._qp_out[0]
             qp_iters += int(st.get("iter_count", 0) or 0)
             if not np.all(np.isfinite(z)):
-                return False, STATUS_FAILED, f"QP ({self.params.qp_solver}) returned NaN: " \
-                    f"{st.get('return_status', '?')}", X, S, 0.0, qp_iters
+                return False, STATUS_FAILED, f"QP ({name}) returned NaN: {st.get('return_status', '?')}", \
+                    X, S, 0.0, qp_iters
             if not st.get("success", False):
-                rs = str(st.get("return_status", "?"))
-                if "max" in rs.lower() or "iter" in rs.lower():
-                    status, msg = STATUS_MAX_ITERATIONS, f"QP: {rs}"
+                rs = str(st.get("unified_return_status", st.get("return_status", "?")))
+                if "MAX_ITER" in rs.upper() or "iter" in rs.lower():
+                    status, msg = STATUS_MAX_ITERATIONS, f"QP ({name}): {rs}"
                 else:
-                    return False, STATUS_FAILED, f"QP ({self.params.qp_solver}) failed: {rs}", X, S, 0.0, qp_iters
+                    return False, STATUS_FAILED, f"QP ({name}) failed: {rs}", X, S, 0.0, qp_iters
             X = X.copy()
             S = S + z[self._iu]
             X[1:] += z[self._ix]
-            cost = float(c) + float(sol["cost"])
-        self.stats = {"qp_iterations": qp_iters, "qp_status": str(self._qp.stats().get("return_status", ""))}
+            cost = float(self._qd_out[6][0]) + float(self._qp_out[1][0])
+        self.stats = {"qp_iterations": qp_iters, "qp_status": str(st.get("return_status", ""))}
         return True, status, msg, X, S, cost, iterations
 
     def _converged(self, x0, X, S, Xd):

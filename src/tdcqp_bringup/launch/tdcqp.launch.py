@@ -1,0 +1,45 @@
+"""ros2 launch tdcqp_bringup tdcqp.launch.py scenario:=S4 inner:=tdcqp [clock:=lockstep] [seed:=0]
+[duration:=0.0] [namespace:=hexa]
+
+The graph of `tdcqp run` (same arguments) for a full ROS 2 Jazzy install: sim_node,
+nmpc_node and inner_node with the scenario's params file.  Recording: `ros2 bag record -a
+-s mcap`; metrics and figures from it: `tdcqp report BAG`.
+"""
+import os
+
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+
+def _nodes(context):
+    arg = lambda name: LaunchConfiguration(name).perform(context)  # noqa: E731
+    scenario = arg("scenario")
+    if not scenario.endswith((".yaml", ".yml")):
+        scenario = os.path.join(get_package_share_directory("tdcqp_bringup"), "config", "scenarios", f"{scenario}.yaml")
+    lockstep = arg("clock") == "lockstep"
+    ns = arg("namespace")
+    common = dict(namespace=ns, output="screen", emulate_tty=True)
+    return [
+        Node(package="hexa_sim", executable="sim_node", name="sim_node",
+             parameters=[scenario, {"clock_mode": arg("clock"), "seed": int(arg("seed")),
+                                    "duration": float(arg("duration"))}], **common),
+        Node(package="tdcqp_nmpc", executable="nmpc_node", name="nmpc_node",
+             parameters=[scenario, {"use_sim_time": True, "trigger": "odometry" if lockstep else "timer"}], **common),
+        Node(package="tdcqp_inner", executable="inner_node", name="inner_node",
+             parameters=[scenario, {"use_sim_time": True, "inner_mode": arg("inner")}], **common),
+    ]
+
+
+def generate_launch_description():
+    return LaunchDescription([
+        DeclareLaunchArgument("scenario", default_value="S1", description="S1..S4, hover, or a scenario YAML"),
+        DeclareLaunchArgument("inner", default_value="tdcqp", description="none | tdc | tdcqp | indi"),
+        DeclareLaunchArgument("clock", default_value="lockstep", description="lockstep | realtime"),
+        DeclareLaunchArgument("seed", default_value="0"),
+        DeclareLaunchArgument("duration", default_value="0.0", description="s of sim time; 0: until Ctrl-C"),
+        DeclareLaunchArgument("namespace", default_value=""),
+        OpaqueFunction(function=_nodes),
+    ])
