@@ -210,6 +210,10 @@ class HexaSim:
         if cmd.shape != self.w.shape:
             raise ValueError(f"rotor command needs shape {self.w.shape}, got {cmd.shape}")
 
+        if not math.isfinite(cmd.sum()):       # a NaN/Inf command never reaches MuJoCo
+            self.crashed, self.crash_reason, self.crash_time = True, "non-finite rotor command", out.time
+            out.crashed = True
+            return out
         # 1. motors: hard limits, then first-order lag (exact discretisation)
         c = self._cmd
         np.maximum(cmd, self.speed_min, out=c)
@@ -241,9 +245,8 @@ class HexaSim:
         self._sample_state(k1, out)
         # 5. crash detection
         reason = self._crash_detector.check(self._qpos.tolist(), self._qvel.tolist(), self.data)
-        if reason is None and (not math.isfinite(self.w.sum()) or self.data.time < 0.5 * out.time):
-            reason = "non-finite rotor command" if not math.isfinite(self.w.sum()) else \
-                "MuJoCo instability (state reset)"
+        if reason is None and self.data.time < 0.5 * out.time:
+            reason = "MuJoCo instability (state reset)"
         if reason is not None:
             self.crashed = True
             self.crash_reason = reason

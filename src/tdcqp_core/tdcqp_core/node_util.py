@@ -24,6 +24,7 @@ def declare_parameters_from_defaults(node, defaults: dict, descriptions: dict | 
     for name, default in defaults.items():
         desc = ParameterDescriptor(description=descriptions.get(name, ""), dynamic_typing=True)
         if isinstance(default, (list, tuple)) and len(default) == 0:
+            desc.dynamic_typing = False  # a typed declaration may not be dynamic
             param = node.declare_parameter(name, Parameter.Type.DOUBLE_ARRAY, desc)
             values[name] = list(param.value) if param.type_ != Parameter.Type.NOT_SET else []
             continue
@@ -95,11 +96,16 @@ def make_executor(kind: str | None = None, context=None):
 
 
 def spin_node(node, executor=None) -> None:
-    """Spin one node until shutdown (SIGINT/SIGTERM end it cleanly)."""
-    executor = executor or make_executor()
+    """Spin one node until shutdown (SIGINT/SIGTERM end it cleanly).
+
+    spin_once in a loop, not spin(): rclpy 7.1's EventsExecutor.spin() was seen
+    here to busy-wait at 100 % of a core and to ignore SIGINT/SIGTERM.
+    """
+    executor = executor or make_executor(context=node.context)
     executor.add_node(node)
     try:
-        executor.spin()
+        while node.context.ok():
+            executor.spin_once(timeout_sec=0.1)
     finally:
         executor.remove_node(node)
         executor.shutdown()

@@ -37,6 +37,8 @@ t_bar = 26.9 s is what makes an integer number of cycles, so the chirp ends back
 the axis.  The literal reading would also make scenario 1 need ~25 m/s^2 lateral
 acceleration (4x), contradicting "no saturation"; ours needs A (2 pi f_m)^2 =
 6.3 m/s^2 (scenario 1) and 10.7 m/s^2 (scenario 2, which does saturate).
+The desired acceleration jumps by at most 4 pi A xi at t_bar/2 (0.49 m/s^2 in
+scenario 2) where the slope of xi flips sign; position and velocity are smooth.
 
 API: `traj.sample(t) -> DesiredState(p, v, a)`, `traj.sample_array(ts) -> (P, V, A)`,
 `traj.duration`, `traj.phase(t)`, `traj.tracking_interval`, and

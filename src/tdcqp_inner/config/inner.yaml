@@ -8,7 +8,7 @@ inner_node:
     inner_mode: tdcqp              # none | tdc (11) | tdcqp (14)-(18) | indi (13)
     rate: 1000.0                   # Hz, tick rate; the filters are designed for it
     nominal_vehicle_file: ""       # '' = tdcqp_core config/tilthex.yaml (the nominal model (2))
-    odometry_rate: 1000.0          # Hz, estimator odometry for the NMPC
+    odometry_rate: 100.0           # Hz, estimator odometry for the NMPC (on ticks that are multiples of its period)
     horizon_timeout: 0.05          # s: horizon stale after its node-1 time + this -> hold hover
     idle_before_first_horizon: true  # rotors at u_min until the first horizon (safe on the ground)
     # --- Table I (TDC-QP column) -------------------------------------------------
@@ -29,7 +29,7 @@ inner_node:
     u_min: 400.0                   # Hz^2, only if use_vehicle_u_bounds is false (inside the vehicle's)
     u_max: 11025.0                 # Hz^2, idem
     # --- QP: ProxQP dense, box constraints; see src/tdcqp_inner/README.md ----------
-    qp_eps_abs: 1.0e-9             # on the scaled problem (du = s z, s = (u_max - u_min)/2)
+    qp_eps_abs: 1.0e-6             # on the scaled problem (du = s z, s = (u_max - u_min)/2); polish makes it exact
     qp_eps_rel: 0.0
     qp_max_iter: 50
     qp_initial_guess: cold         # cold | warm (warm start drifts over a flight: measured)

@@ -33,11 +33,9 @@ from tdcqp_msgs.msg import InnerLoopStatus, MpcHorizon, RotorSpeeds
 from tdcqp_inner.inner_loop import InnerLoop
 from tdcqp_inner.params import inner_params_from_dict
 
+#: node-level parameters (the loop's own, with rate, odometry_rate and the vehicle, are in config/inner.yaml)
 NODE_DEFAULTS = {
-    "vehicle_file": "",                 # nominal vehicle YAML (empty: tdcqp_core's tilthex.yaml)
-    "odometry_period": 0.01,            # s; odometry is published on ticks that are multiples of it
     "mocap_fusion_delay": 0.007,        # s; a mocap sample stamped t is fused at the first tick >= t + this
-    "tick_period": 0.001,               # s; the IMU period (grid of the stamps)
     "publish_status": True,             # inner/status every tick
     "frame_id.world": "world",
     "frame_id.body": "base_link",
@@ -59,18 +57,15 @@ class InnerNode(Node):
         node_p = declare_parameters_from_defaults(self, NODE_DEFAULTS, NODE_DESCRIPTIONS)
         law_p = declare_parameters_from_defaults(self, law_defaults)
         reject_unknown_overrides(self, {**node_p, **law_p})
-        for name in ("odometry_period", "tick_period"):
-            if not node_p[name] > 0.0:
-                raise ValueError(f"parameter {name} = {node_p[name]}; allowed: > 0")
         if not node_p["mocap_fusion_delay"] >= 0.0:
             raise ValueError(f"parameter mocap_fusion_delay = {node_p['mocap_fusion_delay']}; allowed: >= 0")
         self.p = node_p
-        self.vehicle = load_vehicle(node_p["vehicle_file"] or None)
         self.params = inner_params_from_dict(law_p)
+        self.vehicle = load_vehicle(self.params.nominal_vehicle_file or None)
         self.loop = InnerLoop(self.vehicle, self.params)
         self.n_rotors = self.vehicle.n_rotors
-        self.dt = node_p["tick_period"]
-        self.odom_every = max(1, rosio.tick_of(node_p["odometry_period"], self.dt))
+        self.dt = 1.0 / self.params.rate
+        self.odom_every = max(1, rosio.tick_of(1.0 / self.params.odometry_rate, self.dt))
 
         self.pub_cmd = self.create_publisher(RotorSpeeds, "rotor_speed_cmd", _qos())
         self.pub_odom = self.create_publisher(Odometry, "odometry", _qos())

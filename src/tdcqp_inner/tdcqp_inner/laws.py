@@ -95,7 +95,7 @@ def qp_bounds(u0: np.ndarray, u_min, u_max) -> tuple[np.ndarray, np.ndarray]:
 # --------------------------------------------------------------------------- the QP
 @dataclasses.dataclass(frozen=True)
 class QpSettings:
-    eps_abs: float = 1e-9
+    eps_abs: float = 1e-6
     eps_rel: float = 0.0
     max_iter: int = 50
     initial_guess: str = "cold"       # cold | warm

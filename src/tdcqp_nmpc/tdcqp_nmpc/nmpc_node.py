@@ -34,10 +34,9 @@ from tdcqp_msgs.msg import MpcHorizon
 from tdcqp_nmpc.params import nmpc_params_from_dict
 from tdcqp_nmpc.solver import Nmpc
 
+#: node-level parameters (the OCP's, solver.rate_hz and vehicle.description are in config/nmpc.yaml)
 NODE_DEFAULTS = {
-    "vehicle_file": "",            # nominal vehicle YAML (empty: tdcqp_core's tilthex.yaml)
     "trigger": "odometry",         # odometry | timer
-    "period": 0.01,                # s, 100 Hz
     "max_odometry_age": 0.05,      # s; an older estimate is not solved from (timer trigger)
     "frame_id.world": "world",
 }
@@ -56,11 +55,9 @@ class NmpcNode(Node):
         reject_unknown_overrides(self, {**node_p, **solver_p})
         if node_p["trigger"] not in ("odometry", "timer"):
             raise ValueError(f"parameter trigger = {node_p['trigger']!r}; allowed: odometry, timer")
-        if not node_p["period"] > 0.0:
-            raise ValueError(f"parameter period = {node_p['period']}; allowed: > 0")
-        self.p = node_p
-        self.vehicle = load_vehicle(node_p["vehicle_file"] or None)
         self.params = nmpc_params_from_dict({k: v for k, v in solver_p.items() if not k.startswith("trajectory.")})
+        self.p = dict(node_p, period=1.0 / self.params.rate_hz)
+        self.vehicle = load_vehicle(solver_p.get("vehicle.description") or None)
         self.trajectory = trajectory_from_dict({k: v for k, v in solver_p.items() if k.startswith("trajectory.")})
         self.nmpc = Nmpc(self.vehicle, self.params)
         self.nmpc.set_trajectory(self.trajectory)
@@ -78,10 +75,10 @@ class NmpcNode(Node):
         self.failed = 0
         self.solve_times = []
         if node_p["trigger"] == "timer":
-            self.create_timer(node_p["period"], self._on_timer)
+            self.create_timer(self.p["period"], self._on_timer)
         self.create_timer(1.0, self._publish_diagnostics)
         self.get_logger().info(f"nmpc_node ready: N={self.params.N}, dt={self.params.dt}, "
-                               f"solver {self.params.solver}, trigger {node_p['trigger']}")
+                               f"solver {self.params.mode}, trigger {node_p['trigger']}")
 
     def _on_odometry(self, msg: Odometry) -> None:
         try:

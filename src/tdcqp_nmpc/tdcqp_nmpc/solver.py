@@ -26,7 +26,6 @@ recorded in `stats['bound_violation']`).  On failure the horizon is a bounded fa
 from __future__ import annotations
 
 import hashlib
-import json
 import math
 import os
 import subprocess
@@ -442,10 +441,17 @@ class Nmpc:
         self._qp_in = [bound.get(name, np.zeros(q.nnz_in(i))) for i, name in enumerate(q.name_in())]
         self._qp_out = [np.zeros(q.nnz_out(i)) for i in range(q.n_out())]
         self._qp_buf, self._qp_eval = q.buffer()
-        for i, a in enumerate(self._qp_in):
-            self._qp_buf.set_arg(i, memoryview(a))
-        for i, a in enumerate(self._qp_out):
-            self._qp_buf.set_res(i, memoryview(a))
+        self._qp_views = ([memoryview(a) for a in self._qp_in], [memoryview(a) for a in self._qp_out])
+        self._qp_rebind()
+
+    def _qp_rebind(self):
+        # The conic's buffer must be re-bound before every evaluation: evaluating a bound
+        # buffer repeatedly was observed to solve a stale QP (casadi 3.8.2, hpipm).
+        buf = self._qp_buf
+        for i, a in enumerate(self._qp_views[0]):
+            buf.set_arg(i, a)
+        for i, a in enumerate(self._qp_views[1]):
+            buf.set_res(i, a)
 
     def _rti(self, X, S, Xd, iterations):
         status, msg, cost, qp_iters = STATUS_OK, "", 0.0, 0
@@ -457,6 +463,7 @@ class Nmpc:
             x_in[:] = X.reshape(-1)
             s_in[:] = S.reshape(-1)
             self._qd_eval()
+            self._qp_rebind()
             self._qp_eval()
             st = self._qp_buf.stats()
             z = self._qp_out[0]

@@ -1,0 +1,225 @@
+#!/usr/bin/env python3
+"""Benchmark of the inner loop (tdcqp_inner): compute time per tick and the QP study.
+
+    python bench/bench_inner.py [--seconds 6] [--qp-ticks 20000] [--skip-study]
+
+1. Closed loop (tdcqp_inner.synthetic: rigid body, rotor lag, noisy IMU/mocap, a
+   feed-forward horizon every 10 ticks) for tdc, tdcqp and indi (and none), in
+   unsaturated flight (hover + gentle chirp, nominal model) and heavily saturated flight
+   (fast chirp, +15 % mass).  Prints, per mode: median / p99 of step() alone and of
+   on_imu + step (estimation + law, what InnerOutput.compute_time reports), the share of
+   ticks with a rotor at a bound, and for tdcqp the ProxQP iterations per tick.
+2. QP study: the QPs (15)-(17) of a saturated flight are recorded and re-solved by
+   ProxQP with several settings over qp-ticks ticks; prints iterations (first / last
+   10 % of the run), max error against the exact solution (active-set, verified KKT)
+   and solve time.  This is the evidence for the settings in config/inner.yaml.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+for pkg in ("tdcqp_core", "tdcqp_inner"):
+    sys.path.insert(0, str(ROOT / "src" / pkg))
+
+from proxsuite import proxqp  # noqa: E402
+
+from tdcqp_core.vehicle import load_vehicle  # noqa: E402
+from tdcqp_inner import laws  # noqa: E402
+from tdcqp_inner.inner_loop import InnerLoop  # noqa: E402
+from tdcqp_inner.params import default_inner_params  # noqa: E402
+from tdcqp_inner.synthetic import Sensors, TruthPlant, chirp_position, feedforward_horizon  # noqa: E402
+
+SCENARIOS = {
+    # name: (chirp amplitude, f_max, duration, mismatch)
+    "unsaturated": (0.2, 0.3, 12.0, None),
+    "saturated": (1.0, 0.9, 8.0, {"mass_scale": 1.15}),
+}
+
+
+def fly(mode: str, scenario: str, seconds: float, seed: int = 0, record_qp: bool = False, **overrides):
+    veh = load_vehicle()
+    amp, fmax, dur, mismatch = SCENARIOS[scenario]
+    params = dataclasses.replace(default_inner_params(), inner_mode=mode, **overrides)
+    loop = InnerLoop(veh, params)
+    plant = TruthPlant(veh.perturbed(mismatch))
+    sens = Sensors(plant, np.random.default_rng(seed))
+    des = lambda t: chirp_position(t % dur, amp, fmax, dur)  # noqa: E731  (repeated chirp)
+    n = int(seconds * 1000)
+    t_step = np.zeros(n)
+    t_total = np.zeros(n)
+    its = np.zeros(n, int)
+    sat = np.zeros(n, bool)
+    methods: dict[str, int] = {}
+    problems = []
+    crashed = False
+    if record_qp:   # capture (H, g, lo, hi) of every QP the loop poses
+        orig = loop.qp.solve
+
+        def spy(H, g, lo, hi):
+            problems.append((H.copy(), g.copy(), lo.copy(), hi.copy()))
+            return orig(H, g, lo, hi)
+        loop.qp.solve = spy
+    for k in range(n):
+        t = k * 1e-3
+        f, g = sens.imu()
+        loop.on_imu(t, f, g)
+        for m in sens.mocap(t):
+            loop.on_mocap(*m)
+        if k % 10 == 0:
+            loop.on_horizon(feedforward_horizon(veh, t, des))
+        t0 = time.perf_counter()
+        out = loop.step(t)
+        t_step[k] = time.perf_counter() - t0
+        t_total[k] = out.compute_time
+        its[k] = out.qp_iterations
+        sat[k] = out.at_limit.any()
+        if out.qp_method:
+            methods[out.qp_method] = methods.get(out.qp_method, 0) + 1
+        plant.step(out.command_rad_s)
+        if not np.all(np.isfinite(plant.x)) or abs(plant.x[2]) > 50:
+            crashed = True
+            n = k + 1
+            break
+    warm = slice(100, n)   # skip the first 0.1 s (idle until the first horizon, filter start)
+    return dict(step=t_step[warm] * 1e6, total=t_total[warm] * 1e6, its=its[warm], sat=sat[warm].mean(),
+                methods=methods, problems=problems, crashed=crashed, loop=loop)
+
+
+def _fmt(x):
+    return f"{np.median(x):6.1f} / {np.percentile(x, 99):6.1f}"
+
+
+def timing(seconds: float):
+    print("== compute time per tick [us], median / p99 (this machine, CPython + numpy) ==")
+    print(f"{'mode':6s} {'flight':12s} {'step()':>17s} {'on_imu+step':>17s} {'at bound':>9s}  ProxQP it/tick (mean, max); QP method counts")
+    for scen in SCENARIOS:
+        for mode in ("none", "tdc", "tdcqp", "indi"):
+            r = fly(mode, scen, seconds)
+            extra = ""
+            if mode == "tdcqp":
+                extra = f"{r['its'].mean():.2f}, {r['its'].max()}; {r['methods']}"
+                n_prox = sum(v for k, v in r["methods"].items() if k.startswith("proxqp"))
+                if n_prox:
+                    sel = r["its"][r["its"] > 0]
+                    extra += f"; on ProxQP ticks mean {sel.mean():.2f}" if sel.size else ""
+            crash = " CRASH" if r["crashed"] else ""
+            print(f"{mode:6s} {scen:12s} {_fmt(r['step']):>17s} {_fmt(r['total']):>17s} {r['sat']:9.2f}  {extra}{crash}")
+    # forced ProxQP on every tick (no unconstrained shortcut), for the record
+    for scen in SCENARIOS:
+        r = fly("tdcqp", scen, seconds, qp_skip_unconstrained=False)
+        print(f"tdcqp  {scen:12s} {_fmt(r['step']):>17s} {_fmt(r['total']):>17s} {r['sat']:9.2f}  "
+              f"{r['its'].mean():.2f}, {r['its'].max()}; {r['methods']}  (qp_skip_unconstrained: false)")
+
+
+def exact_solution(H, g, lo, hi):
+    """Reference minimiser of (15)-(17): bounded least squares (scipy BVLS, an exact active-set method)."""
+    import scipy.optimize
+    L = np.linalg.cholesky(H)
+    b = -np.linalg.solve(L, 0.5 * g)
+    return scipy.optimize.lsq_linear(L.T, b, bounds=(lo, hi), method="bvls", tol=1e-14).x
+
+
+def qp_study(n_ticks: int):
+    print(f"\n== QP study: {n_ticks} recorded QPs of a saturated flight, re-solved with ProxQP ==")
+    seconds = max(1.0, n_ticks / 1000.0)
+    r = fly("tdcqp", "saturated", seconds, record_qp=True, qp_skip_unconstrained=False)
+    probs = r["problems"][:n_ticks]
+    exact = [exact_solution(*p) for p in probs]
+    ok = [i for i, e in enumerate(exact) if e is not None]
+    n_act = np.mean([np.sum((np.abs(exact[i] - probs[i][2]) < 1e-9) | (np.abs(exact[i] - probs[i][3]) < 1e-9))
+                     for i in ok])
+    print(f"{len(probs)} QPs, BVLS reference for {len(ok)}; mean active bounds {n_act:.2f}; "
+          f"flight crashed: {r['crashed']}")
+    veh = load_vehicle()
+    u_range = veh.u_max - veh.u_min
+    p = default_inner_params()
+    Gt = laws.tdc_gain_matrix(np.array(p.effective_gbar()), np.eye(3), veh.allocation_matrix())
+    H0, _ = laws.qp_matrices(Gt, np.array(p.q2), np.array(p.u2), np.zeros(6), np.zeros(6))
+    h_scale = float(np.mean(np.diag(H0)))
+    variants = [
+        ("unscaled, warm, eps 1e-9 (no polish)", None, dict(initial_guess="warm", reset_proximal=False, polish=False)),
+        ("scaled, warm, eps 1e-9 (no polish)", "s", dict(initial_guess="warm", reset_proximal=False, polish=False)),
+        ("scaled, warm + prox reset, 1e-9", "s", dict(initial_guess="warm", reset_proximal=True, polish=False)),
+        ("scaled, cold, eps 1e-9 (no polish)", "s", dict(initial_guess="cold", reset_proximal=False, polish=False)),
+        ("scaled, cold + prox reset, 1e-9", "s", dict(initial_guess="cold", reset_proximal=True, polish=False)),
+        ("scaled, cold + reset, 1e-6 + polish [yaml]", "s", dict(initial_guess="cold", reset_proximal=True, polish=True,
+                                                          eps_abs=1e-6)),
+        ("scaled, cold + reset, 1e-9 + polish", "s", dict(initial_guess="cold", reset_proximal=True,
+                                                           polish=True)),
+    ]
+    print(f"{'settings':44s} {'it first10%':>11s} {'it last10%':>10s} {'it max':>6s} {'max|du-du*|':>12s} "
+          f"{'err last10%':>11s} {'not solved':>10s} {'solve us med/p99':>17s}")
+    m = len(probs)
+    for name, scaled, kw in variants:
+        st = laws.QpSettings(**{"eps_abs": 1e-9, "skip_unconstrained": False, **kw})
+        if scaled is None:
+            solver = _UnscaledQp(veh.n_rotors, st)
+        else:
+            solver = laws.BoxQp(veh.n_rotors, u_range, h_scale, st)
+        its = np.zeros(m)
+        err = np.full(m, np.nan)
+        times = np.zeros(m)
+        bad = 0
+        polished = 0
+        for i, (H, g, lo, hi) in enumerate(probs):
+            t0 = time.perf_counter()
+            res = solver.solve(H, g, lo, hi)
+            times[i] = time.perf_counter() - t0
+            its[i] = res.iterations
+            bad += res.status != laws.QP_SOLVED
+            polished += res.polished
+            if exact[i] is not None:
+                err[i] = np.max(np.abs(res.du - exact[i]))
+        k = max(1, m // 10)
+        print(f"{name:44s} {its[:k].mean():11.2f} {its[-k:].mean():10.2f} {int(its.max()):6d} "
+              f"{np.nanmax(err):12.3e} {np.nanmax(err[-k:]):11.3e} {bad:10d} "
+              f"{np.median(times) * 1e6:8.1f}/{np.percentile(times, 99) * 1e6:7.1f}"
+              + (f"  polished {polished / m:.4f}" if st.polish else ""))
+    print("(du in Hz^2; u ranges over [%.0f, %.0f] Hz^2)" % (veh.u_min, veh.u_max))
+
+
+class _UnscaledQp:
+    """ProxQP on (15)-(17) as printed (P = 2H, q = g, box on du in Hz^2), for comparison."""
+
+    def __init__(self, n, st: laws.QpSettings):
+        qp = proxqp.dense.QP(n, 0, 0, True)
+        qp.settings.eps_abs, qp.settings.eps_rel, qp.settings.max_iter = st.eps_abs, st.eps_rel, st.max_iter
+        qp.settings.initial_guess = (proxqp.WARM_START_WITH_PREVIOUS_RESULT if st.initial_guess == "warm"
+                                     else proxqp.NO_INITIAL_GUESS)
+        qp.settings.check_duality_gap = False
+        qp.init(H=np.eye(n), g=np.zeros(n), A=None, b=None, C=None, l=None, u=None,
+                l_box=-np.ones(n), u_box=np.ones(n))
+        self.qp = qp
+
+    def solve(self, H, g, lo, hi):
+        self.qp.update(H=2.0 * H, g=g, l_box=lo, u_box=hi)
+        self.qp.solve()
+        r = self.qp.results
+        du = np.clip(r.x, lo, hi)
+        status = laws.QP_SOLVED if r.info.status == proxqp.PROXQP_SOLVED else laws.QP_MAX_ITER
+        return laws.QpResult(du=du, status=status, iterations=int(r.info.iter), primal_residual=0.0,
+                             dual_residual=0.0, polished=False)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seconds", type=float, default=6.0, help="flight length per mode and scenario")
+    ap.add_argument("--qp-ticks", type=int, default=20000, help="QPs in the QP study")
+    ap.add_argument("--skip-study", action="store_true")
+    ap.add_argument("--skip-timing", action="store_true")
+    a = ap.parse_args()
+    if not a.skip_timing:
+        timing(a.seconds)
+    if not a.skip_study:
+        qp_study(a.qp_ticks)
+
+
+if __name__ == "__main__":
+    main()

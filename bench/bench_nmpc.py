@@ -1,0 +1,100 @@
+#!/usr/bin/env python3
+"""Benchmark of the NMPC (tdcqp_nmpc): solve time per call over a closed-loop chirp.
+
+Plant: the nominal model (RK4 at 5 ms, zero-order hold of inputs[0] over 10 ms), NMPC at
+100 Hz, chirp (19) with A = 1 m, f_m = 0.4 Hz, t_bar = 20 s (scenario 1).  Prints median,
+p99 and max of Horizon.solve_time (the whole solve() call: reference sampling, warm
+start, QP data, QP, packing) for RTI and converged mode, RTI by N (dt = 1 s / N), the
+QP solver variants, and cold / warm construction time.
+
+    python bench/bench_nmpc.py [--seconds 20] [--quick]
+"""
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+for pkg in ("tdcqp_core", "tdcqp_nmpc"):
+    sys.path.insert(0, str(ROOT / "src" / pkg))
+
+import numpy as np  # noqa: E402
+
+from tdcqp_core.model import NominalModel, hover_state  # noqa: E402
+from tdcqp_core.trajectories import chirp_trajectory  # noqa: E402
+from tdcqp_core.vehicle import load_vehicle  # noqa: E402
+from tdcqp_nmpc.params import default_nmpc_params  # noqa: E402
+from tdcqp_nmpc.solver import Nmpc  # noqa: E402
+
+
+def run(nmpc, seconds, model, traj):
+    nmpc.reset()
+    nmpc.set_trajectory(traj)
+    x = hover_state((0.0, 0.0, 1.0))
+    times, err, viol, fails = [], [], 0.0, 0
+    for i in range(int(round(seconds / 0.01))):
+        t = 0.01 * i
+        h = nmpc.solve(t, x)
+        times.append(h.solve_time)
+        fails += h.status != 0
+        viol = max(viol, nmpc.stats.get("bound_violation", 0.0))
+        for _ in range(2):
+            x = model.rk4_step(x, h.inputs[0], 0.005)
+        err.append(np.linalg.norm(x[0:3] - traj.sample(t + 0.01).p))
+    ms = np.array(times[1:]) * 1e3  # the first call does the initial iterations
+    return ms, float(np.sqrt(np.mean(np.square(err)))), viol, fails
+
+
+def line(name, ms, rms, viol, fails):
+    print(f"{name:34s} median {np.median(ms):7.3f}  p99 {np.percentile(ms, 99):7.3f}  max {ms.max():7.3f} ms"
+          f"   |e_p| rms {rms * 1e3:6.2f} mm  bound viol {viol:.1e} Hz^2  non-OK {fails}")
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seconds", type=float, default=20.0)
+    ap.add_argument("--quick", action="store_true", help="skip the converged mode and the QP variants")
+    a = ap.parse_args()
+    v = load_vehicle()
+    model = NominalModel(v)
+    traj = chirp_trajectory(1.0, 0.4, 20.0)
+    base = default_nmpc_params()
+    print(f"NMPC benchmark: {a.seconds:g} s closed-loop chirp (A 1 m, f_m 0.4 Hz, t_bar 20 s), 100 Hz, "
+          f"nominal plant")
+
+    with tempfile.TemporaryDirectory() as cache:
+        p = base.replace(cache_dir=cache)
+        t0 = time.perf_counter(); cold = Nmpc(v, p); t_cold = time.perf_counter() - t0
+        t0 = time.perf_counter(); Nmpc(v, p); t_warm = time.perf_counter() - t0
+        print(f"construction N=20 RTI: cold (generate + gcc) {t_cold:.2f} s (compiled: {cold.compiled}), "
+              f"warm (cache hit) {t_warm:.3f} s")
+        t0 = time.perf_counter(); Nmpc(v, p.replace(mode='converged')); t_conv = time.perf_counter() - t0
+        print(f"construction N=20 converged (ipopt, expanded SX): {t_conv:.2f} s")
+
+        print("\n-- by mode, N = 20, dt = 50 ms --")
+        line("RTI (GN, hpipm, generated code)", *run(cold, a.seconds, model, traj))
+        if not a.quick:
+            line("converged (ipopt)", *run(Nmpc(v, p.replace(mode="converged")), a.seconds, model, traj))
+            line("converged (fatrop)", *run(Nmpc(v, p.replace(mode="converged", converged_solver="fatrop")),
+                                            a.seconds, model, traj))
+
+        print("\n-- RTI by N (dt = 1 s / N) --")
+        for N in (10, 20, 40):
+            n = Nmpc(v, p.replace(N=N, dt=1.0 / N))
+            line(f"RTI N={N:<3d} dt={1000.0 / N:.0f} ms", *run(n, a.seconds, model, traj))
+
+        if not a.quick:
+            print("\n-- RTI variants, N = 20 (same closed loop) --")
+            line("RTI, no generated code (casadi VM)", *run(Nmpc(v, p.replace(codegen=False)), a.seconds,
+                                                           model, traj))
+            for mode in ("speed_abs", "balance", "robust"):
+                line(f"RTI hpipm mode {mode}", *run(Nmpc(v, p.replace(hpipm_mode=mode)), a.seconds, model, traj))
+            secs = min(a.seconds, 5.0)
+            line(f"RTI qrqp ({secs:g} s)", *run(Nmpc(v, p.replace(qp_solver="qrqp", qp_max_iter=1000)),
+                                                 secs, model, traj))
+            line(f"RTI osqp ({secs:g} s)", *run(Nmpc(v, p.replace(qp_solver="osqp")), secs, model, traj))
+
+
+if __name__ == "__main__":
+    main()

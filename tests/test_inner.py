@@ -1,0 +1,430 @@
+"""Unit tests of tdcqp_inner: laws (11), (13), (14)-(18), filters, reference, estimator, loop."""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+import scipy.optimize
+import scipy.signal
+
+from tdcqp_core import quaternion as quat
+from tdcqp_core.filters import Butterworth2, FirstOrderLag
+from tdcqp_core.horizon import Horizon
+from tdcqp_core.model import NominalModel
+from tdcqp_core.vehicle import load_vehicle
+from tdcqp_inner import laws
+from tdcqp_inner.estimator import EstimatorParams, StateEstimator
+from tdcqp_inner.inner_loop import InnerLoop, InnerOutput
+from tdcqp_inner.params import (InnerParams, default_inner_params, inner_params_from_dict,
+                                inner_params_to_dict)
+from tdcqp_inner.reference import (HorizonInterpolator, ModelInverse, attitude_error_body,
+                                   hover_reference, pd_acceleration)
+from tdcqp_inner.synthetic import Sensors, TruthPlant, chirp_position, feedforward_horizon
+
+VEH = load_vehicle()
+P = default_inner_params()
+GBAR = np.array(P.effective_gbar())
+
+
+def random_rotation(rng):
+    q = rng.standard_normal(4)
+    return quat.to_rotation_matrix(q / np.linalg.norm(q))
+
+
+def make_qp(settings=None):
+    Gt = laws.tdc_gain_matrix(GBAR, np.eye(3), VEH.allocation_matrix())
+    H0, _ = laws.qp_matrices(Gt, np.ones(6), np.full(6, 1e-8), np.zeros(6), np.zeros(6))
+    return laws.BoxQp(6, VEH.u_max - VEH.u_min, float(np.mean(np.diag(H0))), settings or laws.QpSettings())
+
+
+# --------------------------------------------------------------------------- params
+def test_yaml_is_table_one():
+    p = default_inner_params()
+    assert p.inner_mode == "tdcqp" and p.rate == 1000.0
+    assert p.q2 == (1.0,) * 6 and p.u2 == (1e-8,) * 6
+    assert p.gbar_fxy == (0.003, 0.003) and p.gbar_fz == 0.0006 and p.gbar_tau == (0.03,) * 3
+    assert p.tdc_gbar_tau == (0.015,) * 3
+    assert p.k_p == (9.0,) * 3 and p.k_q == (9.0,) * 3 and p.k_v == (4.242,) * 3 and p.k_omega == (4.242,) * 3
+    assert p.lpf_cutoff == 5.0 and p.actuator_time_constant == 0.02
+    assert dataclasses.replace(p, inner_mode="tdc").effective_gbar()[3:] == (0.015,) * 3
+    assert inner_params_from_dict(inner_params_to_dict(p)) == p
+
+
+@pytest.mark.parametrize("d, words", [
+    ({"k_pp": [1.0, 1.0, 1.0]}, ["unknown", "k_pp"]),
+    ({"k_p": [-1.0, 1.0, 1.0]}, ["k_p", "range"]),
+    ({"gbar_fz": 0.0}, ["gbar_fz", "(0.0"]),
+    ({"k_v": [1.0, 1.0]}, ["k_v", "3 entries"]),
+    ({"q2": [1.0] * 5}, ["q2", "6 entries"]),
+    ({"u_min": 500.0, "u_max": 400.0}, ["u_min", "u_max"]),
+    ({"u_min": -1.0}, ["u_min", "range"]),
+    ({"inner_mode": "pid"}, ["inner_mode", "tdcqp"]),
+    ({"qp_max_iter": 0}, ["qp_max_iter"]),
+    ({"lpf_cutoff": 600.0}, ["lpf_cutoff", "Nyquist"]),
+    ({"idle_before_first_horizon": 1}, ["idle_before_first_horizon"]),
+])
+def test_params_rejected_with_clear_message(d, words):
+    with pytest.raises(ValueError) as e:
+        inner_params_from_dict(d)
+    for w in words:
+        assert w in str(e.value)
+
+
+def test_u_bounds_outside_vehicle_rejected():
+    p = dataclasses.replace(P, use_vehicle_u_bounds=False, u_min=100.0, u_max=11000.0)
+    with pytest.raises(ValueError, match="u_min"):
+        InnerLoop(VEH, p)
+    InnerLoop(VEH, dataclasses.replace(p, u_min=500.0))
+    with pytest.raises(ValueError, match="u2"):
+        InnerLoop(VEH, dataclasses.replace(P, u2=(1e-8,) * 7))
+
+
+def test_gbar_same_order_as_cf_over_m():
+    """Hz^2 units: gbar_fz = 6e-4 is the order of c_f/m (3.3e-4), gbar_tau that of c_f/J."""
+    cf = VEH.thrust_coefficient_u
+    assert 1.0 < P.gbar_fz / (cf / VEH.mass) < 3.0
+    assert 1.0 < P.gbar_tau[0] / (cf / VEH.inertia[0, 0]) < 4.0
+
+
+# --------------------------------------------------------------------------- laws
+def test_gain_matrices_and_pinv():
+    rng = np.random.default_rng(1)
+    G = VEH.allocation_matrix()
+    Gp = np.linalg.pinv(G)
+    for _ in range(5):
+        R = random_rotation(rng)
+        Rbar = np.eye(6)
+        Rbar[:3, :3] = R
+        Gt = laws.tdc_gain_matrix(GBAR, R, G)
+        assert np.allclose(Gt, np.diag(GBAR) @ Rbar @ G, atol=1e-15)
+        assert np.allclose(laws.tdc_gain_pinv(GBAR, R, Gp), np.linalg.pinv(Gt), rtol=1e-9, atol=1e-6)
+        M = VEH.generalized_inertia()
+        cf = VEH.thrust_coefficient_u
+        Gi = laws.indi_gain_matrix(M, cf, R, G)
+        assert np.allclose(Gi, np.linalg.inv(M) @ (cf * Rbar @ G))
+        assert np.allclose(laws.indi_gain_pinv(M, cf, R, Gp), np.linalg.pinv(Gi), rtol=1e-9, atol=1e-6)
+
+
+def test_indi_gain_is_the_nominal_model_input_gain():
+    """(13): G~(x0) du is exactly the nominal model's acceleration increment."""
+    m = NominalModel(VEH)
+    M = VEH.generalized_inertia()
+    q = quat.from_euler_rpy(0.2, -0.1, 0.7)
+    om = np.array([0.3, -0.2, 0.5])
+    u = VEH.hover_input()
+    du = np.linspace(-300.0, 300.0, 6)
+    Gi = laws.indi_gain_matrix(M, VEH.thrust_coefficient_u, quat.to_rotation_matrix(q), VEH.allocation_matrix())
+    assert np.allclose(m.acceleration(q, om, u + du) - m.acceleration(q, om, u), Gi @ du, atol=1e-12)
+
+
+def test_qp_matrices_equal_direct_expansion_of_14a():
+    rng = np.random.default_rng(2)
+    for _ in range(20):
+        Gt = laws.tdc_gain_matrix(GBAR, random_rotation(rng), VEH.allocation_matrix())
+        q2 = rng.uniform(0.5, 2.0, 6)
+        u2 = rng.uniform(1e-9, 1e-7, 6)
+        x0, nu = rng.standard_normal(6), rng.standard_normal(6)
+        H, g = laws.qp_matrices(Gt, q2, u2, x0, nu)
+        assert np.allclose(H, Gt.T @ np.diag(q2) @ Gt + np.diag(u2), rtol=1e-12, atol=0)
+        assert np.allclose(g, 2.0 * Gt.T @ np.diag(q2) @ (x0 - nu), rtol=1e-12, atol=0)
+
+        def cost(du):
+            e = x0 + Gt @ du - nu
+            return e @ (q2 * e) + du @ (u2 * du)
+        for _ in range(3):
+            du = rng.uniform(-3000.0, 3000.0, 6)
+            assert math.isclose(cost(du), du @ H @ du + g @ du + cost(np.zeros(6)), rel_tol=1e-9)
+
+
+@pytest.mark.parametrize("skip", [False, True])
+def test_qp_equals_law_11_when_unconstrained(skip):
+    """No bound active and U_2 -> 0: the QP answer is TDC (11), to 1e-6 (Hz^2)."""
+    rng = np.random.default_rng(3)
+    G = VEH.allocation_matrix()
+    Gp = np.linalg.pinv(G)
+    qp = make_qp(laws.QpSettings(skip_unconstrained=skip))
+    for _ in range(50):
+        R = random_rotation(rng)
+        Gt = laws.tdc_gain_matrix(GBAR, R, G)
+        u0 = rng.uniform(4000.0, 7000.0, 6)
+        x0 = rng.standard_normal(6)
+        nu = x0 + Gt @ rng.uniform(-500.0, 500.0, 6)       # reachable increment inside the box
+        u_qp, r = laws.law_tdcqp(qp, Gt, np.ones(6), np.full(6, 1e-16), u0, x0, nu, VEH.u_min, VEH.u_max)
+        u_tdc = laws.law_incremental(u0, x0, nu, laws.tdc_gain_pinv(GBAR, R, Gp))
+        assert r.status == laws.QP_SOLVED
+        assert np.max(np.abs(u_qp - u_tdc)) < 1e-6
+        if not skip:
+            assert r.iterations > 0 and r.method.startswith("proxqp")
+
+
+def bvls(H, g, lo, hi):
+    """Reference: (15)-(17) as a bounded least-squares problem (scipy BVLS)."""
+    L = np.linalg.cholesky(H)          # du^T H du + g^T du = ||L^T du + L^-1 g / 2||^2 + c
+    b = -np.linalg.solve(L, 0.5 * g)
+    return scipy.optimize.lsq_linear(L.T, b, bounds=(lo, hi), method="bvls", tol=1e-14).x
+
+
+def test_qp_property_command_inside_bounds_and_optimal():
+    """Many random and saturated problems: u* in [u_min, u_max] always, and u* is the minimiser."""
+    rng = np.random.default_rng(4)
+    G = VEH.allocation_matrix()
+    qp = make_qp()
+    qp_raw = make_qp(laws.QpSettings(polish=False, skip_unconstrained=False))
+    n_active = 0
+    for k in range(300):
+        R = random_rotation(rng)
+        Gt = laws.tdc_gain_matrix(GBAR, R, G)
+        u0 = rng.uniform(VEH.u_min - 500.0, VEH.u_max + 500.0, 6)     # even outside (windup)
+        x0 = rng.standard_normal(6) * 5.0
+        nu = rng.standard_normal(6) * (50.0 if k % 2 else 2.0)          # often far out of reach
+        for solver in (qp, qp_raw):
+            u, r = laws.law_tdcqp(solver, Gt, np.ones(6), np.full(6, 1e-8), u0, x0, nu, VEH.u_min, VEH.u_max)
+            assert np.all(np.isfinite(u))
+            assert np.all(u >= VEH.u_min - 1e-9) and np.all(u <= VEH.u_max + 1e-9)
+            cmd = np.sqrt(np.clip(u, VEH.u_min, VEH.u_max)) * 2 * np.pi
+            assert np.all(cmd >= VEH.speed_min - 1e-6) and np.all(cmd <= VEH.speed_max + 1e-6)
+        H, g = laws.qp_matrices(Gt, np.ones(6), np.full(6, 1e-8), x0, nu)
+        lo, hi = laws.qp_bounds(u0, VEH.u_min, VEH.u_max)
+        ref = bvls(H, g, lo, hi)
+        _, r = laws.law_tdcqp(qp, Gt, np.ones(6), np.full(6, 1e-8), u0, x0, nu, VEH.u_min, VEH.u_max)
+        f = lambda d: d @ H @ d + g @ d  # noqa: E731
+        assert f(r.du) <= f(ref) + 1e-9 * (1.0 + abs(f(ref)))
+        assert np.max(np.abs(r.du - ref)) < 1e-3          # Hz^2, on inputs of ~1e4
+        assert r.polished
+        n_active += np.any(np.isclose(r.du, lo) | np.isclose(r.du, hi))
+    assert n_active > 100          # the property test does exercise saturation
+
+
+def test_polish_finds_exact_box_qp_minimiser():
+    rng = np.random.default_rng(5)
+    for _ in range(100):
+        A = rng.standard_normal((6, 6))
+        Pm = A.T @ A + 0.1 * np.eye(6)
+        q = rng.standard_normal(6) * 5
+        lo, hi = -np.ones(6), np.ones(6)
+        z = laws.polish_box_qp(Pm, q, lo, hi, np.zeros(6), max_iter=50)
+        ref = bvls(Pm / 2, q, lo, hi)
+        if z is not None:
+            assert np.max(np.abs(z - ref)) < 1e-8
+
+
+# --------------------------------------------------------------------------- filters
+def test_butterworth_matches_scipy():
+    dt = 1e-3
+    b, a = scipy.signal.butter(2, 5.0, fs=1.0 / dt)
+    f = Butterworth2(5.0, dt, 2)
+    assert np.allclose(f.b, b) and np.allclose(f.a, a)
+    x = np.random.default_rng(6).standard_normal((500, 2))
+    y = np.array([f.step(xi) for xi in x])
+    assert np.allclose(y, scipy.signal.lfilter(b, a, x, axis=0), atol=1e-12)
+    w, h = scipy.signal.freqz(b, a, worN=[5.0], fs=1.0 / dt)
+    assert abs(abs(h[0]) - 1 / math.sqrt(2)) < 1e-9          # -3 dB at f
+
+
+def test_actuator_model_first_order():
+    lag = FirstOrderLag(0.02, 1e-3, 1)
+    lag.reset([0.0])
+    y = [lag.step(np.array([1.0]))[0] for _ in range(20)]
+    assert math.isclose(y[-1], 1 - math.exp(-1.0), rel_tol=1e-12)   # 63 % after tau_1
+
+
+# --------------------------------------------------------------------------- reference
+def _horizon(t0=1.0, dt=0.05):
+    s0 = np.zeros(13)
+    s1 = np.zeros(13)
+    s0[0:3], s1[0:3] = [0.0, 0.1, 1.0], [0.05, 0.3, 1.1]
+    s0[3:7] = quat.from_euler_rpy(0.0, 0.0, 0.1)
+    s1[3:7] = quat.from_euler_rpy(0.1, -0.05, 0.4)
+    s0[7:10], s1[7:10] = [0.1, 0.2, 0.0], [0.2, 0.1, 0.3]
+    s0[10:13], s1[10:13] = [0.0, 0.1, 0.2], [0.3, 0.0, -0.1]
+    states = np.vstack([s0, s1, s1])
+    inputs = np.vstack([np.full(6, 5000.0), np.linspace(4000, 6000, 6)])
+    return Horizon(t0=t0, dt=dt, states=states, inputs=inputs)
+
+
+def test_interpolation_exact_at_nodes_and_on_the_sphere():
+    h = _horizon()
+    it = HorizonInterpolator(h)
+    for t, k in ((h.t0, 0), (h.t0 + h.dt, 1)):
+        r = it(t)
+        x = h.states[k]
+        assert np.allclose(r.p, x[0:3], atol=1e-15) and np.allclose(r.v, x[7:10], atol=1e-15)
+        assert np.allclose(r.omega, x[10:13], atol=1e-15) and np.allclose(r.u, h.inputs[k], atol=1e-9)
+        assert np.allclose(r.q, x[3:7], atol=1e-12)
+    r = it(h.t0 + 0.5 * h.dt)
+    assert np.allclose(r.p, 0.5 * (h.states[0, 0:3] + h.states[1, 0:3]))
+    assert np.allclose(r.q, quat.slerp(h.states[0, 3:7], h.states[1, 3:7], 0.5), atol=1e-12)
+    assert math.isclose(np.linalg.norm(r.q), 1.0, rel_tol=1e-12)
+    assert np.allclose(it(h.t0 - 1.0).p, h.states[0, 0:3]) and np.allclose(it(h.t0 + 1.0).p, h.states[1, 0:3])
+
+
+def test_reference_acceleration_inverts_model_2():
+    m = NominalModel(VEH)
+    inv = ModelInverse(VEH)
+    q = quat.from_euler_rpy(0.3, 0.1, -0.5)
+    om = np.array([0.4, -0.3, 1.0])
+    u = np.linspace(3000, 8000, 6)
+    assert np.allclose(inv.acceleration(quat.to_rotation_matrix(q), om, u), m.acceleration(q, om, u), atol=1e-12)
+
+
+def test_pd_action_12_and_attitude_error_frame():
+    q = quat.from_euler_rpy(0.0, 0.0, math.pi / 2)
+    q_ref = quat.multiply(q, quat.from_axis_angle([1, 0, 0], 0.1))     # roll about the body x axis
+    e = attitude_error_body(q, q_ref)
+    assert np.allclose(e, [math.sin(0.05), 0.0, 0.0], atol=1e-12)    # body x, vector part as (4)
+    assert np.allclose(e, -quat.error_vector(quat.conjugate(q), quat.conjugate(q_ref)), atol=1e-12) or \
+        np.allclose(e, quat.error_vector(quat.conjugate(q), quat.conjugate(q_ref)), atol=1e-12)
+    ref = hover_reference([1.0, 2.0, 3.0], q, VEH.hover_input())
+    ref.acceleration = np.arange(6.0)
+    nu = pd_acceleration(ref, np.array([1.0, 2.0, 2.0]), ref.q, np.array([0.0, 0.0, 0.5]), np.zeros(3),
+                         np.full(3, 9.0), np.full(3, 4.242), np.full(3, 9.0), np.full(3, 4.242))
+    assert np.allclose(nu, np.arange(6.0) + np.array([0, 0, 9.0 - 0.5 * 4.242, 0, 0, 0]))
+
+
+# --------------------------------------------------------------------------- estimator
+def _estimator_run(seconds=4.0, latency=0.005, seed=7):
+    veh = VEH
+    plant = TruthPlant(veh)
+    rng = np.random.default_rng(seed)
+    sens = Sensors(plant, rng, mocap_latency=latency)
+    est = StateEstimator(EstimatorParams(gravity=veh.gravity))
+    # an input that makes the vehicle move and rotate (no controller: open loop, short)
+    hover = veh.hover_input()
+    G = veh.allocation_matrix()
+    errs = []
+    for k in range(int(seconds * 1000)):
+        t = k * 1e-3
+        wrench = np.array([0.3 * math.sin(2 * t), 0.2 * math.cos(3 * t), 0.0, 0.02 * math.sin(5 * t),
+                           -0.02 * math.cos(4 * t), 0.01])
+        u = hover + np.linalg.pinv(G) @ wrench / veh.thrust_coefficient_u
+        plant.step(2 * np.pi * np.sqrt(np.clip(u, veh.u_min, veh.u_max)))
+        f, g = sens.imu()
+        est.on_imu(t + 1e-3, f, g)
+        for m in sens.mocap(t + 1e-3):
+            est.on_mocap(*m)
+        if k > 500:
+            x = plant.x
+            e = est.estimate()
+            q_err = quat.error_vector(e.q, x[3:7])
+            errs.append(np.concatenate((e.p - x[0:3], e.v - x[7:10], 2 * q_err, e.omega - x[10:13])))
+    return np.array(errs), est
+
+
+def test_estimator_converges_under_configured_noise():
+    errs, est = _estimator_run()
+    rms = np.sqrt(np.mean(errs ** 2, axis=0))
+    assert est.valid and est.counters["mocap_late"] > 0            # latency handled at the sample time
+    assert np.all(rms[0:3] < 1.5e-3), rms                           # m   (mocap noise 0.5 mm)
+    assert np.all(rms[3:6] < 0.05), rms                             # m/s
+    assert np.all(rms[6:9] < 3e-3), rms                             # rad (mocap noise 2 mrad)
+    assert np.all(rms[9:12] < 5e-3), rms                            # rad/s (gyro noise 3 mrad/s)
+    assert np.all(np.abs(np.mean(errs[:, 0:3], axis=0)) < 1e-3)      # no bias in position
+
+
+def test_estimator_rejects_non_finite_and_initialises_on_mocap():
+    est = StateEstimator()
+    assert not est.estimate().valid
+    assert not est.on_mocap(0.0, [np.nan, 0, 0], [1, 0, 0, 0])
+    assert est.on_imu(0.001, [0, 0, 9.81], [0, 0, 0])
+    assert not est.on_imu(0.002, [np.inf, 0, 0], [0, 0, 0])
+    assert est.on_mocap(0.001, [1.0, 2.0, 3.0], [1, 0, 0, 0])
+    e = est.estimate()
+    assert e.valid and np.allclose(e.p, [1, 2, 3]) and np.all(np.isfinite(e.q))
+
+
+# --------------------------------------------------------------------------- the loop
+def _closed_loop(mode, seconds, amp=0.0, fmax=0.3, dur=10.0, mismatch=None, horizon=True, seed=0, **over):
+    params = dataclasses.replace(P, inner_mode=mode, **over)
+    loop = InnerLoop(VEH, params)
+    plant = TruthPlant(VEH.perturbed(mismatch))
+    sens = Sensors(plant, np.random.default_rng(seed))
+    des = lambda t: chirp_position(t, amp, fmax, dur)  # noqa: E731
+    outs, errs = [], []
+    for k in range(int(seconds * 1000)):
+        t = k * 1e-3
+        f, g = sens.imu()
+        loop.on_imu(t, f, g)
+        for m in sens.mocap(t):
+            loop.on_mocap(*m)
+        if horizon and k % 10 == 0:
+            loop.on_horizon(feedforward_horizon(VEH, t, des))
+        out = loop.step(t)
+        assert np.all(np.isfinite(out.command_rad_s))
+        assert np.all(out.command_rad_s >= VEH.speed_min - 1e-6) and np.all(out.command_rad_s <= VEH.speed_max + 1e-6)
+        plant.step(out.command_rad_s)
+        outs.append(out)
+        errs.append(plant.x[0:3] - des(t)[0])
+    return loop, outs, np.array(errs), plant
+
+
+@pytest.mark.parametrize("mode", ["none", "tdc", "tdcqp", "indi"])
+def test_closed_loop_hover_all_modes(mode):
+    loop, outs, errs, plant = _closed_loop(mode, 2.0, mismatch={"mass_scale": 1.05} if mode != "none" else None)
+    assert isinstance(outs[-1], InnerOutput)
+    # 'none' has no feedback at all here (the stand-in horizon is pure feed-forward, no NMPC):
+    # the drop of the first idle milliseconds is never corrected, only bounded
+    assert np.max(np.abs(errs[-500:])) < (0.5 if mode == "none" else 0.05)
+    assert not outs[-1].holding_hover and outs[-1].horizon_age <= 0.01 + 1e-9
+    if mode == "tdcqp":
+        assert all(o.qp_status == laws.QP_SOLVED for o in outs[200:])
+    est = loop.estimate()
+    assert np.allclose(est.p, plant.x[0:3], atol=0.01)
+
+
+def test_tdcqp_compensates_mass_mismatch_better_than_none():
+    _, _, e_none, _ = _closed_loop("none", 2.5, mismatch={"mass_scale": 1.1})
+    _, _, e_qp, _ = _closed_loop("tdcqp", 2.5, mismatch={"mass_scale": 1.1})
+    assert abs(np.mean(e_qp[-500:, 2])) < 0.3 * abs(np.mean(e_none[-500:, 2]))
+
+
+def test_saturated_flight_tdcqp_inside_bounds_tdc_leaves_them():
+    _, outs, _, _ = _closed_loop("tdcqp", 2.0, amp=1.0, fmax=1.2, dur=4.0, mismatch={"mass_scale": 1.15})
+    assert sum(o.at_limit.any() for o in outs) > 300
+    for o in outs:
+        assert np.all(o.u >= VEH.u_min - 1e-9) and np.all(o.u <= VEH.u_max + 1e-9)
+    _, outs_tdc, _, _ = _closed_loop("tdc", 2.0, amp=1.0, fmax=1.2, dur=4.0, mismatch={"mass_scale": 1.15})
+    assert any(np.any(o.u > VEH.u_max + 1.0) or np.any(o.u < VEH.u_min - 1.0) for o in outs_tdc)
+
+
+def test_idle_before_first_horizon_then_hover_hold_when_stale():
+    loop = InnerLoop(VEH, P)
+    plant = TruthPlant(VEH)
+    sens = Sensors(plant, np.random.default_rng(1))
+    for k in range(30):
+        t = k * 1e-3
+        f, g = sens.imu()
+        loop.on_imu(t, f, g)
+        for m in sens.mocap(t):
+            loop.on_mocap(*m)
+        out = loop.step(t)
+        assert out.holding_hover and np.allclose(out.command_rad_s, VEH.speed_min, rtol=1e-6)
+        assert out.status_message
+    des = lambda t: chirp_position(t, 0.0, 0.3, 10.0)  # noqa: E731
+    loop.on_horizon(feedforward_horizon(VEH, 0.03, des))
+    t = 0.031
+    loop.on_imu(t, *sens.imu())
+    out = loop.step(t)
+    assert not out.holding_hover and abs(out.horizon_age - 0.001) < 1e-9
+    t = 0.03 + 0.05 + P.horizon_timeout + 0.002          # node-1 time + timeout passed
+    loop.on_imu(t, *sens.imu())
+    out = loop.step(t)
+    assert out.holding_hover and "stale" in out.status_message
+    assert np.all(out.u >= VEH.u_min) and np.all(out.u <= VEH.u_max)
+
+
+def test_invalid_horizon_rejected_and_nan_never_reaches_command():
+    loop, outs, _, _ = _closed_loop("tdcqp", 0.2)
+    bad = feedforward_horizon(VEH, 0.2, lambda t: chirp_position(t, 0.0, 0.3, 10.0))
+    bad.states[0, 0] = np.nan
+    assert not loop.on_horizon(bad)
+    # poison the filter state: the loop must fall back to a bounded command and recover
+    loop.lpf._z1[:] = np.nan
+    loop.on_imu(0.2005, [0.0, 0.0, 9.81], [0.0, 0.0, 0.0])
+    out = loop.step(0.2005)
+    assert np.all(np.isfinite(out.command_rad_s)) and "non-finite" in out.status_message
+    assert "horizon rejected" in out.status_message
+    loop.on_imu(0.2015, [0.0, 0.0, 9.81], [0.0, 0.0, 0.0])
+    out = loop.step(0.2015)
+    assert np.all(np.isfinite(out.u)) and "non-finite" not in out.status_message

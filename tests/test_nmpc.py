@@ -1,0 +1,249 @@
+"""NMPC of Sec. III (tdcqp_nmpc): parameters, generated-code cache, closed loops with the
+nominal model as plant (RK4 at 5 ms, zero-order hold of inputs[0] over 10 ms, NMPC at
+100 Hz), RTI vs converged, dynamics feasibility, bounds, infeasible references."""
+import numpy as np
+import pytest
+
+from tdcqp_core import quaternion as quat
+from tdcqp_core.horizon import STATUS_FAILED, STATUS_INVALID_INPUT, STATUS_MAX_ITERATIONS, STATUS_OK, Horizon
+from tdcqp_core.model import NominalModel, hover_state
+from tdcqp_core.trajectories import (DesiredState, chirp_trajectory, hover_trajectory,
+                                     trajectory_from_dict)
+from tdcqp_core.vehicle import load_vehicle
+from tdcqp_nmpc.params import default_nmpc_params, nmpc_params_from_dict, to_dict
+from tdcqp_nmpc.solver import Nmpc
+
+VEHICLE = load_vehicle()
+MODEL = NominalModel(VEHICLE)
+
+
+@pytest.fixture(scope="module")
+def params(tmp_path_factory):
+    return default_nmpc_params().replace(cache_dir=str(tmp_path_factory.mktemp("nmpc_cache")))
+
+
+@pytest.fixture(scope="module")
+def rti(params):
+    return Nmpc(VEHICLE, params)
+
+
+@pytest.fixture(scope="module")
+def converged(params):
+    return Nmpc(VEHICLE, params.replace(mode="converged"))
+
+
+def closed_loop(nmpc, traj, T, x0=None, every=None):
+    """Run NMPC + nominal plant for T s; returns times, states, horizons."""
+    nmpc.reset()
+    nmpc.set_trajectory(traj)
+    x = hover_state((0.0, 0.0, 1.0)) if x0 is None else np.array(x0, float)
+    ts, xs, hs = [], [], []
+    for i in range(int(round(T / 0.01))):
+        t = 0.01 * i
+        h = nmpc.solve(t, x)
+        assert isinstance(h, Horizon)
+        h.validate(VEHICLE.n_rotors)
+        check_bounds(h)
+        if every is not None:
+            every(t, x, h)
+        hs.append(h)
+        for _ in range(2):
+            x = MODEL.rk4_step(x, h.inputs[0], 0.005)
+        ts.append(t + 0.01)
+        xs.append(x.copy())
+    return np.array(ts), np.array(xs), hs
+
+
+def check_bounds(h):
+    assert np.all(h.inputs >= VEHICLE.u_min) and np.all(h.inputs <= VEHICLE.u_max)
+
+
+# --- parameters -----------------------------------------------------------------------
+def test_default_params_are_table_I():
+    p = default_nmpc_params()
+    assert p.q_position == (250.0,) * 3 and p.q_attitude == (10.0,) * 3
+    assert p.q_velocity == (5.0,) * 3 and p.q_angular_velocity == (0.1,) * 3
+    assert p.u_weight == (1e-8,) * 6 and p.N == 20 and p.dt == 0.05
+    assert p.mode == "rti" and p.rate_hz == 100.0 and p.terminal_scale == 1.0
+    assert nmpc_params_from_dict(to_dict(p)) == p
+
+
+@pytest.mark.parametrize("key, value", [
+    ("weights.position", [1.0, 2.0]), ("weights.velocity", [-1.0, 0.0, 0.0]),
+    ("weights.input", [0.0] * 6), ("horizon.nodes", 1), ("horizon.nodes", 2.5),
+    ("horizon.dt", 0.0), ("solver.mode", "sqp"), ("solver.qp_solver", "gurobi"),
+    ("codegen.enabled", "yes"), ("solver.rate_hz", -1.0), ("weights.postion", [1, 1, 1]),
+])
+def test_invalid_params_name_the_parameter(key, value):
+    d = to_dict(default_nmpc_params())
+    d[key] = value
+    with pytest.raises(ValueError, match=key.replace(".", r"\.")):
+        nmpc_params_from_dict(d)
+
+
+def test_weights_are_required():
+    d = to_dict(default_nmpc_params())
+    del d["weights.position"]
+    with pytest.raises(ValueError, match="weights.position"):
+        nmpc_params_from_dict(d)
+
+
+def test_input_weight_length_must_match_rotors(params):
+    with pytest.raises(ValueError, match="weights.input"):
+        Nmpc(VEHICLE, params.replace(u_weight=(1e-8,) * 4))
+
+
+# --- generated code cache ---------------------------------------------------------------
+def test_second_construction_loads_from_cache(rti, params):
+    again = Nmpc(VEHICLE, params)
+    assert again.compiled is False and again.cache_path == rti.cache_path and rti.cache_path.exists()
+    other = Nmpc(VEHICLE.perturbed({"mass_scale": 1.1}), params)   # another model: another key
+    assert other.cache_path != rti.cache_path
+
+
+# --- closed loops ---------------------------------------------------------------------------
+def test_hover_converges_from_a_displaced_tilted_state(rti):
+    x0 = hover_state((0.3, -0.2, 0.7))
+    x0[3:7] = quat.from_euler_rpy(0.2, -0.15, 0.3)
+    x0[7:10] = [0.5, 0.0, -0.3]
+    ts, xs, hs = closed_loop(rti, hover_trajectory((0.0, 0.0, 1.0)), 4.0, x0)
+    assert np.linalg.norm(xs[-1, 0:3] - [0, 0, 1]) < 5e-3
+    assert np.linalg.norm(xs[-1, 7:10]) < 5e-3 and np.linalg.norm(xs[-1, 10:13]) < 5e-3
+    assert np.linalg.norm(quat.error_vector(xs[-1, 3:7], quat.IDENTITY)) < 5e-3
+    assert np.allclose(hs[-1].inputs[0], VEHICLE.hover_input(), rtol=1e-3)
+    assert all(h.status == STATUS_OK for h in hs)
+
+
+def test_one_metre_step_settles(rti):
+    traj = trajectory_from_dict({"trajectory.type": "step", "trajectory.duration": 10.0,
+                                 "trajectory.step_time": 0.5, "trajectory.step_offset": [0.0, 1.0, 0.0],
+                                 "trajectory.takeoff_duration": 0.0, "trajectory.takeoff_hold": 0.0})
+    ts, xs, hs = closed_loop(rti, traj, 4.5)
+    y = xs[:, 1]
+    assert y.max() < 1.15                                   # bounded overshoot
+    settled = ts >= 3.0
+    assert np.abs(y[settled] - 1.0).max() < 0.02            # within 2 cm 2.5 s after the step
+    assert np.abs(xs[-1, 0:3] - [0, 1, 1]).max() < 5e-3
+    assert all(h.status == STATUS_OK for h in hs)
+
+
+def test_rti_and_converged_give_the_same_closed_loop_on_a_chirp(rti, converged):
+    """Tolerance: 1 mm in position, 0.5 % of u_max in inputs (measured: ~3e-5 m, ~4 Hz^2)."""
+    traj = chirp_trajectory(amplitude=1.0, peak_frequency=0.5, duration=8.0)
+    _, xr, hr = closed_loop(rti, traj, 4.0)
+    _, xc, hc = closed_loop(converged, traj, 4.0)
+    assert np.abs(xr[:, 0:3] - xc[:, 0:3]).max() < 1e-3
+    ur = np.array([h.inputs[0] for h in hr])
+    uc = np.array([h.inputs[0] for h in hc])
+    assert np.abs(ur - uc).max() < 5e-3 * VEHICLE.u_max
+    # and it tracks: the chirp is feasible, the error is small
+    P, _, _ = traj.sample_array(np.arange(1, len(xr) + 1) * 0.01)
+    assert np.abs(xr[:, 0:3] - P).max() < 0.03
+
+
+def test_converged_solution_satisfies_the_dynamics(converged):
+    converged.reset()
+    converged.set_trajectory(chirp_trajectory(peak_frequency=0.5, duration=8.0))
+    x0 = hover_state((0.1, -0.3, 0.9))
+    x0[3:7] = quat.from_euler_rpy(0.1, 0.05, -0.2)
+    h = converged.solve(1.3, x0)
+    assert h.status == STATUS_OK
+    assert np.allclose(h.states[0], x0)
+    X, S = converged.raw_solution
+    ocp = converged.ocp
+    gaps = [np.abs(np.asarray(ocp.F(X[k], S[k])).ravel() - X[k + 1]).max() for k in range(ocp.N)]
+    assert max(gaps) < 1e-6
+    # the same with the numpy model (2) in Hz^2 (RK4 without the renormalisation of rk4_step)
+    for k in range(ocp.N):
+        u = h.inputs[k]
+        f = lambda x: MODEL.f(x, u)  # noqa: E731
+        x = X[k]
+        k1 = f(x); k2 = f(x + 0.025 * k1); k3 = f(x + 0.025 * k2); k4 = f(x + 0.05 * k3)
+        assert np.abs(x + 0.05 / 6 * (k1 + 2 * k2 + 2 * k3 + k4) - X[k + 1]).max() < 1e-6
+
+
+def test_fatrop_matches_ipopt(params, converged):
+    fat = Nmpc(VEHICLE, params.replace(mode="converged", converged_solver="fatrop"))
+    traj = chirp_trajectory(peak_frequency=0.5, duration=8.0)
+    x0 = hover_state((0.0, 0.2, 1.0))
+    for n in (fat, converged):
+        n.reset()
+        n.set_trajectory(traj)
+    hf, hi = fat.solve(2.0, x0), converged.solve(2.0, x0)
+    assert hf.status == STATUS_OK and hi.status == STATUS_OK
+    assert np.abs(hf.inputs - hi.inputs).max() < 1e-3 * VEHICLE.u_max
+    assert np.abs(hf.states - hi.states).max() < 1e-5
+
+
+class ConstantAcceleration:
+    """p_d = 1/2 a t^2 along y: 3 g lateral, dynamically infeasible for the tilted hexarotor."""
+
+    def __init__(self, a=3 * 9.81):
+        self.a = a
+
+    def sample_array(self, ts):
+        ts = np.atleast_1d(ts)
+        P = np.zeros((ts.size, 3)); V = np.zeros((ts.size, 3)); A = np.zeros((ts.size, 3))
+        P[:, 1] = 0.5 * self.a * ts ** 2; P[:, 2] = 1.0
+        V[:, 1] = self.a * ts; A[:, 1] = self.a
+        return P, V, A
+
+    def sample(self, t):
+        P, V, A = self.sample_array(np.array([t]))
+        return DesiredState(P[0], V[0], A[0])
+
+
+def test_infeasible_reference_gives_bounded_inputs_and_no_exception(rti):
+    saturated, violation = [], []
+
+    def watch(t, x, h):
+        saturated.append(np.any(np.isclose(h.inputs, VEHICLE.u_min)) or np.any(np.isclose(h.inputs, VEHICLE.u_max)))
+        violation.append(rti.stats.get("bound_violation", 0.0))
+
+    ts, xs, hs = closed_loop(rti, ConstantAcceleration(), 2.0, every=watch)
+    assert any(saturated)                      # it does push against the bounds
+    assert np.all(np.isfinite(xs))
+    assert max(violation) < 1e-3               # Hz^2: the QP itself keeps the bounds
+    assert all(h.status in (STATUS_OK, STATUS_MAX_ITERATIONS, STATUS_FAILED) for h in hs)
+
+
+def test_qp_itself_respects_bounds_on_a_saturating_chirp(rti):
+    """The clip is a safety net only: the QP's own inputs stay within bounds (hpipm)."""
+    worst = []
+    closed_loop(rti, chirp_trajectory(amplitude=1.0, peak_frequency=0.8, duration=8.0), 3.0,
+                every=lambda t, x, h: worst.append(rti.stats["bound_violation"]))
+    assert max(worst) < 1e-3  # Hz^2, i.e. ~1e-7 of u_max
+
+
+def test_invalid_state_gives_bounded_fallback(rti):
+    rti.reset()
+    rti.set_trajectory(hover_trajectory((0, 0, 1)))
+    good = rti.solve(0.0, hover_state((0, 0, 1)))
+    assert good.status == STATUS_OK
+    for bad in (np.full(13, np.nan), np.zeros(13), np.zeros(12)):
+        h = rti.solve(0.01, bad)
+        assert h.status == STATUS_INVALID_INPUT and h.status_message
+        check_bounds(h)
+        h.validate(VEHICLE.n_rotors)
+    assert rti.solve(0.02, hover_state((0, 0, 1))).status == STATUS_OK
+
+
+def test_reference_at_and_solve_time(rti):
+    traj = chirp_trajectory()
+    rti.reset()
+    rti.set_trajectory(traj)
+    assert np.allclose(rti.reference_at(3.0).p, traj.sample(3.0).p)
+    h = rti.solve(0.0, hover_state((0, 0, 1)))
+    assert 0.0 < h.solve_time < 1.0 and h.t0 == 0.0 and h.dt == 0.05 and h.n_nodes == 20
+
+
+def test_quaternion_sign_flip_of_the_measurement_is_harmless(rti):
+    rti.reset()
+    rti.set_trajectory(hover_trajectory((0, 0, 1)))
+    x = hover_state((0, 0, 1))
+    h1 = rti.solve(0.0, x)
+    x2 = x.copy()
+    x2[3:7] *= -1
+    h2 = rti.solve(0.01, x2)
+    assert h2.status == STATUS_OK
+    assert np.abs(h2.inputs - h1.inputs).max() < 1.0
