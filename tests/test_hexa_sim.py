@@ -170,7 +170,7 @@ def test_hover_with_com_offset_mismatch(vehicle, params):
 def test_motor_time_constant_and_limits(vehicle, params):
     sim = HexaSim(vehicle, quiet(params), seed=0)
     tau = sim.vehicle_true.time_constant
-    w0, w1 = vehicle.speed_min, 600.0
+    w0, w1 = vehicle.speed_min, 0.9 * vehicle.speed_max
     sim.reset(position=(0.0, 0.0, 50.0), rotor_speeds=w0)
     speeds = [sim.rotor_speeds[0]]
     for _ in range(200):

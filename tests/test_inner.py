@@ -73,19 +73,21 @@ def test_params_rejected_with_clear_message(d, words):
 
 
 def test_u_bounds_outside_vehicle_rejected():
-    p = dataclasses.replace(P, use_vehicle_u_bounds=False, u_min=100.0, u_max=11000.0)
+    p = dataclasses.replace(P, use_vehicle_u_bounds=False, u_min=0.5 * VEH.u_min, u_max=1.1 * VEH.u_max)
     with pytest.raises(ValueError, match="u_min"):
         InnerLoop(VEH, p)
-    InnerLoop(VEH, dataclasses.replace(p, u_min=500.0))
+    InnerLoop(VEH, dataclasses.replace(p, u_min=2.0 * VEH.u_min, u_max=0.9 * VEH.u_max))
     with pytest.raises(ValueError, match="u2"):
         InnerLoop(VEH, dataclasses.replace(P, u2=(1e-8,) * 7))
 
 
 def test_gbar_same_order_as_cf_over_m():
-    """Hz^2 units: gbar_fz = 6e-4 is the order of c_f/m (3.3e-4), gbar_tau that of c_f/J."""
+    """Hz^2 units: gbar_fz = 6e-4 is the order of c_f/m, gbar_tau that of c_f/J (the ideal
+    TDC gains, Sec. IV-A), and above half of them, the TDE stability bound r = c_f/(m gbar) < 2."""
     cf = VEH.thrust_coefficient_u
-    assert 1.0 < P.gbar_fz / (cf / VEH.mass) < 3.0
-    assert 1.0 < P.gbar_tau[0] / (cf / VEH.inertia[0, 0]) < 4.0
+    assert 0.5 < P.gbar_fz / (cf / VEH.mass) < 3.0
+    assert 0.5 < P.gbar_tau[0] / (cf / VEH.inertia[0, 0]) < 3.0
+    assert 0.5 < P.gbar_tau[2] / (cf / VEH.inertia[2, 2]) < 3.0
 
 
 # --------------------------------------------------------------------------- laws
@@ -148,9 +150,9 @@ def test_qp_equals_law_11_when_unconstrained(skip):
     for _ in range(50):
         R = random_rotation(rng)
         Gt = laws.tdc_gain_matrix(GBAR, R, G)
-        u0 = rng.uniform(4000.0, 7000.0, 6)
+        u0 = rng.uniform(0.3, 0.7, 6) * VEH.u_max
         x0 = rng.standard_normal(6)
-        nu = x0 + Gt @ rng.uniform(-500.0, 500.0, 6)       # reachable increment inside the box
+        nu = x0 + Gt @ rng.uniform(-0.1, 0.1, 6) * VEH.u_max  # reachable increment inside the box
         u_qp, r = laws.law_tdcqp(qp, Gt, np.ones(6), np.full(6, 1e-16), u0, x0, nu, VEH.u_min, VEH.u_max)
         u_tdc = laws.law_incremental(u0, x0, nu, laws.tdc_gain_pinv(GBAR, R, Gp))
         assert r.status == laws.QP_SOLVED

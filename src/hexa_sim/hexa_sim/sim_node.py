@@ -4,10 +4,11 @@ Publishes /clock, imu, mocap/pose, rotor_speeds, ground_truth, /diagnostics;
 subscribes rotor_speed_cmd (and, in lockstep, watches mpc/horizon).
 
 clock_mode:
-  lockstep  tick k -> k+1 only when the command stamped t_k has arrived (and,
-            on NMPC ticks, the horizon stamped t_k): results do not depend on
-            the machine's speed.  Event driven, so the whole graph can spin in
-            one executor.
+  lockstep  the physics steps to the next tick only when the IMU sample last
+            sent (stamped t_j, delivered at t_j + one tick) has been answered by
+            a command stamped t_j (and, if t_j is on the NMPC grid, by a horizon
+            stamped t_j): results do not depend on the machine's speed.  Event
+            driven, so the whole graph can spin in one executor.
   realtime  the physics follows the wall clock; commands are applied as they
             come; a tick whose command has not arrived is a counted deadline miss.
 """
@@ -99,7 +100,8 @@ class SimNode(Node):
         self.create_subscription(MpcHorizon, "mpc/horizon", self._on_horizon, _qos())
 
         self.rejects = RejectCounter(self.get_logger())
-        self.k = 0                                   # index of the tick last published
+        self.k = 0                                   # index of the tick last published (sim time k dt)
+        self.awaited = None                          # tick (stamp) of the last IMU sample sent, to be answered
         self.cmd = np.zeros(self.n_rotors)           # rad/s, applied until replaced
         self.cmd_tick = -1                           # tick of the last command received
         self.horizon_tick = -1
@@ -143,14 +145,19 @@ class SimNode(Node):
 
     # --- lockstep -----------------------------------------------------------
     def _ready(self) -> bool:
-        if self.cmd_tick < self.k:
+        """Has the IMU sample last sent (stamp t_j) been answered by a command stamped t_j,
+        and, if t_j is on the NMPC grid, by a horizon stamped t_j?"""
+        j = self.awaited
+        if j is None:  # no IMU sample on this tick: nothing to wait for
+            return True
+        if self.cmd_tick < j:
             return False
-        if self.p["lockstep.wait_for_horizon"] and self.k % self.nmpc_every == 0:
-            return self.horizon_tick >= self.k
+        if self.p["lockstep.wait_for_horizon"] and j % self.nmpc_every == 0:
+            return self.horizon_tick >= j
         return True
 
     def _lockstep_advance(self) -> None:
-        if self.state == STATE_RUNNING and self._ready():
+        while self.state == STATE_RUNNING and self._ready():
             self._step_and_publish()
 
     def _controllers_present(self) -> bool:
@@ -173,8 +180,9 @@ class SimNode(Node):
                 self._fail(f"no controllers after {self.p['lockstep.start_timeout']} s")
         elif self.state == STATE_RUNNING and now - self._last_progress > self.p["lockstep.resend_period"]:
             # a lost message must not stall the run: re-send the current tick
-            self.get_logger().warning(f"lockstep: no answer for tick {self.k} (t={self.k * self.dt:.3f} s), re-sending")
-            self._publish_outputs(self._last_outputs)
+            self.get_logger().warning(f"lockstep: no answer to the IMU sample of tick {self.awaited} "
+                                      f"(t={self.k * self.dt:.3f} s), re-sending")
+            self._publish_outputs(self._last_outputs, imu_only=True)
             self._last_progress = now
 
     # --- realtime -----------------------------------------------------------
@@ -191,7 +199,7 @@ class SimNode(Node):
         now = time.monotonic()
         # catch up on every tick that is due, so sim time tracks the wall clock
         while self.state == STATE_RUNNING and now >= self._rt_next + self.dt:
-            if self.cmd_tick < self.k:
+            if self.awaited is not None and self.cmd_tick < self.awaited:
                 self.deadline_misses += 1
             self._step_and_publish()
             self._rt_next += self.dt
@@ -214,15 +222,19 @@ class SimNode(Node):
             self.get_logger().info(f"finished at t={self.k * self.dt:.3f} s")
             self._publish_diagnostics()
 
-    def _publish_outputs(self, out) -> None:
+    def _publish_outputs(self, out, imu_only: bool = False) -> None:
         self._last_outputs = out
         t = self.k * self.dt
         clock, imu, pose, rotors, truth = self._msgs
+        if out is None:
+            return
+        if imu_only:
+            if out.imu is not None:
+                self.pub_imu.publish(imu)
+            return
         rosio.sec_to_stamp(t, clock.clock)
         self.pub_clock.publish(clock)
         self.published["/clock"] += 1
-        if out is None:
-            return
         if out.rotor_speeds is not None:
             ts, speeds = out.rotor_speeds
             rosio.sec_to_stamp(ts, rotors.header.stamp)
@@ -243,8 +255,10 @@ class SimNode(Node):
             rosio.set_quaternion(pose.pose.orientation, q)
             self.pub_mocap.publish(pose)
             self.published["mocap/pose"] += 1
+        self.awaited = None
         if out.imu is not None:  # last: the inner loop steps on it
             ts, f, w = out.imu
+            self.awaited = rosio.tick_of(ts, self.dt)
             rosio.sec_to_stamp(ts, imu.header.stamp)
             imu.header.frame_id = self.p["frame_id.imu"]
             rosio.set_vector3(imu.linear_acceleration, f)

@@ -7,9 +7,9 @@
 name: tilthex
 mass: 3.05                      # kg, with batteries (paper Sec. V-A)
 inertia:                        # kg m^2 about the CoM, body axes
-  - [0.0780, 0.0, 0.0]
-  - [0.0, 0.0780, 0.0]
-  - [0.0, 0.0, 0.1460]
+  - [0.0700, 0.0, 0.0]
+  - [0.0, 0.0700, 0.0]
+  - [0.0, 0.0, 0.1300]
 com_offset: [0.0, 0.0, 0.0]     # m, CoM relative to the rotor-plane centre
 gravity: 9.81                   # m/s^2
 rotors:
@@ -17,8 +17,8 @@ rotors:
   azimuth_deg: [0, 60, 120, 180, 240, 300]   # motor 1 on +x_R, counter-clockwise
   tilt_deg: [-20, 20, -20, 20, -20, 20]      # rotation of the thrust axis about the arm
   spin: [1, -1, 1, -1, 1, -1]   # +1: spins counter-clockwise about its thrust axis
-  thrust_coefficient: 2.533e-5  # c_f, N/(rad/s)^2  (= 1.0e-3 N/Hz^2)
-  drag_coefficient: 4.306e-7    # c_tau, Nm/(rad/s)^2 (= 1.7e-5 Nm/Hz^2)
-  speed_min: 125.66             # rad/s (20 Hz): ESC idle
-  speed_max: 659.73             # rad/s (105 Hz): hover needs ~48 % of max thrust
+  thrust_coefficient: 5.066059e-05 # c_f, N/(rad/s)^2  (= 2.0e-3 N/Hz^2)
+  drag_coefficient: 8.612300e-07   # c_tau, Nm/(rad/s)^2 (= 3.4e-5 Nm/Hz^2, c_tau/c_f = 17 mm)
+  speed_min: 94.25              # rad/s (15 Hz): ESC idle
+  speed_max: 471.24             # rad/s (75 Hz): hover needs ~47 % of max thrust
   time_constant: 0.025          # s, first-order rotor-speed response

@@ -376,7 +376,12 @@ def _vec(d: dict, key: str, n: int, prefix="trajectory.") -> np.ndarray:
     return a
 
 
-def trajectory_from_dict(d: dict, prefix: str = "trajectory.") -> Trajectory:
+def parameter_defaults(prefix: str = "trajectory.", kind: str = "hover") -> dict:
+    """Every trajectory parameter with its default (for a node to declare them all)."""
+    return {prefix + "type": kind, **{prefix + k: v for k, v in _DEFAULTS.items()}}
+
+
+def trajectory_from_dict(d: dict, prefix: str = "trajectory.", strict: bool = True) -> Trajectory:
     """Build a Trajectory from a flat dict, e.g. ROS parameters.
 
     Keys are `<prefix><name>`; keys without the prefix are ignored (so a node's whole
@@ -389,7 +394,9 @@ def trajectory_from_dict(d: dict, prefix: str = "trajectory.") -> Trajectory:
       step_offset [[0, 1, 0]] (m);  chirp: duration (t_bar) [20], amplitude (A) [1.0],
       peak_frequency (f_m, Hz) [0.4], axis (x|y|z) [y];  figure_eight: radius_x [1.0],
       radius_y [1.0] (m), period [8.0] (s per lap), laps [2], ramp_duration [2.0] (s).
-    Raises ValueError naming the parameter and its allowed range.
+    Raises ValueError naming the parameter and its allowed range.  With
+    strict=False, names that belong to other trajectory types are ignored (a
+    node declares them all, see `parameter_defaults`).
     """
     sub = {k[len(prefix):]: v for k, v in d.items() if k.startswith(prefix)}
     if "type" not in sub:
@@ -401,6 +408,8 @@ def trajectory_from_dict(d: dict, prefix: str = "trajectory.") -> Trajectory:
         raise ValueError(f"{prefix}type = {sub['type']!r} unknown; allowed: {sorted(_BY_TYPE)}")
     allowed = _COMMON | _BY_TYPE[kind]
     unknown = set(sub) - allowed
+    if not strict:
+        unknown -= set().union(*_BY_TYPE.values())
     if unknown:
         raise ValueError(f"{prefix}{sorted(unknown)[0]} is not a parameter of a {kind} trajectory; "
                          f"allowed: {sorted(prefix + a for a in allowed)}")

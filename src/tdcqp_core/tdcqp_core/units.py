@@ -3,10 +3,11 @@
 On the wire and in the simulator rotor speeds are SI, rad/s.  Inside the
 controllers the input is u = w^2 with w in Hz (revolutions per second), i.e.
 u is in Hz^2: the unit of Telekyb3, in which the paper's Table I holds.
-Evidence: with the vehicle's thrust coefficient in N/Hz^2 the TDC-QP vertical
-gain g_fz = 6e-4 of Table I is ~1.8 x c_f/m (the ideal TDC gain is c_f/m),
-while in (rad/s)^2 it would be ~70 x c_f/m; U = 1e-8 on (u - u_hover) in Hz^2
-weighs a 1000 Hz^2 input deviation like a 6 mm position error.
+Evidence: the gain matrix Gbar of (7) approximates c_f M^-1 (paper Sec. IV-A).
+With the vehicle's c_f = 2.0e-3 N/Hz^2, Table I's g_fz = 6e-4 is 0.92 c_f/m and
+g_tau = 0.03 is 1.05 c_f/J_xx; in (rad/s)^2 they would be 36 and 41 times the
+ideal gain, far outside the TDE stability bound (ratio > 1/2).  U = 1e-8 on
+(u - u_hover) in Hz^2 weighs a 1000 Hz^2 deviation like a 6 mm position error.
 """
 from __future__ import annotations
 

@@ -32,9 +32,7 @@ nmpc_node:
     codegen.flags: ["-O2"]
     # --- nominal vehicle (the model (2) the NMPC believes in) -----------------
     vehicle.description: ""                        # "" = tdcqp_core/config/tilthex.yaml
-    # --- reference ------------------------------------------------------------
-    trajectory.type: chirp                         # scenario 1: A = 1 m, f_m = 0.40 Hz, t_bar = 20 s
-    trajectory.amplitude: 1.0
-    trajectory.peak_frequency: 0.4
-    trajectory.duration: 20.0
-    trajectory.height: 1.0
+    # --- reference (a scenario file sets the rest: see tdcqp_core/trajectories.py) ---
+    trajectory.type: hover                         # hover | step | chirp | figure_eight
+    trajectory.duration: 20.0                      # s of the tracking phase
+    trajectory.height: 1.0                         # m, z_bar

@@ -27,7 +27,7 @@ from tdcqp_core.config import ros_parameters, share_file
 from tdcqp_core.horizon import STATUS_OK
 from tdcqp_core.node_util import (RejectCounter, declare_parameters_from_defaults, diagnostic_array,
                                   reject_unknown_overrides, spin_node)
-from tdcqp_core.trajectories import trajectory_from_dict
+from tdcqp_core.trajectories import parameter_defaults, trajectory_from_dict
 from tdcqp_core.vehicle import load_vehicle
 from tdcqp_msgs.msg import MpcHorizon
 
@@ -49,7 +49,7 @@ def _qos(depth=10):
 class NmpcNode(Node):
     def __init__(self, **kwargs):
         super().__init__("nmpc_node", **kwargs)
-        defaults = ros_parameters(share_file("tdcqp_nmpc", "config/nmpc.yaml"), "nmpc_node")
+        defaults = {**parameter_defaults(), **ros_parameters(share_file("tdcqp_nmpc", "config/nmpc.yaml"), "nmpc_node")}
         node_p = declare_parameters_from_defaults(self, NODE_DEFAULTS)
         solver_p = declare_parameters_from_defaults(self, defaults)
         reject_unknown_overrides(self, {**node_p, **solver_p})
@@ -58,7 +58,7 @@ class NmpcNode(Node):
         self.params = nmpc_params_from_dict({k: v for k, v in solver_p.items() if not k.startswith("trajectory.")})
         self.p = dict(node_p, period=1.0 / self.params.rate_hz)
         self.vehicle = load_vehicle(solver_p.get("vehicle.description") or None)
-        self.trajectory = trajectory_from_dict({k: v for k, v in solver_p.items() if k.startswith("trajectory.")})
+        self.trajectory = trajectory_from_dict(solver_p, strict=False)
         self.nmpc = Nmpc(self.vehicle, self.params)
         self.nmpc.set_trajectory(self.trajectory)
 
