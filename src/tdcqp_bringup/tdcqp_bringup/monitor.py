@@ -90,7 +90,7 @@ class RunData:
         self.counts = {name: 0 for name in GRAPH_TOPICS}
         self.truth_t, self.truth_p, self.truth_q = [], [], []
         self.cmd_t, self.cmd_speeds = [], []
-        self.status_at_limit, self.status_compute = [], []
+        self.status_t, self.status_at_limit, self.status_compute = [], [], []
         self.solve_times = []
         self.sim_status: dict = {}
         self.node_status: dict = {}
@@ -115,6 +115,7 @@ class RunData:
         self.cmd_speeds.append(np.asarray(msg.speeds, float))
 
     def _on_status(self, msg: InnerLoopStatus) -> None:
+        self.status_t.append(rosio.stamp_to_sec(msg.header.stamp))
         self.status_at_limit.append(any(msg.at_limit))
         self.status_compute.append(msg.compute_time)
 

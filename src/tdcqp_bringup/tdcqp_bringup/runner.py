@@ -190,9 +190,23 @@ def _stop_processes(procs: dict, timeout: float = 10.0) -> dict:
 
 
 # --- metrics ---------------------------------------------------------------------
+def saturated_fraction(m, trajectory) -> float:
+    """Fraction of the tracking phase's ticks with a rotor at a limit (take-off and landing,
+    where idle rotors sit at u_min on the ground, are excluded like the RMS errors)."""
+    t0, t1 = trajectory.tracking_interval
+    t = np.asarray(m.status_t)
+    keep = (t >= t0) & (t < t1)
+    return float(np.mean(np.asarray(m.status_at_limit)[keep])) if keep.any() else 0.0
+
+
 def make_metrics(cfg: RunConfig, result: dict, bag: Path | None) -> dict:
-    return metrics_from_data(cfg, result["monitor"].data, result["monitor"].wall_start, bag,
-                             interrupted=result["interrupted"], failed_nodes=result["failed_nodes"])
+    m = metrics_from_data(cfg, result["monitor"].data, result["monitor"].wall_start, bag,
+                          interrupted=result["interrupted"], failed_nodes=result["failed_nodes"])
+    published = {}
+    for summary in [result.get("sim") or {}, *result.get("node_summaries", {}).values()]:
+        published.update(summary.get("published", {}))
+    m["published"] = published or None   # publisher-side counts (in-process runs)
+    return m
 
 
 def metrics_from_data(cfg: RunConfig, m, wall_start: float | None, bag: Path | None,
@@ -218,7 +232,7 @@ def metrics_from_data(cfg: RunConfig, m, wall_start: float | None, bag: Path | N
         "rms_position_m": None if crashed else err["rms_position_m"],
         "rms_attitude_deg": None if crashed else err["rms_attitude_deg"],
         "input_bound_violations": violations,
-        "saturated_fraction": float(np.mean(m.status_at_limit)) if m.status_at_limit else 0.0,
+        "saturated_fraction": saturated_fraction(m, traj),
         "nmpc_solve_ms": percentiles(m.solve_times, 1e3),
         "inner_compute_us": percentiles(m.status_compute, 1e6),
         "deadline_misses": int(sim_status.get("deadline_misses", 0)),

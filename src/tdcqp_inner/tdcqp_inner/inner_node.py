@@ -82,6 +82,7 @@ class InnerNode(Node):
         self._cmd_msg, self._status_msg, self._odom_msg = RotorSpeeds(), InnerLoopStatus(), Odometry()
         self._compute = []
         self.ticks = 0
+        self.published = {"rotor_speed_cmd": 0, "odometry": 0, "inner/status": 0}
         self.qp_failures = 0
         self.hover_ticks = 0
         self.create_timer(1.0, self._publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -110,9 +111,9 @@ class InnerNode(Node):
         tick = rosio.tick_of(t, self.dt)
         if self._last_tick is not None and tick <= self._last_tick:
             if tick == self._last_tick:  # the simulator re-sent this tick: answer it again
-                self.pub_cmd.publish(self._cmd_msg)
+                self._publish(self.pub_cmd, "rotor_speed_cmd", self._cmd_msg)
                 if tick % self.odom_every == 0:
-                    self.pub_odom.publish(self._odom_msg)
+                    self._publish(self.pub_odom, "odometry", self._odom_msg)
             else:
                 self.rejects.reject("imu", f"stamp {t:.6f} s is older than the last tick")
             return
@@ -150,12 +151,12 @@ class InnerNode(Node):
         cmd.header.stamp = msg_stamp = rosio.sec_to_stamp(t, cmd.header.stamp)
         cmd.header.frame_id = self.p["frame_id.body"]
         cmd.speeds = out.command_rad_s.tolist()
-        self.pub_cmd.publish(cmd)
+        self._publish(self.pub_cmd, "rotor_speed_cmd", cmd)
         if tick % self.odom_every == 0:
             e = self.loop.estimate()
             rosio.fill_odometry(self._odom_msg, t, e.p, e.q, e.v, e.omega,
                                 self.p["frame_id.world"], self.p["frame_id.body"])
-            self.pub_odom.publish(self._odom_msg)
+            self._publish(self.pub_odom, "odometry", self._odom_msg)
         if self.p["publish_status"]:
             self._publish_status(msg_stamp, out)
 
@@ -175,11 +176,16 @@ class InnerNode(Node):
         s.horizon_age = float(out.horizon_age) if np.isfinite(out.horizon_age) else -1.0
         s.holding_hover = bool(out.holding_hover)
         s.status_message = out.status_message
-        self.pub_status.publish(s)
+        self._publish(self.pub_status, "inner/status", s)
+
+    def _publish(self, publisher, name: str, msg) -> None:
+        publisher.publish(msg)
+        self.published[name] += 1
 
     def summary(self) -> dict:
         c = np.asarray(self._compute[-20000:]) * 1e6
         return {"mode": self.params.inner_mode, "ticks": self.ticks, "qp_failures": self.qp_failures,
+                "published": dict(self.published),
                 "hover_ticks": self.hover_ticks, "rejected": dict(self.rejects.counts),
                 "tick_us_p50": float(np.percentile(c, 50)) if c.size else 0.0,
                 "tick_us_p99": float(np.percentile(c, 99)) if c.size else 0.0}
@@ -188,6 +194,7 @@ class InnerNode(Node):
         s = self.summary()
         flat = {k: v for k, v in s.items() if not isinstance(v, dict)}
         flat.update({f"rejected.{k}": v for k, v in s["rejected"].items()})
+        flat.update({f"published.{k}": v for k, v in s["published"].items()})
         level = 1 if self.rejects.total or self.qp_failures else 0
         self.pub_diag.publish(diagnostic_array(self, self.get_clock().now().to_msg(), "tdcqp_inner", level,
                                                f"{s['mode']}: {s['ticks']} ticks", flat))

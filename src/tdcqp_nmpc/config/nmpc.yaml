@@ -36,3 +36,4 @@ nmpc_node:
     trajectory.type: hover                         # hover | step | chirp | figure_eight
     trajectory.duration: 20.0                      # s of the tracking phase
     trajectory.height: 1.0                         # m, z_bar
+    trajectory.ground_height: 0.2                  # m, body origin standing on the ground (hexa_sim frame.gear_height)

@@ -72,6 +72,7 @@ class NmpcNode(Node):
         self._last_solved_tick = None
         self._horizon_msg, self._ref_msg = MpcHorizon(), Odometry()
         self.solves = 0
+        self.published = {"mpc/horizon": 0, "reference": 0}
         self.failed = 0
         self.solve_times = []
         if node_p["trigger"] == "timer":
@@ -95,6 +96,7 @@ class NmpcNode(Node):
         if self._last_solved_tick is not None and tick <= self._last_solved_tick:
             if tick == self._last_solved_tick:  # re-sent tick: answer it again
                 self.pub_horizon.publish(self._horizon_msg)
+                self.published["mpc/horizon"] += 1
             return
         self._solve(t, x, tick)
 
@@ -120,10 +122,13 @@ class NmpcNode(Node):
         rosio.fill_odometry(self._ref_msg, t, d.p, np.array([1.0, 0.0, 0.0, 0.0]), d.v, np.zeros(3),
                             self.p["frame_id.world"], "reference")
         self.pub_reference.publish(self._ref_msg)
+        self.published["mpc/horizon"] += 1
+        self.published["reference"] += 1
 
     def summary(self) -> dict:
         s = np.asarray(self.solve_times[-20000:]) * 1e3
         return {"solves": self.solves, "failed": self.failed, "rejected": dict(self.rejects.counts),
+                "published": dict(self.published),
                 "solve_ms_p50": float(np.percentile(s, 50)) if s.size else 0.0,
                 "solve_ms_p99": float(np.percentile(s, 99)) if s.size else 0.0}
 
@@ -131,6 +136,7 @@ class NmpcNode(Node):
         s = self.summary()
         flat = {k: v for k, v in s.items() if not isinstance(v, dict)}
         flat.update({f"rejected.{k}": v for k, v in s["rejected"].items()})
+        flat.update({f"published.{k}": v for k, v in s["published"].items()})
         self.pub_diag.publish(diagnostic_array(self, self.get_clock().now().to_msg(), "tdcqp_nmpc",
                                                1 if self.failed else 0, f"{self.solves} solves", flat))
 

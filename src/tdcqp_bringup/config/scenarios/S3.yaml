@@ -34,10 +34,11 @@
     payload.anchor_x: [0.0]
     payload.anchor_y: [0.0]
     payload.anchor_z: [-0.03]
+    payload.radius: [0.03]               # m, the mass as a sphere (ground contact)
 /**/nmpc_node:
   ros__parameters:
     trajectory.type: chirp
-    trajectory.axis: y
+    trajectory.axis: "y"                # quoted: a bare y is a YAML 1.1 boolean
     trajectory.amplitude: 1.0          # A, m
     trajectory.peak_frequency: 0.40    # f_m, Hz (instantaneous frequency at t_bar/2)
     trajectory.duration: 20.0          # t_bar, s

@@ -1,0 +1,101 @@
+"""The closed loop: the three nodes and the monitor spun in one process (the way the
+project's users test), lockstep clock; plus one run with every node as its own process."""
+import json
+import os
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rclpy")
+
+from tdcqp_bringup.runner import run  # noqa: E402
+from tdcqp_bringup.scenario import RunConfig  # noqa: E402
+
+os.environ.setdefault("ROS_DOMAIN_ID", "42")
+
+
+def hover_error(out_dir, cfg):
+    """Max position error [m] against the desired trajectory over the hover (tracking) phase."""
+    ts = np.load(out_dir / "timeseries.npz")
+    traj = cfg.trajectory()
+    t0, t1 = traj.tracking_interval
+    keep = (ts["truth_t"] >= t0) & (ts["truth_t"] < t1)
+    P, _, _ = traj.sample_array(ts["truth_t"][keep])
+    return float(np.max(np.linalg.norm(ts["truth_p"][keep] - P, axis=1))), int(keep.sum())
+
+
+@pytest.mark.parametrize("inner", ["none", "tdc", "tdcqp", "indi"])
+def test_takes_off_and_hovers_within_2cm(inner, tmp_path):
+    cfg = RunConfig("hover", inner=inner, seed=1)
+    m = run(cfg, tmp_path, in_process=True)
+    assert m["end_state"] == "finished" and not m["crashed"], m
+    err, n = hover_error(tmp_path, cfg)
+    assert n >= 900  # 5 s of hover at 200 Hz
+    assert err < 0.02, f"{inner}: max hover error {err:.4f} m"
+    assert m["input_bound_violations"] == 0
+    # the graph ran at its rates: 1 kHz commands, 100 Hz horizons
+    assert m["messages"]["rotor_speed_cmd"] == pytest.approx(1000 * m["duration_s"], rel=0.01)
+    assert m["messages"]["mpc/horizon"] == pytest.approx(100 * m["duration_s"], rel=0.02)
+
+
+def test_scenario1_chirp_with_tdcqp_is_stable_and_bounded(tmp_path):
+    cfg = RunConfig("S1", inner="tdcqp", duration=13.0)   # take-off, then 6 s of the chirp
+    m = run(cfg, tmp_path, in_process=True)
+    assert m["end_state"] == "finished" and not m["crashed"]
+    assert m["input_bound_violations"] == 0
+    assert max(m["rms_position_m"]) < 0.05
+    assert max(m["rms_attitude_deg"][1:]) < 2.0   # pitch, yaw; roll follows the lateral motion
+
+
+def test_same_seed_same_metrics(tmp_path):
+    a = run(RunConfig("hover", inner="tdcqp", seed=7, duration=8.5), tmp_path / "a", in_process=True)
+    b = run(RunConfig("hover", inner="tdcqp", seed=7, duration=8.5), tmp_path / "b", in_process=True)
+    c = run(RunConfig("hover", inner="tdcqp", seed=8, duration=8.5), tmp_path / "c", in_process=True)
+    ta, tb = np.load(tmp_path / "a" / "timeseries.npz"), np.load(tmp_path / "b" / "timeseries.npz")
+    np.testing.assert_array_equal(ta["truth_p"], tb["truth_p"])
+    np.testing.assert_array_equal(ta["cmd_speeds"], tb["cmd_speeds"])
+    for key in ("rms_position_m", "rms_attitude_deg", "saturated_fraction", "messages", "duration_s"):
+        assert a[key] == b[key], key
+    assert a["rms_position_m"] != c["rms_position_m"]  # the seed matters (sensor noise)
+
+
+def test_graph_under_a_namespace(tmp_path):
+    m = run(RunConfig("hover", inner="tdcqp", duration=3.0, namespace="/hexa"), tmp_path, in_process=True)
+    assert m["end_state"] == "finished"
+    assert m["messages"]["rotor_speed_cmd"] > 2900 and m["messages"]["ground_truth"] > 500
+
+
+def test_recorded_bag_reads_back_with_the_mcap_reader(tmp_path):
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    m = run(RunConfig("hover", inner="tdcqp", duration=3.0), tmp_path, in_process=True, record=True)
+    bag = tmp_path / "bag"
+    assert (bag / "metadata.yaml").exists()
+    files = list(bag.glob("*.mcap"))
+    assert len(files) == 1
+    counts = {}
+    with open(files[0], "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for schema, channel, message, decoded in reader.iter_decoded_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            if channel.topic == "/rotor_speed_cmd":
+                assert len(decoded.speeds) == 6
+            if channel.topic == "/mpc/horizon":
+                assert len(decoded.states) == 21 * 13 and decoded.nx == 13
+    published = m["published"]
+    for topic in ("imu", "mocap/pose", "ground_truth", "rotor_speeds", "rotor_speed_cmd",
+                  "inner/status", "mpc/horizon", "reference", "odometry"):
+        assert counts.get("/" + topic) == published[topic], topic
+    assert counts["/clock"] == published["/clock"]
+    meta = json.loads(__import__("yaml").safe_load((bag / "metadata.yaml").read_text())
+                      ["rosbag2_bagfile_information"]["custom_data"]["tdcqp.run"])
+    assert meta["scenario"] == "hover"
+
+
+def test_separate_processes(tmp_path):
+    m = run(RunConfig("hover", inner="tdcqp", duration=3.0), tmp_path, in_process=False)
+    assert m["end_state"] == "finished" and not m["failed_nodes"], m
+    assert m["messages"]["rotor_speed_cmd"] > 2900
+    for node in ("sim_node", "nmpc_node", "inner_node"):
+        assert "ready" in (tmp_path / f"{node}.log").read_text()
