@@ -54,8 +54,11 @@ def test_same_seed_same_metrics(tmp_path):
     ta, tb = np.load(tmp_path / "a" / "timeseries.npz"), np.load(tmp_path / "b" / "timeseries.npz")
     np.testing.assert_array_equal(ta["truth_p"], tb["truth_p"])
     np.testing.assert_array_equal(ta["cmd_speeds"], tb["cmd_speeds"])
-    for key in ("rms_position_m", "rms_attitude_deg", "saturated_fraction", "messages", "duration_s"):
+    for key in ("rms_position_m", "rms_attitude_deg", "saturated_fraction", "duration_s"):
         assert a[key] == b[key], key
+    # every topic on sim time is identical; /diagnostics runs on the wall clock (1 Hz)
+    drop = lambda d: {k: v for k, v in d.items() if k != "/diagnostics"}  # noqa: E731
+    assert drop(a["messages"]) == drop(b["messages"])
     assert a["rms_position_m"] != c["rms_position_m"]  # the seed matters (sensor noise)
 
 

@@ -22,7 +22,10 @@ start=$(date +%s)
 if [ ! -x "$venv/bin/python" ]; then
   if [ "$flavour" = apt ]; then "$py" -m venv --system-site-packages "$venv"; else "$py" -m venv "$venv"; fi
 fi
-"$venv/bin/python" -m pip install --quiet --disable-pip-version-check -r "$reqs"
+# (this machine's pip config names index folders that may not exist: drop those warnings)
+"$venv/bin/python" -m pip install --quiet --disable-pip-version-check -r "$reqs" 2>&1 \
+  | { grep -v "is ignored: it is neither a file nor a directory" || true; }
+[ "${PIPESTATUS[0]}" -eq 0 ] || { echo "setup: pip install failed" >&2; exit 1; }
 if [ "$flavour" = wheels ]; then
   "$venv/bin/python" "$root/tools/fix_venv_cmake.py" "$venv"
 fi

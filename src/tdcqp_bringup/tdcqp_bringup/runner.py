@@ -66,6 +66,7 @@ def _run_in_process(cfg, overrides, bag, wall_timeout, executor_kind):
 
     context = Context()
     rclpy.init(args=["tdcqp"] + _ros_args(cfg, overrides), context=context)
+    cpu_start = time.process_time()
     nodes, executor = [], None
     interrupted = False
     try:
@@ -90,6 +91,7 @@ def _run_in_process(cfg, overrides, bag, wall_timeout, executor_kind):
         while context.ok() and time.monotonic() < t_drain:
             executor.spin_once(timeout_sec=0.05)
         return {"monitor": monitor, "sim": sim.summary(), "nodes_ok": True, "interrupted": interrupted,
+                "cpu_start": cpu_start,
                 "timed_out": not monitor.done and not interrupted,
                 "node_summaries": {"inner_node": nodes[2].summary(), "nmpc_node": nodes[1].summary()},
                 "failed_nodes": []}
@@ -142,9 +144,13 @@ def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, lo
                                            stdout=logs[node], stderr=subprocess.STDOUT, env=env,
                                            start_new_session=True)
         t_end = time.monotonic() + wall_timeout
+        cpu0 = None
         try:
             while not monitor.done and time.monotonic() < t_end:
                 executor.spin_once(timeout_sec=0.1)
+                if cpu0 is None and monitor.data.counts["/clock"] > 0:  # the run has started
+                    cpu0 = {n: process_cpu_seconds(p.pid) for n, p in procs.items()}
+                    cpu0["monitor"] = time.process_time()
                 dead = [n for n, p in procs.items() if p.poll() is not None]
                 if dead:
                     failed = [(n, procs[n].returncode) for n in dead]
@@ -155,9 +161,13 @@ def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, lo
         t_drain = time.monotonic() + 0.5
         while time.monotonic() < t_drain:
             executor.spin_once(timeout_sec=0.05)
+        cpu = {n: process_cpu_seconds(p.pid) for n, p in procs.items()}
+        cpu["monitor"] = time.process_time()
+        if cpu0:  # CPU of the run itself, start-up excluded
+            cpu = {n: (c - cpu0[n]) if c is not None and cpu0.get(n) is not None else None for n, c in cpu.items()}
         return {"monitor": monitor, "sim": None, "interrupted": interrupted,
                 "timed_out": not monitor.done and not interrupted and not failed,
-                "failed_nodes": failed, "node_summaries": {}}
+                "failed_nodes": failed, "node_summaries": {}, "cpu_s": cpu}
     finally:
         codes = _stop_processes(procs)
         for n, code in codes.items():
@@ -171,6 +181,15 @@ def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, lo
         if executor is not None:
             executor.shutdown()
         rclpy.shutdown(context=context)
+
+
+def process_cpu_seconds(pid: int) -> float | None:
+    """User + system CPU seconds of a live process (Linux /proc), None if unavailable."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return None
 
 
 def _stop_processes(procs: dict, timeout: float = 10.0) -> dict:
@@ -206,6 +225,9 @@ def make_metrics(cfg: RunConfig, result: dict, bag: Path | None) -> dict:
     for summary in [result.get("sim") or {}, *result.get("node_summaries", {}).values()]:
         published.update(summary.get("published", {}))
     m["published"] = published or None   # publisher-side counts (in-process runs)
+    cpu = result.get("cpu_s") or {"process": time.process_time() - result.get("cpu_start", 0.0)}
+    m["cpu_s"] = cpu
+    m["cpu_percent_total"] = 100.0 * sum(v for v in cpu.values() if v) / m["wall_s"] if m["wall_s"] else None
     return m
 
 

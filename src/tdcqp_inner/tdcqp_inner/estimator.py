@@ -116,30 +116,45 @@ class StateEstimator:
     # ------------------------------------------------------------------ IMU
     def on_imu(self, t: float, specific_force_body, angular_velocity_body) -> bool:
         """Propagate to t with one IMU sample. Returns False (and ignores it) if not finite/monotonic."""
-        fx, fy, fz = (float(c) for c in specific_force_body)
-        wx, wy, wz = (float(c) for c in angular_velocity_body)
-        if not all(map(math.isfinite, (t, fx, fy, fz, wx, wy, wz))):
+        # the arithmetic is that of _rotate / _qexp / _qmul / _qnormalize, inlined (same operations,
+        # same order: bit-identical), with the parameters read once
+        f, w = specific_force_body, angular_velocity_body
+        if type(f) is np.ndarray:
+            f = f.tolist()
+        if type(w) is np.ndarray:
+            w = w.tolist()
+        fx, fy, fz = f
+        wx, wy, wz = w
+        fx, fy, fz, wx, wy, wz = float(fx), float(fy), float(fz), float(wx), float(wy), float(wz)
+        # a finite sum means every term is finite; otherwise (or on overflow) check one by one
+        if not (math.isfinite(t + fx + fy + fz + wx + wy + wz)
+                or all(map(math.isfinite, (t, fx, fy, fz, wx, wy, wz)))):
             self.counters["imu_rejected"] += 1
             return False
-        if self.t is not None and t <= self.t:
+        t_prev = self.t
+        if t_prev is not None and t <= t_prev:
             self.counters["imu_rejected"] += 1
             return False
         self.counters["imu"] += 1
         b = self.b
-        om = (wx - b[0], wy - b[1], wz - b[2])
-        self.omega = om
+        omx, omy, omz = wx - b[0], wy - b[1], wz - b[2]
+        self.omega = (omx, omy, omz)
         self.f = (fx, fy, fz)
-        if self.t is None:
-            self.t = t
-            ax, ay, az = _rotate(self.q, fx, fy, fz)
-            self.a_world = (ax, ay, az - self.params.gravity)
-            self._hist.append((t, list(self.p), list(self.v), self.q))
-            return True
-        dt = t - self.t
-        self.t = t
+        pr = self.params
         q = self.q
-        ax, ay, az = _rotate(q, fx, fy, fz)
-        az -= self.params.gravity
+        if t_prev is None:
+            self.t = t
+            ax, ay, az = _rotate(q, fx, fy, fz)
+            self.a_world = (ax, ay, az - pr.gravity)
+            self._hist.append((t, list(self.p), list(self.v), q))
+            return True
+        dt = t - t_prev
+        self.t = t
+        qw, qx, qy, qz = q
+        ax = (1 - 2 * (qy * qy + qz * qz)) * fx + 2 * (qx * qy - qw * qz) * fy + 2 * (qx * qz + qw * qy) * fz
+        ay = 2 * (qx * qy + qw * qz) * fx + (1 - 2 * (qx * qx + qz * qz)) * fy + 2 * (qy * qz - qw * qx) * fz
+        az = 2 * (qx * qz - qw * qy) * fx + 2 * (qy * qz + qw * qx) * fy + (1 - 2 * (qx * qx + qy * qy)) * fz
+        az -= pr.gravity
         self.a_world = (ax, ay, az)
         p, v = self.p, self.v
         h = 0.5 * dt * dt
@@ -149,22 +164,35 @@ class StateEstimator:
         v[0] += ax * dt
         v[1] += ay * dt
         v[2] += az * dt
-        self.q = _qnormalize(_qmul(q, _qexp(om[0] * dt, om[1] * dt, om[2] * dt)))
+        # q <- normalize(q (x) exp(omega dt))
+        rx, ry, rz = omx * dt, omy * dt, omz * dt
+        a = math.sqrt(rx * rx + ry * ry + rz * rz)
+        if a < 1e-9:
+            bw, bx, by, bz = 1.0, 0.5 * rx, 0.5 * ry, 0.5 * rz
+        else:
+            sa = math.sin(0.5 * a) / a
+            bw, bx, by, bz = math.cos(0.5 * a), sa * rx, sa * ry, sa * rz
+        nw = qw * bw - qx * bx - qy * by - qz * bz
+        nx = qw * bx + qx * bw + qy * bz - qz * by
+        ny = qw * by - qx * bz + qy * bw + qz * bx
+        nz = qw * bz + qx * by - qy * bx + qz * bw
+        nn = math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
+        q = self.q = (nw / nn, nx / nn, ny / nn, nz / nn)
         # covariance propagation: [p, v] with F = [[1, dt], [0, 1]]; [theta, b] with F = [[1, -dt], [0, 1]]
-        pr = self.params
         P = self.Pp
+        P0, P1 = P
         s2 = (pr.accel_noise * dt) ** 2 + pr.accel_walk * pr.accel_walk * dt
-        p00 = P[0][0] + 2 * dt * P[0][1] + dt * dt * P[1][1] + 0.25 * dt * dt * s2
-        p01 = P[0][1] + dt * P[1][1] + 0.5 * dt * s2
-        p11 = P[1][1] + s2
+        p00 = P0[0] + 2 * dt * P0[1] + dt * dt * P1[1] + 0.25 * dt * dt * s2
+        p01 = P0[1] + dt * P1[1] + 0.5 * dt * s2
+        p11 = P1[1] + s2
         self.Pp = [[p00, p01], [p01, p11]]
-        A = self.Pa
-        a00 = A[0][0] - 2 * dt * A[0][1] + dt * dt * A[1][1] + (pr.gyro_noise * dt) ** 2
-        a01 = A[0][1] - dt * A[1][1]
-        a11 = A[1][1] + pr.gyro_bias_walk * pr.gyro_bias_walk * dt
+        A0, A1 = self.Pa
+        a00 = A0[0] - 2 * dt * A0[1] + dt * dt * A1[1] + (pr.gyro_noise * dt) ** 2
+        a01 = A0[1] - dt * A1[1]
+        a11 = A1[1] + pr.gyro_bias_walk * pr.gyro_bias_walk * dt
         self.Pa = [[a00, a01], [a01, a11]]
         hist = self._hist
-        hist.append((t, list(p), list(v), self.q))
+        hist.append((t, p[:], v[:], q))
         horizon = t - pr.history
         while len(hist) > 1 and hist[0][0] < horizon:
             hist.popleft()
@@ -173,10 +201,15 @@ class StateEstimator:
     # ------------------------------------------------------------------ mocap
     def on_mocap(self, t_measured: float, position, quaternion_wxyz) -> bool:
         """Fuse one mocap sample taken at t_measured (may be older than the latest IMU sample)."""
-        px, py, pz = (float(c) for c in position)
-        qm = tuple(float(c) for c in quaternion_wxyz)
+        if type(position) is np.ndarray:
+            position = position.tolist()
+        if type(quaternion_wxyz) is np.ndarray:
+            quaternion_wxyz = quaternion_wxyz.tolist()
+        px, py, pz = position
+        px, py, pz = float(px), float(py), float(pz)
+        qm = tuple([float(c) for c in quaternion_wxyz])
         if not (all(map(math.isfinite, (t_measured, px, py, pz) + qm))
-                and abs(math.sqrt(sum(c * c for c in qm)) - 1.0) < 0.1):
+                and abs(math.sqrt(sum([c * c for c in qm])) - 1.0) < 0.1):
             self.counters["mocap_rejected"] += 1
             return False
         qm = _qnormalize(qm)
@@ -197,12 +230,12 @@ class StateEstimator:
             self.counters["mocap_late"] += 1
         self.counters["mocap"] += 1
         # --- innovations
-        ip = (px - ph[0], py - ph[1], pz - ph[2])
+        ip0, ip1, ip2 = px - ph[0], py - ph[1], pz - ph[2]
         dq = _qmul((qh[0], -qh[1], -qh[2], -qh[3]), qm)
         sgn = 2.0 if dq[0] >= 0.0 else -2.0
-        ith = (sgn * dq[1], sgn * dq[2], sgn * dq[3])          # body-frame rotation vector
-        if (max(abs(c) for c in ip) > pr.reset_position_jump
-                or max(abs(c) for c in ith) > pr.reset_attitude_jump):
+        it0, it1, it2 = sgn * dq[1], sgn * dq[2], sgn * dq[3]          # body-frame rotation vector
+        if (max(abs(ip0), abs(ip1), abs(ip2)) > pr.reset_position_jump
+                or max(abs(it0), abs(it1), abs(it2)) > pr.reset_attitude_jump):
             self.counters["resets"] += 1
             self._initialise(t_measured, (px, py, pz), qm)
             return True
@@ -217,21 +250,32 @@ class StateEstimator:
         kt, kb = A[0][0] / Sa, A[0][1] / Sa
         self.Pa = [[(1 - kt) * A[0][0], (1 - kt) * A[0][1]],
                    [(1 - kt) * A[0][1], A[1][1] - kb * A[0][1]]]
-        dp = [kp * c for c in ip]
-        dv = [kv * c for c in ip]
+        dp0, dp1, dp2 = kp * ip0, kp * ip1, kp * ip2
+        dv0, dv1, dv2 = kv * ip0, kv * ip1, kv * ip2
         # attitude correction as a world-frame rotation: q <- exp(R_h k theta) (x) q
-        rw = _rotate(qh, kt * ith[0], kt * ith[1], kt * ith[2])
-        dqw = _qexp(*rw)
+        rw = _rotate(qh, kt * it0, kt * it1, kt * it2)
+        dw, dx, dy, dz = _qexp(*rw)
         # gyro bias: b_true - b_est = kb * innovation (error-state sign convention)
-        self.b = [self.b[i] + kb * ith[i] for i in range(3)]
+        b = self.b
+        self.b = [b[0] + kb * it0, b[1] + kb * it1, b[2] + kb * it2]
         # --- carry the correction forward over the stored estimates from idx on
+        sqrt = math.sqrt
         for j in range(idx, len(hist)):
             tj, pj, vj, qj = hist[j]
             d = tj - th
-            for i in range(3):
-                pj[i] += dp[i] + d * dv[i]
-                vj[i] += dv[i]
-            hist[j] = (tj, pj, vj, _qnormalize(_qmul(dqw, qj)))
+            pj[0] += dp0 + d * dv0
+            pj[1] += dp1 + d * dv1
+            pj[2] += dp2 + d * dv2
+            vj[0] += dv0
+            vj[1] += dv1
+            vj[2] += dv2
+            bw, bx, by, bz = qj            # _qnormalize(_qmul(dqw, qj)), inlined
+            nw = dw * bw - dx * bx - dy * by - dz * bz
+            nx = dw * bx + dx * bw + dy * bz - dz * by
+            ny = dw * by - dx * bz + dy * bw + dz * bx
+            nz = dw * bz + dx * by - dy * bx + dz * bw
+            nn = sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
+            hist[j] = (tj, pj, vj, (nw / nn, nx / nn, ny / nn, nz / nn))
         last = hist[-1]
         self.p = list(last[1])
         self.v = list(last[2])

@@ -119,6 +119,20 @@ class InnerLoop:
                 initial_guess=params.qp_initial_guess, reset_proximal=params.qp_reset_proximal,
                 check_duality_gap=params.qp_check_duality_gap, polish=params.qp_polish,
                 polish_max_iter=params.qp_polish_max_iter, skip_unconstrained=params.qp_skip_unconstrained))
+        # per-tick constants (the hot path works on Python floats, see step())
+        self._kp = tuple(self.k_p.tolist())
+        self._kv = tuple(self.k_v.tolist())
+        self._kq = tuple(self.k_q.tolist())
+        self._kw = tuple(self.k_omega.tolist())
+        self._bw = (float(self.lpf.b[0]), float(self.lpf.b[1]), float(self.lpf.b[2]),
+                    float(self.lpf.a[1]), float(self.lpf.a[2]))
+        self._inv_gbar = tuple((1.0 / self.gbar).tolist())
+        self._Gp = np.ascontiguousarray(self.G_hat_pinv)              # tdc: G~^+ = Ghat^+ Rbar^T Gbar^-1
+        self._Gp_cf = np.ascontiguousarray(self.G_hat_pinv / self.cf_hat)   # indi: Ghat^+ Rbar^T M / c_f
+        self._M = np.ascontiguousarray(self.M_hat, dtype=float)
+        self._tick_qp = (laws.TdcQpTick(self.qp, self.gbar, self.G_hat, self.q2, self.u2, self.u_min, self.u_max)
+                         if self.qp is not None else None)
+        self._hold_f = None            # the hover reference as floats (p, q, v, omega, u, x2dot_ref)
         # loop state
         self._interp: HorizonInterpolator | None = None
         self._had_horizon = False
@@ -126,7 +140,7 @@ class InnerLoop:
         self._u_prev = self.u_min_vec.copy()       # most recently computed input (A(z) input)
         self._last_good_cmd = self.u_min_vec.copy()
         self._filters_ready = False
-        self._omega_f_prev = np.zeros(3)
+        self._omega_f_prev = (0.0, 0.0, 0.0)
         self._imu_time = 0.0
         self._pending: list[str] = []
         self.counters = {"ticks": 0, "fallbacks": 0, "horizons": 0, "horizons_rejected": 0,
@@ -174,93 +188,146 @@ class InnerLoop:
 
     # ------------------------------------------------------------------ the tick
     def step(self, t: float) -> InnerOutput:
+        """One tick.  The same equations as the pure functions of laws.py / reference.py, on
+        Python floats and a handful of numpy calls (per-call overhead, not flops, is the cost
+        at these sizes); equal to them to round-off (tests/test_inner.py)."""
         t_start = time.perf_counter()
         self.counters["ticks"] += 1
         msgs = self._pending
         self._pending = []
         est = self.estimator
-        n = self.n
         if not est.valid:
             msgs.append("waiting for motion capture: rotors idle")
             return self._idle_output(t, msgs, t_start)
         # --- feedback signals, one low-pass (Sec. IV-D)
         q = est.q
         w, x, y, z = q
-        R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                      [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                      [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+        r00 = 1 - 2 * (y * y + z * z)
+        r01 = 2 * (x * y - w * z)
+        r02 = 2 * (x * z + w * y)
+        r10 = 2 * (x * y + w * z)
+        r11 = 1 - 2 * (x * x + z * z)
+        r12 = 2 * (y * z - w * x)
+        r20 = 2 * (x * z - w * y)
+        r21 = 2 * (y * z + w * x)
+        r22 = 1 - 2 * (x * x + y * y)
         sig = self._sig
         sig[0:3] = est.a_world
         sig[3:6] = est.omega
+        lag, lpf = self.lag, self.lpf
         if not self._filters_ready:
-            self.lag.reset(self._u_prev)
+            lag.reset(self._u_prev)
             sig[6:] = self._u_prev
-            self.lpf.reset(sig)
-            self._omega_f_prev = sig[3:6].copy()
+            lpf.reset(sig)
+            self._omega_f_prev = tuple(sig[3:6].tolist())
             self._filters_ready = True
-        sig[6:] = self.lag.step(self._u_prev)
-        yf = self.lpf.step(sig)
-        x2dot0 = np.empty(6)
-        x2dot0[:3] = yf[:3]
-        x2dot0[3:] = (yf[3:6] - self._omega_f_prev) * self.rate
-        self._omega_f_prev = yf[3:6]
-        u0 = yf[6:]
+        # A(z): y += alpha (u_prev - y)        (FirstOrderLag.step, in place)
+        ly = lag.y
+        d = self._u_prev - ly
+        d *= lag.alpha
+        ly += d
+        sig[6:] = ly
+        # Butterworth2.step on all 6 + n channels at once (same operations, fresh output array)
+        b0, b1, b2, a1, a2 = self._bw
+        yf = sig * b0
+        yf += lpf._z1
+        z1 = sig * b1
+        z1 -= yf * a1
+        z1 += lpf._z2
+        z2 = sig * b2
+        z2 -= yf * a2
+        lpf._z1, lpf._z2, lpf.y = z1, z2, yf
+        yl = yf.tolist()
+        rate = self.rate
+        of = self._omega_f_prev
+        x2dot0 = [yl[0], yl[1], yl[2], (yl[3] - of[0]) * rate, (yl[4] - of[1]) * rate, (yl[5] - of[2]) * rate]
+        self._omega_f_prev = (yl[3], yl[4], yl[5])
+        u0a = yf[6:]
+        u0 = yl[6:]
         # --- reference
         interp = self._interp
-        holding = interp is None or t > interp.t1() + self.params.horizon_timeout
+        holding = interp is None or t > interp._t1 + self.params.horizon_timeout
         age = t - interp.t0 if interp is not None else math.nan
-        p_est = np.array(est.p)
         if holding and not self._had_horizon and self.params.idle_before_first_horizon:
             msgs.append("no horizon yet: rotors idle")
-            return self._idle_output(t, msgs, t_start, u0=u0, x2dot0=x2dot0)
+            return self._idle_output(t, msgs, t_start, u0=u0a, x2dot0=np.array(x2dot0))
         if holding:
             if self._hold is None:
-                self._hold = hover_reference(p_est, np.array(q), self.u_hover)
-                Rh = _rot(self._hold.q)
-                self._hold.acceleration = self.model_inv.acceleration(Rh, self._hold.omega, self._hold.u)
-            ref = self._hold
+                self._hold = h = hover_reference(np.array(est.p), np.array(q), self.u_hover)
+                h.acceleration = self.model_inv.acceleration(_rot(h.q), h.omega, h.u)
+                self._hold_f = (tuple(h.p.tolist()), tuple(float(c) for c in h.q), tuple(h.v.tolist()),
+                                tuple(h.omega.tolist()), h.u, h.acceleration.tolist())
+            p_r, q_r, v_r, w_r, u_r, acc = self._hold_f
             msgs.append("no horizon yet: holding hover" if interp is None else
                         f"horizon stale (age {age * 1e3:.1f} ms): holding hover")
         else:
             self._hold = None
-            ref = interp(t)
-            ref.acceleration = self.model_inv.acceleration(_rot(ref.q), ref.omega, ref.u)
-        om = np.array(est.omega)
-        nu = pd_acceleration(ref, p_est, q, np.array(est.v), om, self.k_p, self.k_v, self.k_q, self.k_omega)
+            p_r, q_r, v_r, w_r, u_r = interp.sample(t)
+            acc = self.model_inv.acceleration_q(q_r, w_r, u_r)
+        # --- nu (12): [K_p (p_ref - p) + K_v (v_ref - v); K_q q_err + K_w (w_ref - w)] + x2dot_ref
+        p, v, om = est.p, est.v, est.omega
+        kp, kv, kq, kw = self._kp, self._kv, self._kq, self._kw
+        rw_, rx_, ry_, rz_ = q_r                  # attitude_error_body(q, q_ref)
+        ew = w * rw_ + x * rx_ + y * ry_ + z * rz_
+        ex = w * rx_ - x * rw_ - y * rz_ + z * ry_
+        ey = w * ry_ + x * rz_ - y * rw_ - z * rx_
+        ez = w * rz_ - x * ry_ + y * rx_ - z * rw_
+        if ew < 0.0:
+            ex, ey, ez = -ex, -ey, -ez
+        nu = [acc[0] + kp[0] * (p_r[0] - p[0]) + kv[0] * (v_r[0] - v[0]),
+              acc[1] + kp[1] * (p_r[1] - p[1]) + kv[1] * (v_r[1] - v[1]),
+              acc[2] + kp[2] * (p_r[2] - p[2]) + kv[2] * (v_r[2] - v[2]),
+              acc[3] + kq[0] * ex + kw[0] * (w_r[0] - om[0]),
+              acc[4] + kq[1] * ey + kw[1] * (w_r[1] - om[1]),
+              acc[5] + kq[2] * ez + kw[2] * (w_r[2] - om[2])]
         # --- law
         qp_status, qp_it, dual, polished, method = laws.QP_NOT_USED, 0, 0.0, False, ""
         mode = self.mode
-        if mode == "none":
-            u = laws.law_none(ref.u)
-        elif mode == "tdc":
-            u = laws.law_incremental(u0, x2dot0, nu, laws.tdc_gain_pinv(self.gbar, R, self.G_hat_pinv))
-        elif mode == "indi":
-            u = laws.law_incremental(u0, x2dot0, nu, laws.indi_gain_pinv(self.M_hat, self.cf_hat, R,
-                                                                         self.G_hat_pinv))
-        else:
-            Gt = laws.tdc_gain_matrix(self.gbar, R, self.G_hat)
-            u, r = laws.law_tdcqp(self.qp, Gt, self.q2, self.u2, u0, x2dot0, nu,
-                                  self.u_min_vec, self.u_max_vec)
-            qp_status, qp_it, dual, polished, method = r.status, r.iterations, r.dual_residual, r.polished, r.method
+        if mode == "tdcqp":
+            ul, qp_status, qp_it, dual, polished, method, qmsg = self._tick_qp(
+                (r00, r01, r02, r10, r11, r12, r20, r21, r22), x2dot0, nu, u0)
             if qp_status != laws.QP_SOLVED:
-                msgs.append(r.message)
+                msgs.append(qmsg)
                 self.counters["qp_max_iter" if qp_status == laws.QP_MAX_ITER else "qp_failed"] += 1
             if not polished and self.params.qp_polish:
                 self.counters["qp_not_polished"] += 1
+            u = np.array(ul)
+        elif mode == "none":
+            u = np.array(u_r, dtype=float)
+            ul = u.tolist()
+        else:
+            # (11) / (13): u = u0 + G^+ (nu - x2dot_0), G^+ = Ghat^+ Rbar^T W, W = Gbar^-1 (tdc), M / c_f (indi)
+            e = [nu[i] - x2dot0[i] for i in range(6)]
+            if mode == "tdc":
+                ig = self._inv_gbar
+                f0, f1, f2 = e[0] * ig[0], e[1] * ig[1], e[2] * ig[2]
+                t3, t4, t5 = e[3] * ig[3], e[4] * ig[4], e[5] * ig[5]
+                Gp = self._Gp
+            else:
+                f0, f1, f2, t3, t4, t5 = self._M.dot(e).tolist()
+                Gp = self._Gp_cf
+            wv = np.array((r00 * f0 + r10 * f1 + r20 * f2, r01 * f0 + r11 * f1 + r21 * f2,
+                           r02 * f0 + r12 * f1 + r22 * f2, t3, t4, t5))
+            u = u0a + Gp.dot(wv)
+            ul = u.tolist()
         # --- safety: never a non-finite command
-        if not math.isfinite(float(u.sum()) + float(nu.sum()) + float(yf.sum())):
+        if not math.isfinite(sum(ul) + sum(nu) + sum(yl)):
             self.counters["fallbacks"] += 1
-            u = self._fallback(ref, msgs)
+            u = self._fallback(u_r, msgs)
+            ul = u.tolist()
             self._filters_ready = False           # re-seed the filters from finite values
             if mode == "tdcqp":
                 qp_status = laws.QP_FAILED
-        cmd_u = np.minimum(np.maximum(u, self.u_min), self.u_max)
+        umin, umax, tol = self.u_min, self.u_max, self._limit_tol
+        cmd = [umax if c > umax else (umin if c < umin else c) for c in ul]   # min(max(u, u_min), u_max)
+        cmd_u = np.array(cmd)
         self._last_good_cmd = cmd_u
         self._u_prev = cmd_u if mode == "tdcqp" else u     # tdc/indi: no anti-windup (Sec. V-C)
-        tol = self._limit_tol
+        lo_t, hi_t = umin + tol, umax - tol
         out = InnerOutput(
-            t=t, mode=mode, command_rad_s=units.TWO_PI * np.sqrt(cmd_u), u=u, u0=u0, du=u - u0,
-            nu=nu, acceleration=x2dot0, at_limit=(u <= self.u_min + tol) | (u >= self.u_max - tol),
+            t=t, mode=mode, command_rad_s=units.TWO_PI * np.sqrt(cmd_u), u=u, u0=u0a, du=u - u0a,
+            nu=np.array(nu), acceleration=np.array(x2dot0),
+            at_limit=np.array([c <= lo_t or c >= hi_t for c in ul]),
             qp_status=int(qp_status), qp_iterations=qp_it, compute_time=0.0,
             horizon_age=float(age), holding_hover=holding, status_message="; ".join(msgs) if msgs else "",
             qp_dual_residual=dual, qp_polished=polished, qp_method=method)
@@ -268,13 +335,13 @@ class InnerLoop:
         return out
 
     # ------------------------------------------------------------------ helpers
-    def _fallback(self, ref: Reference | None, msgs: list) -> np.ndarray:
+    def _fallback(self, ref_u, msgs: list) -> np.ndarray:
         if np.all(np.isfinite(self._last_good_cmd)):
             msgs.append("non-finite value in the law: last good command held")
             return self._last_good_cmd.copy()
-        if ref is not None and np.all(np.isfinite(ref.u)):
+        if ref_u is not None and np.all(np.isfinite(ref_u)):
             msgs.append("non-finite value in the law: interpolated NMPC input used")
-            return np.clip(ref.u, self.u_min, self.u_max)
+            return np.clip(ref_u, self.u_min, self.u_max)
         msgs.append("non-finite value in the law: hover input used")
         return self.u_hover.copy()
 

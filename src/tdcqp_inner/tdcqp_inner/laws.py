@@ -22,9 +22,13 @@ no c_f): Gbar absorbs c_f/m and c_f J^-1 (gbar_fz = 6e-4 vs c_f/m = 3.3e-4 N/Hz^
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 from proxsuite import proxqp
+from scipy.linalg import lapack as _lapack
+
+_dposv = _lapack.dposv          # P x = b for SPD P (Cholesky), no numpy-gufunc overhead
 
 QP_NOT_USED, QP_SOLVED, QP_MAX_ITER, QP_FAILED = 0, 1, 2, 3
 
@@ -159,57 +163,113 @@ class BoxQp:
 
     def solve(self, H: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> QpResult:
         """du* of (15)-(17) (Hz^2)."""
+        inv_s = 1.0 / self.s
+        P = np.ascontiguousarray(self._kH * H, dtype=float)
+        q = np.ascontiguousarray(self._kg * g, dtype=float)
+        lz = (np.asarray(lo, float) * inv_s).tolist()
+        uz = (np.asarray(hi, float) * inv_s).tolist()
+        z, status, it, primal, dual, polished, method, msg = self.solve_scaled(P, q, lz, uz)
+        return QpResult(du=self.s * np.array(z), status=status, iterations=it, primal_residual=primal,
+                        dual_residual=dual, polished=polished, method=method, message=msg)
+
+    def solve_scaled(self, P: np.ndarray, q: np.ndarray, lz: list, uz: list) -> tuple:
+        """The scaled problem min 1/2 z^T P z + q^T z, lz <= z <= uz (du = s z, P = kH H, q = kg g).
+
+        P: (n, n) C-contiguous array, q: (n) array, lz/uz: lists of floats.  Returns the tuple
+        (z list, status, iterations, primal_residual [Hz^2], dual_residual, polished, method,
+        message): the fields of QpResult without building it (the per-tick path).
+        """
         st = self.settings
         if st.skip_unconstrained:
-            # (15) without (17): 2 H du = -g.  Inside the box it satisfies the KKT conditions of
+            # (15) without (17): P z = -q.  Inside the box it satisfies the KKT conditions of
             # (15)-(17) with zero multipliers, i.e. it IS the constrained minimiser (H > 0).
-            du = np.linalg.solve(H, -0.5 * g)
-            if ((du > lo) & (du < hi)).all():
-                return QpResult(du=du, status=QP_SOLVED, iterations=0, primal_residual=0.0,
-                                dual_residual=0.0, polished=True, method="unconstrained")
-        P = self._kH * H
-        q = self._kg * g
-        inv_s = 1.0 / self.s
-        lz = lo * inv_s
-        uz = hi * inv_s
+            _, x, info = _dposv(P, q)
+            if info == 0:
+                zu = [-c for c in x.tolist()]
+            else:                                    # not positive definite to round-off
+                zu = np.linalg.solve(P, -q).tolist()
+            inside = True
+            for zi, li, ui in zip(zu, lz, uz):
+                if not li < zi < ui:
+                    inside = False
+                    break
+            if inside:
+                return zu, QP_SOLVED, 0, 0.0, 0.0, True, "unconstrained", ""
         qp = self.qp
+        lza = np.array(lz)
+        uza = np.array(uz)
         if st.reset_proximal:
-            qp.update(H=P, g=q, l_box=lz, u_box=uz, rho=self._rho, mu_in=self._mu_in)
+            qp.update(H=P, g=q, l_box=lza, u_box=uza, rho=self._rho, mu_in=self._mu_in)
         else:
-            qp.update(H=P, g=q, l_box=lz, u_box=uz)
+            qp.update(H=P, g=q, l_box=lza, u_box=uza)
         qp.solve()
         res = qp.results
         info = res.info
         it = int(info.iter)
-        z = res.x
+        z = res.x.tolist()
         msg = ""
-        if info.status == self._status_ok:
+        ist = info.status
+        if ist == self._status_ok:
             status = QP_SOLVED
-        elif info.status == self._status_maxit:
+        elif ist == self._status_maxit:
             status = QP_MAX_ITER
             msg = "ProxQP: max iterations"
         else:
             status = QP_FAILED
-            msg = f"ProxQP: {info.status.name}"
-        if not np.isfinite(z).all():
-            z = np.zeros(self.n)
+            msg = f"ProxQP: {ist.name}"
+        if not math.isfinite(sum(z)) and not all(map(math.isfinite, z)):
+            z = [0.0] * self.n
             status = QP_FAILED
             msg = "ProxQP returned non-finite x"
-        primal = float(max(0.0, (z - uz).max(), (lz - z).max())) * self.s
-        z = np.minimum(np.maximum(z, lz), uz)          # the box holds on every tick
+        viol = 0.0
+        zc = []
+        for zi, li, ui in zip(z, lz, uz):       # max violation of the box, then the box holds
+            d = zi - ui
+            if d > viol:
+                viol = d
+            d = li - zi
+            if d > viol:
+                viol = d
+            zc.append(ui if zi > ui else (li if zi < li else zi))
+        primal = viol * self.s
+        z = zc
         polished = False
         method = "proxqp"
+        Pl = P.tolist()
+        ql = q.tolist()
+        grad = None
         if st.polish:
-            zp = polish_box_qp(P, q, lz, uz, z, st.polish_max_iter)
-            if zp is not None:
-                z = zp
+            r = _polish_lists(Pl, ql, lz, uz, z, st.polish_max_iter)
+            if r is not None:
+                z, grad = r
                 polished = True
                 method = "proxqp+polish"
                 if status != QP_SOLVED:
                     msg += "; exact active-set solution used"
-        dual = float(np.abs(_projected_gradient(P @ z + q, z, lz, uz)).max())
-        return QpResult(du=self.s * z, status=status, iterations=it, primal_residual=primal,
-                        dual_residual=dual, polished=polished, method=method, message=msg)
+        if grad is None:
+            grad = [_dot(row, z) + qi for row, qi in zip(Pl, ql)]
+        dual = _projected_gradient_max(grad, z, lz, uz)
+        return z, status, it, primal, dual, polished, method, msg
+
+
+def _dot(a, b) -> float:
+    """Sum of a_i b_i, left to right (Python floats)."""
+    s = 0.0
+    for x, y in zip(a, b):
+        s += x * y
+    return s
+
+
+def _projected_gradient_max(grad, z, lz, uz, tol=1e-12) -> float:
+    """max |KKT stationarity residual| of a box QP: gradient components not blocked by an active bound."""
+    m = 0.0
+    for gi, zi, li, ui in zip(grad, z, lz, uz):
+        if (zi <= li + tol and gi > 0.0) or (zi >= ui - tol and gi < 0.0):
+            continue
+        a = gi if gi >= 0.0 else -gi
+        if a > m:
+            m = a
+    return m
 
 
 def _projected_gradient(grad, z, lz, uz, tol=1e-12):
@@ -219,7 +279,44 @@ def _projected_gradient(grad, z, lz, uz, tol=1e-12):
     return r
 
 
-_EYE = {}
+def _spd_solve(P, F, b):
+    """x with P[F, F] x = b (P symmetric positive definite: lists; F: indices), by Cholesky.
+
+    None if P[F, F] is not numerically positive definite.  Plain Python: the systems of
+    the active-set steps are small (n - active bounds).
+    """
+    k = len(F)
+    L = []
+    for a in range(k):
+        Pa = P[F[a]]
+        row = []
+        for c in range(a):
+            v = Pa[F[c]]
+            Lc = L[c]
+            for m in range(c):
+                v -= row[m] * Lc[m]
+            row.append(v / Lc[c])
+        d = Pa[F[a]]
+        for m in range(a):
+            d -= row[m] * row[m]
+        if not d > 0.0:
+            return None
+        row.append(math.sqrt(d))
+        L.append(row)
+    y = []
+    for a in range(k):
+        v = b[a]
+        La = L[a]
+        for m in range(a):
+            v -= La[m] * y[m]
+        y.append(v / La[a])
+    x = [0.0] * k
+    for a in range(k - 1, -1, -1):
+        v = y[a]
+        for m in range(a + 1, k):
+            v -= L[m][a] * x[m]
+        x[a] = v / L[a][a]
+    return x
 
 
 def polish_box_qp(P, q, lz, uz, z, max_iter: int = 12):
@@ -227,32 +324,63 @@ def polish_box_qp(P, q, lz, uz, z, max_iter: int = 12):
 
     Primal-dual active set iterations (Hintermueller, Ito, Kunisch 2003, c = 1) seeded
     by z and its multiplier estimate.  Each iteration solves the KKT system of the
-    current active set (active rows replaced by z_i = bound_i).  Returns the minimiser
-    once the KKT conditions hold to round-off, or None if they do not within max_iter
-    iterations (or the active set cycles).
+    current active set (the active components at their bounds, the free ones from the
+    reduced system P_FF z_F = -q_F - P_FA z_A).  Returns the minimiser once the KKT
+    conditions hold to round-off, or None if they do not within max_iter iterations (or
+    the active set cycles).
     """
-    n = z.size
-    eye = _EYE.get(n)
-    if eye is None:
-        eye = _EYE[n] = np.eye(n)
-    lam = -(P @ z + q)                 # multiplier estimate: lam = lam_hi - lam_lo
-    tol = 1e-10 * (1.0 + float(np.abs(q).max()) + float(np.abs(P).max()))
-    slack = 1e-12 * (1.0 + np.abs(uz) + np.abs(lz))
+    tl = lambda x: np.asarray(x, float).tolist()  # noqa: E731
+    r = _polish_lists(tl(P), tl(q), tl(lz), tl(uz), tl(z), max_iter)
+    return None if r is None else np.array(r[0])
+
+
+def _polish_lists(P, q, lz, uz, z, max_iter):
+    """`polish_box_qp` on lists of floats; returns (z*, gradient P z* + q) or None."""
+    n = len(q)
+    rng = range(n)
+    lam = [-(_dot(P[i], z) + q[i]) for i in rng]      # multiplier estimate: lam = lam_hi - lam_lo
+    qmax = max(max(q), -min(q))
+    pmax = max(max(map(max, P)), -min(map(min, P)))
+    tol = 1e-10 * (1.0 + qmax + pmax)
+    slack = [1e-12 * (1.0 + abs(u) + abs(lo)) for u, lo in zip(uz, lz)]
     prev = None
     for _ in range(max_iter + 1):
-        hi = lam + (z - uz) > 0.0
-        lo = (lam + (z - lz) < 0.0) & ~hi
-        act = hi | lo
-        zA = np.where(hi, uz, np.where(lo, lz, 0.0))
-        K = np.where(act[:, None] | act[None, :], eye, P)
-        rhs = np.where(act, zA, -q - P @ zA)
-        zn = np.linalg.solve(K, rhs)
-        lam = -(P @ zn + q)
-        lam[~act] = 0.0
-        if ((zn >= lz - slack).all() and (zn <= uz + slack).all()
-                and (lam[hi] >= -tol).all() and (lam[lo] <= tol).all()):
-            return np.minimum(np.maximum(zn, lz), uz)
-        key = (hi.tobytes(), lo.tobytes())
+        hi = [lam[i] + (z[i] - uz[i]) > 0.0 for i in rng]
+        lo = [(not hi[i]) and (lam[i] + (z[i] - lz[i]) < 0.0) for i in rng]
+        zn = [uz[i] if hi[i] else (lz[i] if lo[i] else 0.0) for i in rng]
+        act = [i for i in rng if hi[i] or lo[i]]
+        F = [i for i in rng if not (hi[i] or lo[i])]
+        if F:
+            rhs = []
+            for i in F:
+                Pi = P[i]
+                v = -q[i]
+                for j in act:
+                    v -= Pi[j] * zn[j]
+                rhs.append(v)
+            x = _spd_solve(P, F, rhs)
+            if x is None:
+                try:
+                    x = np.linalg.solve(np.array([[P[i][j] for j in F] for i in F]), np.array(rhs)).tolist()
+                except np.linalg.LinAlgError:
+                    return None
+            for i, xi in zip(F, x):
+                zn[i] = xi
+        grad = [_dot(P[i], zn) + q[i] for i in rng]
+        lam = [0.0 if i in F else -grad[i] for i in rng]
+        ok = True
+        for i in rng:
+            zi = zn[i]
+            if (not (zi >= lz[i] - slack[i] and zi <= uz[i] + slack[i])
+                    or (hi[i] and not lam[i] >= -tol) or (lo[i] and not lam[i] <= tol)):
+                ok = False
+                break
+        if ok:
+            zc = [uz[i] if zn[i] > uz[i] else (lz[i] if zn[i] < lz[i] else zn[i]) for i in rng]
+            if zc != zn:
+                grad = [_dot(P[i], zc) + q[i] for i in rng]
+            return zc, grad
+        key = (hi, lo)
         if key == prev:
             return None
         prev = key
@@ -268,6 +396,85 @@ def law_tdcqp(qp: BoxQp, G_tilde, q2, u2, u0, x2dot0, nu, u_min, u_max) -> tuple
     return u0 + r.du, r
 
 
+class TdcQpTick:
+    """(15)-(18) for the per-tick pipeline, without forming G~, H or g as separate arrays.
+
+    Same equations as `law_tdcqp`, in BoxQp's scaled variables (P = kH H, q = kg g):
+      P = kH (Ghat^T Rbar^T Gbar Q2 Gbar Rbar Ghat + U2) = C + sum_{a<=b} M_ab B_ab,
+          M = R^T diag(kH q2_f gbar_f^2) R (3 x 3 symmetric, 6 entries), B_ab constant
+          (Ghat_f[a]^T Ghat_f[b] + transpose), C = kH (Ghat_t^T diag(q2_t gbar_t^2) Ghat_t + U2):
+          one 36 x 7 matrix-vector product per tick;
+      q = kg 2 G~^T Q2 (x2dot_0 - nu) = Ghat^T [R^T (c_f e_f); c_t e_t], c = 2 kg q2 gbar;
+      box (17) / s.  Equal to `law_tdcqp` to round-off (checked in a test).
+    """
+
+    def __init__(self, qp: BoxQp, gbar, G_hat, q2, u2, u_min, u_max):
+        gbar = np.asarray(gbar, float)
+        G_hat = np.asarray(G_hat, float)
+        q2 = np.asarray(q2, float)
+        u2 = np.asarray(u2, float)
+        n = G_hat.shape[1]
+        self.qp = qp
+        self.n = n
+        kH, kg = qp._kH, qp._kg
+        self.s = qp.s
+        self.inv_s = 1.0 / qp.s
+        Gf, Gtau = G_hat[:3], G_hat[3:]
+        C = kH * (Gtau.T @ ((q2[3:] * gbar[3:] ** 2)[:, None] * Gtau))
+        C[np.diag_indices(n)] += kH * u2
+        B = np.empty((n * n, 7))
+        for c, (a, b) in enumerate(((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))):
+            O = np.outer(Gf[a], Gf[b])
+            B[:, c] = (O if a == b else O + O.T).ravel()
+        B[:, 6] = C.ravel()
+        self._B = B
+        self._m = np.zeros(7)
+        self._m[6] = 1.0
+        self._Pflat = np.empty(n * n)
+        self._P = self._Pflat.reshape(n, n)
+        self._d = tuple((kH * q2[:3] * gbar[:3] ** 2).tolist())
+        self._c = tuple((2.0 * kg * q2 * gbar).tolist())
+        self._GT = np.ascontiguousarray(G_hat.T)
+        self._w = np.empty(6)
+        self.u_min = float(u_min)
+        self.u_max = float(u_max)
+
+    def __call__(self, R, x2dot0, nu, u0) -> tuple:
+        """R: 9 floats (row-major), x2dot0, nu: 6 floats, u0: n floats.
+
+        Returns (u* list, status, iterations, dual_residual, polished, method, message).
+        """
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
+        d0, d1, d2 = self._d
+        m = self._m
+        m[0] = d0 * r00 * r00 + d1 * r10 * r10 + d2 * r20 * r20
+        m[1] = d0 * r01 * r01 + d1 * r11 * r11 + d2 * r21 * r21
+        m[2] = d0 * r02 * r02 + d1 * r12 * r12 + d2 * r22 * r22
+        m[3] = d0 * r00 * r01 + d1 * r10 * r11 + d2 * r20 * r21
+        m[4] = d0 * r00 * r02 + d1 * r10 * r12 + d2 * r20 * r22
+        m[5] = d0 * r01 * r02 + d1 * r11 * r12 + d2 * r21 * r22
+        P = self._P
+        np.dot(self._B, m, out=self._Pflat)
+        c0, c1, c2, c3, c4, c5 = self._c
+        e0 = c0 * (x2dot0[0] - nu[0])
+        e1 = c1 * (x2dot0[1] - nu[1])
+        e2 = c2 * (x2dot0[2] - nu[2])
+        w = self._w
+        w[0] = r00 * e0 + r10 * e1 + r20 * e2
+        w[1] = r01 * e0 + r11 * e1 + r21 * e2
+        w[2] = r02 * e0 + r12 * e1 + r22 * e2
+        w[3] = c3 * (x2dot0[3] - nu[3])
+        w[4] = c4 * (x2dot0[4] - nu[4])
+        w[5] = c5 * (x2dot0[5] - nu[5])
+        q = self._GT.dot(w)
+        inv_s, umin, umax = self.inv_s, self.u_min, self.u_max
+        lz = [(umin - c) * inv_s for c in u0]
+        uz = [(umax - c) * inv_s for c in u0]
+        z, status, it, _, dual, polished, method, msg = self.qp.solve_scaled(P, q, lz, uz)
+        s = self.s
+        return [c + s * zi for c, zi in zip(u0, z)], status, it, dual, polished, method, msg
+
+
 __all__ = ["QP_NOT_USED", "QP_SOLVED", "QP_MAX_ITER", "QP_FAILED", "tdc_gain_matrix", "tdc_gain_pinv",
            "indi_gain_matrix", "indi_gain_pinv", "law_none", "law_incremental", "qp_matrices",
-           "qp_bounds", "QpSettings", "QpResult", "BoxQp", "polish_box_qp", "law_tdcqp"]
+           "qp_bounds", "QpSettings", "QpResult", "BoxQp", "polish_box_qp", "law_tdcqp", "TdcQpTick"]

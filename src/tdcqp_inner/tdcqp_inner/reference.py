@@ -42,6 +42,10 @@ class ModelInverse:
         self.J = np.array(vehicle.inertia)
         self.J_inv = np.linalg.inv(vehicle.inertia)
         self.g = vehicle.gravity
+        # per-tick form (`acceleration_q`): the 6 x n input gain stacked, J and J^-1 as floats
+        self._A = np.ascontiguousarray(np.vstack((self.cfG_f_m, self.cfJinvG_t)))
+        self._Jl = tuple(tuple(r) for r in self.J.tolist())
+        self._Jil = tuple(tuple(r) for r in self.J_inv.tolist())
 
     def acceleration(self, R: np.ndarray, omega: np.ndarray, u: np.ndarray) -> np.ndarray:
         out = np.empty(6)
@@ -52,6 +56,38 @@ class ModelInverse:
         gyro = np.array([wy * hz - wz * hy, wz * hx - wx * hz, wx * hy - wy * hx])   # w x J w
         out[3:] = self.cfJinvG_t @ u - self.J_inv @ gyro
         return out
+
+
+    def acceleration_q(self, q, omega, u: np.ndarray) -> list:
+        """`acceleration(R(q), omega, u)` as a list of 6 floats (q [w,x,y,z] unit, omega 3 floats).
+
+        The per-tick form: one numpy product for the input gain, the rest in Python floats.
+        Equal to `acceleration` to round-off (checked in a test).
+        """
+        f0, f1, f2, t0, t1, t2 = self._A.dot(u).tolist()
+        w, x, y, z = q
+        r00 = 1 - 2 * (y * y + z * z)
+        r01 = 2 * (x * y - w * z)
+        r02 = 2 * (x * z + w * y)
+        r10 = 2 * (x * y + w * z)
+        r11 = 1 - 2 * (x * x + z * z)
+        r12 = 2 * (y * z - w * x)
+        r20 = 2 * (x * z - w * y)
+        r21 = 2 * (y * z + w * x)
+        r22 = 1 - 2 * (x * x + y * y)
+        wx, wy, wz = omega
+        (j00, j01, j02), (j10, j11, j12), (j20, j21, j22) = self._Jl
+        hx = j00 * wx + j01 * wy + j02 * wz
+        hy = j10 * wx + j11 * wy + j12 * wz
+        hz = j20 * wx + j21 * wy + j22 * wz
+        cx, cy, cz = wy * hz - wz * hy, wz * hx - wx * hz, wx * hy - wy * hx     # w x J w
+        (i00, i01, i02), (i10, i11, i12), (i20, i21, i22) = self._Jil
+        return [r00 * f0 + r01 * f1 + r02 * f2,
+                r10 * f0 + r11 * f1 + r12 * f2,
+                r20 * f0 + r21 * f1 + r22 * f2 - self.g,
+                t0 - (i00 * cx + i01 * cy + i02 * cz),
+                t1 - (i10 * cx + i11 * cy + i12 * cz),
+                t2 - (i20 * cx + i21 * cy + i22 * cz)]
 
 
 def interpolation_fraction(h: Horizon, t: float) -> float:
@@ -82,6 +118,11 @@ class HorizonInterpolator:
         self._sin = math.sin(self._theta)
         self._q0t = tuple(float(c) for c in self.q0)
         self._q1t = tuple(float(c) for c in self.q1)
+        self._t1 = self.t0 + self.dt
+        xl, dxl = self.x0.tolist(), self.dx.tolist()
+        self._p0, self._dp = tuple(xl[0:3]), tuple(dxl[0:3])
+        self._v0, self._dv = tuple(xl[7:10]), tuple(dxl[7:10])
+        self._w0, self._dw = tuple(xl[10:13]), tuple(dxl[10:13])
 
     def t1(self) -> float:
         return self.t0 + self.dt
@@ -100,6 +141,27 @@ class HorizonInterpolator:
         nq = 1.0 / math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
         return Reference(p=x[0:3], q=(q[0] * nq, q[1] * nq, q[2] * nq, q[3] * nq), v=x[7:10],
                          omega=x[10:13], u=self.u0 + s * self.du)
+
+
+    def sample(self, t: float):
+        """`self(t)` as floats: (p, q, v, omega) tuples and u (array); the same arithmetic."""
+        s = (t - self.t0) / self.dt
+        s = 0.0 if s < 0.0 else (1.0 if s > 1.0 else s)
+        if self._sin < 1e-6:
+            a, b = 1.0 - s, s
+        else:
+            th = self._theta
+            a, b = math.sin((1.0 - s) * th) / self._sin, math.sin(s * th) / self._sin
+        q0, q1 = self._q0t, self._q1t
+        qw, qx = a * q0[0] + b * q1[0], a * q0[1] + b * q1[1]
+        qy, qz = a * q0[2] + b * q1[2], a * q0[3] + b * q1[3]
+        nq = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+        p0, dp, v0, dv, w0, dw = self._p0, self._dp, self._v0, self._dv, self._w0, self._dw
+        return ((p0[0] + s * dp[0], p0[1] + s * dp[1], p0[2] + s * dp[2]),
+                (qw * nq, qx * nq, qy * nq, qz * nq),
+                (v0[0] + s * dv[0], v0[1] + s * dv[1], v0[2] + s * dv[2]),
+                (w0[0] + s * dw[0], w0[1] + s * dw[1], w0[2] + s * dw[2]),
+                self.u0 + s * self.du)
 
 
 def interpolate_horizon(h: Horizon, t: float) -> Reference:
