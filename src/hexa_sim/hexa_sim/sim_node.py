@@ -30,8 +30,8 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu
 
 from tdcqp_core import rosio
-from tdcqp_core.node_util import (RejectCounter, declare_parameters_from_defaults, diagnostic_array,
-                                  reject_unknown_overrides, spin_node)
+from tdcqp_core.node_util import (flat_summary, RejectCounter, declare_parameters_from_defaults, diagnostic_array,
+                                  reject_unknown_overrides, run_node)
 from tdcqp_core.vehicle import load_vehicle
 from tdcqp_msgs.msg import MpcHorizon, RotorSpeeds
 
@@ -293,30 +293,12 @@ class SimNode(Node):
         s = self.summary()
         level = {STATE_CRASHED: 2, STATE_FAILED: 2}.get(self.state, 0)
         msg = f"{self.state} at t={s['sim_time']:.3f} s" + (f": CRASH {s['crash_reason']}" if s["crashed"] else "")
-        flat = {k: v for k, v in s.items() if not isinstance(v, dict)}
-        flat.update({f"published.{k}": v for k, v in s["published"].items()})
-        flat.update({f"rejected.{k}": v for k, v in s["rejected"].items()})
+        flat = flat_summary(s)
         self.pub_diag.publish(diagnostic_array(self, rosio.sec_to_stamp(s["sim_time"]), "hexa_sim", level, msg, flat))
 
 
 def main(args=None) -> int:
-    rclpy.init(args=args)
-    code = 0
-    node = None
-    try:
-        node = SimNode()
-        spin_node(node)
-    except ValueError as e:  # bad parameter: say which, stop
-        print(f"sim_node: {e}", file=sys.stderr)
-        code = 2
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    return code
+    return run_node(SimNode, "sim_node", args)
 
 
 if __name__ == "__main__":

@@ -109,3 +109,42 @@ def spin_node(node, executor=None) -> None:
     finally:
         executor.remove_node(node)
         executor.shutdown()
+
+
+def flat_summary(summary: dict) -> dict:
+    """A node's summary as diagnostic key/values: nested dicts become `outer.inner` keys."""
+    flat = {}
+    for key, value in summary.items():
+        if isinstance(value, dict):
+            flat.update({f"{key}.{k}": v for k, v in value.items()})
+        else:
+            flat[key] = value
+    return flat
+
+
+def run_node(node_class, name: str, args=None) -> int:
+    """The `main` of a tdcqp node: init, build, spin until SIGINT/SIGTERM, clean shutdown.
+
+    A bad parameter (ValueError from the node's validation) is printed with the node's
+    name and exits 2; a clean stop exits 0.
+    """
+    import sys
+
+    import rclpy
+    import rclpy.executors
+    rclpy.init(args=args)
+    code, node = 0, None
+    try:
+        node = node_class()
+        spin_node(node)
+    except ValueError as e:
+        print(f"{name}: {e}", file=sys.stderr)
+        code = 2
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return code

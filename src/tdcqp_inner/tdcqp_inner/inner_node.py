@@ -25,8 +25,8 @@ from sensor_msgs.msg import Imu
 
 from tdcqp_core import rosio, units
 from tdcqp_core.config import ros_parameters, share_file
-from tdcqp_core.node_util import (RejectCounter, declare_parameters_from_defaults, diagnostic_array,
-                                  reject_unknown_overrides, spin_node)
+from tdcqp_core.node_util import (flat_summary, RejectCounter, declare_parameters_from_defaults, diagnostic_array,
+                                  reject_unknown_overrides, run_node)
 from tdcqp_core.vehicle import load_vehicle
 from tdcqp_msgs.msg import InnerLoopStatus, MpcHorizon, RotorSpeeds
 
@@ -192,31 +192,14 @@ class InnerNode(Node):
 
     def _publish_diagnostics(self) -> None:
         s = self.summary()
-        flat = {k: v for k, v in s.items() if not isinstance(v, dict)}
-        flat.update({f"rejected.{k}": v for k, v in s["rejected"].items()})
-        flat.update({f"published.{k}": v for k, v in s["published"].items()})
+        flat = flat_summary(s)
         level = 1 if self.rejects.total or self.qp_failures else 0
         self.pub_diag.publish(diagnostic_array(self, self.get_clock().now().to_msg(), "tdcqp_inner", level,
                                                f"{s['mode']}: {s['ticks']} ticks", flat))
 
 
 def main(args=None) -> int:
-    rclpy.init(args=args)
-    code, node = 0, None
-    try:
-        node = InnerNode()
-        spin_node(node)
-    except ValueError as e:
-        print(f"inner_node: {e}", file=sys.stderr)
-        code = 2
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    return code
+    return run_node(InnerNode, "inner_node", args)
 
 
 if __name__ == "__main__":

@@ -239,7 +239,8 @@ class BoxQp:
         ql = q.tolist()
         grad = None
         if st.polish:
-            r = _polish_lists(Pl, ql, lz, uz, z, st.polish_max_iter)
+            r = _polish_lists(Pl, ql, lz, uz, z, st.polish_max_iter, P,
+                              max([Pl[i][i] for i in range(self.n)]))   # P = kH H: SPD
             if r is not None:
                 z, grad = r
                 polished = True
@@ -247,17 +248,9 @@ class BoxQp:
                 if status != QP_SOLVED:
                     msg += "; exact active-set solution used"
         if grad is None:
-            grad = [_dot(row, z) + qi for row, qi in zip(Pl, ql)]
+            grad = [gi + qi for gi, qi in zip(P.dot(z).tolist(), ql)]
         dual = _projected_gradient_max(grad, z, lz, uz)
         return z, status, it, primal, dual, polished, method, msg
-
-
-def _dot(a, b) -> float:
-    """Sum of a_i b_i, left to right (Python floats)."""
-    s = 0.0
-    for x, y in zip(a, b):
-        s += x * y
-    return s
 
 
 def _projected_gradient_max(grad, z, lz, uz, tol=1e-12) -> float:
@@ -279,11 +272,10 @@ def _projected_gradient(grad, z, lz, uz, tol=1e-12):
     return r
 
 
-def _spd_solve(P, F, b):
+def _spd_solve_loops(P, F, b):
     """x with P[F, F] x = b (P symmetric positive definite: lists; F: indices), by Cholesky.
 
-    None if P[F, F] is not numerically positive definite.  Plain Python: the systems of
-    the active-set steps are small (n - active bounds).
+    None if P[F, F] is not numerically positive definite.  Generic form (any size).
     """
     k = len(F)
     L = []
@@ -319,6 +311,52 @@ def _spd_solve(P, F, b):
     return x
 
 
+def _unrolled_spd_solver(k: int):
+    """`_spd_solve_loops` for systems of size k, written out as straight-line code.
+
+    The same operations in the same order as the loops (bit-identical results); the
+    active-set steps solve systems of size 1..n every tick, and at these sizes Python's
+    loop and indexing overhead is most of the cost.
+    """
+    L = lambda i, j: f"l{i}_{j}"  # noqa: E731
+    src = [f"def solve{k}(P, F, b):"]
+    src.append("    " + "".join(f"f{i}, " for i in range(k)) + "= F")
+    src.append("    " + "".join(f"b{i}, " for i in range(k)) + "= b")
+    for i in range(k):
+        src.append(f"    r{i} = P[f{i}]")
+    for a in range(k):
+        for c in range(a):
+            expr = f"r{a}[f{c}]" + "".join(f" - {L(a, m)} * {L(c, m)}" for m in range(c))
+            src.append(f"    {L(a, c)} = ({expr}) / {L(c, c)}")
+        expr = f"r{a}[f{a}]" + "".join(f" - {L(a, m)} * {L(a, m)}" for m in range(a))
+        src.append(f"    d = {expr}")
+        src.append("    if not d > 0.0:")
+        src.append("        return None")
+        src.append(f"    {L(a, a)} = sqrt(d)")
+    for a in range(k):
+        expr = f"b{a}" + "".join(f" - {L(a, m)} * y{m}" for m in range(a))
+        src.append(f"    y{a} = ({expr}) / {L(a, a)}")
+    for a in range(k - 1, -1, -1):
+        expr = f"y{a}" + "".join(f" - {L(m, a)} * x{m}" for m in range(a + 1, k))
+        src.append(f"    x{a} = ({expr}) / {L(a, a)}")
+    src.append("    return [" + ", ".join(f"x{i}" for i in range(k)) + "]")
+    ns = {"sqrt": math.sqrt}
+    exec("\n".join(src), ns)        # noqa: S102  (generated from the loops above, no input)
+    return ns[f"solve{k}"]
+
+
+_SPD_SOLVERS = {k: _unrolled_spd_solver(k) for k in range(1, 9)}
+
+
+def _spd_solve(P, F, b):
+    """x with P[F, F] x = b (P symmetric positive definite: lists; F: indices), by Cholesky.
+
+    None if P[F, F] is not numerically positive definite.
+    """
+    f = _SPD_SOLVERS.get(len(F))
+    return f(P, F, b) if f is not None else _spd_solve_loops(P, F, b)
+
+
 def polish_box_qp(P, q, lz, uz, z, max_iter: int = 12):
     """Exact minimiser of 1/2 z^T P z + q^T z on lz <= z <= uz, started from z.
 
@@ -334,23 +372,32 @@ def polish_box_qp(P, q, lz, uz, z, max_iter: int = 12):
     return None if r is None else np.array(r[0])
 
 
-def _polish_lists(P, q, lz, uz, z, max_iter):
-    """`polish_box_qp` on lists of floats; returns (z*, gradient P z* + q) or None."""
-    n = len(q)
-    rng = range(n)
-    lam = [-(_dot(P[i], z) + q[i]) for i in rng]      # multiplier estimate: lam = lam_hi - lam_lo
-    qmax = max(max(q), -min(q))
-    pmax = max(max(map(max, P)), -min(map(min, P)))
-    tol = 1e-10 * (1.0 + qmax + pmax)
-    slack = [1e-12 * (1.0 + abs(u) + abs(lo)) for u, lo in zip(uz, lz)]
+def _polish_lists(P, q, lz, uz, z, max_iter, Pa=None, pmax=None):
+    """`polish_box_qp` on lists of floats; returns (z*, gradient P z* + q) or None.
+
+    Pa: P as an (n, n) array (the matrix-vector products are numpy's), made if None.
+    pmax: max |P_ij| (scale of the multiplier tolerance), computed if None; for a
+    symmetric positive definite P it is max P_ii, which the per-tick path passes.
+    """
+    if Pa is None:
+        Pa = np.array(P, dtype=float)
+    if pmax is None:
+        pmax = max(max(map(max, P)), -min(map(min, P)))
+    rng = range(len(q))
+    dot = Pa.dot
+    g = dot(z).tolist()
+    lam = [-(g[i] + q[i]) for i in rng]            # multiplier estimate: lam = lam_hi - lam_lo
+    tol = 1e-10 * (1.0 + max(max(q), -min(q)) + pmax)
     prev = None
     for _ in range(max_iter + 1):
-        hi = [lam[i] + (z[i] - uz[i]) > 0.0 for i in rng]
-        lo = [(not hi[i]) and (lam[i] + (z[i] - lz[i]) < 0.0) for i in rng]
-        zn = [uz[i] if hi[i] else (lz[i] if lo[i] else 0.0) for i in rng]
-        act = [i for i in rng if hi[i] or lo[i]]
-        F = [i for i in rng if not (hi[i] or lo[i])]
+        # active set: +1 at the upper bound (lam + (z - uz) > 0), -1 at the lower one, 0 free
+        side = [1 if lam[i] + (z[i] - uz[i]) > 0.0 else (-1 if lam[i] + (z[i] - lz[i]) < 0.0 else 0)
+                for i in rng]
+        zn = [uz[i] if side[i] == 1 else (lz[i] if side[i] else 0.0) for i in rng]
+        F = [i for i in rng if not side[i]]
         if F:
+            # the free components from P_FF z_F = -q_F - P_FA z_A
+            act = [i for i in rng if side[i]]
             rhs = []
             for i in F:
                 Pi = P[i]
@@ -366,25 +413,27 @@ def _polish_lists(P, q, lz, uz, z, max_iter):
                     return None
             for i, xi in zip(F, x):
                 zn[i] = xi
-        grad = [_dot(P[i], zn) + q[i] for i in rng]
-        lam = [0.0 if i in F else -grad[i] for i in rng]
+        g = dot(zn).tolist()
+        grad = [g[i] + q[i] for i in rng]
         ok = True
-        for i in rng:
-            zi = zn[i]
-            if (not (zi >= lz[i] - slack[i] and zi <= uz[i] + slack[i])
-                    or (hi[i] and not lam[i] >= -tol) or (lo[i] and not lam[i] <= tol)):
+        for i in rng:                    # z in the box to round-off, multipliers of the right sign
+            zi, si = zn[i], side[i]
+            sl = 1e-12 * (1.0 + abs(uz[i]) + abs(lz[i]))
+            if (not (zi >= lz[i] - sl and zi <= uz[i] + sl)
+                    or (si == 1 and not -grad[i] >= -tol) or (si == -1 and not -grad[i] <= tol)):
                 ok = False
                 break
         if ok:
             zc = [uz[i] if zn[i] > uz[i] else (lz[i] if zn[i] < lz[i] else zn[i]) for i in rng]
             if zc != zn:
-                grad = [_dot(P[i], zc) + q[i] for i in rng]
+                g = dot(zc).tolist()
+                grad = [g[i] + q[i] for i in rng]
             return zc, grad
-        key = (hi, lo)
-        if key == prev:
+        if side == prev:
             return None
-        prev = key
+        prev = side
         z = zn
+        lam = [-grad[i] if side[i] else 0.0 for i in rng]
     return None
 
 
