@@ -109,6 +109,26 @@ def test_mismatch_is_explicit():
         v.perturbed({"mass_scael": 1.1})
 
 
+def test_old_vehicle_file_without_spin_down_time_constant_loads_symmetric():
+    import yaml
+    from tdcqp_core.config import share_file
+    from tdcqp_core.vehicle import vehicle_from_dict
+    with open(share_file("tdcqp_core", "config/tilthex.yaml")) as f:
+        d = yaml.safe_load(f)
+    v_new = vehicle_from_dict(d)
+    assert v_new.time_constant_down == 0.042 and v_new.time_constant == 0.025
+    del d["rotors"]["time_constant_down"]                      # an old-style description
+    v = vehicle_from_dict(d, "old-style")
+    assert v.time_constant_down == v.time_constant == 0.025
+    t = v_new.perturbed({"time_constant_scale": 1.2})         # both branches are scaled
+    assert math.isclose(t.time_constant, 1.2 * 0.025) and math.isclose(t.time_constant_down, 1.2 * 0.042)
+    t_old = v.perturbed({"time_constant_scale": 1.2})
+    assert math.isclose(t_old.time_constant_down, t_old.time_constant)
+    d["rotors"]["time_constant_down"] = 0.0
+    with pytest.raises(ValueError, match="time_constant_down"):
+        vehicle_from_dict(d)
+
+
 def test_horizon_validation_rejects_bad_data():
     h = Horizon(0.0, 0.05, np.tile(hover_state(), (21, 1)), np.full((20, 6), 5000.0))
     h.validate(6)

@@ -180,11 +180,40 @@ def test_motor_time_constant_and_limits(vehicle, params):
     t = np.arange(len(s)) * sim.dt
     t63 = np.interp(1.0 - math.exp(-1.0), s, t)
     assert t63 == pytest.approx(tau, rel=0.05)
-    # commands outside [w_min, w_max] are cut by the motor
-    for _ in range(300):
+    # commands outside [w_min, w_max] are cut by the motor (600 ticks: > 14 tau_down)
+    for _ in range(600):
         sim.step(np.array([1e4, 0.0, 1e4, -5.0, 2e3, 0.0]))
     np.testing.assert_allclose(sim.rotor_speeds, [vehicle.speed_max, vehicle.speed_min] * 3, rtol=1e-4)
     assert sim.rotor_speeds.max() <= vehicle.speed_max and sim.rotor_speeds.min() >= vehicle.speed_min
+
+
+def test_motor_spin_down_uses_its_own_time_constant(vehicle, params):
+    """Spin-down (mostly drag, little active braking) is slower: tau_down, not tau_up."""
+    p = quiet(params, mismatch={"time_constant_scale": 1.2})       # the scenarios' mismatch
+    sim = HexaSim(vehicle, p, seed=0)
+    tau_up, tau_down = sim.vehicle_true.time_constant, sim.vehicle_true.time_constant_down
+    assert tau_up == pytest.approx(0.030) and tau_down == pytest.approx(1.2 * vehicle.time_constant_down)
+    assert tau_down > tau_up
+    w0, w1 = 0.9 * vehicle.speed_max, vehicle.speed_min
+    sim.reset(position=(0.0, 0.0, 50.0), rotor_speeds=w0)
+    speeds = [sim.rotor_speeds.copy()]
+    for _ in range(300):
+        sim.step(np.full(6, w1))
+        speeds.append(sim.rotor_speeds.copy())
+    speeds = np.array(speeds)
+    np.testing.assert_allclose(speeds, speeds[:, :1].repeat(6, axis=1), rtol=0, atol=1e-12)
+    s = (w0 - speeds[:, 0]) / (w0 - w1)                          # fraction of the way down
+    assert np.all(np.diff(s) > 0.0) and s[-1] < 1.0
+    t = np.arange(len(s)) * sim.dt
+    t63 = np.interp(1.0 - math.exp(-1.0), s, t)
+    assert t63 == pytest.approx(tau_down, rel=0.05)
+    # mixed command: each rotor picks its own branch in the same tick
+    sim.reset(position=(0.0, 0.0, 50.0), rotor_speeds=300.0)
+    sim.step(np.array([400.0, 200.0, 400.0, 200.0, 300.0, 400.0]))
+    a_up, a_down = 1.0 - math.exp(-sim.dt / tau_up), 1.0 - math.exp(-sim.dt / tau_down)
+    np.testing.assert_allclose(sim.rotor_speeds, 300.0 + np.array([100 * a_up, -100 * a_down, 100 * a_up,
+                                                                    -100 * a_down, 0.0, 100 * a_up]),
+                               rtol=1e-12)
 
 
 def test_pendulum_period_matches_rope_length(vehicle, params):

@@ -6,8 +6,11 @@
 
 One tick k -> k+1 (t_k = k dt):
   1. motors: the command is cut to [w_min, w_max] (the ESC's hard limits: saturation
-     happens here), then the exact discretisation of the first-order lag
-         w_{k+1} = w_k + (1 - exp(-dt / tau)) (clip(cmd_k) - w_k)
+     happens here), then the exact discretisation of a direction-dependent first-order lag
+         w_{k+1} = w_k + (1 - exp(-dt / tau_i)) (clip(cmd_k) - w_k),
+         tau_i = tau_up (time_constant) where clip(cmd_k) > w_k (actively driven spin-up),
+         tau_i = tau_down (time_constant_down) where below (spin-down, mostly by drag),
+     chosen per rotor and tick (each branch is an exact first-order step).
   2. rotor i pushes gamma_i = c_f w_{k+1,i}^2 along its thrust axis with drag torque
      -s_i c_tau w_{k+1,i}^2 z_i (MuJoCo site actuators, see mjcf.py): about the CoM the
      body wrench is exactly [f; tau] = c_f G w^{o2} of (1b);  wind / drag (disturbances.py)
@@ -89,7 +92,9 @@ class HexaSim:
         self.G_true = vt.allocation_matrix()
         self.cf = vt.thrust_coefficient
         self.speed_min, self.speed_max = vt.speed_min, vt.speed_max
-        self.motor_alpha = 1.0 - math.exp(-self.dt / vt.time_constant)
+        # per-tick gains of the two first-order branches (spin-up / spin-down)
+        self.motor_alpha_up = 1.0 - math.exp(-self.dt / vt.time_constant)
+        self.motor_alpha_down = 1.0 - math.exp(-self.dt / vt.time_constant_down)
         self.ground_height = self.params.frame.gear_height   # body-origin z when standing
 
         # ids and persistent numpy views into MjData (no per-tick attribute lookups)
@@ -115,6 +120,11 @@ class HexaSim:
 
         self.w = np.zeros(self.n_rotors)          # true rotor speeds, rad/s
         self._cmd = np.zeros(self.n_rotors)        # scratch
+        # motor-step scratch (no per-tick allocation): gains per branch, per-rotor gain, mask
+        self._alpha_up = np.full(self.n_rotors, self.motor_alpha_up)
+        self._alpha_down = np.full(self.n_rotors, self.motor_alpha_down)
+        self._alpha = np.empty(self.n_rotors)
+        self._spin_down = np.zeros(self.n_rotors, dtype=bool)
         self.reset()
 
     # ------------------------------------------------------------------ setup
@@ -214,12 +224,17 @@ class HexaSim:
             self.crashed, self.crash_reason, self.crash_time = True, "non-finite rotor command", out.time
             out.crashed = True
             return out
-        # 1. motors: hard limits, then first-order lag (exact discretisation)
+        # 1. motors: hard limits, then first-order lag (exact discretisation), with the
+        #    spin-up gain where the command is above the speed and spin-down gain below
         c = self._cmd
         np.maximum(cmd, self.speed_min, out=c)
         np.minimum(c, self.speed_max, out=c)
         c -= self.w
-        c *= self.motor_alpha
+        alpha, down = self._alpha, self._spin_down
+        np.less(c, 0.0, out=down)
+        np.copyto(alpha, self._alpha_up)
+        np.copyto(alpha, self._alpha_down, where=down)
+        c *= alpha
         self.w += c
         # 2. rotor thrusts gamma = c_f w^2 -> site actuators; wind/drag on the CoM
         np.multiply(self.w, self.w, out=self._ctrl)

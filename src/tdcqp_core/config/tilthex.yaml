@@ -21,4 +21,5 @@ rotors:
   drag_coefficient: 8.612300e-07   # c_tau, Nm/(rad/s)^2 (= 3.4e-5 Nm/Hz^2, c_tau/c_f = 17 mm)
   speed_min: 94.25              # rad/s (15 Hz): ESC idle
   speed_max: 471.24             # rad/s (75 Hz): hover needs ~47 % of max thrust
-  time_constant: 0.025          # s, first-order rotor-speed response
+  time_constant: 0.025          # s, first-order rotor-speed response, spin-up (ESC drives)
+  time_constant_down: 0.042     # s, spin-down (mostly drag, little active braking): plausible, not measured

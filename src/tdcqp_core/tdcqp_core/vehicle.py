@@ -33,7 +33,8 @@ class Vehicle:
     drag_coefficient: float        # c_tau, Nm/(rad/s)^2
     speed_min: float               # rad/s
     speed_max: float               # rad/s
-    time_constant: float           # s
+    time_constant: float           # s, rotor-speed spin-up (actively driven by the ESC)
+    time_constant_down: float      # s, rotor-speed spin-down (mostly aerodynamic drag: slower)
 
     @property
     def n_rotors(self) -> int:
@@ -100,7 +101,8 @@ class Vehicle:
 
         Keys (all optional): mass_scale, inertia_scale (scalar or 3), com_offset
         (m, added), thrust_coefficient_scale, drag_coefficient_scale,
-        tilt_deg (added to every rotor's tilt, scalar or n), time_constant_scale.
+        tilt_deg (added to every rotor's tilt, scalar or n), time_constant_scale (scales
+        both time_constant and time_constant_down).
         """
         if not mismatch:
             return self
@@ -121,6 +123,7 @@ class Vehicle:
             tilt=self.tilt + np.deg2rad(np.broadcast_to(np.asarray(mismatch.get("tilt_deg", 0.0), float),
                                                          self.tilt.shape)),
             time_constant=self.time_constant * float(mismatch.get("time_constant_scale", 1.0)),
+            time_constant_down=self.time_constant_down * float(mismatch.get("time_constant_scale", 1.0)),
         )
 
 
@@ -157,8 +160,11 @@ def vehicle_from_dict(d: dict, where: str = "<dict>") -> Vehicle:
         speed_min=float(_require(r, "speed_min", where)),
         speed_max=float(_require(r, "speed_max", where)),
         time_constant=float(_require(r, "time_constant", where)),
+        # optional (older files have one time constant): default symmetric dynamics
+        time_constant_down=float(r.get("time_constant_down", _require(r, "time_constant", where))),
     )
-    for name in ("mass", "arm_length", "thrust_coefficient", "drag_coefficient", "time_constant", "gravity"):
+    for name in ("mass", "arm_length", "thrust_coefficient", "drag_coefficient", "time_constant",
+                 "time_constant_down", "gravity"):
         if not getattr(v, name) > 0.0:
             raise ValueError(f"vehicle description {where}: {name} must be > 0, got {getattr(v, name)}")
     if not 0.0 <= v.speed_min < v.speed_max:
