@@ -59,13 +59,14 @@ def fly(mode: str, scenario: str, seconds: float, seed: int = 0, record_qp: bool
     methods: dict[str, int] = {}
     problems = []
     crashed = False
-    if record_qp:   # capture (H, g, lo, hi) of every QP the loop poses
-        orig = loop.qp.solve
+    if record_qp:   # capture (H, g, lo, hi) of every QP the loop poses (it poses the scaled form)
+        bq = loop.qp
+        orig = bq.solve_scaled
 
-        def spy(H, g, lo, hi):
-            problems.append((H.copy(), g.copy(), lo.copy(), hi.copy()))
-            return orig(H, g, lo, hi)
-        loop.qp.solve = spy
+        def spy(P, q, lz, uz):
+            problems.append((P / bq._kH, q / bq._kg, np.array(lz) * bq.s, np.array(uz) * bq.s))
+            return orig(P, q, lz, uz)
+        bq.solve_scaled = spy
     for k in range(n):
         t = k * 1e-3
         f, g = sens.imu()
@@ -96,12 +97,16 @@ def _fmt(x):
     return f"{np.median(x):6.1f} / {np.percentile(x, 99):6.1f}"
 
 
-def timing(seconds: float):
+def timing(seconds: float, repeat: int = 1, modes=("none", "tdc", "tdcqp", "indi")):
     print("== compute time per tick [us], median / p99 (this machine, CPython + numpy) ==")
+    if repeat > 1:
+        print(f"(each flight flown {repeat} times: the run with the lowest median is shown; the "
+              f"range of the medians and p99s over the runs follows in [])")
     print(f"{'mode':6s} {'flight':12s} {'step()':>17s} {'on_imu+step':>17s} {'at bound':>9s}  ProxQP it/tick (mean, max); QP method counts")
     for scen in SCENARIOS:
-        for mode in ("none", "tdc", "tdcqp", "indi"):
-            r = fly(mode, scen, seconds)
+        for mode in modes:
+            runs = [fly(mode, scen, seconds) for _ in range(repeat)]
+            r = min(runs, key=lambda x: np.median(x["total"]))
             extra = ""
             if mode == "tdcqp":
                 extra = f"{r['its'].mean():.2f}, {r['its'].max()}; {r['methods']}"
@@ -110,9 +115,13 @@ def timing(seconds: float):
                     sel = r["its"][r["its"] > 0]
                     extra += f"; on ProxQP ticks mean {sel.mean():.2f}" if sel.size else ""
             crash = " CRASH" if r["crashed"] else ""
+            if repeat > 1:
+                med = [np.median(x["total"]) for x in runs]
+                p99 = [np.percentile(x["total"], 99) for x in runs]
+                extra += f"  [on_imu+step median {min(med):.1f}-{max(med):.1f}, p99 {min(p99):.1f}-{max(p99):.1f}]"
             print(f"{mode:6s} {scen:12s} {_fmt(r['step']):>17s} {_fmt(r['total']):>17s} {r['sat']:9.2f}  {extra}{crash}")
     # forced ProxQP on every tick (no unconstrained shortcut), for the record
-    for scen in SCENARIOS:
+    for scen in SCENARIOS if "tdcqp" in modes else ():
         r = fly("tdcqp", scen, seconds, qp_skip_unconstrained=False)
         print(f"tdcqp  {scen:12s} {_fmt(r['step']):>17s} {_fmt(r['total']):>17s} {r['sat']:9.2f}  "
               f"{r['its'].mean():.2f}, {r['its'].max()}; {r['methods']}  (qp_skip_unconstrained: false)")
@@ -149,8 +158,12 @@ def qp_study(n_ticks: int):
         ("scaled, warm + prox reset, 1e-9", "s", dict(initial_guess="warm", reset_proximal=True, polish=False)),
         ("scaled, cold, eps 1e-9 (no polish)", "s", dict(initial_guess="cold", reset_proximal=False, polish=False)),
         ("scaled, cold + prox reset, 1e-9", "s", dict(initial_guess="cold", reset_proximal=True, polish=False)),
-        ("scaled, cold + reset, 1e-6 + polish [yaml]", "s", dict(initial_guess="cold", reset_proximal=True, polish=True,
-                                                          eps_abs=1e-6)),
+        ("scaled, cold + reset, 1e-6 + polish", "s", dict(initial_guess="cold", reset_proximal=True, polish=True,
+                                                   eps_abs=1e-6)),
+        ("scaled, cold + reset, 1e-4 + polish [yaml]", "s", dict(initial_guess="cold", reset_proximal=True, polish=True,
+                                                          eps_abs=1e-4)),
+        ("scaled, cold + reset, 1e-2 + polish", "s", dict(initial_guess="cold", reset_proximal=True, polish=True,
+                                                   eps_abs=1e-2)),
         ("scaled, cold + reset, 1e-9 + polish", "s", dict(initial_guess="cold", reset_proximal=True,
                                                            polish=True)),
     ]
@@ -214,9 +227,11 @@ def main():
     ap.add_argument("--qp-ticks", type=int, default=20000, help="QPs in the QP study")
     ap.add_argument("--skip-study", action="store_true")
     ap.add_argument("--skip-timing", action="store_true")
+    ap.add_argument("--repeat", type=int, default=1, help="fly each timing flight this many times (shared machine)")
+    ap.add_argument("--modes", default="none,tdc,tdcqp,indi", help="comma-separated modes to time")
     a = ap.parse_args()
     if not a.skip_timing:
-        timing(a.seconds)
+        timing(a.seconds, a.repeat, tuple(a.modes.split(",")))
     if not a.skip_study:
         qp_study(a.qp_ticks)
 

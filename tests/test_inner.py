@@ -430,3 +430,124 @@ def test_invalid_horizon_rejected_and_nan_never_reaches_command():
     loop.on_imu(0.2015, [0.0, 0.0, 9.81], [0.0, 0.0, 0.0])
     out = loop.step(0.2015)
     assert np.all(np.isfinite(out.u)) and "non-finite" not in out.status_message
+
+
+# --------------------------------------------------------------------------- the per-tick (fast) path
+def test_tick_qp_equals_law_tdcqp():
+    """laws.TdcQpTick (P from R by one product, scaled q and box) == law_tdcqp, to round-off."""
+    rng = np.random.default_rng(11)
+    G = VEH.allocation_matrix()
+    q2, u2 = np.array(P.q2), np.array(P.u2)
+    qp_ref, qp_fast = make_qp(), make_qp()
+    tick = laws.TdcQpTick(qp_fast, GBAR, G, q2, u2, VEH.u_min, VEH.u_max)
+    methods = set()
+    for k in range(200):
+        R = random_rotation(rng)
+        u0 = rng.uniform(VEH.u_min, VEH.u_max, 6)
+        x0 = rng.standard_normal(6) * 2.0
+        nu = rng.standard_normal(6) * (20.0 if k % 2 else 0.5)
+        u_ref, r = laws.law_tdcqp(qp_ref, laws.tdc_gain_matrix(GBAR, R, G), q2, u2, u0, x0, nu,
+                                  VEH.u_min, VEH.u_max)
+        u, status, it, dual, polished, method, msg = tick(tuple(R.ravel().tolist()), x0.tolist(),
+                                                          nu.tolist(), u0.tolist())
+        assert np.max(np.abs(np.array(u) - u_ref)) < 1e-6
+        assert status == r.status == laws.QP_SOLVED and polished and r.polished
+        assert np.all(np.array(u) >= VEH.u_min - 1e-9) and np.all(np.array(u) <= VEH.u_max + 1e-9)
+        methods.add(method)
+    assert methods == {"unconstrained", "proxqp+polish"}
+
+
+def test_unrolled_spd_solvers_equal_loops_and_numpy():
+    rng = np.random.default_rng(12)
+    for k in range(1, 9):
+        for _ in range(10):
+            A = rng.standard_normal((9, 9))
+            Pm = A @ A.T + 0.1 * np.eye(9)
+            F = sorted(rng.choice(9, k, replace=False).tolist())
+            b = rng.standard_normal(k).tolist()
+            x = laws._spd_solve(Pm.tolist(), F, b)
+            assert x == laws._spd_solve_loops(Pm.tolist(), F, b)          # same operations, same order
+            assert np.allclose(x, np.linalg.solve(Pm[np.ix_(F, F)], b), rtol=1e-10, atol=1e-12)
+    assert laws._spd_solve([[1.0, 2.0], [2.0, 1.0]], [0, 1], [1.0, 1.0]) is None   # not PD
+
+
+def test_fast_reference_and_model_inverse_equal_array_forms():
+    h = _horizon()
+    it = HorizonInterpolator(h)
+    inv = ModelInverse(VEH)
+    for t in (h.t0 - 0.1, h.t0, h.t0 + 0.013, h.t0 + 0.5 * h.dt, h.t0 + h.dt, h.t0 + 1.0):
+        r = it(t)
+        p, q, v, w, u = it.sample(t)
+        assert np.array_equal(p, r.p) and np.array_equal(v, r.v) and np.array_equal(w, r.omega)
+        assert np.array_equal(q, r.q) and np.array_equal(u, r.u)
+        a = inv.acceleration(quat.to_rotation_matrix(np.array(q)), r.omega, r.u)
+        assert np.allclose(inv.acceleration_q(q, w, u), a, rtol=1e-12, atol=1e-12)
+
+
+def test_fused_filter_equals_butterworth_and_lag():
+    """The loop's one-matrix filter == FirstOrderLag then Butterworth2 (Sec. IV-D), to round-off."""
+    from tdcqp_inner.inner_loop import _fused_filter
+    n = 6
+    lpf, lag = Butterworth2(5.0, 1e-3, 6 + n), FirstOrderLag(0.02, 1e-3, n)
+    V, M = _fused_filter(lpf, lag, n)
+    rng = np.random.default_rng(13)
+    x0 = rng.standard_normal(6 + n)
+    lag.reset(x0[6:])
+    lpf.reset(x0)
+    N = 6 + n
+    V[N:2 * N], V[2 * N:3 * N], V[3 * N:] = lpf._z1, lpf._z2, lag.y
+    for _ in range(300):
+        x = rng.standard_normal(6 + n) * 3.0
+        V[:N] = x
+        Y = M.dot(V)
+        V[N:] = Y[N:]
+        xf = x.copy()
+        xf[6:] = lag.step(x[6:])
+        y = lpf.step(xf)
+        assert np.allclose(Y[:N], y, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("mode", ["tdc", "tdcqp", "indi"])
+def test_loop_tick_equals_pure_functions(mode):
+    """Every tick of a saturated flight: nu = (12) and u = (11) / (13) / (14)-(18) recomputed by the
+    pure functions of reference.py and laws.py from the tick's estimate, u0 and x2dot_0."""
+    params = dataclasses.replace(P, inner_mode=mode)
+    loop = InnerLoop(VEH, params)
+    plant = TruthPlant(VEH.perturbed({"mass_scale": 1.15}))
+    sens = Sensors(plant, np.random.default_rng(5))
+    des = lambda t: chirp_position(t, 1.0, 1.2, 4.0)  # noqa: E731
+    G, Gp = VEH.allocation_matrix(), np.linalg.pinv(VEH.allocation_matrix())
+    gbar = np.array(params.effective_gbar())
+    qp = make_qp()
+    n_sat = 0
+    for k in range(1500):
+        t = k * 1e-3
+        loop.on_imu(t, *sens.imu())
+        for m in sens.mocap(t):
+            loop.on_mocap(*m)
+        if k % 10 == 0:
+            loop.on_horizon(feedforward_horizon(VEH, t, des))
+        out = loop.step(t)
+        plant.step(out.command_rad_s)
+        if out.holding_hover:
+            continue
+        e = loop.estimate()
+        R = quat.to_rotation_matrix(e.q)
+        ref = loop._interp(t)
+        ref.acceleration = loop.model_inv.acceleration(quat.to_rotation_matrix(np.array(ref.q)), ref.omega, ref.u)
+        nu = pd_acceleration(ref, e.p, e.q, e.v, e.omega, loop.k_p, loop.k_v, loop.k_q, loop.k_omega)
+        assert np.allclose(out.nu, nu, rtol=1e-9, atol=1e-9)
+        if mode == "tdc":
+            u = laws.law_incremental(out.u0, out.acceleration, out.nu, laws.tdc_gain_pinv(gbar, R, Gp))
+        elif mode == "indi":
+            u = laws.law_incremental(out.u0, out.acceleration, out.nu,
+                                     laws.indi_gain_pinv(loop.M_hat, loop.cf_hat, R, Gp))
+        else:
+            u, _ = laws.law_tdcqp(qp, laws.tdc_gain_matrix(gbar, R, G), loop.q2, loop.u2, out.u0,
+                                  out.acceleration, out.nu, VEH.u_min, VEH.u_max)
+        assert np.max(np.abs(out.u - u)) < 1e-6 * VEH.u_max
+        assert np.array_equal(out.du, out.u - out.u0)
+        assert np.allclose(out.command_rad_s, 2 * np.pi * np.sqrt(np.clip(out.u, VEH.u_min, VEH.u_max)),
+                           rtol=1e-15, atol=0)
+        n_sat += bool(out.at_limit.any())
+    assert n_sat > 300

@@ -108,7 +108,6 @@ class InnerLoop:
             attitude_noise=params.estimator_attitude_noise, history=params.estimator_history))
         self.lpf = Butterworth2(params.lpf_cutoff, self.dt, 6 + n)
         self.lag = FirstOrderLag(params.actuator_time_constant, self.dt, n)
-        self._sig = np.zeros(6 + n)
         # QP
         self.qp = None
         if self.mode == "tdcqp":
@@ -124,8 +123,7 @@ class InnerLoop:
         self._kv = tuple(self.k_v.tolist())
         self._kq = tuple(self.k_q.tolist())
         self._kw = tuple(self.k_omega.tolist())
-        self._bw = (float(self.lpf.b[0]), float(self.lpf.b[1]), float(self.lpf.b[2]),
-                    float(self.lpf.a[1]), float(self.lpf.a[2]))
+        self._V, self._Mf = _fused_filter(self.lpf, self.lag, n)
         self._inv_gbar = tuple((1.0 / self.gbar).tolist())
         self._Gp = np.ascontiguousarray(self.G_hat_pinv)              # tdc: G~^+ = Ghat^+ Rbar^T Gbar^-1
         self._Gp_cf = np.ascontiguousarray(self.G_hat_pinv / self.cf_hat)   # indi: Ghat^+ Rbar^T M / c_f
@@ -211,32 +209,20 @@ class InnerLoop:
         r20 = 2 * (x * z - w * y)
         r21 = 2 * (y * z + w * x)
         r22 = 1 - 2 * (x * x + y * y)
-        sig = self._sig
-        sig[0:3] = est.a_world
-        sig[3:6] = est.omega
-        lag, lpf = self.lag, self.lpf
+        # A(z) (FirstOrderLag) then Butterworth2 on all 6 + n channels, as ONE linear map of
+        # V = [a_W, omega, u_prev | z1 | z2 | y_lag] (see _fused_filter); lpf._z1, lpf._z2 and
+        # lag.y are views into V
+        V = self._V
+        N = 6 + self.n
         if not self._filters_ready:
-            lag.reset(self._u_prev)
-            sig[6:] = self._u_prev
-            lpf.reset(sig)
-            self._omega_f_prev = tuple(sig[3:6].tolist())
-            self._filters_ready = True
-        # A(z): y += alpha (u_prev - y)        (FirstOrderLag.step, in place)
-        ly = lag.y
-        d = self._u_prev - ly
-        d *= lag.alpha
-        ly += d
-        sig[6:] = ly
-        # Butterworth2.step on all 6 + n channels at once (same operations, fresh output array)
-        b0, b1, b2, a1, a2 = self._bw
-        yf = sig * b0
-        yf += lpf._z1
-        z1 = sig * b1
-        z1 -= yf * a1
-        z1 += lpf._z2
-        z2 = sig * b2
-        z2 -= yf * a2
-        lpf._z1, lpf._z2, lpf.y = z1, z2, yf
+            self._reset_filters(est)
+        V[0:3] = est.a_world
+        V[3:6] = est.omega
+        V[6:N] = self._u_prev
+        Y = self._Mf.dot(V)
+        V[N:] = Y[N:]
+        yf = Y[:N]
+        self.lpf.y = yf
         yl = yf.tolist()
         rate = self.rate
         of = self._omega_f_prev
@@ -320,21 +306,38 @@ class InnerLoop:
                 qp_status = laws.QP_FAILED
         umin, umax, tol = self.u_min, self.u_max, self._limit_tol
         cmd = [umax if c > umax else (umin if c < umin else c) for c in ul]   # min(max(u, u_min), u_max)
-        cmd_u = np.array(cmd)
+        sqrt, two_pi = math.sqrt, units.TWO_PI
+        n = self.n
+        buf = np.array(cmd + [two_pi * sqrt(c) for c in cmd] + nu + x2dot0)   # one array, viewed
+        cmd_u = buf[:n]
         self._last_good_cmd = cmd_u
         self._u_prev = cmd_u if mode == "tdcqp" else u     # tdc/indi: no anti-windup (Sec. V-C)
         lo_t, hi_t = umin + tol, umax - tol
+        # InnerOutput(t, mode, command_rad_s, u, u0, du, nu, acceleration, at_limit, qp_status,
+        #   qp_iterations, compute_time, horizon_age, holding_hover, status_message,
+        #   qp_dual_residual, qp_polished, qp_method)  -- positional: the field order
         out = InnerOutput(
-            t=t, mode=mode, command_rad_s=units.TWO_PI * np.sqrt(cmd_u), u=u, u0=u0a, du=u - u0a,
-            nu=np.array(nu), acceleration=np.array(x2dot0),
-            at_limit=np.array([c <= lo_t or c >= hi_t for c in ul]),
-            qp_status=int(qp_status), qp_iterations=qp_it, compute_time=0.0,
-            horizon_age=float(age), holding_hover=holding, status_message="; ".join(msgs) if msgs else "",
-            qp_dual_residual=dual, qp_polished=polished, qp_method=method)
+            t, mode, buf[n:2 * n], u, u0a, u - u0a, buf[2 * n:2 * n + 6], buf[2 * n + 6:],
+            np.array([c <= lo_t or c >= hi_t for c in ul]), int(qp_status), qp_it, 0.0,
+            float(age), holding, "; ".join(msgs) if msgs else "", dual, polished, method)
         out.compute_time = time.perf_counter() - t_start + self._imu_time
         return out
 
     # ------------------------------------------------------------------ helpers
+    def _reset_filters(self, est) -> None:
+        """Filters to the steady state of the current sample (no start transient)."""
+        lag, lpf, V, n = self.lag, self.lpf, self._V, self.n
+        N = 6 + n
+        lag.reset(self._u_prev)
+        sig = np.concatenate((est.a_world, est.omega, self._u_prev))
+        lpf.reset(sig)
+        V[N:2 * N] = lpf._z1
+        V[2 * N:3 * N] = lpf._z2
+        V[3 * N:] = lag.y
+        lpf._z1, lpf._z2, lag.y = V[N:2 * N], V[2 * N:3 * N], V[3 * N:]
+        self._omega_f_prev = tuple(sig[3:6].tolist())
+        self._filters_ready = True
+
     def _fallback(self, ref_u, msgs: list) -> np.ndarray:
         if np.all(np.isfinite(self._last_good_cmd)):
             msgs.append("non-finite value in the law: last good command held")
@@ -362,6 +365,33 @@ class InnerLoop:
             status_message="; ".join(msgs))
         out.compute_time = time.perf_counter() - t_start + self._imu_time
         return out
+
+
+def _fused_filter(lpf: Butterworth2, lag: FirstOrderLag, n: int):
+    """The filters of Sec. IV-D on one tick as one matrix: Y = M V.
+
+    V = [x (6 + n): a_W, omega, u_prev | z1 (6 + n) | z2 (6 + n) | y_lag (n)], the inputs of
+    the tick and the states of Butterworth2 (direct form II transposed) and FirstOrderLag;
+    Y = [y (6 + n) | z1' | z2' | y_lag'].  The Butterworth input is x for a_W and omega and
+    y_lag' = (1 - alpha) y_lag + alpha u_prev (A(z)) for the input channels:
+        y = b0 x_f + z1,  z1' = b1 x_f - a1 y + z2,  z2' = b2 x_f - a2 y.
+    The same linear maps as Butterworth2.step / FirstOrderLag.step (equal to round-off,
+    checked in a test), in one numpy call instead of a dozen.
+    """
+    N = 6 + n
+    m = 3 * N + n
+    b0, b1, b2 = (float(c) for c in lpf.b)
+    a1, a2 = float(lpf.a[1]), float(lpf.a[2])
+    al = float(lag.alpha)
+    I = np.eye(m)
+    X, Z1, Z2, LG = I[0:N], I[N:2 * N], I[2 * N:3 * N], I[3 * N:]
+    lag_new = (1.0 - al) * LG + al * X[6:]
+    x_f = np.vstack((X[:6], lag_new))
+    y = b0 * x_f + Z1
+    z1 = b1 * x_f - a1 * y + Z2
+    z2 = b2 * x_f - a2 * y
+    M = np.ascontiguousarray(np.vstack((y, z1, z2, lag_new)))
+    return np.zeros(m), M
 
 
 def _rot(q) -> np.ndarray:

@@ -99,7 +99,7 @@ def qp_bounds(u0: np.ndarray, u_min, u_max) -> tuple[np.ndarray, np.ndarray]:
 # --------------------------------------------------------------------------- the QP
 @dataclasses.dataclass(frozen=True)
 class QpSettings:
-    eps_abs: float = 1e-6
+    eps_abs: float = 1e-4
     eps_rel: float = 0.0
     max_iter: int = 50
     initial_guess: str = "cold"       # cold | warm
@@ -205,7 +205,7 @@ class BoxQp:
         qp.solve()
         res = qp.results
         info = res.info
-        it = int(info.iter)
+        it = info.iter
         z = res.x.tolist()
         msg = ""
         ist = info.status
@@ -385,15 +385,23 @@ def _polish_lists(P, q, lz, uz, z, max_iter, Pa=None, pmax=None):
         pmax = max(max(map(max, P)), -min(map(min, P)))
     rng = range(len(q))
     dot = Pa.dot
-    g = dot(z).tolist()
-    lam = [-(g[i] + q[i]) for i in rng]            # multiplier estimate: lam = lam_hi - lam_lo
+    lam = [-(gi + qi) for gi, qi in zip(dot(z).tolist(), q)]   # multiplier estimate: lam_hi - lam_lo
     tol = 1e-10 * (1.0 + max(max(q), -min(q)) + pmax)
     prev = None
     for _ in range(max_iter + 1):
         # active set: +1 at the upper bound (lam + (z - uz) > 0), -1 at the lower one, 0 free
-        side = [1 if lam[i] + (z[i] - uz[i]) > 0.0 else (-1 if lam[i] + (z[i] - lz[i]) < 0.0 else 0)
-                for i in rng]
-        zn = [uz[i] if side[i] == 1 else (lz[i] if side[i] else 0.0) for i in rng]
+        side = []
+        zn = []
+        for li, zi, lo, up in zip(lam, z, lz, uz):
+            if li + (zi - up) > 0.0:
+                side.append(1)
+                zn.append(up)
+            elif li + (zi - lo) < 0.0:
+                side.append(-1)
+                zn.append(lo)
+            else:
+                side.append(0)
+                zn.append(0.0)
         F = [i for i in rng if not side[i]]
         if F:
             # the free components from P_FF z_F = -q_F - P_FA z_A
@@ -413,27 +421,25 @@ def _polish_lists(P, q, lz, uz, z, max_iter, Pa=None, pmax=None):
                     return None
             for i, xi in zip(F, x):
                 zn[i] = xi
-        g = dot(zn).tolist()
-        grad = [g[i] + q[i] for i in rng]
+        grad = [gi + qi for gi, qi in zip(dot(zn).tolist(), q)]
         ok = True
-        for i in rng:                    # z in the box to round-off, multipliers of the right sign
-            zi, si = zn[i], side[i]
-            sl = 1e-12 * (1.0 + abs(uz[i]) + abs(lz[i]))
-            if (not (zi >= lz[i] - sl and zi <= uz[i] + sl)
-                    or (si == 1 and not -grad[i] >= -tol) or (si == -1 and not -grad[i] <= tol)):
+        for zi, si, gi, lo, up in zip(zn, side, grad, lz, uz):
+            # z in the box to round-off, multipliers (-grad on the active set) of the right sign
+            sl = 1e-12 * (1.0 + abs(up) + abs(lo))
+            if (not (zi >= lo - sl and zi <= up + sl)
+                    or (si == 1 and not -gi >= -tol) or (si == -1 and not -gi <= tol)):
                 ok = False
                 break
         if ok:
-            zc = [uz[i] if zn[i] > uz[i] else (lz[i] if zn[i] < lz[i] else zn[i]) for i in rng]
+            zc = [up if zi > up else (lo if zi < lo else zi) for zi, lo, up in zip(zn, lz, uz)]
             if zc != zn:
-                g = dot(zc).tolist()
-                grad = [g[i] + q[i] for i in rng]
+                grad = [gi + qi for gi, qi in zip(dot(zc).tolist(), q)]
             return zc, grad
         if side == prev:
             return None
         prev = side
         z = zn
-        lam = [-grad[i] if side[i] else 0.0 for i in rng]
+        lam = [-gi if si else 0.0 for gi, si in zip(grad, side)]
     return None
 
 

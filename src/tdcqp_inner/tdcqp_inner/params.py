@@ -50,7 +50,7 @@ class InnerParams:
     u_min: float = 400.0                   # Hz^2, used if use_vehicle_u_bounds is false
     u_max: float = 11025.0                 # Hz^2, used if use_vehicle_u_bounds is false
     # --- QP (ProxQP dense, box constraints) ------------------------------------
-    qp_eps_abs: float = 1e-6               # on the scaled problem (see README); polish -> exact
+    qp_eps_abs: float = 1e-4               # on the scaled problem (see README); polish -> exact
     qp_eps_rel: float = 0.0
     qp_max_iter: int = 50
     qp_initial_guess: str = "cold"         # cold: NO_INITIAL_GUESS; warm: previous result
