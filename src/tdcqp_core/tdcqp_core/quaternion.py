@@ -48,6 +48,14 @@ def to_rotation_matrix(q: np.ndarray) -> np.ndarray:
     ])
 
 
+def rotation_matrix_floats(w: float, x: float, y: float, z: float) -> tuple:
+    """The nine entries of R(q), row-major, as Python floats (for per-tick code that
+    avoids small numpy calls); the same formula as `to_rotation_matrix`."""
+    return (1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
+            2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+            2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y))
+
+
 def from_rotation_matrix(R: np.ndarray) -> np.ndarray:
     """Unit quaternion [w, x, y, z] with w >= 0 for a rotation matrix."""
     tr = R[0, 0] + R[1, 1] + R[2, 2]

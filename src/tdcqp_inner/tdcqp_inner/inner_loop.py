@@ -23,6 +23,7 @@ import time
 
 import numpy as np
 
+from tdcqp_core import quaternion as quat
 from tdcqp_core import units
 from tdcqp_core.filters import Butterworth2, FirstOrderLag
 from tdcqp_core.horizon import STATUS_OK, Horizon
@@ -200,15 +201,7 @@ class InnerLoop:
         # --- feedback signals, one low-pass (Sec. IV-D)
         q = est.q
         w, x, y, z = q
-        r00 = 1 - 2 * (y * y + z * z)
-        r01 = 2 * (x * y - w * z)
-        r02 = 2 * (x * z + w * y)
-        r10 = 2 * (x * y + w * z)
-        r11 = 1 - 2 * (x * x + z * z)
-        r12 = 2 * (y * z - w * x)
-        r20 = 2 * (x * z - w * y)
-        r21 = 2 * (y * z + w * x)
-        r22 = 1 - 2 * (x * x + y * y)
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = quat.rotation_matrix_floats(w, x, y, z)
         # A(z) (FirstOrderLag) then Butterworth2 on all 6 + n channels, as ONE linear map of
         # V = [a_W, omega, u_prev | z1 | z2 | y_lag] (see _fused_filter); lpf._z1, lpf._z2 and
         # lag.y are views into V
@@ -240,7 +233,7 @@ class InnerLoop:
         if holding:
             if self._hold is None:
                 self._hold = h = hover_reference(np.array(est.p), np.array(q), self.u_hover)
-                h.acceleration = self.model_inv.acceleration(_rot(h.q), h.omega, h.u)
+                h.acceleration = self.model_inv.acceleration(quat.to_rotation_matrix(h.q), h.omega, h.u)
                 self._hold_f = (tuple(h.p.tolist()), tuple(float(c) for c in h.q), tuple(h.v.tolist()),
                                 tuple(h.omega.tolist()), h.u, h.acceleration.tolist())
             p_r, q_r, v_r, w_r, u_r, acc = self._hold_f
@@ -392,13 +385,6 @@ def _fused_filter(lpf: Butterworth2, lag: FirstOrderLag, n: int):
     z2 = b2 * x_f - a2 * y
     M = np.ascontiguousarray(np.vstack((y, z1, z2, lag_new)))
     return np.zeros(m), M
-
-
-def _rot(q) -> np.ndarray:
-    w, x, y, z = q
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
 
 
 __all__ = ["InnerLoop", "InnerOutput"]

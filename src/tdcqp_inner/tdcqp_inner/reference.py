@@ -65,16 +65,7 @@ class ModelInverse:
         Equal to `acceleration` to round-off (checked in a test).
         """
         f0, f1, f2, t0, t1, t2 = self._A.dot(u).tolist()
-        w, x, y, z = q
-        r00 = 1 - 2 * (y * y + z * z)
-        r01 = 2 * (x * y - w * z)
-        r02 = 2 * (x * z + w * y)
-        r10 = 2 * (x * y + w * z)
-        r11 = 1 - 2 * (x * x + z * z)
-        r12 = 2 * (y * z - w * x)
-        r20 = 2 * (x * z - w * y)
-        r21 = 2 * (y * z + w * x)
-        r22 = 1 - 2 * (x * x + y * y)
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = quat.rotation_matrix_floats(*q)
         wx, wy, wz = omega
         (j00, j01, j02), (j10, j11, j12), (j20, j21, j22) = self._Jl
         hx = j00 * wx + j01 * wy + j02 * wz
@@ -128,20 +119,9 @@ class HorizonInterpolator:
         return self.t0 + self.dt
 
     def __call__(self, t: float) -> Reference:
-        s = (t - self.t0) / self.dt
-        s = 0.0 if s < 0.0 else (1.0 if s > 1.0 else s)
-        x = self.x0 + s * self.dx
-        if self._sin < 1e-6:
-            a, b = 1.0 - s, s
-        else:
-            th = self._theta
-            a, b = math.sin((1.0 - s) * th) / self._sin, math.sin(s * th) / self._sin
-        q0, q1 = self._q0t, self._q1t
-        q = (a * q0[0] + b * q1[0], a * q0[1] + b * q1[1], a * q0[2] + b * q1[2], a * q0[3] + b * q1[3])
-        nq = 1.0 / math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-        return Reference(p=x[0:3], q=(q[0] * nq, q[1] * nq, q[2] * nq, q[3] * nq), v=x[7:10],
-                         omega=x[10:13], u=self.u0 + s * self.du)
-
+        """The interpolated reference at t as a Reference of arrays (see `sample`)."""
+        p, q, v, omega, u = self.sample(t)
+        return Reference(p=np.array(p), q=np.array(q), v=np.array(v), omega=np.array(omega), u=u)
 
     def sample(self, t: float):
         """`self(t)` as floats: (p, q, v, omega) tuples and u (array); the same arithmetic."""
