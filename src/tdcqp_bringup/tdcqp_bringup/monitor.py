@@ -91,6 +91,7 @@ class RunData:
         self.truth_t, self.truth_p, self.truth_q = [], [], []
         self.cmd_t, self.cmd_speeds = [], []
         self.status_t, self.status_at_limit, self.status_compute = [], [], []
+        self.status_u_range = []   # (min, max) of the law's input u = u0 + du [(rad/s)^2] per tick
         self.solve_times = []
         self.sim_status: dict = {}
         self.node_status: dict = {}
@@ -117,6 +118,8 @@ class RunData:
     def _on_status(self, msg: InnerLoopStatus) -> None:
         self.status_t.append(rosio.stamp_to_sec(msg.header.stamp))
         self.status_at_limit.append(any(msg.at_limit))
+        u = [a + b for a, b in zip(msg.u0, msg.du)]
+        self.status_u_range.append((min(u), max(u)) if u else (0.0, 0.0))
         self.status_compute.append(msg.compute_time)
 
     def _on_horizon(self, msg: MpcHorizon) -> None:

@@ -243,7 +243,11 @@ def metrics_from_data(cfg: RunConfig, m, wall_start: float | None, bag: Path | N
     vehicle = load_vehicle(cfg.node_parameters("inner_node").get("vehicle_file") or None)
     tol = 1e-9 * vehicle.speed_max
     cmds = np.asarray(m.cmd_speeds) if m.cmd_speeds else np.zeros((0, vehicle.n_rotors))
-    violations = int(np.sum(np.any((cmds < vehicle.speed_min - tol) | (cmds > vehicle.speed_max + tol), axis=1)))
+    cmd_violations = int(np.sum(np.any((cmds < vehicle.speed_min - tol) | (cmds > vehicle.speed_max + tol), axis=1)))
+    # the law's own input u = u0 + du against [u_min, u_max] (squared speeds, 1e-6 relative slack)
+    u_rng = np.asarray(m.status_u_range) if m.status_u_range else np.zeros((0, 2))
+    u_tol = 1e-6 * vehicle.speed_max ** 2
+    violations = int(np.sum((u_rng[:, 0] < vehicle.speed_min ** 2 - u_tol) | (u_rng[:, 1] > vehicle.speed_max ** 2 + u_tol)))
     wall = float(sim_status.get("wall_time", time.monotonic() - wall_start if wall_start else 0.0))
     sim_time = float(sim_status.get("sim_time", 0.0))
     return {
@@ -254,6 +258,7 @@ def metrics_from_data(cfg: RunConfig, m, wall_start: float | None, bag: Path | N
         "rms_position_m": None if crashed else err["rms_position_m"],
         "rms_attitude_deg": None if crashed else err["rms_attitude_deg"],
         "input_bound_violations": violations,
+        "command_bound_violations": cmd_violations,
         "saturated_fraction": saturated_fraction(m, traj),
         "nmpc_solve_ms": percentiles(m.solve_times, 1e3),
         "inner_compute_us": percentiles(m.status_compute, 1e6),
