@@ -97,6 +97,14 @@ def test_recorded_bag_reads_back_with_the_mcap_reader(tmp_path):
                       ["rosbag2_bagfile_information"]["custom_data"]["tdcqp.run"])
     assert meta["scenario"] == "hover"
 
+    # `tdcqp report BAG`: the same metrics and a figure from the bag alone
+    from tdcqp_bringup.report import report_bag
+    r = report_bag(bag, tmp_path / "report")
+    for key in ("rms_position_m", "rms_attitude_deg", "input_bound_violations", "saturated_fraction", "crashed"):
+        assert r[key] == m[key], key
+    assert r["messages"]["imu"] == m["messages"]["imu"]
+    assert (tmp_path / "report" / "hover_tdcqp.png").stat().st_size > 10_000
+
 
 def test_separate_processes(tmp_path):
     m = run(RunConfig("hover", inner="tdcqp", duration=3.0), tmp_path, in_process=False)

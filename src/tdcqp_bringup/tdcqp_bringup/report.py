@@ -113,8 +113,9 @@ def data_from_bag(bag: Path):
             data.counts[name] += 1
             if data.wants(name):
                 data.add(name, deserialize_message(raw, GRAPH_TOPICS[name][0]))
-        custom = dict(reader.metadata.get("custom_data") or {})
-    return data, custom
+    import yaml
+    info = yaml.safe_load((Path(bag) / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    return data, dict(info.get("custom_data") or {})
 
 
 def report_bag(bag: Path, out: Path) -> dict:
