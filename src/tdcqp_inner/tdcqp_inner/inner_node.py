@@ -66,12 +66,14 @@ class InnerNode(Node):
         self.n_rotors = self.vehicle.n_rotors
         self.dt = 1.0 / self.params.rate
         self.odom_every = max(1, rosio.tick_of(1.0 / self.params.odometry_rate, self.dt))
+        self._odom_slot = None  # tick // odom_every of the last odometry published
 
         self.pub_cmd = self.create_publisher(RotorSpeeds, "rotor_speed_cmd", _qos())
         self.pub_odom = self.create_publisher(Odometry, "odometry", _qos())
         self.pub_status = self.create_publisher(InnerLoopStatus, "inner/status", _qos(100))
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", _qos())
-        self.create_subscription(Imu, "imu", self._on_imu, _qos(100))
+        # depth 2: a loop that falls behind works on the newest samples, not on a backlog
+        self.create_subscription(Imu, "imu", self._on_imu, _qos(2))
         self.create_subscription(PoseStamped, "mocap/pose", self._on_mocap, _qos(100))
         self.create_subscription(MpcHorizon, "mpc/horizon", self._on_horizon, _qos())
 
@@ -152,7 +154,8 @@ class InnerNode(Node):
         cmd.header.frame_id = self.p["frame_id.body"]
         cmd.speeds = out.command_rad_s.tolist()
         self._publish(self.pub_cmd, "rotor_speed_cmd", cmd)
-        if tick % self.odom_every == 0:
+        if tick // self.odom_every != self._odom_slot:  # first tick of each odometry period
+            self._odom_slot = tick // self.odom_every
             e = self.loop.estimate()
             rosio.fill_odometry(self._odom_msg, t, e.p, e.q, e.v, e.omega,
                                 self.p["frame_id.world"], self.p["frame_id.body"])
