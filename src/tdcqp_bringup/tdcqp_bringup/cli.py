@@ -156,7 +156,7 @@ def main(argv=None) -> int:
     r.add_argument("--in-process", action="store_true", help="spin every node in one executor")
     r.add_argument("--record", action="store_true", help="write a rosbag2 (MCAP) bag of every topic to OUT/bag")
     r.add_argument("--namespace", default="", help="run the vehicle's graph under this namespace")
-    r.add_argument("--executor", default=None, choices=("events", "single"))
+    r.add_argument("--executor", default=None, choices=("events", "single", "multi"))
     r.add_argument("--out", required=True)
     for name, default, helptext in (("demo", "out/demo", "the headline scenario S4 with NMPC, TDC, TDC-QP"),
                                     ("table2", "out/table2", "Table II: S1..S4 x NMPC, TDC, TDC-QP")):

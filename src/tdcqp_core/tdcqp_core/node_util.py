@@ -81,8 +81,9 @@ def diagnostic_array(node, stamp, name: str, level: int, message: str, values: d
 
 
 def make_executor(kind: str | None = None, context=None):
-    """The executor for tdcqp's nodes: 'events' (rclpy.experimental.EventsExecutor)
-    or 'single' (SingleThreadedExecutor); default from $TDCQP_EXECUTOR, else events.
+    """The executor for tdcqp's nodes: 'events' (rclpy.experimental.EventsExecutor),
+    'single' (SingleThreadedExecutor) or 'multi' (MultiThreadedExecutor, for comparison);
+    default from $TDCQP_EXECUTOR, else events.
     See README "Executors" for the measurement behind the default."""
     import os
     import rclpy.executors
@@ -92,7 +93,9 @@ def make_executor(kind: str | None = None, context=None):
         return EventsExecutor(context=context)
     if kind == "single":
         return rclpy.executors.SingleThreadedExecutor(context=context)
-    raise ValueError(f"executor {kind!r}: allowed events, single")
+    if kind == "multi":
+        return rclpy.executors.MultiThreadedExecutor(context=context)
+    raise ValueError(f"executor {kind!r}: allowed events, single, multi")
 
 
 def spin_node(node, executor=None) -> None:
