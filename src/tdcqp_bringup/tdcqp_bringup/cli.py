@@ -19,10 +19,10 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+from tdcqp_bringup.report import TITLES as CONTROLLER_TITLES
 from tdcqp_bringup.scenario import CLOCK_MODES, INNER_MODES, RunConfig
 
 PAPER_CONTROLLERS = ("none", "tdc", "tdcqp")
-CONTROLLER_TITLES = {"none": "NMPC", "tdc": "NMPC+TDC no QP", "tdcqp": "NMPC+TDC-QP", "indi": "NMPC+INDI"}
 
 
 def _fmt_vec(v, digits):

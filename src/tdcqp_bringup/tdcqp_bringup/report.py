@@ -15,7 +15,9 @@ import numpy as np
 from tdcqp_core.metrics import attitude_error_rpy
 from tdcqp_core import quaternion as quat
 from tdcqp_core.vehicle import load_vehicle
+from tdcqp_bringup.scenario import INNER_MODES
 
+#: column titles of Table II and the figures
 TITLES = {"none": "NMPC", "tdc": "NMPC+TDC no QP", "tdcqp": "NMPC+TDC-QP", "indi": "NMPC+INDI"}
 
 
@@ -36,7 +38,7 @@ def scenario_figure(scenario: str, runs: dict, trajectory, path: Path, vehicle=N
 
     vehicle = vehicle or load_vehicle()
     t0, t1 = trajectory.tracking_interval
-    cols = [c for c in ("none", "tdc", "tdcqp", "indi") if c in runs]
+    cols = [c for c in INNER_MODES if c in runs]
     fig, axes = plt.subplots(3, len(cols), figsize=(5.2 * len(cols), 9.0), sharex=True, squeeze=False)
     colors = ["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown"]
     for j, c in enumerate(cols):

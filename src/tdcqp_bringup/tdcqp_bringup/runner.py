@@ -54,6 +54,25 @@ def run(cfg: RunConfig, out_dir: Path, in_process: bool = False, record: bool = 
     return metrics
 
 
+# --- shared by both modes ---------------------------------------------------------
+def _start_monitor(cfg: RunConfig, bag, context):
+    """The RunMonitor (on sim time) in the run's context and namespace."""
+    import rclpy
+    from tdcqp_bringup.monitor import RunMonitor
+    kw = {"context": context}
+    if cfg.namespace:
+        kw["namespace"] = cfg.namespace
+    return RunMonitor(bag, cfg.bag_metadata(),
+                      parameter_overrides=[rclpy.parameter.Parameter("use_sim_time", value=True)], **kw), kw
+
+
+def _drain(executor, context, seconds: float = 0.5) -> None:
+    """Spin a little longer so that the last messages of the run reach the monitor."""
+    t_end = time.monotonic() + seconds
+    while context.ok() and time.monotonic() < t_end:
+        executor.spin_once(timeout_sec=0.05)
+
+
 # --- in one process -------------------------------------------------------------
 def _run_in_process(cfg, overrides, bag, wall_timeout, executor_kind):
     import rclpy
@@ -62,7 +81,6 @@ def _run_in_process(cfg, overrides, bag, wall_timeout, executor_kind):
     from hexa_sim.sim_node import SimNode
     from tdcqp_inner.inner_node import InnerNode
     from tdcqp_nmpc.nmpc_node import NmpcNode
-    from tdcqp_bringup.monitor import RunMonitor
 
     context = Context()
     rclpy.init(args=["tdcqp"] + _ros_args(cfg, overrides), context=context)
@@ -70,10 +88,7 @@ def _run_in_process(cfg, overrides, bag, wall_timeout, executor_kind):
     nodes, executor = [], None
     interrupted = False
     try:
-        kw = {"context": context}
-        if cfg.namespace:
-            kw["namespace"] = cfg.namespace
-        monitor = RunMonitor(bag, cfg.bag_metadata(), parameter_overrides=[rclpy.parameter.Parameter("use_sim_time", value=True)], **kw)
+        monitor, kw = _start_monitor(cfg, bag, context)
         nodes.append(monitor)
         nodes += [NmpcNode(**kw), InnerNode(**kw), SimNode(**kw)]
         executor = make_executor(executor_kind, context)
@@ -85,14 +100,9 @@ def _run_in_process(cfg, overrides, bag, wall_timeout, executor_kind):
                 executor.spin_once(timeout_sec=0.1)
         except KeyboardInterrupt:
             interrupted = True
-        sim = nodes[-1]
-        # let the last messages of the run reach the monitor
-        t_drain = time.monotonic() + 0.5
-        while context.ok() and time.monotonic() < t_drain:
-            executor.spin_once(timeout_sec=0.05)
-        return {"monitor": monitor, "sim": sim.summary(), "nodes_ok": True, "interrupted": interrupted,
+        _drain(executor, context)
+        return {"monitor": monitor, "sim": nodes[-1].summary(), "interrupted": interrupted,
                 "cpu_start": cpu_start,
-                "timed_out": not monitor.done and not interrupted,
                 "node_summaries": {"inner_node": nodes[2].summary(), "nmpc_node": nodes[1].summary()},
                 "failed_nodes": []}
     finally:
@@ -118,7 +128,6 @@ def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, lo
     import rclpy
     from rclpy.context import Context
     from tdcqp_core.node_util import make_executor
-    from tdcqp_bringup.monitor import RunMonitor
 
     env = dict(os.environ)
     if executor_kind:
@@ -132,10 +141,7 @@ def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, lo
     interrupted = False
     failed = []
     try:
-        kw = {"context": context}
-        if cfg.namespace:
-            kw["namespace"] = cfg.namespace
-        monitor = RunMonitor(bag, cfg.bag_metadata(), parameter_overrides=[rclpy.parameter.Parameter("use_sim_time", value=True)], **kw)
+        monitor, _ = _start_monitor(cfg, bag, context)
         executor = make_executor(executor_kind, context)
         executor.add_node(monitor)
         for node, (pkg, exe) in EXECUTABLES.items():
@@ -158,15 +164,12 @@ def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, lo
                     break
         except KeyboardInterrupt:
             interrupted = True
-        t_drain = time.monotonic() + 0.5
-        while time.monotonic() < t_drain:
-            executor.spin_once(timeout_sec=0.05)
+        _drain(executor, context)
         cpu = {n: process_cpu_seconds(p.pid) for n, p in procs.items()}
         cpu["monitor"] = time.process_time()
         if cpu0:  # CPU of the run itself, start-up excluded
             cpu = {n: (c - cpu0[n]) if c is not None and cpu0.get(n) is not None else None for n, c in cpu.items()}
         return {"monitor": monitor, "sim": None, "interrupted": interrupted,
-                "timed_out": not monitor.done and not interrupted and not failed,
                 "failed_nodes": failed, "node_summaries": {}, "cpu_s": cpu}
     finally:
         codes = _stop_processes(procs)
@@ -240,7 +243,7 @@ def metrics_from_data(cfg: RunConfig, m, wall_start: float | None, bag: Path | N
     traj = cfg.trajectory()
     err = tracking_errors(m.truth_t, m.truth_p, m.truth_q, traj) if m.truth_t else {
         "rms_position_m": None, "rms_attitude_deg": None}
-    vehicle = load_vehicle(cfg.node_parameters("inner_node").get("vehicle_file") or None)
+    vehicle = load_vehicle(cfg.node_parameters("inner_node").get("nominal_vehicle_file") or None)
     tol = 1e-9 * vehicle.speed_max
     cmds = np.asarray(m.cmd_speeds) if m.cmd_speeds else np.zeros((0, vehicle.n_rotors))
     cmd_violations = int(np.sum(np.any((cmds < vehicle.speed_min - tol) | (cmds > vehicle.speed_max + tol), axis=1)))

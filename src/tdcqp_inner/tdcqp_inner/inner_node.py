@@ -66,7 +66,7 @@ class InnerNode(Node):
         self.n_rotors = self.vehicle.n_rotors
         self.dt = 1.0 / self.params.rate
         self.odom_every = max(1, rosio.tick_of(1.0 / self.params.odometry_rate, self.dt))
-        self._odom_slot = None  # tick // odom_every of the last odometry published
+        self._odom_tick = None  # tick of the last odometry published
 
         self.pub_cmd = self.create_publisher(RotorSpeeds, "rotor_speed_cmd", _qos())
         self.pub_odom = self.create_publisher(Odometry, "odometry", _qos())
@@ -114,7 +114,7 @@ class InnerNode(Node):
         if self._last_tick is not None and tick <= self._last_tick:
             if tick == self._last_tick:  # the simulator re-sent this tick: answer it again
                 self._publish(self.pub_cmd, "rotor_speed_cmd", self._cmd_msg)
-                if tick % self.odom_every == 0:
+                if tick == self._odom_tick:
                     self._publish(self.pub_odom, "odometry", self._odom_msg)
             else:
                 self.rejects.reject("imu", f"stamp {t:.6f} s is older than the last tick")
@@ -154,8 +154,8 @@ class InnerNode(Node):
         cmd.header.frame_id = self.p["frame_id.body"]
         cmd.speeds = out.command_rad_s.tolist()
         self._publish(self.pub_cmd, "rotor_speed_cmd", cmd)
-        if tick // self.odom_every != self._odom_slot:  # first tick of each odometry period
-            self._odom_slot = tick // self.odom_every
+        if self._odom_tick is None or tick // self.odom_every != self._odom_tick // self.odom_every:
+            self._odom_tick = tick  # first tick of each odometry period
             e = self.loop.estimate()
             rosio.fill_odometry(self._odom_msg, t, e.p, e.q, e.v, e.omega,
                                 self.p["frame_id.world"], self.p["frame_id.body"])
