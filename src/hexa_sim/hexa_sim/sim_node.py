@@ -47,6 +47,7 @@ NODE_DEFAULTS = {
     "lockstep.nmpc_period": 0.01,      # s, NMPC period (ticks whose time is a multiple of it)
     "startup.timeout": 120.0,   # s wall, to wait for the controllers before giving up
     "startup.min_imu_subscribers": 1,    # start once this many nodes listen to imu (inner loop, recorder...)
+    "startup.settle": 0.5,      # s wall the controllers must have been present: discovery of every pair completes
     "lockstep.resend_period": 1.0,     # s wall without progress -> re-send the current tick
     "frame_id.world": "world",
     "frame_id.body": "base_link",
@@ -112,6 +113,7 @@ class SimNode(Node):
         self._wall_start = time.monotonic()
         self._last_progress = time.monotonic()
         self._last_outputs = None
+        self._present_since = None
         self._step_wall = []
         self._msgs = (ClockMsg(), Imu(), PoseStamped(), RotorSpeeds(), Odometry())
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -169,15 +171,25 @@ class SimNode(Node):
             return False
         return True
 
+    def _may_start(self, now: float) -> bool:
+        """The controllers have been present for startup.settle s (so that every publisher has
+        matched every subscriber, the recorder's too, before the first tick)."""
+        if not self._controllers_present():
+            self._present_since = None
+            return False
+        if self._present_since is None:
+            self._present_since = now
+        return now - self._present_since >= self.p["startup.settle"]
+
     def _lockstep_watchdog(self) -> None:
         now = time.monotonic()
         if self.state == STATE_WAITING:
-            if self._controllers_present():
+            if self._may_start(now):
                 self.state = STATE_RUNNING
                 self._wall_start = now
                 self._step_and_publish()  # tick 1 from the reset state, idle motors
             elif now - self._wall_start > self.p["startup.timeout"]:
-                self._fail(f"no controllers after {self.p['lockstep.start_timeout']} s")
+                self._fail(f"no controllers after {self.p['startup.timeout']} s")
         elif self.state == STATE_RUNNING and now - self._last_progress > self.p["lockstep.resend_period"]:
             # a lost message must not stall the run: re-send the current tick
             self.get_logger().warning(f"lockstep: no answer to the IMU sample of tick {self.awaited} "
@@ -188,7 +200,7 @@ class SimNode(Node):
     # --- realtime -----------------------------------------------------------
     def _realtime_tick(self) -> None:
         if self.state == STATE_WAITING:
-            if not self._controllers_present():
+            if not self._may_start(time.monotonic()):
                 return
             self.state = STATE_RUNNING
             self._rt_next = time.monotonic()

@@ -66,11 +66,19 @@ def _start_monitor(cfg: RunConfig, bag, context):
                       parameter_overrides=[rclpy.parameter.Parameter("use_sim_time", value=True)], **kw), kw
 
 
-def _drain(executor, context, seconds: float = 0.5) -> None:
-    """Spin a little longer so that the last messages of the run reach the monitor."""
-    t_end = time.monotonic() + seconds
+def _drain(executor, context, monitor, quiet: float = 0.3, limit: float = 15.0) -> None:
+    """Spin until no message has reached the monitor for `quiet` s (at most `limit` s), so
+    that a monitor lagging behind the graph still gets every message of the run."""
+    t_end = time.monotonic() + limit
+    last_total, last_change = -1, time.monotonic()
     while context.ok() and time.monotonic() < t_end:
         executor.spin_once(timeout_sec=0.05)
+        total = sum(monitor.data.counts.values())
+        now = time.monotonic()
+        if total != last_total:
+            last_total, last_change = total, now
+        elif now - last_change >= quiet:
+            return
 
 
 # --- in one process -------------------------------------------------------------
@@ -100,7 +108,7 @@ def _run_in_process(cfg, overrides, bag, wall_timeout, executor_kind):
                 executor.spin_once(timeout_sec=0.1)
         except KeyboardInterrupt:
             interrupted = True
-        _drain(executor, context)
+        _drain(executor, context, monitor)
         return {"monitor": monitor, "sim": nodes[-1].summary(), "interrupted": interrupted,
                 "cpu_start": cpu_start,
                 "node_summaries": {"inner_node": nodes[2].summary(), "nmpc_node": nodes[1].summary()},
@@ -164,7 +172,7 @@ def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, lo
                     break
         except KeyboardInterrupt:
             interrupted = True
-        _drain(executor, context)
+        _drain(executor, context, monitor)
         cpu = {n: process_cpu_seconds(p.pid) for n, p in procs.items()}
         cpu["monitor"] = time.process_time()
         if cpu0:  # CPU of the run itself, start-up excluded
