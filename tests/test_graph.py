@@ -109,6 +109,11 @@ def test_recorded_bag_reads_back_with_the_mcap_reader(tmp_path):
 def test_separate_processes(tmp_path):
     m = run(RunConfig("hover", inner="tdcqp", duration=3.0), tmp_path, in_process=False)
     assert m["end_state"] == "finished" and not m["failed_nodes"], m
-    assert m["messages"]["rotor_speed_cmd"] > 2900
+    assert m["messages"]["rotor_speed_cmd"] == 3000
+    # every message the nodes published (their last /diagnostics, sent at SIGINT) reached the monitor
+    published = m["published"]
+    assert set(published) == set(m["messages"]) - {"/diagnostics"}, published
+    for topic, n in published.items():
+        assert m["messages"][topic] == n, topic
     for node in ("sim_node", "nmpc_node", "inner_node"):
         assert "ready" in (tmp_path / f"{node}.log").read_text()

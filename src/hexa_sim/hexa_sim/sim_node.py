@@ -28,6 +28,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu
+from std_srvs.srv import Trigger
 
 from tdcqp_core import rosio
 from tdcqp_core.node_util import (flat_summary, RejectCounter, declare_parameters_from_defaults, diagnostic_array,
@@ -48,6 +49,7 @@ NODE_DEFAULTS = {
     "startup.timeout": 120.0,   # s wall, to wait for the controllers before giving up
     "startup.min_imu_subscribers": 1,    # start once this many nodes listen to imu (inner loop, recorder...)
     "startup.settle": 0.5,      # s wall the controllers must have been present: discovery of every pair completes
+    "startup.wait_for_start": False,  # also wait for a call of the ~/start service (a recorder is ready)
     "lockstep.resend_period": 1.0,     # s wall without progress -> re-send the current tick
     "frame_id.world": "world",
     "frame_id.body": "base_link",
@@ -57,6 +59,8 @@ NODE_DESCRIPTIONS = {
     "clock_mode": "lockstep | realtime (DESIGN.md Time)",
     "duration": "s of sim time after which the simulation stops; 0 runs until shutdown",
     "vehicle_file": "nominal vehicle description YAML; the scenario's mismatch.* perturbs it",
+    "startup.wait_for_start": "hold tick 0 until std_srvs/Trigger ~/start is called (e.g. once a "
+                              "recorder has matched every publisher), besides the controllers",
 }
 STATE_WAITING, STATE_RUNNING, STATE_FINISHED, STATE_CRASHED, STATE_FAILED = (
     "waiting", "running", "finished", "crashed", "failed")
@@ -99,6 +103,8 @@ class SimNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", _qos())
         self.create_subscription(RotorSpeeds, "rotor_speed_cmd", self._on_cmd, _qos())
         self.create_subscription(MpcHorizon, "mpc/horizon", self._on_horizon, _qos())
+        self._start_requested = False
+        self.create_service(Trigger, "~/start", self._on_start)
 
         self.rejects = RejectCounter(self.get_logger())
         self.k = 0                                   # index of the tick last published (sim time k dt)
@@ -117,7 +123,7 @@ class SimNode(Node):
         self._step_wall = []
         self._msgs = (ClockMsg(), Imu(), PoseStamped(), RotorSpeeds(), Odometry())
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._diag_timer = self.create_timer(1.0, self._publish_diagnostics, clock=steady)
+        self._diag_timer = self.create_timer(1.0, self.publish_diagnostics, clock=steady)
         if self.lockstep:
             self._watchdog = self.create_timer(0.05, self._lockstep_watchdog, clock=steady)
         else:
@@ -171,9 +177,19 @@ class SimNode(Node):
             return False
         return True
 
+    def _on_start(self, request, response):
+        """std_srvs/Trigger ~/start: release the start-up hold of startup.wait_for_start."""
+        self._start_requested = True
+        response.success = self.state == STATE_WAITING
+        response.message = "starting" if response.success else f"already {self.state}"
+        return response
+
     def _may_start(self, now: float) -> bool:
         """The controllers have been present for startup.settle s (so that every publisher has
-        matched every subscriber, the recorder's too, before the first tick)."""
+        matched every subscriber before the first tick) and, with startup.wait_for_start,
+        ~/start has been called."""
+        if self.p["startup.wait_for_start"] and not self._start_requested:
+            return False
         if not self._controllers_present():
             self._present_since = None
             return False
@@ -189,7 +205,10 @@ class SimNode(Node):
                 self._wall_start = now
                 self._step_and_publish()  # tick 1 from the reset state, idle motors
             elif now - self._wall_start > self.p["startup.timeout"]:
-                self._fail(f"no controllers after {self.p['startup.timeout']} s")
+                waiting_for = ("a call of ~/start (startup.wait_for_start)"
+                               if self.p["startup.wait_for_start"] and not self._start_requested
+                               else "the controllers")
+                self._fail(f"no start after startup.timeout = {self.p['startup.timeout']} s: waited for {waiting_for}")
         elif self.state == STATE_RUNNING and now - self._last_progress > self.p["lockstep.resend_period"]:
             # a lost message must not stall the run: re-send the current tick
             self.get_logger().warning(f"lockstep: no answer to the IMU sample of tick {self.awaited} "
@@ -228,11 +247,11 @@ class SimNode(Node):
         if self.sim.crashed:
             self.state = STATE_CRASHED
             self.get_logger().error(f"CRASH at t={self.sim.crash_time:.3f} s: {self.sim.crash_reason}")
-            self._publish_diagnostics()
+            self.publish_diagnostics()
         elif self.p["duration"] > 0.0 and self.k * self.dt >= self.p["duration"] - 0.5 * self.dt:
             self.state = STATE_FINISHED
             self.get_logger().info(f"finished at t={self.k * self.dt:.3f} s")
-            self._publish_diagnostics()
+            self.publish_diagnostics()
 
     def _publish_outputs(self, out, imu_only: bool = False) -> None:
         self._last_outputs = out
@@ -282,7 +301,7 @@ class SimNode(Node):
     def _fail(self, why: str) -> None:
         self.state = STATE_FAILED
         self.get_logger().error(why)
-        self._publish_diagnostics()
+        self.publish_diagnostics()
 
     # --- diagnostics --------------------------------------------------------
     def summary(self) -> dict:
@@ -301,7 +320,7 @@ class SimNode(Node):
             "published": dict(self.published),
         }
 
-    def _publish_diagnostics(self) -> None:
+    def publish_diagnostics(self) -> None:
         s = self.summary()
         level = {STATE_CRASHED: 2, STATE_FAILED: 2}.get(self.state, 0)
         msg = f"{self.state} at t={s['sim_time']:.3f} s" + (f": CRASH {s['crash_reason']}" if s["crashed"] else "")

@@ -41,8 +41,13 @@ GRAPH_TOPICS = {
 CUSTOM_TYPES = ("RotorSpeeds", "MpcHorizon", "InnerLoopStatus")
 
 
+#: publishers each topic has in the graph (every node reports on /diagnostics)
+GRAPH_PUBLISHERS = {name: (3 if name == "/diagnostics" else 1) for name in GRAPH_TOPICS}
+
+
 def _qos():
-    return QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+    # KEEP_ALL: a recorder that falls behind queues instead of dropping the oldest samples
+    return QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_ALL)
 
 
 def make_typestore():
@@ -135,6 +140,13 @@ class RunData:
             else:
                 self.node_status[st.name] = values
 
+    def published_counts(self) -> dict:
+        """{topic: messages published}, as the nodes last reported on /diagnostics."""
+        counts = {}
+        for values in (self.sim_status, *self.node_status.values()):
+            counts.update({k[len("published."):]: int(v) for k, v in values.items() if k.startswith("published.")})
+        return counts
+
     def save(self, path: Path) -> None:
         """The time series of the figures, as .npz."""
         np.savez_compressed(path, truth_t=np.asarray(self.truth_t), truth_p=np.asarray(self.truth_p),
@@ -153,8 +165,15 @@ class RunMonitor(Node):
         self.recorder = BagRecorder(bag_path, {self.resolved[n]: GRAPH_TOPICS[n][1] for n in GRAPH_TOPICS},
                                     bag_metadata) if bag_path else None
         self.wall_start = time.monotonic()
-        for name in GRAPH_TOPICS:
-            self.create_subscription(GRAPH_TOPICS[name][0], name, self._make_cb(name), _qos(), raw=True)
+        self.subscriptions_by_topic = {
+            name: self.create_subscription(GRAPH_TOPICS[name][0], name, self._make_cb(name), _qos(), raw=True)
+            for name in GRAPH_TOPICS}
+
+    def unmatched_topics(self) -> list[str]:
+        """Topics whose publishers this monitor has not matched yet; a run starts only when
+        this is empty (startup.wait_for_start), so no message is missed for late discovery."""
+        return [name for name, sub in self.subscriptions_by_topic.items()
+                if sub.get_publisher_count() < GRAPH_PUBLISHERS[name]]
 
     @property
     def done(self) -> bool:

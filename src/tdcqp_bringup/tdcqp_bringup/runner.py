@@ -66,6 +66,30 @@ def _start_monitor(cfg: RunConfig, bag, context):
                       parameter_overrides=[rclpy.parameter.Parameter("use_sim_time", value=True)], **kw), kw
 
 
+class _Starter:
+    """Calls the simulator's ~/start (startup.wait_for_start) once the monitor has matched
+    every publisher of the graph: the recorder sees tick 0 and every message after it."""
+
+    def __init__(self, monitor, log, warn_after: float = 10.0):
+        from std_srvs.srv import Trigger
+        self.monitor, self.log = monitor, log
+        self.request = Trigger.Request()
+        self.client = monitor.create_client(Trigger, "sim_node/start")
+        self.future = None
+        self.warn_at = time.monotonic() + warn_after
+
+    def poll(self) -> None:
+        if self.future is not None:
+            return
+        unmatched = self.monitor.unmatched_topics()
+        if not unmatched and self.client.service_is_ready():
+            self.future = self.client.call_async(self.request)
+        elif time.monotonic() > self.warn_at:
+            self.log(f"run: still waiting to start: monitor lacks publishers of {unmatched or 'none'}, "
+                     f"sim_node/start {'ready' if self.client.service_is_ready() else 'not found'}")
+            self.warn_at = time.monotonic() + 10.0
+
+
 def _drain(executor, context, monitor, quiet: float = 0.3, limit: float = 15.0) -> None:
     """Spin until no message has reached the monitor for `quiet` s (at most `limit` s), so
     that a monitor lagging behind the graph still gets every message of the run."""
@@ -102,10 +126,12 @@ def _run_in_process(cfg, overrides, bag, wall_timeout, executor_kind):
         executor = make_executor(executor_kind, context)
         for n in nodes:
             executor.add_node(n)
+        starter = _Starter(monitor, print)
         t_end = time.monotonic() + wall_timeout
         try:
             while context.ok() and not monitor.done and time.monotonic() < t_end:
                 executor.spin_once(timeout_sec=0.1)
+                starter.poll()
         except KeyboardInterrupt:
             interrupted = True
         _drain(executor, context, monitor)
@@ -157,11 +183,13 @@ def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, lo
             procs[node] = subprocess.Popen([executable(pkg, exe)] + _ros_args(cfg, overrides),
                                            stdout=logs[node], stderr=subprocess.STDOUT, env=env,
                                            start_new_session=True)
+        starter = _Starter(monitor, log)
         t_end = time.monotonic() + wall_timeout
         cpu0 = None
         try:
             while not monitor.done and time.monotonic() < t_end:
                 executor.spin_once(timeout_sec=0.1)
+                starter.poll()
                 if cpu0 is None and monitor.data.counts["/clock"] > 0:  # the run has started
                     cpu0 = {n: process_cpu_seconds(p.pid) for n, p in procs.items()}
                     cpu0["monitor"] = time.process_time()
@@ -172,11 +200,14 @@ def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, lo
                     break
         except KeyboardInterrupt:
             interrupted = True
-        _drain(executor, context, monitor)
         cpu = {n: process_cpu_seconds(p.pid) for n, p in procs.items()}
         cpu["monitor"] = time.process_time()
         if cpu0:  # CPU of the run itself, start-up excluded
             cpu = {n: (c - cpu0[n]) if c is not None and cpu0.get(n) is not None else None for n, c in cpu.items()}
+        # stop the nodes while the monitor still listens: each one's last /diagnostics
+        # carries its published-message counts, to be compared with what was recorded
+        _stop_processes(procs, spin=lambda: executor.spin_once(timeout_sec=0.05))
+        _drain(executor, context, monitor)
         return {"monitor": monitor, "sim": None, "interrupted": interrupted,
                 "failed_nodes": failed, "node_summaries": {}, "cpu_s": cpu}
     finally:
@@ -203,20 +234,19 @@ def process_cpu_seconds(pid: int) -> float | None:
         return None
 
 
-def _stop_processes(procs: dict, timeout: float = 10.0) -> dict:
-    """SIGINT every node (a clean ROS shutdown), then SIGKILL what is left."""
+def _stop_processes(procs: dict, timeout: float = 10.0, spin=lambda: time.sleep(0.05)) -> dict:
+    """SIGINT every node (a clean ROS shutdown), calling `spin` while they stop; SIGKILL
+    what is left after `timeout` s.  Returns each node's exit code."""
     for p in procs.values():
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGINT)
     t_end = time.monotonic() + timeout
-    codes = {}
-    for n, p in procs.items():
-        try:
-            codes[n] = p.wait(timeout=max(0.1, t_end - time.monotonic()))
-        except subprocess.TimeoutExpired:
+    while time.monotonic() < t_end and any(p.poll() is None for p in procs.values()):
+        spin()
+    for p in procs.values():
+        if p.poll() is None:
             os.killpg(p.pid, signal.SIGKILL)
-            codes[n] = p.wait()
-    return codes
+    return {n: p.wait() for n, p in procs.items()}
 
 
 # --- metrics ---------------------------------------------------------------------
@@ -235,7 +265,8 @@ def make_metrics(cfg: RunConfig, result: dict, bag: Path | None) -> dict:
     published = {}
     for summary in [result.get("sim") or {}, *result.get("node_summaries", {}).values()]:
         published.update(summary.get("published", {}))
-    m["published"] = published or None   # publisher-side counts (in-process runs)
+    # publisher-side counts: the nodes' own (in-process), else their last /diagnostics
+    m["published"] = published or result["monitor"].data.published_counts() or None
     cpu = result.get("cpu_s") or {"process": time.process_time() - result.get("cpu_start", 0.0)}
     m["cpu_s"] = cpu
     m["cpu_percent_total"] = 100.0 * sum(v for v in cpu.values() if v) / m["wall_s"] if m["wall_s"] else None

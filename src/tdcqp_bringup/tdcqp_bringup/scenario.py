@@ -84,7 +84,8 @@ class RunConfig:
             "/**/sim_node": {"ros__parameters": {
                 "clock_mode": self.clock, "seed": int(self.seed),
                 "duration": self.sim_duration(),
-                "startup.min_imu_subscribers": int(min_imu_subscribers)}},
+                "startup.min_imu_subscribers": int(min_imu_subscribers),
+                "startup.wait_for_start": True}},  # the run monitor calls sim_node/start
             "/**/nmpc_node": {"ros__parameters": {"use_sim_time": True, "trigger": "odometry" if lock else "timer"}},
             "/**/inner_node": {"ros__parameters": {"use_sim_time": True, "inner_mode": self.inner}},
         }

@@ -98,8 +98,8 @@ def make_executor(kind: str | None = None, context=None):
     raise ValueError(f"executor {kind!r}: allowed events, single, multi")
 
 
-def spin_node(node, executor=None) -> None:
-    """Spin one node until shutdown (SIGINT/SIGTERM end it cleanly).
+def spin_node(node, executor=None, until=lambda: False) -> None:
+    """Spin one node until its context shuts down or `until()` is true.
 
     spin_once in a loop, not spin(): rclpy 7.1's EventsExecutor.spin() was seen
     here to busy-wait at 100 % of a core and to ignore SIGINT/SIGTERM.
@@ -107,7 +107,7 @@ def spin_node(node, executor=None) -> None:
     executor = executor or make_executor(context=node.context)
     executor.add_node(node)
     try:
-        while node.context.ok():
+        while node.context.ok() and not until():
             executor.spin_once(timeout_sec=0.1)
     finally:
         executor.remove_node(node)
@@ -128,23 +128,32 @@ def flat_summary(summary: dict) -> dict:
 def run_node(node_class, name: str, args=None) -> int:
     """The `main` of a tdcqp node: init, build, spin until SIGINT/SIGTERM, clean shutdown.
 
-    A bad parameter (ValueError from the node's validation) is printed with the node's
-    name and exits 2; a clean stop exits 0.
+    SIGINT/SIGTERM end the spin (our handler, not rclpy's, so that the context is still
+    up): the node then publishes its final /diagnostics (its published-message counts, so
+    a recorder can prove it lost nothing) before it is destroyed.  A bad parameter
+    (ValueError from the node's validation) is printed with the node's name and exits 2;
+    a clean stop exits 0.
     """
+    import signal
     import sys
 
     import rclpy
-    import rclpy.executors
-    rclpy.init(args=args)
+    from rclpy.signals import SignalHandlerOptions
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda signum, frame: stop.append(signum))
     code, node = 0, None
     try:
         node = node_class()
-        spin_node(node)
+        spin_node(node, until=lambda: bool(stop))
+        if hasattr(node, "publish_diagnostics"):
+            from rclpy.duration import Duration
+            node.publish_diagnostics()
+            node.pub_diag.wait_for_all_acked(Duration(seconds=1.0))
     except ValueError as e:
         print(f"{name}: {e}", file=sys.stderr)
         code = 2
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
     finally:
         if node is not None:
             node.destroy_node()

@@ -87,7 +87,7 @@ class InnerNode(Node):
         self.published = {"rotor_speed_cmd": 0, "odometry": 0, "inner/status": 0}
         self.qp_failures = 0
         self.hover_ticks = 0
-        self.create_timer(1.0, self._publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.create_timer(1.0, self.publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f"inner_node ready: mode {self.params.inner_mode}")
 
     # --- inputs -------------------------------------------------------------
@@ -193,7 +193,7 @@ class InnerNode(Node):
                 "tick_us_p50": float(np.percentile(c, 50)) if c.size else 0.0,
                 "tick_us_p99": float(np.percentile(c, 99)) if c.size else 0.0}
 
-    def _publish_diagnostics(self) -> None:
+    def publish_diagnostics(self) -> None:
         s = self.summary()
         flat = flat_summary(s)
         level = 1 if self.rejects.total or self.qp_failures else 0

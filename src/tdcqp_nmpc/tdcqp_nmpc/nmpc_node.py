@@ -77,7 +77,7 @@ class NmpcNode(Node):
         self.solve_times = []
         if node_p["trigger"] == "timer":
             self.create_timer(self.p["period"], self._on_timer)
-        self.create_timer(1.0, self._publish_diagnostics)
+        self.create_timer(1.0, self.publish_diagnostics)
         self.get_logger().info(f"nmpc_node ready: N={self.params.N}, dt={self.params.dt}, "
                                f"solver {self.params.mode}, trigger {node_p['trigger']}")
 
@@ -132,7 +132,7 @@ class NmpcNode(Node):
                 "solve_ms_p50": float(np.percentile(s, 50)) if s.size else 0.0,
                 "solve_ms_p99": float(np.percentile(s, 99)) if s.size else 0.0}
 
-    def _publish_diagnostics(self) -> None:
+    def publish_diagnostics(self) -> None:
         s = self.summary()
         flat = flat_summary(s)
         self.pub_diag.publish(diagnostic_array(self, self.get_clock().now().to_msg(), "tdcqp_nmpc",
