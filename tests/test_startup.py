@@ -1,0 +1,63 @@
+"""sim_node's start-up hold: with startup.wait_for_start it publishes nothing until its
+std_srvs/Trigger ~/start is called (the run monitor does so once it has matched every
+publisher of the graph, so that a recording starts at tick 0)."""
+import os
+import time
+
+import pytest
+
+pytest.importorskip("rclpy")
+
+import rclpy  # noqa: E402
+from rclpy.context import Context  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from sensor_msgs.msg import Imu  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+
+from hexa_sim.sim_node import SimNode  # noqa: E402
+from tdcqp_core.node_util import make_executor  # noqa: E402
+from tdcqp_msgs.msg import MpcHorizon, RotorSpeeds  # noqa: E402
+
+os.environ.setdefault("ROS_DOMAIN_ID", "43")
+
+
+def _spin(executor, seconds, until=lambda: False):
+    t_end = time.monotonic() + seconds
+    while time.monotonic() < t_end and not until():
+        executor.spin_once(timeout_sec=0.02)
+
+
+def test_sim_holds_tick0_until_start_is_called():
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        sim = SimNode(context=context, parameter_overrides=[
+            Parameter("startup.wait_for_start", value=True), Parameter("startup.settle", value=0.1),
+            Parameter("clock_mode", value="lockstep")])
+        peer = rclpy.create_node("fake_controllers", context=context)
+        peer.create_publisher(RotorSpeeds, "rotor_speed_cmd", 10)   # the controllers are "present"
+        peer.create_publisher(MpcHorizon, "mpc/horizon", 10)
+        imu = []
+        peer.create_subscription(Imu, "imu", imu.append, 10)
+        client = peer.create_client(Trigger, "sim_node/start")
+        executor = make_executor("single", context)
+        for n in (sim, peer):
+            executor.add_node(n)
+
+        _spin(executor, 1.5)                  # settle (0.1 s) long passed: still held
+        assert imu == [] and sim.state == "waiting"
+
+        assert client.wait_for_service(timeout_sec=5.0)
+        future = client.call_async(Trigger.Request())
+        _spin(executor, 10.0, until=lambda: future.done() and imu)
+        assert future.result().success, future.result().message
+        assert len(imu) >= 1 and sim.state == "running"   # tick 1 published, awaiting its command
+
+        again = client.call_async(Trigger.Request())      # a second call says it has started
+        _spin(executor, 5.0, until=again.done)
+        assert not again.result().success and "running" in again.result().message
+        executor.shutdown()
+        sim.destroy_node()
+        peer.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
