@@ -17,8 +17,7 @@ from tdcqp_core.vehicle import load_vehicle
 from tdcqp_inner import laws
 from tdcqp_inner.estimator import EstimatorParams, StateEstimator
 from tdcqp_inner.inner_loop import InnerLoop, InnerOutput
-from tdcqp_inner.params import (InnerParams, default_inner_params, inner_params_from_dict,
-                                inner_params_to_dict)
+from tdcqp_inner.params import default_inner_params, inner_params_from_dict, inner_params_to_dict
 from tdcqp_inner.reference import (HorizonInterpolator, ModelInverse, attitude_error_body,
                                    hover_reference, pd_acceleration)
 from tdcqp_inner.synthetic import Sensors, TruthPlant, chirp_position, feedforward_horizon
@@ -409,7 +408,11 @@ def test_idle_before_first_horizon_then_hover_hold_when_stale():
     loop.on_imu(t, *sens.imu())
     out = loop.step(t)
     assert not out.holding_hover and abs(out.horizon_age - 0.001) < 1e-9
-    t = 0.03 + 0.05 + P.horizon_timeout + 0.002          # node-1 time + timeout passed
+    t = 0.03 + 0.05 + P.horizon_timeout + 0.002          # node-1 time + timeout passed: late,
+    loop.on_imu(t, *sens.imu())                           # the later nodes of the horizon followed
+    out = loop.step(t)
+    assert not out.holding_hover and "following the last one" in out.status_message
+    t = 0.03 + 20 * 0.05 + 0.002                          # past the horizon's last node: hover
     loop.on_imu(t, *sens.imu())
     out = loop.step(t)
     assert out.holding_hover and "stale" in out.status_message

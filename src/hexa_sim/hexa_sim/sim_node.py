@@ -11,15 +11,22 @@ clock_mode:
             driven, so the whole graph can spin in one executor.
   realtime  the physics follows the wall clock; commands are applied as they
             come; a tick whose command has not arrived is a counted deadline miss.
+
+lockstep.horizon_gaps [start, end, ...] (s of sim time): windows in which lockstep does
+not wait for horizons, because the NMPC is known to be silent there (an injected stall,
+or a kill: end = past the run).  Should an NMPC die unannounced, the watchdog sees that
+nobody publishes mpc/horizon any more and stops waiting for horizons (logged, counted).
+
+Fault injection (README "Faults and bad input"; default off; [start, end, ...] s):
+fault.imu_nan publishes IMU samples full of NaN (a broken sensor driver); fault.mocap_dropout
+publishes no motion capture (the markers are lost).
 """
 from __future__ import annotations
 
-import math
 import sys
 import time
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
@@ -31,6 +38,7 @@ from sensor_msgs.msg import Imu
 from std_srvs.srv import Trigger
 
 from tdcqp_core import rosio
+from tdcqp_core.time_windows import in_windows, time_windows
 from tdcqp_core.node_util import (flat_summary, RejectCounter, declare_parameters_from_defaults, diagnostic_array,
                                   reject_unknown_overrides, run_node)
 from tdcqp_core.vehicle import load_vehicle
@@ -54,6 +62,9 @@ NODE_DEFAULTS = {
     "frame_id.world": "world",
     "frame_id.body": "base_link",
     "frame_id.imu": "imu_link",
+    "lockstep.horizon_gaps": [],       # [start, end, ...] s: do not wait for horizons (NMPC stalled / killed)
+    "fault.imu_nan": [],               # [start, end, ...] s: IMU samples carry NaN (fault injection)
+    "fault.mocap_dropout": [],         # [start, end, ...] s: no mocap/pose (fault injection)
 }
 NODE_DESCRIPTIONS = {
     "clock_mode": "lockstep | realtime (DESIGN.md Time)",
@@ -61,7 +72,13 @@ NODE_DESCRIPTIONS = {
     "vehicle_file": "nominal vehicle description YAML; the scenario's mismatch.* perturbs it",
     "startup.wait_for_start": "hold tick 0 until std_srvs/Trigger ~/start is called (e.g. once a "
                               "recorder has matched every publisher), besides the controllers",
+    "lockstep.horizon_gaps": "[start, end, ...] s of sim time in which lockstep does not wait for mpc/horizon "
+                             "(the NMPC is known to be silent: an injected stall or kill; [] = none)",
+    "fault.imu_nan": "fault injection: [start, end, ...] s of sim time whose IMU samples are NaN ([] = off)",
+    "fault.mocap_dropout": "fault injection: [start, end, ...] s of sim time without mocap/pose ([] = off)",
 }
+
+
 STATE_WAITING, STATE_RUNNING, STATE_FINISHED, STATE_CRASHED, STATE_FAILED = (
     "waiting", "running", "finished", "crashed", "failed")
 
@@ -86,6 +103,9 @@ class SimNode(Node):
         if not node_p["lockstep.nmpc_period"] > 0.0:
             raise ValueError("parameter lockstep.nmpc_period must be > 0")
         self.p = node_p
+        self.horizon_gaps = time_windows("lockstep.horizon_gaps", node_p["lockstep.horizon_gaps"])
+        self.fault_imu_nan = time_windows("fault.imu_nan", node_p["fault.imu_nan"])
+        self.fault_mocap_dropout = time_windows("fault.mocap_dropout", node_p["fault.mocap_dropout"])
         self.params = sim_params_from_dict(sim_p)
         nominal = load_vehicle(node_p["vehicle_file"] or None)
         self.sim = HexaSim(nominal, self.params, seed=self.params.seed)
@@ -113,6 +133,10 @@ class SimNode(Node):
         self.cmd_tick = -1                           # tick of the last command received
         self.horizon_tick = -1
         self.deadline_misses = 0
+        self.wait_for_horizon = bool(node_p["lockstep.wait_for_horizon"])
+        self.horizon_ticks_not_awaited = 0           # NMPC ticks stepped without a horizon (gaps, dead NMPC)
+        self.faults_injected = {"imu_nan": 0, "mocap_dropout": 0}
+        self._nan_imu = Imu()
         self.ticks_stepped = 0
         self.state = STATE_WAITING
         self.published = {t: 0 for t in ("/clock", "imu", "mocap/pose", "rotor_speeds", "ground_truth")}
@@ -122,6 +146,7 @@ class SimNode(Node):
         self._present_since = None
         self._step_wall = []
         self._msgs = (ClockMsg(), Imu(), PoseStamped(), RotorSpeeds(), Odometry())
+        self._last_imu_msg = self._msgs[1]           # the IMU message last sent (re-sent by the watchdog)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._diag_timer = self.create_timer(1.0, self.publish_diagnostics, clock=steady)
         if self.lockstep:
@@ -160,8 +185,11 @@ class SimNode(Node):
             return True
         if self.cmd_tick < j:
             return False
-        if self.p["lockstep.wait_for_horizon"] and j % self.nmpc_every == 0:
-            return self.horizon_tick >= j
+        if self.wait_for_horizon and j % self.nmpc_every == 0 and self.horizon_tick < j:
+            if self.horizon_gaps and in_windows(j * self.dt, self.horizon_gaps):
+                self.horizon_ticks_not_awaited += 1
+                return True
+            return False
         return True
 
     def _lockstep_advance(self) -> None:
@@ -209,6 +237,16 @@ class SimNode(Node):
                                if self.p["startup.wait_for_start"] and not self._start_requested
                                else "the controllers")
                 self._fail(f"no start after startup.timeout = {self.p['startup.timeout']} s: waited for {waiting_for}")
+        elif (self.state == STATE_RUNNING and self.wait_for_horizon and self.awaited is not None
+              and self.awaited % self.nmpc_every == 0 and self.cmd_tick >= self.awaited
+              and self.horizon_tick < self.awaited and now - self._last_progress > self.p["lockstep.resend_period"]
+              and self.count_publishers("mpc/horizon") == 0):
+            # an NMPC died unannounced: do not wait for horizons that will never come
+            self.get_logger().error(f"lockstep: nobody publishes mpc/horizon any more (t={self.k * self.dt:.3f} s): "
+                                    f"no longer waiting for horizons")
+            self.wait_for_horizon = False
+            self._last_progress = now
+            self._lockstep_advance()
         elif self.state == STATE_RUNNING and now - self._last_progress > self.p["lockstep.resend_period"]:
             # a lost message must not stall the run: re-send the current tick
             self.get_logger().warning(f"lockstep: no answer to the IMU sample of tick {self.awaited} "
@@ -261,7 +299,8 @@ class SimNode(Node):
             return
         if imu_only:
             if out.imu is not None:
-                self.pub_imu.publish(imu)
+                self.pub_imu.publish(self._last_imu_msg)
+                self.published["imu"] += 1
             return
         rosio.sec_to_stamp(t, clock.clock)
         self.pub_clock.publish(clock)
@@ -278,7 +317,9 @@ class SimNode(Node):
             rosio.fill_odometry(truth, ts, p, q, v, w, self.p["frame_id.world"], self.p["frame_id.body"])
             self.pub_truth.publish(truth)
             self.published["ground_truth"] += 1
-        if out.mocap is not None:
+        if out.mocap is not None and self.fault_mocap_dropout and in_windows(t, self.fault_mocap_dropout):
+            self.faults_injected["mocap_dropout"] += 1      # injected: the sample is lost
+        elif out.mocap is not None:
             ts, p, q = out.mocap
             rosio.sec_to_stamp(ts, pose.header.stamp)
             pose.header.frame_id = self.p["frame_id.world"]
@@ -295,7 +336,19 @@ class SimNode(Node):
             rosio.set_vector3(imu.linear_acceleration, f)
             rosio.set_vector3(imu.angular_velocity, w)
             imu.orientation_covariance[0] = -1.0  # no orientation estimate (REP 145)
-            self.pub_imu.publish(imu)
+            if self.fault_imu_nan and in_windows(t, self.fault_imu_nan):
+                bad = self._nan_imu                    # injected: a broken driver's sample, same stamp
+                bad.header = imu.header
+                nan = float("nan")
+                bad.linear_acceleration.x = bad.linear_acceleration.y = bad.linear_acceleration.z = nan
+                bad.angular_velocity.x = bad.angular_velocity.y = bad.angular_velocity.z = nan
+                bad.orientation_covariance[0] = -1.0
+                self.faults_injected["imu_nan"] += 1
+                self._last_imu_msg = bad
+                self.pub_imu.publish(bad)
+            else:
+                self._last_imu_msg = imu
+                self.pub_imu.publish(imu)
             self.published["imu"] += 1
 
     def _fail(self, why: str) -> None:
@@ -316,6 +369,8 @@ class SimNode(Node):
             "crash_reason": self.sim.crash_reason if self.sim.crashed else "",
             "deadline_misses": self.deadline_misses, "ticks": self.ticks_stepped,
             "rejected": dict(self.rejects.counts),
+            "horizon_ticks_not_awaited": self.horizon_ticks_not_awaited,
+            "faults_injected": dict(self.faults_injected),
             "step_us_p50": float(np.percentile(steps, 50)) if steps.size else 0.0,
             "published": dict(self.published),
         }

@@ -1,12 +1,14 @@
 """tdcqp: the launcher.
 
   tdcqp run --scenario S1..S4|hover|FILE --inner none|tdc|tdcqp|indi [--duration T]
-            [--seed N] [--clock lockstep|realtime] [--in-process] [--record] --out DIR
+            [--seed N] [--clock lockstep|realtime] [--in-process] [--record]
+            [--fault NAME@T[:DURATION] ...] --out DIR
   tdcqp demo [--out DIR]          the paper's headline scenario (S4) with the three controllers
   tdcqp table2 [--out DIR]        Table II: four scenarios x three controllers, figures like Fig. 3-5
   tdcqp report BAG --out DIR      metrics.json and figure from a recorded bag
 
-Exit status: 0 on a completed run, 1 on a crash, 2 on a failed node or bad arguments.
+Exit status: 0 on a completed run, 1 on a crash, 2 on a failed node or bad arguments
+(a node killed by an injected --fault nmpc_kill is reported, but is what was asked for).
 """
 from __future__ import annotations
 
@@ -19,6 +21,7 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+from tdcqp_bringup.faults import FAULTS
 from tdcqp_bringup.report import TITLES as CONTROLLER_TITLES
 from tdcqp_bringup.scenario import CLOCK_MODES, INNER_MODES, RunConfig
 
@@ -46,15 +49,26 @@ def table_markdown(results: dict, scenarios, controllers) -> str:
     for s in scenarios:
         cells = [cell(results.get((s, c))) for c in controllers]
         lines.append(f"| {s} | e_p,RMS [m] | " + " | ".join(c[0] for c in cells) + " |")
-        lines.append(f"| | e_q,RMS [deg] | " + " | ".join(c[1] for c in cells) + " |")
+        lines.append("| | e_q,RMS [deg] | " + " | ".join(c[1] for c in cells) + " |")
     return "\n".join(lines) + "\n"
+
+
+def _fault_line(f: dict) -> str:
+    trig = ", ".join(f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}" for k, v in f["triggered"].items())
+    return f"fault {f['spec']} ({f['what']}): {'survived' if f['survived'] else 'NOT SURVIVED'}; {trig}"
+
+
+def unexpected_failures(m: dict) -> list[str]:
+    """failed_nodes of a run, less a node killed by the run's own nmpc_kill fault."""
+    killed = any(f["fault"] == "nmpc_kill" for f in m.get("faults", []))
+    return [n for n in m["failed_nodes"] if not (killed and n.startswith("nmpc_node"))]
 
 
 def cmd_run(a) -> int:
     from tdcqp_bringup.runner import RunFailed, run
     try:
         cfg = RunConfig(a.scenario, inner=a.inner, seed=a.seed, clock=a.clock, duration=a.duration,
-                        namespace=a.namespace or "")
+                        namespace=a.namespace or "", faults=tuple(a.fault or ()))
         m = run(cfg, Path(a.out), in_process=a.in_process, record=a.record, executor=a.executor)
     except (ValueError, RunFailed) as e:
         print(f"tdcqp run: {e}", file=sys.stderr)
@@ -63,8 +77,12 @@ def cmd_run(a) -> int:
     print(f"{m['scenario']} {m['inner']}: {m['end_state']}, e_p RMS {e_p} m, e_q RMS {e_q} deg, "
           f"bound violations {m['input_bound_violations']}, saturated {100 * m['saturated_fraction']:.1f} %, "
           f"{m['duration_s']:.1f} s sim in {m['wall_s']:.1f} s wall (x{m['realtime_factor'] or 0:.2f})")
+    for f in m.get("faults", []):
+        print(_fault_line(f))
+    if m["failed_nodes"]:
+        print(f"failed nodes: {', '.join(m['failed_nodes'])}")
     print(f"metrics: {Path(a.out) / 'metrics.json'}" + (f", bag: {m['bag']}" if m["bag"] else ""))
-    if m["failed_nodes"] or m["end_state"] in ("failed", "timeout"):
+    if unexpected_failures(m) or m["end_state"] in ("failed", "timeout"):
         return 2
     return 1 if m["crashed"] else 0
 
@@ -144,9 +162,11 @@ def cmd_matrix(a, scenarios) -> int:
     return 0 if all(results.values()) else 2
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="tdcqp", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = ap.add_subparsers(dest="cmd", required=True)
+FAULT_HELP = ("inject a fault (repeatable): NAME@T[:DURATION], T and DURATION in s of sim time; NAME one of "
+              + ", ".join(FAULTS) + " (README \"Faults and bad input\")")
+
+
+def add_run_parser(sub) -> None:
     r = sub.add_parser("run", help="run one scenario with one inner loop")
     r.add_argument("--scenario", required=True, help="S1..S4, hover, or a scenario YAML file")
     r.add_argument("--inner", default="tdcqp", choices=INNER_MODES)
@@ -157,7 +177,15 @@ def main(argv=None) -> int:
     r.add_argument("--record", action="store_true", help="write a rosbag2 (MCAP) bag of every topic to OUT/bag")
     r.add_argument("--namespace", default="", help="run the vehicle's graph under this namespace")
     r.add_argument("--executor", default=None, choices=("events", "single", "multi"))
+    r.add_argument("--fault", action="append", metavar="NAME@T[:DURATION]", help=FAULT_HELP)
     r.add_argument("--out", required=True)
+    r.set_defaults(func=cmd_run)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="tdcqp", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    add_run_parser(sub)
     for name, default, helptext in (("demo", "out/demo", "the headline scenario S4 with NMPC, TDC, TDC-QP"),
                                     ("table2", "out/table2", "Table II: S1..S4 x NMPC, TDC, TDC-QP")):
         p = sub.add_parser(name, help=helptext)
@@ -167,10 +195,10 @@ def main(argv=None) -> int:
     rp.add_argument("bag")
     rp.add_argument("--out", required=True)
     a = ap.parse_args(argv)
+    if getattr(a, "func", None) is not None:
+        return a.func(a)
     if a.cmd == "report":
         return cmd_report(a)
-    if a.cmd == "run":
-        return cmd_run(a)
     if a.cmd == "demo":
         return cmd_matrix(a, ["S4"])
     return cmd_matrix(a, ["S1", "S2", "S3", "S4"])

@@ -97,13 +97,20 @@ class RunData:
         self.cmd_t, self.cmd_speeds = [], []
         self.status_t, self.status_at_limit, self.status_compute = [], [], []
         self.status_u_range = []   # (min, max) of the law's input u = u0 + du [(rad/s)^2] per tick
+        self.status_holding, self.status_age, self.status_qp = [], [], []   # hover hold, horizon age [s], QP status
+        self.status_messages = []  # (t, status_message) of the ticks that had one
         self.solve_times = []
+        self.horizon_t, self.horizon_bad = [], []   # stamp of each horizon; malformed (NaN, sizes) on the wire
+        self.mocap_t = []
+        self.odom_t, self.odom_p = [], []           # the inner loop's estimate (odometry)
+        self.motor_t, self.motor_finite = [], []    # measured rotor speeds (rotor_speeds): all finite?
         self.sim_status: dict = {}
         self.node_status: dict = {}
         self.end_state = None
         self._handlers = {"ground_truth": self._on_truth, "rotor_speed_cmd": self._on_cmd,
                           "inner/status": self._on_status, "mpc/horizon": self._on_horizon,
-                          "/diagnostics": self._on_diagnostics}
+                          "/diagnostics": self._on_diagnostics, "mocap/pose": self._on_mocap,
+                          "odometry": self._on_odometry, "rotor_speeds": self._on_motors}
 
     def wants(self, name: str) -> bool:
         return name in self._handlers
@@ -126,9 +133,30 @@ class RunData:
         u = [a + b for a, b in zip(msg.u0, msg.du)]
         self.status_u_range.append((min(u), max(u)) if u else (0.0, 0.0))
         self.status_compute.append(msg.compute_time)
+        self.status_holding.append(msg.holding_hover)
+        self.status_age.append(msg.horizon_age)
+        self.status_qp.append(msg.qp_status)
+        if msg.status_message:
+            self.status_messages.append((self.status_t[-1], msg.status_message))
 
     def _on_horizon(self, msg: MpcHorizon) -> None:
         self.solve_times.append(msg.solve_time)
+        self.horizon_t.append(rosio.stamp_to_sec(msg.header.stamp))
+        states = np.asarray(msg.states, float)
+        self.horizon_bad.append(bool(msg.nx <= 0 or states.size % msg.nx or states.size // msg.nx
+                                     != len(msg.inputs) // max(msg.nu, 1) + 1 or not np.all(np.isfinite(states))
+                                     or not np.all(np.isfinite(msg.inputs))))
+
+    def _on_mocap(self, msg: PoseStamped) -> None:
+        self.mocap_t.append(rosio.stamp_to_sec(msg.header.stamp))
+
+    def _on_odometry(self, msg: Odometry) -> None:
+        self.odom_t.append(rosio.stamp_to_sec(msg.header.stamp))
+        self.odom_p.append(rosio.vector3(msg.pose.pose.position))
+
+    def _on_motors(self, msg: RotorSpeeds) -> None:
+        self.motor_t.append(rosio.stamp_to_sec(msg.header.stamp))
+        self.motor_finite.append(bool(np.all(np.isfinite(msg.speeds))))
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for st in msg.status:
@@ -139,6 +167,13 @@ class RunData:
                     self.end_state = values["state"]
             else:
                 self.node_status[st.name] = values
+
+    def node_reports(self) -> dict:
+        """{status name (hexa_sim, tdcqp_inner, tdcqp_nmpc): {key: value}}, as last on /diagnostics."""
+        reports = dict(self.node_status)
+        if self.sim_status:
+            reports["hexa_sim"] = self.sim_status
+        return reports
 
     def published_counts(self) -> dict:
         """{topic: messages published}, as the nodes last reported on /diagnostics."""

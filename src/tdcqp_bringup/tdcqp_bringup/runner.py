@@ -1,11 +1,20 @@
-"""Running a graph: all nodes in one process (one executor) or each node as its
-own process (as `ros2 run` would), the RunMonitor beside them; metrics.json."""
+"""Running a graph: all nodes in one process (one executor) or each node as its own
+process (as `ros2 run` would), the RunMonitor beside them; metrics.json.
+
+Stopping: SIGINT (Ctrl-C) or SIGTERM to the launcher ends the run cleanly: every node is
+sent SIGINT (it publishes its final /diagnostics with its published-message counts), the
+monitor drains until the graph is quiet, the bag is closed, metrics.json is written with
+end_state "interrupted".  A node that dies during a run is reported in failed_nodes; the
+run goes on as long as the simulator and the inner loop live (a dead NMPC: the inner loop
+holds hover), else it ends.
+"""
 from __future__ import annotations
 
 import json
 import os
 import signal
 import subprocess
+import threading
 import time
 from pathlib import Path
 
@@ -13,6 +22,7 @@ import numpy as np
 
 from tdcqp_core.metrics import percentiles, tracking_errors
 from tdcqp_core.vehicle import load_vehicle
+from tdcqp_bringup.faults import check_faults, summarize
 from tdcqp_bringup.scenario import RunConfig
 
 EXECUTABLES = {"sim_node": ("hexa_sim", "sim_node"), "nmpc_node": ("tdcqp_nmpc", "nmpc_node"),
@@ -21,6 +31,45 @@ EXECUTABLES = {"sim_node": ("hexa_sim", "sim_node"), "nmpc_node": ("tdcqp_nmpc",
 
 class RunFailed(RuntimeError):
     pass
+
+
+#: nodes without which a run cannot go on (the world, and the loop that flies the vehicle)
+ESSENTIAL_NODES = ("sim_node", "inner_node")
+
+
+class StopSignals:
+    """While active (main thread only), SIGINT and SIGTERM set `signum` instead of killing the
+    launcher or raising in the middle of an executor: the run loop polls `stop` and shuts the
+    graph down in order.  A third signal raises KeyboardInterrupt (the bag is still closed)."""
+
+    def __init__(self, log=print):
+        self.log = log
+        self.signum = None
+        self.count = 0
+        self._old = {}
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._old[sig] = signal.signal(sig, self._on_signal)
+        return self
+
+    def _on_signal(self, signum, frame):
+        self.signum = signum
+        self.count += 1
+        if self.count == 1:
+            self.log(f"run: {signal.Signals(signum).name}: stopping every node, closing the bag")
+        elif self.count >= 3:
+            raise KeyboardInterrupt
+
+    @property
+    def stop(self) -> bool:
+        return self.signum is not None
+
+    def __exit__(self, *exc):
+        for sig, handler in self._old.items():
+            signal.signal(sig, handler)
+        return False
 
 
 def _ros_args(cfg: RunConfig, overrides: Path) -> list[str]:
@@ -38,16 +87,19 @@ def run(cfg: RunConfig, out_dir: Path, in_process: bool = False, record: bool = 
     bag = out_dir / "bag"
     if record and bag.exists():
         raise RunFailed(f"{bag} exists already; choose another --out")
-    overrides = cfg.write_overrides(out_dir / "run_params.yaml")
     duration = cfg.sim_duration()
+    check_faults(cfg.faults, duration, in_process, cfg.inner)
+    overrides = cfg.write_overrides(out_dir / "run_params.yaml")
     wall_timeout = wall_timeout or max(120.0, 20.0 * duration + 60.0)
     log(f"run: scenario {cfg.scenario} ({cfg.scenario_file.name}), inner {cfg.inner}, clock {cfg.clock}, "
         f"seed {cfg.seed}, {duration:.1f} s, {'in-process' if in_process else 'processes'}"
-        + (", recording" if record else ""))
-    if in_process:
-        result = _run_in_process(cfg, overrides, bag if record else None, wall_timeout, executor)
-    else:
-        result = _run_processes(cfg, overrides, bag if record else None, wall_timeout, executor, out_dir, log)
+        + (", recording" if record else "") + (f", faults {' '.join(f.spec for f in cfg.faults)}" if cfg.faults else ""))
+    with StopSignals(log) as stop:
+        if in_process:
+            result = _run_in_process(cfg, overrides, bag if record else None, wall_timeout, executor, stop)
+        else:
+            result = _run_processes(cfg, overrides, bag if record else None, wall_timeout, executor, out_dir, log,
+                                    stop)
     metrics = make_metrics(cfg, result, bag if record else None)
     (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
     result["monitor"].data.save(out_dir / "timeseries.npz")
@@ -76,10 +128,14 @@ class _Starter:
         self.request = Trigger.Request()
         self.client = monitor.create_client(Trigger, "sim_node/start")
         self.future = None
+        self.started = False
         self.warn_at = time.monotonic() + warn_after
 
     def poll(self) -> None:
         if self.future is not None:
+            if not self.started and self.monitor.data.counts["/clock"] > 0:
+                self.started = True
+                self.log("run: started (the simulator's clock runs)")
             return
         unmatched = self.monitor.unmatched_topics()
         if not unmatched and self.client.service_is_ready():
@@ -106,7 +162,7 @@ def _drain(executor, context, monitor, quiet: float = 0.3, limit: float = 15.0) 
 
 
 # --- in one process -------------------------------------------------------------
-def _run_in_process(cfg, overrides, bag, wall_timeout, executor_kind):
+def _run_in_process(cfg, overrides, bag, wall_timeout, executor_kind, stop):
     import rclpy
     from rclpy.context import Context
     from tdcqp_core.node_util import make_executor
@@ -129,11 +185,12 @@ def _run_in_process(cfg, overrides, bag, wall_timeout, executor_kind):
         starter = _Starter(monitor, print)
         t_end = time.monotonic() + wall_timeout
         try:
-            while context.ok() and not monitor.done and time.monotonic() < t_end:
+            while context.ok() and not monitor.done and time.monotonic() < t_end and not stop.stop:
                 executor.spin_once(timeout_sec=0.1)
                 starter.poll()
         except KeyboardInterrupt:
             interrupted = True
+        interrupted = interrupted or stop.stop
         _drain(executor, context, monitor)
         return {"monitor": monitor, "sim": nodes[-1].summary(), "interrupted": interrupted,
                 "cpu_start": cpu_start,
@@ -158,7 +215,7 @@ def executable(package: str, name: str) -> str:
     return str(path)
 
 
-def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, log):
+def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, log, stop):
     import rclpy
     from rclpy.context import Context
     from tdcqp_core.node_util import make_executor
@@ -187,19 +244,23 @@ def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, lo
         t_end = time.monotonic() + wall_timeout
         cpu0 = None
         try:
-            while not monitor.done and time.monotonic() < t_end:
+            while not monitor.done and time.monotonic() < t_end and not stop.stop:
                 executor.spin_once(timeout_sec=0.1)
                 starter.poll()
                 if cpu0 is None and monitor.data.counts["/clock"] > 0:  # the run has started
                     cpu0 = {n: process_cpu_seconds(p.pid) for n, p in procs.items()}
                     cpu0["monitor"] = time.process_time()
-                dead = [n for n, p in procs.items() if p.poll() is not None]
-                if dead:
-                    failed = [(n, procs[n].returncode) for n in dead]
-                    log(f"run: node(s) ended early: {failed}")
+                for n, p in procs.items():
+                    if p.poll() is not None and not any(f[0] == n for f in failed):
+                        failed.append((n, p.returncode))
+                        t_sim = monitor.get_clock().now().nanoseconds * 1e-9
+                        log(f"run: FAILED NODE {n} (exit {p.returncode}) at t = {t_sim:.3f} s"
+                            + ("" if n in ESSENTIAL_NODES else "; the run goes on without it"))
+                if any(f[0] in ESSENTIAL_NODES for f in failed):
                     break
         except KeyboardInterrupt:
             interrupted = True
+        interrupted = interrupted or stop.stop
         cpu = {n: process_cpu_seconds(p.pid) for n, p in procs.items()}
         cpu["monitor"] = time.process_time()
         if cpu0:  # CPU of the run itself, start-up excluded
@@ -260,11 +321,22 @@ def saturated_fraction(m, trajectory) -> float:
 
 
 def make_metrics(cfg: RunConfig, result: dict, bag: Path | None) -> dict:
-    m = metrics_from_data(cfg, result["monitor"].data, result["monitor"].wall_start, bag,
+    data = result["monitor"].data
+    m = metrics_from_data(cfg, data, result["monitor"].wall_start, bag,
                           interrupted=result["interrupted"], failed_nodes=result["failed_nodes"])
     published = {}
     for summary in [result.get("sim") or {}, *result.get("node_summaries", {}).values()]:
         published.update(summary.get("published", {}))
+    if cfg.faults:
+        from tdcqp_core.node_util import flat_summary
+        names = {"sim": "hexa_sim", "inner_node": "tdcqp_inner", "nmpc_node": "tdcqp_nmpc"}
+        in_proc = {"sim": result.get("sim"), **result.get("node_summaries", {})}
+        # the nodes' own summaries (in-process), else what they last said on /diagnostics
+        reports = {names[k]: flat_summary(v) for k, v in in_proc.items() if v} or data.node_reports()
+        m["faults"] = summarize(cfg.faults, data, reports, failed_nodes=m["failed_nodes"], crashed=m["crashed"],
+                                crash_time=m["crash_time_s"], trajectory=cfg.trajectory())
+    else:
+        m["faults"] = []
     # publisher-side counts: the nodes' own (in-process), else their last /diagnostics
     m["published"] = published or result["monitor"].data.published_counts() or None
     cpu = result.get("cpu_s") or {"process": time.process_time() - result.get("cpu_start", 0.0)}

@@ -9,7 +9,9 @@ inner_node:
     rate: 1000.0                   # Hz, tick rate; the filters are designed for it
     nominal_vehicle_file: ""       # '' = tdcqp_core config/tilthex.yaml (the nominal model (2))
     odometry_rate: 100.0           # Hz, estimator odometry for the NMPC (on ticks that are multiples of its period)
-    horizon_timeout: 0.05          # s: horizon stale after its node-1 time + this -> hold hover
+    horizon_timeout: 0.05          # s: no new horizon by node 1's time + this -> follow the last one along
+                                   # its later nodes (said, counted); past its last node -> hold hover
+    mocap_timeout: 0.05            # s without a mocap sample fused -> estimate on the IMU alone (said, counted)
     idle_before_first_horizon: true  # rotors at u_min until the first horizon (safe on the ground)
     # --- Table I (TDC-QP column) -------------------------------------------------
     gbar_fxy: [0.003, 0.003]       # Gbar = diag(gbar_fxy, gbar_fz, gbar_tau) of (7)

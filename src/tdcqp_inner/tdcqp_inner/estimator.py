@@ -21,6 +21,9 @@ constant-velocity transition, attitude as a world-frame rotation, which commutes
 the body-frame gyro integration) and applied to the stored estimates after it as well.
 Samples older than `history` are dropped and counted.
 
+Without mocap (a dropout) the filter simply keeps propagating on the IMU: `t_mocap`
+(time of the newest sample fused) tells the caller how long it has been dead reckoning.
+
 Hot path in plain Python floats: one IMU propagation costs a few microseconds.
 """
 from __future__ import annotations
@@ -31,7 +34,6 @@ import math
 
 import numpy as np
 
-from tdcqp_core import quaternion as quat
 
 
 @dataclasses.dataclass(frozen=True)
@@ -98,6 +100,7 @@ class StateEstimator:
     def __init__(self, params: EstimatorParams = EstimatorParams()):
         self.params = params
         self.t = None                  # time of the latest IMU sample
+        self.t_mocap = -math.inf       # measurement time of the newest mocap sample fused
         self.valid = False
         self.p = [0.0, 0.0, 0.0]
         self.v = [0.0, 0.0, 0.0]
@@ -215,12 +218,15 @@ class StateEstimator:
         qm = _qnormalize(qm)
         pr = self.params
         if not self.valid:
+            self.t_mocap = t_measured
             self._initialise(t_measured, (px, py, pz), qm)
             return True
         hist = self._hist
         if self.t is not None and t_measured < hist[0][0] - 0.5e-3:
             self.counters["mocap_dropped"] += 1
             return False
+        if t_measured > self.t_mocap:
+            self.t_mocap = t_measured
         # the stored estimate nearest to t_measured (walk back from the newest)
         idx = len(hist) - 1
         while idx > 0 and abs(hist[idx - 1][0] - t_measured) <= abs(hist[idx][0] - t_measured):

@@ -11,9 +11,20 @@ Per tick (`step(t)`, after `on_imu` for that tick):
    model (2); or, with no usable horizon, a hover reference latched at the estimate;
 4. nu of (12); the law of `inner_mode` (laws.py); the command sqrt(u) in rad/s (18).
 
-Safety: before the first horizon (and before the first mocap sample) the rotors idle
-at u_min; a non-finite value anywhere falls back to a bounded command (the last good
-one, else the interpolated NMPC input, else hover), said in status_message.
+Safety (each case says so in status_message and counts in `counters`):
+* before the first horizon (and before the first mocap sample) the rotors idle at u_min;
+* no new horizon by node 1's time + horizon_timeout (a stalled NMPC): the loop follows the
+  last horizon along its later nodes while it covers t (1 s for N = 20 x 50 ms; counter
+  `late_horizon_ticks`), then holds a hover reference latched at the estimated position
+  and yaw (`hover_ticks`); a new horizon ends either at once;
+* no mocap sample fused for mocap_timeout s: the estimate runs on the IMU alone
+  (`mocap_dropouts` events, `mocap_lost_ticks`);
+* tdcqp: the QP reports max iterations or failure (or `inject_qp_failure` is set, the
+  qp_fail fault) and its answer did not pass the exact KKT check of the polish: the
+  command is TDC (11) with the same G~ (7), clipped to [u_min, u_max] (17)
+  (`qp_fallbacks`); a polished answer is the exact minimiser of (15)-(17) and is kept;
+* a non-finite value anywhere falls back to a bounded command (the last good one, else
+  the interpolated NMPC input, else hover) (`fallbacks`).
 """
 from __future__ import annotations
 
@@ -31,8 +42,7 @@ from tdcqp_core.vehicle import Vehicle
 from tdcqp_inner import laws
 from tdcqp_inner.estimator import EstimatedState, EstimatorParams, StateEstimator
 from tdcqp_inner.params import MODES, InnerParams
-from tdcqp_inner.reference import (HorizonInterpolator, ModelInverse, Reference, hover_reference,
-                                   pd_acceleration)
+from tdcqp_inner.reference import HorizonInterpolator, ModelInverse, Reference, hover_reference
 
 
 @dataclasses.dataclass
@@ -56,7 +66,7 @@ class InnerOutput:
     status_message: str
     qp_dual_residual: float = 0.0  # KKT residual of the QP answer (scaled problem)
     qp_polished: bool = False      # answer passed the exact active-set KKT check
-    qp_method: str = ""            # '' (no QP) | unconstrained | proxqp | proxqp+polish
+    qp_method: str = ""            # '' (no QP) | unconstrained | proxqp | proxqp+polish | fallback_tdc
 
 
 class InnerLoop:
@@ -142,8 +152,13 @@ class InnerLoop:
         self._omega_f_prev = (0.0, 0.0, 0.0)
         self._imu_time = 0.0
         self._pending: list[str] = []
+        self._mocap_lost = False
+        #: set by the caller for the ticks of an injected QP failure (fault qp_fail)
+        self.inject_qp_failure = False
         self.counters = {"ticks": 0, "fallbacks": 0, "horizons": 0, "horizons_rejected": 0,
-                         "qp_max_iter": 0, "qp_failed": 0, "qp_not_polished": 0}
+                         "qp_max_iter": 0, "qp_failed": 0, "qp_not_polished": 0, "qp_fallbacks": 0,
+                         "qp_failures_injected": 0, "hover_ticks": 0, "late_horizon_ticks": 0,
+                         "mocap_dropouts": 0, "mocap_lost_ticks": 0}
 
     # ------------------------------------------------------------------ inputs
     def on_imu(self, t: float, specific_force_body, angular_velocity_body) -> None:
@@ -198,6 +213,16 @@ class InnerLoop:
         if not est.valid:
             msgs.append("waiting for motion capture: rotors idle")
             return self._idle_output(t, msgs, t_start)
+        # --- motion capture: the estimate runs on the IMU alone while no sample comes
+        if t - est.t_mocap > self.params.mocap_timeout:
+            if not self._mocap_lost:
+                self._mocap_lost = True
+                self.counters["mocap_dropouts"] += 1
+            self.counters["mocap_lost_ticks"] += 1
+            msgs.append(f"no motion capture for {(t - est.t_mocap) * 1e3:.0f} ms: estimating on the IMU alone")
+        elif self._mocap_lost:
+            self._mocap_lost = False
+            msgs.append("motion capture back")
         # --- feedback signals, one low-pass (Sec. IV-D)
         q = est.q
         w, x, y, z = q
@@ -225,12 +250,13 @@ class InnerLoop:
         u0 = yl[6:]
         # --- reference
         interp = self._interp
-        holding = interp is None or t > interp._t1 + self.params.horizon_timeout
+        holding = interp is None or t > interp.t_end     # the horizon no longer covers t
         age = t - interp.t0 if interp is not None else math.nan
         if holding and not self._had_horizon and self.params.idle_before_first_horizon:
             msgs.append("no horizon yet: rotors idle")
             return self._idle_output(t, msgs, t_start, u0=u0a, x2dot0=np.array(x2dot0))
         if holding:
+            self.counters["hover_ticks"] += 1
             if self._hold is None:
                 self._hold = h = hover_reference(np.array(est.p), np.array(q), self.u_hover)
                 h.acceleration = self.model_inv.acceleration(quat.to_rotation_matrix(h.q), h.omega, h.u)
@@ -238,10 +264,14 @@ class InnerLoop:
                                 tuple(h.omega.tolist()), h.u, h.acceleration.tolist())
             p_r, q_r, v_r, w_r, u_r, acc = self._hold_f
             msgs.append("no horizon yet: holding hover" if interp is None else
-                        f"horizon stale (age {age * 1e3:.1f} ms): holding hover")
+                        f"horizon stale (age {age * 1e3:.1f} ms, beyond its last node): holding hover")
         else:
             self._hold = None
             p_r, q_r, v_r, w_r, u_r = interp.sample(t)
+            if t > interp._t1 + self.params.horizon_timeout:
+                self.counters["late_horizon_ticks"] += 1
+                msgs.append(f"no new horizon for {age * 1e3:.0f} ms: following the last one "
+                            f"(node {interp.segment} of {interp.n_segments})")
             acc = self.model_inv.acceleration_q(q_r, w_r, u_r)
         # --- nu (12): [K_p (p_ref - p) + K_v (v_ref - v); K_q q_err + K_w (w_ref - w)] + x2dot_ref
         p, v, om = est.p, est.v, est.omega
@@ -263,13 +293,30 @@ class InnerLoop:
         qp_status, qp_it, dual, polished, method = laws.QP_NOT_USED, 0, 0.0, False, ""
         mode = self.mode
         if mode == "tdcqp":
-            ul, qp_status, qp_it, dual, polished, method, qmsg = self._tick_qp(
-                (r00, r01, r02, r10, r11, r12, r20, r21, r22), x2dot0, nu, u0)
+            if self.inject_qp_failure:
+                ul, qp_status, qp_it, dual, polished, method, qmsg = (
+                    None, laws.QP_FAILED, 0, 0.0, False, "", "QP failure injected (fault qp_fail)")
+                self.counters["qp_failures_injected"] += 1
+            else:
+                ul, qp_status, qp_it, dual, polished, method, qmsg = self._tick_qp(
+                    (r00, r01, r02, r10, r11, r12, r20, r21, r22), x2dot0, nu, u0)
             if qp_status != laws.QP_SOLVED:
                 msgs.append(qmsg)
                 self.counters["qp_max_iter" if qp_status == laws.QP_MAX_ITER else "qp_failed"] += 1
-            if not polished and self.params.qp_polish:
+            if not polished and self.params.qp_polish and not self.inject_qp_failure:
                 self.counters["qp_not_polished"] += 1
+            if qp_status != laws.QP_SOLVED and not polished:
+                # no trustworthy QP answer: TDC (11) with the same G~ (7), clipped to the box (17)
+                e = [nu[i] - x2dot0[i] for i in range(6)]
+                ig = self._inv_gbar
+                f0, f1, f2 = e[0] * ig[0], e[1] * ig[1], e[2] * ig[2]
+                wv = np.array((r00 * f0 + r10 * f1 + r20 * f2, r01 * f0 + r11 * f1 + r21 * f2,
+                               r02 * f0 + r12 * f1 + r22 * f2, e[3] * ig[3], e[4] * ig[4], e[5] * ig[5]))
+                umin, umax = self.u_min, self.u_max
+                ul = [umax if c > umax else (umin if c < umin else c) for c in (u0a + self._Gp.dot(wv)).tolist()]
+                method = "fallback_tdc"
+                self.counters["qp_fallbacks"] += 1
+                msgs.append("QP answer not usable: TDC (11) clipped to [u_min, u_max] applied")
             u = np.array(ul)
         elif mode == "none":
             u = np.array(u_r, dtype=float)

@@ -7,6 +7,11 @@ runs in the IMU callback, the command carries the IMU's stamp.
 
 Everything received is checked at this boundary; a malformed message is
 rejected with a throttled log line and a counter, and never reaches a law.
+
+Fault injection (README "Faults and bad input"; default off), windows in s of sim time
+[start, end, ...]: fault.cmd_nan publishes NaN rotor speeds instead of the command (a
+corrupted link: the simulator must reject them); fault.qp_fail makes the QP report
+failure on those ticks (InnerLoop.inject_qp_failure: the TDC fallback runs).
 """
 from __future__ import annotations
 
@@ -14,7 +19,6 @@ import sys
 import time
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
@@ -25,6 +29,7 @@ from sensor_msgs.msg import Imu
 
 from tdcqp_core import rosio, units
 from tdcqp_core.config import ros_parameters, share_file
+from tdcqp_core.time_windows import in_windows, time_windows
 from tdcqp_core.node_util import (flat_summary, RejectCounter, declare_parameters_from_defaults, diagnostic_array,
                                   reject_unknown_overrides, run_node)
 from tdcqp_core.vehicle import load_vehicle
@@ -39,8 +44,14 @@ NODE_DEFAULTS = {
     "publish_status": True,             # inner/status every tick
     "frame_id.world": "world",
     "frame_id.body": "base_link",
+    "fault.cmd_nan": [],                # [start, end, ...] s: publish NaN commands (fault injection)
+    "fault.qp_fail": [],                # [start, end, ...] s: the QP reports failure (fault injection)
 }
 NODE_DESCRIPTIONS = {
+    "fault.cmd_nan": "fault injection: [start, end, ...] s of sim time in which rotor_speed_cmd carries NaN "
+                     "instead of the command ([] = off)",
+    "fault.qp_fail": "fault injection: [start, end, ...] s of sim time in which the QP reports failure and the "
+                     "inner loop's fallback (TDC (11) clipped to the bounds) runs ([] = off)",
     "mocap_fusion_delay": "s; fuse a mocap sample at a fixed tick after its stamp so that lockstep runs "
                           "are repeatable (must exceed the mocap latency)",
 }
@@ -60,6 +71,8 @@ class InnerNode(Node):
         if not node_p["mocap_fusion_delay"] >= 0.0:
             raise ValueError(f"parameter mocap_fusion_delay = {node_p['mocap_fusion_delay']}; allowed: >= 0")
         self.p = node_p
+        self.fault_cmd_nan = time_windows("fault.cmd_nan", node_p["fault.cmd_nan"])
+        self.fault_qp_fail = time_windows("fault.qp_fail", node_p["fault.qp_fail"])
         self.params = inner_params_from_dict(law_p)
         self.vehicle = load_vehicle(self.params.nominal_vehicle_file or None)
         self.loop = InnerLoop(self.vehicle, self.params)
@@ -87,6 +100,10 @@ class InnerNode(Node):
         self.published = {"rotor_speed_cmd": 0, "odometry": 0, "inner/status": 0}
         self.qp_failures = 0
         self.hover_ticks = 0
+        self.faults_injected = {"cmd_nan": 0, "qp_fail": 0}
+        if self.fault_cmd_nan or self.fault_qp_fail:
+            self.get_logger().warning(f"fault injection armed: cmd_nan {list(self.fault_cmd_nan)}, "
+                                      f"qp_fail {list(self.fault_qp_fail)}")
         self.create_timer(1.0, self.publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f"inner_node ready: mode {self.params.inner_mode}")
 
@@ -142,6 +159,9 @@ class InnerNode(Node):
                 else:
                     keep.append(sample)
             self._mocap_buffer = keep
+        if self.fault_qp_fail:
+            self.loop.inject_qp_failure = inject = in_windows(t, self.fault_qp_fail)
+            self.faults_injected["qp_fail"] += inject
         out = self.loop.step(t)
         self._compute.append(time.perf_counter() - w0)
         self._last_tick = tick
@@ -153,6 +173,9 @@ class InnerNode(Node):
         cmd.header.stamp = msg_stamp = rosio.sec_to_stamp(t, cmd.header.stamp)
         cmd.header.frame_id = self.p["frame_id.body"]
         cmd.speeds = out.command_rad_s.tolist()
+        if self.fault_cmd_nan and in_windows(t, self.fault_cmd_nan):
+            cmd.speeds = [float("nan")] * self.n_rotors      # injected: a corrupted command on the wire
+            self.faults_injected["cmd_nan"] += 1
         self._publish(self.pub_cmd, "rotor_speed_cmd", cmd)
         if self._odom_tick is None or tick // self.odom_every != self._odom_tick // self.odom_every:
             self._odom_tick = tick  # first tick of each odometry period
@@ -190,15 +213,21 @@ class InnerNode(Node):
         return {"mode": self.params.inner_mode, "ticks": self.ticks, "qp_failures": self.qp_failures,
                 "published": dict(self.published),
                 "hover_ticks": self.hover_ticks, "rejected": dict(self.rejects.counts),
+                "loop": dict(self.loop.counters), "estimator": dict(self.loop.estimator.counters),
+                "mocap_lost": self.loop._mocap_lost, "faults_injected": dict(self.faults_injected),
                 "tick_us_p50": float(np.percentile(c, 50)) if c.size else 0.0,
                 "tick_us_p99": float(np.percentile(c, 99)) if c.size else 0.0}
 
     def publish_diagnostics(self) -> None:
         s = self.summary()
         flat = flat_summary(s)
-        level = 1 if self.rejects.total or self.qp_failures else 0
+        c = self.loop.counters
+        level = 1 if (self.rejects.total or self.qp_failures or c["qp_fallbacks"] or c["mocap_dropouts"]
+                      or c["late_horizon_ticks"] or self.loop._mocap_lost) else 0
+        msg = f"{s['mode']}: {s['ticks']} ticks" + ("; IMU-only estimate (no motion capture)"
+                                                    if self.loop._mocap_lost else "")
         self.pub_diag.publish(diagnostic_array(self, self.get_clock().now().to_msg(), "tdcqp_inner", level,
-                                               f"{s['mode']}: {s['ticks']} ticks", flat))
+                                               msg, flat))
 
 
 def main(args=None) -> int:

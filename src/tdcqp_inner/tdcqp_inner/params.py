@@ -30,7 +30,8 @@ class InnerParams:
     rate: float = 1000.0                   # Hz, tick rate (filters are designed for it)
     nominal_vehicle_file: str = ""         # '' = tdcqp_core config/tilthex.yaml (node use)
     odometry_rate: float = 1000.0          # Hz, estimator odometry publication (node use)
-    horizon_timeout: float = 0.05          # s, a horizon is stale after its node-1 time + this
+    horizon_timeout: float = 0.05          # s, a horizon not replaced by its node-1 time + this is late
+    mocap_timeout: float = 0.05            # s without a mocap sample fused: IMU-only estimate, said
     idle_before_first_horizon: bool = True  # on the ground before take-off: rotors at u_min
     # --- Table I gains (TDC-QP) ---------------------------------------------
     gbar_fxy: tuple = (0.003, 0.003)
@@ -88,6 +89,7 @@ _SCHEMA: dict[str, tuple] = {
     "nominal_vehicle_file": ("path", None, None, None),
     "odometry_rate": ("float", 1.0, 1e5, None),
     "horizon_timeout": ("float", 0.0, 10.0, None),
+    "mocap_timeout": ("float", 0.0, 10.0, None),
     "idle_before_first_horizon": ("bool", None, None, None),
     "gbar_fxy": ("vec", 0.0, _INF, 2),
     "gbar_fz": ("float", 0.0, _INF, None),

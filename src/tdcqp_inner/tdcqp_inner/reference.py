@@ -1,8 +1,9 @@
 """The inner loop's reference (paper Sec. IV-D) and the PD action (12).
 
 * interpolation: between shooting nodes 0 and 1 of the latest horizon at the current
-  time, linear for p, v, omega and u, spherical (slerp) for q; outside [t0, t0 + dt]
-  the node is held (s clipped to [0, 1]);
+  time, linear for p, v, omega and u, spherical (slerp) for q; if no newer horizon has
+  come by node 1's time (a stalled NMPC), along the later nodes k, k+1 of the same
+  horizon while it covers t (up to node N); before t0 node 0 is held;
 * reference acceleration x2dot_ref: the nominal model (2) solved for [v_dot; omega_dot]
   at the interpolated state and input (M^-1 of (2), "inverting the model");
 * nu (12) = x2dot_ref + [K_p (p_ref - p) + K_v (v_ref - v); K_q q_err + K_w (w_ref - w)],
@@ -88,35 +89,63 @@ def interpolation_fraction(h: Horizon, t: float) -> float:
 
 
 class HorizonInterpolator:
-    """Nodes 0 and 1 of one horizon, prepared once for per-tick interpolation."""
+    """One horizon, prepared for per-tick interpolation along its nodes.
+
+    At t in [t0 + k dt, t0 + (k+1) dt] the reference interpolates nodes k and k+1 (states:
+    linear, slerp for q; inputs u_k, u_{k+1}, the last input held on the last segment).
+    In normal operation a new horizon arrives every NMPC period (10 ms < dt), so t stays
+    in segment 0: nodes 0 and 1, as Sec. IV-D says.  When horizons stop coming (a stalled
+    NMPC) the loop keeps following the last one along its later nodes while it covers t
+    (`covers`, up to t0 + N dt = 1 s); before t0 node 0 is held, after the end node N.
+    """
 
     def __init__(self, h: Horizon):
         self.h = h
         self.t0 = float(h.t0)
         self.dt = float(h.dt)
-        x0 = np.asarray(h.states[0], float)
-        x1 = np.asarray(h.states[1], float)
-        self.x0 = x0.copy()
-        self.dx = x1 - x0
-        self.q0 = x0[3:7] / np.linalg.norm(x0[3:7])
+        self._X = np.asarray(h.states, float)
+        self._U = np.asarray(h.inputs, float)
+        self.n_segments = int(self._X.shape[0] - 1)
+        self.t_end = self.t0 + self.n_segments * self.dt
+        self._t1 = self.t0 + self.dt
+        self.segment = -1
+        self._set_segment(0)
+        # the public node-0/1 view (segment 0), as before
+        self.x0 = self._X[0].copy()
+        self.dx = self._X[1] - self._X[0]
+        self.q0 = np.array(self._seg_q0)
+        self.q1 = np.array(self._seg_q1)
+        self.u0 = self._U[0].copy()
+        self.du = (self._U[1] - self._U[0]) if self._U.shape[0] > 1 else np.zeros_like(self._U[0])
+
+    def _set_segment(self, k: int) -> None:
+        """Constants of the segment between nodes k and k+1 (once per segment, not per tick)."""
+        X, U = self._X, self._U
+        x0, x1 = X[k], X[k + 1]
+        q0 = x0[3:7] / np.linalg.norm(x0[3:7])
         q1 = x1[3:7] / np.linalg.norm(x1[3:7])
-        self.q1 = q1 if float(np.dot(self.q0, q1)) >= 0.0 else -q1
-        u = np.asarray(h.inputs, float)
-        self.u0 = u[0].copy()
-        self.du = (u[1] - u[0]) if u.shape[0] > 1 else np.zeros_like(u[0])
-        d = min(1.0, float(np.dot(self.q0, self.q1)))
+        if float(np.dot(q0, q1)) < 0.0:
+            q1 = -q1
+        d = min(1.0, float(np.dot(q0, q1)))
         self._theta = math.acos(d)
         self._sin = math.sin(self._theta)
-        self._q0t = tuple(float(c) for c in self.q0)
-        self._q1t = tuple(float(c) for c in self.q1)
-        self._t1 = self.t0 + self.dt
-        xl, dxl = self.x0.tolist(), self.dx.tolist()
+        self._seg_q0 = self._q0t = tuple(float(c) for c in q0)
+        self._seg_q1 = self._q1t = tuple(float(c) for c in q1)
+        xl, dxl = x0.tolist(), (x1 - x0).tolist()
         self._p0, self._dp = tuple(xl[0:3]), tuple(dxl[0:3])
         self._v0, self._dv = tuple(xl[7:10]), tuple(dxl[7:10])
         self._w0, self._dw = tuple(xl[10:13]), tuple(dxl[10:13])
+        self._u0 = U[k].copy()
+        self._du = (U[k + 1] - U[k]) if k + 1 < U.shape[0] else np.zeros_like(U[k])
+        self._ts = self.t0 + k * self.dt
+        self.segment = k
 
     def t1(self) -> float:
         return self.t0 + self.dt
+
+    def covers(self, t: float) -> bool:
+        """Does the horizon reach t (t <= t0 + N dt)?"""
+        return t <= self.t_end
 
     def __call__(self, t: float) -> Reference:
         """The interpolated reference at t as a Reference of arrays (see `sample`)."""
@@ -126,6 +155,13 @@ class HorizonInterpolator:
     def sample(self, t: float):
         """`self(t)` as floats: (p, q, v, omega) tuples and u (array); the same arithmetic."""
         s = (t - self.t0) / self.dt
+        if s > 1.0:                                   # past node 1: a later segment
+            k = min(int(s), self.n_segments - 1)
+            if k != self.segment:
+                self._set_segment(k)
+            s -= k
+        elif self.segment != 0:
+            self._set_segment(0)
         s = 0.0 if s < 0.0 else (1.0 if s > 1.0 else s)
         if self._sin < 1e-6:
             a, b = 1.0 - s, s
@@ -141,11 +177,11 @@ class HorizonInterpolator:
                 (qw * nq, qx * nq, qy * nq, qz * nq),
                 (v0[0] + s * dv[0], v0[1] + s * dv[1], v0[2] + s * dv[2]),
                 (w0[0] + s * dw[0], w0[1] + s * dw[1], w0[2] + s * dw[2]),
-                self.u0 + s * self.du)
+                self._u0 + s * self._du)
 
 
 def interpolate_horizon(h: Horizon, t: float) -> Reference:
-    """Reference at t from nodes 0 and 1 of h (one-shot form of HorizonInterpolator)."""
+    """Reference at t from h (one-shot form of HorizonInterpolator)."""
     return HorizonInterpolator(h)(t)
 
 
