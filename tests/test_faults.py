@@ -368,7 +368,7 @@ def test_sigterm_to_the_launcher_stops_every_node_and_the_bag_holds_every_messag
         if p.poll() is None:
             p.kill()
     text = log.read_text()
-    assert code == 0 and "SIGTERM: stopping every node" in text, text
+    assert code == 130 and "SIGTERM: stopping every node" in text, text   # 130: stopped by a signal
     m = json.loads((out / "metrics.json").read_text())
     assert m["end_state"] == "interrupted" and not m["failed_nodes"], m
     assert 0 < m["duration_s"] < 17.0                       # stopped before the end (18 s)

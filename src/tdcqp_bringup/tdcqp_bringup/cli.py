@@ -7,7 +7,8 @@
   tdcqp table2 [--out DIR]        Table II: four scenarios x three controllers, figures like Fig. 3-5
   tdcqp report BAG --out DIR      metrics.json and figure from a recorded bag
 
-Exit status: 0 on a completed run, 1 on a crash, 2 on a failed node or bad arguments
+Exit status: 0 on a completed run, 1 on a crash, 2 on a failed node or bad arguments, 130 when
+stopped by Ctrl-C or SIGTERM
 (a node killed by an injected --fault nmpc_kill is reported, but is what was asked for).
 """
 from __future__ import annotations
@@ -84,7 +85,9 @@ def cmd_run(a) -> int:
     print(f"metrics: {Path(a.out) / 'metrics.json'}" + (f", bag: {m['bag']}" if m["bag"] else ""))
     if unexpected_failures(m) or m["end_state"] in ("failed", "timeout"):
         return 2
-    return 1 if m["crashed"] else 0
+    if m["crashed"]:
+        return 1
+    return 130 if m["end_state"] == "interrupted" else 0   # 130: stopped by a signal, as a shell says
 
 
 def _launcher() -> list[str]:
