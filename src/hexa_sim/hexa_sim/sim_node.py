@@ -23,6 +23,7 @@ publishes no motion capture (the markers are lost).
 """
 from __future__ import annotations
 
+import math
 import sys
 import time
 
@@ -37,7 +38,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu
 from std_srvs.srv import Trigger
 
-from tdcqp_core import rosio
+from tdcqp_core import cdr, rosio
 from tdcqp_core.time_windows import in_windows, time_windows
 from tdcqp_core.node_util import (flat_summary, RejectCounter, declare_parameters_from_defaults, diagnostic_array,
                                   reject_unknown_overrides, run_node)
@@ -121,7 +122,11 @@ class SimNode(Node):
         self.pub_rotors = self.create_publisher(RotorSpeeds, "rotor_speeds", _qos())
         self.pub_truth = self.create_publisher(Odometry, "ground_truth", _qos())
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", _qos())
-        self.create_subscription(RotorSpeeds, "rotor_speed_cmd", self._on_cmd, _qos())
+        # the 1 kHz topics go as serialized CDR (tdcqp_core.cdr: rclpy's message objects cost
+        # more than the physics); the wire format is the same
+        self.create_subscription(RotorSpeeds, "rotor_speed_cmd", self._on_cmd, _qos(), raw=True)
+        self._imu_encoder = cdr.ImuEncoder(node_p["frame_id.imu"],
+                                           orientation_covariance=[-1.0] + [0.0] * 8)  # no orientation (REP 145)
         self.create_subscription(MpcHorizon, "mpc/horizon", self._on_horizon, _qos())
         self._start_requested = False
         self.create_service(Trigger, "~/start", self._on_start)
@@ -136,7 +141,6 @@ class SimNode(Node):
         self.wait_for_horizon = bool(node_p["lockstep.wait_for_horizon"])
         self.horizon_ticks_not_awaited = 0           # NMPC ticks stepped without a horizon (gaps, dead NMPC)
         self.faults_injected = {"imu_nan": 0, "mocap_dropout": 0}
-        self._nan_imu = Imu()
         self.ticks_stepped = 0
         self.state = STATE_WAITING
         self.published = {t: 0 for t in ("/clock", "imu", "mocap/pose", "rotor_speeds", "ground_truth")}
@@ -145,8 +149,8 @@ class SimNode(Node):
         self._last_outputs = None
         self._present_since = None
         self._step_wall = []
-        self._msgs = (ClockMsg(), Imu(), PoseStamped(), RotorSpeeds(), Odometry())
-        self._last_imu_msg = self._msgs[1]           # the IMU message last sent (re-sent by the watchdog)
+        self._msgs = (PoseStamped(), RotorSpeeds(), Odometry())
+        self._last_imu_msg = None                    # the IMU message last sent, serialized (re-sent by the watchdog)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._diag_timer = self.create_timer(1.0, self.publish_diagnostics, clock=steady)
         if self.lockstep:
@@ -159,9 +163,14 @@ class SimNode(Node):
             f"true mass {self.sim.vehicle_true.mass:.3f} kg ({len(self.params.payloads)} payloads)")
 
     # --- inputs -------------------------------------------------------------
-    def _on_cmd(self, msg: RotorSpeeds) -> None:
-        speeds = np.asarray(msg.speeds, dtype=float)
-        tick = rosio.tick_of(rosio.stamp_to_sec(msg.header.stamp), self.dt)
+    def _on_cmd(self, raw: bytes) -> None:
+        try:
+            sec, nanosec, speeds = cdr.decode_rotor_speeds(raw)
+        except ValueError as e:
+            self.rejects.reject("rotor_speed_cmd", f"malformed message: {e}")
+            return
+        speeds = np.asarray(speeds, dtype=float)
+        tick = rosio.tick_of(sec + nanosec * 1e-9, self.dt)
         if speeds.shape != (self.n_rotors,) or not np.all(np.isfinite(speeds)) or np.any(speeds < 0.0):
             # the motors keep their last valid command; in lockstep the tick still counts as answered
             self.rejects.reject("rotor_speed_cmd", f"need {self.n_rotors} finite non-negative speeds, got {list(speeds)}")
@@ -294,7 +303,7 @@ class SimNode(Node):
     def _publish_outputs(self, out, imu_only: bool = False) -> None:
         self._last_outputs = out
         t = self.k * self.dt
-        clock, imu, pose, rotors, truth = self._msgs
+        pose, rotors, truth = self._msgs
         if out is None:
             return
         if imu_only:
@@ -302,8 +311,7 @@ class SimNode(Node):
                 self.pub_imu.publish(self._last_imu_msg)
                 self.published["imu"] += 1
             return
-        rosio.sec_to_stamp(t, clock.clock)
-        self.pub_clock.publish(clock)
+        self.pub_clock.publish(cdr.encode_clock(*rosio.sec_nanosec(t)))
         self.published["/clock"] += 1
         if out.rotor_speeds is not None:
             ts, speeds = out.rotor_speeds
@@ -331,24 +339,14 @@ class SimNode(Node):
         if out.imu is not None:  # last: the inner loop steps on it
             ts, f, w = out.imu
             self.awaited = rosio.tick_of(ts, self.dt)
-            rosio.sec_to_stamp(ts, imu.header.stamp)
-            imu.header.frame_id = self.p["frame_id.imu"]
-            rosio.set_vector3(imu.linear_acceleration, f)
-            rosio.set_vector3(imu.angular_velocity, w)
-            imu.orientation_covariance[0] = -1.0  # no orientation estimate (REP 145)
             if self.fault_imu_nan and in_windows(t, self.fault_imu_nan):
-                bad = self._nan_imu                    # injected: a broken driver's sample, same stamp
-                bad.header = imu.header
-                nan = float("nan")
-                bad.linear_acceleration.x = bad.linear_acceleration.y = bad.linear_acceleration.z = nan
-                bad.angular_velocity.x = bad.angular_velocity.y = bad.angular_velocity.z = nan
-                bad.orientation_covariance[0] = -1.0
+                f = w = (math.nan,) * 3                # injected: a broken driver's sample, same stamp
                 self.faults_injected["imu_nan"] += 1
-                self._last_imu_msg = bad
-                self.pub_imu.publish(bad)
-            else:
-                self._last_imu_msg = imu
-                self.pub_imu.publish(imu)
+            sec, nanosec = rosio.sec_nanosec(ts)
+            self._last_imu_msg = self._imu_encoder.encode(sec, nanosec, (0.0, 0.0, 0.0, 1.0),
+                                                          tuple(w.tolist() if hasattr(w, "tolist") else w),
+                                                          tuple(f.tolist() if hasattr(f, "tolist") else f))
+            self.pub_imu.publish(self._last_imu_msg)
             self.published["imu"] += 1
 
     def _fail(self, why: str) -> None:

@@ -21,7 +21,7 @@ from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu
 
-from tdcqp_core import rosio
+from tdcqp_core import cdr, rosio
 from tdcqp_msgs.msg import InnerLoopStatus, MpcHorizon, RotorSpeeds
 
 #: the graph of DESIGN.md: relative name -> (type, ROS type name)
@@ -107,37 +107,46 @@ class RunData:
         self.sim_status: dict = {}
         self.node_status: dict = {}
         self.end_state = None
-        self._handlers = {"ground_truth": self._on_truth, "rotor_speed_cmd": self._on_cmd,
-                          "inner/status": self._on_status, "mpc/horizon": self._on_horizon,
+        self._raw_handlers = {"rotor_speed_cmd": self._on_cmd, "inner/status": self._on_status}
+        self._handlers = {"ground_truth": self._on_truth, "mpc/horizon": self._on_horizon,
                           "/diagnostics": self._on_diagnostics, "mocap/pose": self._on_mocap,
                           "odometry": self._on_odometry, "rotor_speeds": self._on_motors}
 
     def wants(self, name: str) -> bool:
-        return name in self._handlers
+        return name in self._handlers or name in self._raw_handlers
 
-    def add(self, name: str, msg) -> None:
-        self._handlers[name](msg)
+    def add(self, name: str, raw: bytes) -> None:
+        """One serialized message of topic `name` (a wanted one). The 1 kHz topics are read
+        with tdcqp_core.cdr, the others through rclpy's message types."""
+        if name in self._raw_handlers:
+            self._raw_handlers[name](raw)
+        else:
+            self._handlers[name](deserialize_message(raw, GRAPH_TOPICS[name][0]))
 
     def _on_truth(self, msg: Odometry) -> None:
         self.truth_t.append(rosio.stamp_to_sec(msg.header.stamp))
         self.truth_p.append(rosio.vector3(msg.pose.pose.position))
         self.truth_q.append(rosio.quaternion_from_msg(msg.pose.pose.orientation))
 
-    def _on_cmd(self, msg: RotorSpeeds) -> None:
-        self.cmd_t.append(rosio.stamp_to_sec(msg.header.stamp))
-        self.cmd_speeds.append(np.asarray(msg.speeds, float))
+    def _on_cmd(self, raw: bytes) -> None:
+        """tdcqp_msgs/RotorSpeeds on rotor_speed_cmd."""
+        sec, nanosec, speeds = cdr.decode_rotor_speeds(raw)
+        self.cmd_t.append(sec + nanosec * 1e-9)
+        self.cmd_speeds.append(np.asarray(speeds, float))
 
-    def _on_status(self, msg: InnerLoopStatus) -> None:
-        self.status_t.append(rosio.stamp_to_sec(msg.header.stamp))
-        self.status_at_limit.append(any(msg.at_limit))
-        u = [a + b for a, b in zip(msg.u0, msg.du)]
+    def _on_status(self, raw: bytes) -> None:
+        """tdcqp_msgs/InnerLoopStatus on inner/status."""
+        m = cdr.decode_inner_status(raw)
+        self.status_t.append(m["sec"] + m["nanosec"] * 1e-9)
+        self.status_at_limit.append(any(m["at_limit"]))
+        u = [a + b for a, b in zip(m["u0"], m["du"])]
         self.status_u_range.append((min(u), max(u)) if u else (0.0, 0.0))
-        self.status_compute.append(msg.compute_time)
-        self.status_holding.append(msg.holding_hover)
-        self.status_age.append(msg.horizon_age)
-        self.status_qp.append(msg.qp_status)
-        if msg.status_message:
-            self.status_messages.append((self.status_t[-1], msg.status_message))
+        self.status_compute.append(m["compute_time"])
+        self.status_holding.append(m["holding_hover"])
+        self.status_age.append(m["horizon_age"])
+        self.status_qp.append(m["qp_status"])
+        if m["status_message"]:
+            self.status_messages.append((self.status_t[-1], m["status_message"]))
 
     def _on_horizon(self, msg: MpcHorizon) -> None:
         self.solve_times.append(msg.solve_time)
@@ -215,7 +224,6 @@ class RunMonitor(Node):
         return self.data.end_state is not None
 
     def _make_cb(self, name):
-        msg_type = GRAPH_TOPICS[name][0]
         topic = self.resolved[name]
         data = self.data
         wanted = data.wants(name)
@@ -225,7 +233,7 @@ class RunMonitor(Node):
             if self.recorder is not None and not self.recorder.closed:
                 self.recorder.write(topic, self.get_clock().now().nanoseconds, raw)
             if wanted:
-                data.add(name, deserialize_message(raw, msg_type))
+                data.add(name, raw)
         return cb
 
     def close(self) -> None:

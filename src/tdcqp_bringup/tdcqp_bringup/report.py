@@ -97,7 +97,6 @@ def scenario_figure(scenario: str, runs: dict, trajectory, path: Path, vehicle=N
 
 def data_from_bag(bag: Path):
     """(RunData, custom_data) of a bag recorded by `tdcqp run --record` (or `ros2 bag record`)."""
-    from rclpy.serialization import deserialize_message
     from rosbags.rosbag2 import Reader
     from tdcqp_bringup.monitor import GRAPH_TOPICS, RunData
 
@@ -114,7 +113,7 @@ def data_from_bag(bag: Path):
                 continue
             data.counts[name] += 1
             if data.wants(name):
-                data.add(name, deserialize_message(raw, GRAPH_TOPICS[name][0]))
+                data.add(name, raw)
     import yaml
     info = yaml.safe_load((Path(bag) / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     return data, dict(info.get("custom_data") or {})

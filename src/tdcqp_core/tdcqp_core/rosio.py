@@ -22,11 +22,16 @@ def stamp_to_sec(stamp) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
 
 
+def sec_nanosec(t: float) -> tuple[int, int]:
+    """s -> (sec, nanosec) of a builtin_interfaces/Time, rounded to the nanosecond."""
+    ns = int(round(t * 1e9))
+    return ns // 1_000_000_000, ns % 1_000_000_000
+
+
 def sec_to_stamp(t: float, stamp=None):
     from builtin_interfaces.msg import Time
     stamp = stamp if stamp is not None else Time()
-    ns = int(round(t * 1e9))
-    stamp.sec, stamp.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
+    stamp.sec, stamp.nanosec = sec_nanosec(t)
     return stamp
 
 

@@ -15,6 +15,7 @@ failure on those ticks (InnerLoop.inject_qp_failure: the TDC fallback runs).
 """
 from __future__ import annotations
 
+import math
 import sys
 import time
 
@@ -27,7 +28,7 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu
 
-from tdcqp_core import rosio, units
+from tdcqp_core import cdr, rosio, units
 from tdcqp_core.config import ros_parameters, share_file
 from tdcqp_core.time_windows import in_windows, time_windows
 from tdcqp_core.node_util import (flat_summary, RejectCounter, declare_parameters_from_defaults, diagnostic_array,
@@ -86,7 +87,9 @@ class InnerNode(Node):
         self.pub_status = self.create_publisher(InnerLoopStatus, "inner/status", _qos(100))
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", _qos())
         # depth 2: a loop that falls behind works on the newest samples, not on a backlog
-        self.create_subscription(Imu, "imu", self._on_imu, _qos(2))
+        # the 1 kHz topics go as serialized CDR (tdcqp_core.cdr: rclpy's message objects cost
+        # more than the law); the wire format is the same
+        self.create_subscription(Imu, "imu", self._on_imu, _qos(2), raw=True)
         self.create_subscription(PoseStamped, "mocap/pose", self._on_mocap, _qos(100))
         self.create_subscription(MpcHorizon, "mpc/horizon", self._on_horizon, _qos())
 
@@ -94,7 +97,9 @@ class InnerNode(Node):
         self._mocap_buffer: list[tuple[float, np.ndarray, np.ndarray]] = []
         self._last_imu = None
         self._last_tick = None
-        self._cmd_msg, self._status_msg, self._odom_msg = RotorSpeeds(), InnerLoopStatus(), Odometry()
+        self._cmd_encoder = cdr.RotorSpeedsEncoder(self.p["frame_id.body"], self.n_rotors)
+        self._cmd_msg = None            # the command last published, serialized (answers a re-sent tick)
+        self._odom_msg = Odometry()
         self._compute = []
         self.ticks = 0
         self.published = {"rotor_speed_cmd": 0, "odometry": 0, "inner/status": 0}
@@ -125,8 +130,13 @@ class InnerNode(Node):
             return
         self.loop.on_horizon(h)
 
-    def _on_imu(self, msg: Imu) -> None:
-        t = rosio.stamp_to_sec(msg.header.stamp)
+    def _on_imu(self, raw: bytes) -> None:
+        try:
+            sec, nanosec, w, f = cdr.decode_imu(raw)
+        except ValueError as e:
+            self.rejects.reject("imu", f"malformed message: {e}")
+            return
+        t = sec + nanosec * 1e-9
         tick = rosio.tick_of(t, self.dt)
         if self._last_tick is not None and tick <= self._last_tick:
             if tick == self._last_tick:  # the simulator re-sent this tick: answer it again
@@ -136,8 +146,7 @@ class InnerNode(Node):
             else:
                 self.rejects.reject("imu", f"stamp {t:.6f} s is older than the last tick")
             return
-        f = rosio.vector3(msg.linear_acceleration)
-        w = rosio.vector3(msg.angular_velocity)
+        f, w = np.array(f), np.array(w)
         if not rosio.finite(f, w):
             self.rejects.reject("imu", f"non-finite sample f={f}, w={w}")
             if self._last_imu is None:
@@ -169,14 +178,13 @@ class InnerNode(Node):
         self.qp_failures += out.qp_status == 3
         self.hover_ticks += bool(out.holding_hover)
 
-        cmd = self._cmd_msg
-        cmd.header.stamp = msg_stamp = rosio.sec_to_stamp(t, cmd.header.stamp)
-        cmd.header.frame_id = self.p["frame_id.body"]
-        cmd.speeds = out.command_rad_s.tolist()
+        sec, nanosec = rosio.sec_nanosec(t)
+        speeds = out.command_rad_s.tolist()
         if self.fault_cmd_nan and in_windows(t, self.fault_cmd_nan):
-            cmd.speeds = [float("nan")] * self.n_rotors      # injected: a corrupted command on the wire
+            speeds = [float("nan")] * self.n_rotors      # injected: a corrupted command on the wire
             self.faults_injected["cmd_nan"] += 1
-        self._publish(self.pub_cmd, "rotor_speed_cmd", cmd)
+        self._cmd_msg = self._cmd_encoder.encode(sec, nanosec, speeds)
+        self._publish(self.pub_cmd, "rotor_speed_cmd", self._cmd_msg)
         if self._odom_tick is None or tick // self.odom_every != self._odom_tick // self.odom_every:
             self._odom_tick = tick  # first tick of each odometry period
             e = self.loop.estimate()
@@ -184,25 +192,17 @@ class InnerNode(Node):
                                 self.p["frame_id.world"], self.p["frame_id.body"])
             self._publish(self.pub_odom, "odometry", self._odom_msg)
         if self.p["publish_status"]:
-            self._publish_status(msg_stamp, out)
+            self._publish_status(sec, nanosec, out)
 
-    def _publish_status(self, stamp, out) -> None:
-        s = self._status_msg
-        s.header.stamp = stamp
-        s.mode = self.params.inner_mode
-        s.nu = [float(x) for x in out.nu]
-        s.acceleration = [float(x) for x in out.acceleration]
-        s.u0 = (np.asarray(out.u0) * units.RAD2_PER_HZ2).tolist()  # Hz^2 -> (rad/s)^2
-        s.du = (np.asarray(out.du) * units.RAD2_PER_HZ2).tolist()
-        s.command = out.command_rad_s.tolist()
-        s.at_limit = [bool(b) for b in out.at_limit]
-        s.qp_status = int(out.qp_status)
-        s.qp_iterations = int(out.qp_iterations)
-        s.compute_time = float(out.compute_time)
-        s.horizon_age = float(out.horizon_age) if np.isfinite(out.horizon_age) else -1.0
-        s.holding_hover = bool(out.holding_hover)
-        s.status_message = out.status_message
-        self._publish(self.pub_status, "inner/status", s)
+    def _publish_status(self, sec: int, nanosec: int, out) -> None:
+        age = float(out.horizon_age)
+        self._publish(self.pub_status, "inner/status", cdr.encode_inner_status(
+            sec, nanosec, self.p["frame_id.body"], self.params.inner_mode, out.nu.tolist(),
+            out.acceleration.tolist(),
+            (np.asarray(out.u0) * units.RAD2_PER_HZ2).tolist(),   # Hz^2 -> (rad/s)^2
+            (np.asarray(out.du) * units.RAD2_PER_HZ2).tolist(), out.command_rad_s.tolist(),
+            out.at_limit.tolist(), int(out.qp_status), int(out.qp_iterations), float(out.compute_time),
+            age if math.isfinite(age) else -1.0, bool(out.holding_hover), out.status_message))
 
     def _publish(self, publisher, name: str, msg) -> None:
         publisher.publish(msg)

@@ -1,0 +1,250 @@
+"""CDR (de)serialisation of the graph's 1 kHz messages, without rclpy's message objects.
+
+rclpy turns every message it publishes or takes into Python objects field by field: for
+sensor_msgs/Imu that was measured here at ~25 us per publish and ~60 us per typed
+callback, against ~7 us and ~11 us with serialized bytes (`publisher.publish(bytes)`,
+`create_subscription(..., raw=True)`).  At 1 kHz per topic, with four such topics in a
+tick, that is the difference between a graph that keeps up with real time and one that
+does not (README "Measured figures").  So the hot topics (imu, rotor_speed_cmd,
+inner/status, /clock) are written and read here with `struct`, in the wire format of
+ROS 2's DDS middlewares: plain CDR, little endian (encapsulation 00 01 00 00), each
+primitive aligned to its size counted from the end of the 4-byte encapsulation header.
+tests/test_cdr.py checks every codec byte for byte against rclpy's own serialisation.
+
+Readers raise ValueError on anything malformed (short, wrong encapsulation, absurd
+lengths), so that a node rejects it at its boundary and counts it.
+"""
+from __future__ import annotations
+
+import struct
+
+ENCAPSULATION = b"\x00\x01\x00\x00"     # CDR_LE
+_HEAD = len(ENCAPSULATION)
+_MAX_SEQUENCE = 1 << 16                 # far above any message of this graph
+
+
+def _pad(offset: int, size: int) -> int:
+    """Padding before a primitive of `size` bytes at `offset` (relative to the payload)."""
+    return (-offset) % size
+
+
+class CdrWriter:
+    """Appends primitives with CDR alignment; `bytes()` gives the serialized message."""
+
+    __slots__ = ("buf",)
+
+    def __init__(self):
+        self.buf = bytearray(ENCAPSULATION)
+
+    def _align(self, size: int) -> None:
+        self.buf += b"\x00" * _pad(len(self.buf) - _HEAD, size)
+
+    def u8(self, v: int) -> None:
+        self.buf.append(v & 0xFF)
+
+    def boolean(self, v: bool) -> None:
+        self.buf.append(1 if v else 0)
+
+    def i32(self, v: int) -> None:
+        self._align(4)
+        self.buf += struct.pack("<i", v)
+
+    def u32(self, v: int) -> None:
+        self._align(4)
+        self.buf += struct.pack("<I", v)
+
+    def f64(self, v: float) -> None:
+        self._align(8)
+        self.buf += struct.pack("<d", v)
+
+    def string(self, s: str) -> None:
+        data = s.encode("utf-8")
+        self.u32(len(data) + 1)
+        self.buf += data + b"\x00"
+
+    def f64_array(self, values) -> None:
+        """A fixed-size float64[N] (no length prefix)."""
+        if len(values):
+            self._align(8)
+            self.buf += struct.pack(f"<{len(values)}d", *values)
+
+    def f64_sequence(self, values) -> None:
+        self.u32(len(values))
+        self._align(8)          # Fast CDR aligns the elements even of an empty sequence
+        self.f64_array(values)
+
+    def bool_sequence(self, values) -> None:
+        self.u32(len(values))
+        self.buf += bytes(1 if v else 0 for v in values)
+
+    def header(self, sec: int, nanosec: int, frame_id: str) -> None:
+        """std_msgs/Header."""
+        self.i32(sec)
+        self.u32(nanosec)
+        self.string(frame_id)
+
+    def __bytes__(self) -> bytes:
+        return bytes(self.buf)
+
+
+class CdrReader:
+    """Reads primitives with CDR alignment from a serialized message."""
+
+    __slots__ = ("raw", "pos")
+
+    def __init__(self, raw: bytes):
+        if len(raw) < _HEAD or raw[:2] != ENCAPSULATION[:2]:
+            raise ValueError(f"not a little-endian CDR message ({bytes(raw[:4])!r}, {len(raw)} bytes)")
+        self.raw = raw
+        self.pos = _HEAD
+
+    def _take(self, size: int, align: int) -> int:
+        start = self.pos + _pad(self.pos - _HEAD, align)
+        if start + size > len(self.raw):
+            raise ValueError(f"message truncated: need {start + size} bytes, have {len(self.raw)}")
+        self.pos = start + size
+        return start
+
+    def u8(self) -> int:
+        return self.raw[self._take(1, 1)]
+
+    def boolean(self) -> bool:
+        return self.raw[self._take(1, 1)] != 0
+
+    def i32(self) -> int:
+        return struct.unpack_from("<i", self.raw, self._take(4, 4))[0]
+
+    def u32(self) -> int:
+        return struct.unpack_from("<I", self.raw, self._take(4, 4))[0]
+
+    def f64(self) -> float:
+        return struct.unpack_from("<d", self.raw, self._take(8, 8))[0]
+
+    def _length(self) -> int:
+        n = self.u32()
+        if n > _MAX_SEQUENCE:
+            raise ValueError(f"sequence or string length {n} is absurd")
+        return n
+
+    def string(self) -> str:
+        n = self._length()
+        if n == 0:              # some writers send an empty string as length 0
+            return ""
+        start = self._take(n, 1)
+        return bytes(self.raw[start:start + n - 1]).decode("utf-8", errors="replace")
+
+    def f64_array(self, n: int) -> tuple:
+        if n == 0:
+            return ()
+        return struct.unpack_from(f"<{n}d", self.raw, self._take(8 * n, 8))
+
+    def f64_sequence(self) -> tuple:
+        n = self._length()
+        self._take(0, 8)        # the elements' alignment, there even when n = 0
+        return self.f64_array(n)
+
+    def bool_sequence(self) -> tuple:
+        n = self._length()
+        start = self._take(n, 1)
+        return tuple(b != 0 for b in self.raw[start:start + n])
+
+    def header(self) -> tuple[int, int, str]:
+        return self.i32(), self.u32(), self.string()
+
+
+# --- rosgraph_msgs/Clock ---------------------------------------------------------
+_CLOCK = struct.Struct("<4siI")
+
+
+def encode_clock(sec: int, nanosec: int) -> bytes:
+    return _CLOCK.pack(ENCAPSULATION, sec, nanosec)
+
+
+# --- sensor_msgs/Imu -------------------------------------------------------------
+class ImuEncoder:
+    """sensor_msgs/Imu with a fixed frame_id and fixed covariances: one struct.pack per sample."""
+
+    def __init__(self, frame_id: str, orientation_covariance=(0.0,) * 9,
+                 angular_velocity_covariance=(0.0,) * 9, linear_acceleration_covariance=(0.0,) * 9):
+        name = frame_id.encode("utf-8") + b"\x00"
+        pad = _pad(8 + 4 + len(name), 8)
+        self._struct = struct.Struct(f"<4siII{len(name)}s{pad}x4d9d3d9d3d9d")
+        self._name = name
+        self._cov = tuple(float(x) for x in (*orientation_covariance, *angular_velocity_covariance,
+                                              *linear_acceleration_covariance))
+        assert len(self._cov) == 27
+
+    def encode(self, sec: int, nanosec: int, orientation_xyzw, angular_velocity, linear_acceleration) -> bytes:
+        c = self._cov
+        return self._struct.pack(ENCAPSULATION, sec, nanosec, len(self._name), self._name,
+                                 *orientation_xyzw, *c[0:9], *angular_velocity, *c[9:18],
+                                 *linear_acceleration, *c[18:27])
+
+
+def decode_imu(raw: bytes) -> tuple[int, int, tuple, tuple]:
+    """(sec, nanosec, angular_velocity (3), linear_acceleration (3)) of a sensor_msgs/Imu."""
+    r = CdrReader(raw)
+    sec, nanosec, _ = r.header()
+    r.f64_array(4 + 9)                   # orientation, its covariance
+    angular_velocity = r.f64_array(3)
+    r.f64_array(9)
+    linear_acceleration = r.f64_array(3)
+    r.f64_array(9)
+    return sec, nanosec, angular_velocity, linear_acceleration
+
+
+# --- tdcqp_msgs/RotorSpeeds ------------------------------------------------------
+class RotorSpeedsEncoder:
+    """tdcqp_msgs/RotorSpeeds with a fixed frame_id and number of rotors."""
+
+    def __init__(self, frame_id: str, n_rotors: int):
+        name = frame_id.encode("utf-8") + b"\x00"
+        end = 8 + 4 + len(name)
+        pad_len = _pad(end, 4)
+        pad_data = _pad(end + pad_len + 4, 8)
+        self._struct = struct.Struct(f"<4siII{len(name)}s{pad_len}xI{pad_data}x{n_rotors}d")
+        self._name, self.n = name, n_rotors
+
+    def encode(self, sec: int, nanosec: int, speeds) -> bytes:
+        return self._struct.pack(ENCAPSULATION, sec, nanosec, len(self._name), self._name, self.n, *speeds)
+
+
+def decode_rotor_speeds(raw: bytes) -> tuple[int, int, tuple]:
+    """(sec, nanosec, speeds) of a tdcqp_msgs/RotorSpeeds."""
+    r = CdrReader(raw)
+    sec, nanosec, _ = r.header()
+    return sec, nanosec, r.f64_sequence()
+
+
+# --- tdcqp_msgs/InnerLoopStatus ----------------------------------------------------
+def encode_inner_status(sec: int, nanosec: int, frame_id: str, mode: str, nu, acceleration, u0, du,
+                        command, at_limit, qp_status: int, qp_iterations: int, compute_time: float,
+                        horizon_age: float, holding_hover: bool, status_message: str) -> bytes:
+    """tdcqp_msgs/InnerLoopStatus, fields in the order of the .msg file."""
+    w = CdrWriter()
+    w.header(sec, nanosec, frame_id)
+    w.string(mode)
+    w.f64_array(nu)
+    w.f64_array(acceleration)
+    w.f64_sequence(u0)
+    w.f64_sequence(du)
+    w.f64_sequence(command)
+    w.bool_sequence(at_limit)
+    w.u8(qp_status)
+    w.u32(qp_iterations)
+    w.f64(compute_time)
+    w.f64(horizon_age)
+    w.boolean(holding_hover)
+    w.string(status_message)
+    return bytes(w)
+
+
+def decode_inner_status(raw: bytes) -> dict:
+    """Every field of a tdcqp_msgs/InnerLoopStatus, by name (stamp as sec, nanosec)."""
+    r = CdrReader(raw)
+    sec, nanosec, frame_id = r.header()
+    return {"sec": sec, "nanosec": nanosec, "frame_id": frame_id, "mode": r.string(),
+            "nu": r.f64_array(6), "acceleration": r.f64_array(6), "u0": r.f64_sequence(),
+            "du": r.f64_sequence(), "command": r.f64_sequence(), "at_limit": r.bool_sequence(),
+            "qp_status": r.u8(), "qp_iterations": r.u32(), "compute_time": r.f64(),
+            "horizon_age": r.f64(), "holding_hover": r.boolean(), "status_message": r.string()}

@@ -1,0 +1,101 @@
+"""tdcqp_core.cdr against rclpy's own serialisation: what we write, rclpy reads back field for
+field (and it has the same length: the same layout); what rclpy writes, we read.  Bytes are
+not compared whole: rclpy leaves its alignment padding uninitialised."""
+import math
+import struct
+
+import pytest
+
+pytest.importorskip("rclpy")
+
+from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from sensor_msgs.msg import Imu  # noqa: E402
+
+from tdcqp_core import cdr  # noqa: E402
+from tdcqp_msgs.msg import InnerLoopStatus, RotorSpeeds  # noqa: E402
+
+FRAMES = ["", "a", "imu", "imu_link", "base_link", "a_rather_long_frame_name_x"]   # every alignment
+
+
+def same_as_rclpy(raw: bytes, msg) -> bool:
+    """`raw` has the layout of rclpy's serialisation of `msg` and reads back to `msg`."""
+    return len(raw) == len(serialize_message(msg)) and deserialize_message(raw, type(msg)) == msg
+
+
+def test_clock():
+    m = Clock()
+    m.clock.sec, m.clock.nanosec = 12, 345_678_901
+    assert cdr.encode_clock(12, 345_678_901) == serialize_message(m)   # no padding in a Clock
+
+
+@pytest.mark.parametrize("frame", FRAMES)
+def test_imu_encode_and_decode(frame):
+    m = Imu()
+    m.header.stamp.sec, m.header.stamp.nanosec = 3, 1_000_000
+    m.header.frame_id = frame
+    m.orientation.x, m.orientation.y, m.orientation.z, m.orientation.w = 0.1, -0.2, 0.3, 0.9
+    m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z = 0.01, -0.02, 0.5
+    m.linear_acceleration.x, m.linear_acceleration.y, m.linear_acceleration.z = 0.1, 0.2, 9.81
+    m.orientation_covariance[0] = -1.0
+    m.angular_velocity_covariance[4] = 1e-6
+    m.linear_acceleration_covariance[8] = 4e-4
+    enc = cdr.ImuEncoder(frame, m.orientation_covariance, m.angular_velocity_covariance,
+                         m.linear_acceleration_covariance)
+    raw = enc.encode(3, 1_000_000, (0.1, -0.2, 0.3, 0.9), (0.01, -0.02, 0.5), (0.1, 0.2, 9.81))
+    assert same_as_rclpy(raw, m)
+    assert cdr.decode_imu(serialize_message(m)) == (3, 1_000_000, (0.01, -0.02, 0.5), (0.1, 0.2, 9.81))
+
+
+@pytest.mark.parametrize("frame", FRAMES)
+@pytest.mark.parametrize("n", [0, 1, 6])
+def test_rotor_speeds_encode_and_decode(frame, n):
+    m = RotorSpeeds()
+    m.header.stamp.sec, m.header.stamp.nanosec = 7, 999
+    m.header.frame_id = frame
+    m.speeds = [100.0 + i for i in range(n)]
+    raw = cdr.RotorSpeedsEncoder(frame, n).encode(7, 999, m.speeds)
+    assert same_as_rclpy(raw, m)
+    assert cdr.decode_rotor_speeds(raw) == (7, 999, tuple(m.speeds))
+    back = deserialize_message(raw, RotorSpeeds)
+    assert list(back.speeds) == list(m.speeds) and back.header.frame_id == frame
+
+
+@pytest.mark.parametrize("frame,mode,message", [("base_link", "tdcqp", ""), ("", "tdc", "qp: max iterations; x"),
+                                                ("b", "none", "holding hover")])
+def test_inner_status_encode_and_decode(frame, mode, message):
+    m = InnerLoopStatus()
+    m.header.stamp.sec, m.header.stamp.nanosec = 1, 2
+    m.header.frame_id = frame
+    m.mode = mode
+    m.nu = [0.1 * i for i in range(6)]
+    m.acceleration = [-0.1 * i for i in range(6)]
+    m.u0 = [1e5 + i for i in range(6)]
+    m.du = [-3.0, 2.0, 1.0, 0.0, 5.0, 6.0]
+    m.command = [300.0 + i for i in range(6)]
+    m.at_limit = [True, False, False, True, False, False]
+    m.qp_status, m.qp_iterations = 2, 17
+    m.compute_time, m.horizon_age, m.holding_hover = 4.2e-5, 0.003, True
+    m.status_message = message
+    fields = dict(sec=1, nanosec=2, frame_id=frame, mode=mode, nu=tuple(m.nu), acceleration=tuple(m.acceleration),
+                  u0=tuple(m.u0), du=tuple(m.du), command=tuple(m.command), at_limit=tuple(m.at_limit),
+                  qp_status=2, qp_iterations=17, compute_time=4.2e-5, horizon_age=0.003, holding_hover=True,
+                  status_message=message)
+    raw = cdr.encode_inner_status(**fields)
+    assert same_as_rclpy(raw, m)
+    assert cdr.decode_inner_status(serialize_message(m)) == fields
+
+
+def test_malformed_input_raises_value_error():
+    good = cdr.RotorSpeedsEncoder("base_link", 6).encode(1, 2, [1.0] * 6)
+    for bad in (b"", b"\x01\x00\x00\x00" + good[4:], good[:-3], good[:10]):
+        with pytest.raises(ValueError):
+            cdr.decode_rotor_speeds(bad)
+    huge = bytearray(good)
+    struct.pack_into("<I", huge, 4 + 8, 10**9)           # an absurd frame_id length
+    with pytest.raises(ValueError):
+        cdr.decode_rotor_speeds(bytes(huge))
+    with pytest.raises(ValueError):
+        cdr.decode_imu(good)                              # a RotorSpeeds is too short to be an Imu
+    nan = cdr.RotorSpeedsEncoder("b", 2).encode(0, 0, [math.nan, 1.0])
+    assert math.isnan(cdr.decode_rotor_speeds(nan)[2][0])  # NaN is well-formed CDR: the node rejects it
