@@ -8,7 +8,7 @@ RUN := tools/run
 help:
 	@echo "make demo   set up, build, run the paper's headline scenario (S4, TDC-QP vs TDC vs NMPC) -> $(OUT)/demo"
 	@echo "make test   set up, build, run every test"
-	@echo "make bench  set up, build, print the simulator, NMPC and inner-loop timings"
+	@echo "make bench  set up, build, measure every budget (NMPC, inner loop, simulator, graph, cold start) -> $(OUT)/bench/bench.json"
 	@echo "make setup | build | clean"
 
 setup:
@@ -24,9 +24,7 @@ demo: build
 	$(RUN) tdcqp demo --out $(OUT)/demo
 
 bench: build
-	$(RUN) python bench/bench_sim.py
-	$(RUN) python bench/bench_nmpc.py
-	$(RUN) python bench/bench_inner.py
+	$(RUN) tdcqp bench --out $(OUT)/bench
 
 clean:
 	rm -rf ros_ws/build ros_ws/install ros_ws/log

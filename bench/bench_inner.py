@@ -17,7 +17,6 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -25,41 +24,22 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-for pkg in ("tdcqp_core", "tdcqp_inner"):
+for pkg in ("tdcqp_core", "tdcqp_inner", "tdcqp_bringup"):
     sys.path.insert(0, str(ROOT / "src" / pkg))
 
 from proxsuite import proxqp  # noqa: E402
 
 from tdcqp_core.vehicle import load_vehicle  # noqa: E402
 from tdcqp_inner import laws  # noqa: E402
-from tdcqp_inner.inner_loop import InnerLoop  # noqa: E402
 from tdcqp_inner.params import default_inner_params  # noqa: E402
-from tdcqp_inner.synthetic import Sensors, TruthPlant, chirp_position, feedforward_horizon  # noqa: E402
-
-SCENARIOS = {
-    # name: (chirp amplitude, f_max, duration, mismatch)
-    "unsaturated": (0.2, 0.3, 12.0, None),
-    "saturated": (1.0, 0.9, 8.0, {"mass_scale": 1.15}),
-}
+from tdcqp_bringup.bench import INNER_FLIGHTS as SCENARIOS, fly_inner_raw  # noqa: E402  (tdcqp bench's flights)
 
 
 def fly(mode: str, scenario: str, seconds: float, seed: int = 0, record_qp: bool = False, **overrides):
-    veh = load_vehicle()
-    amp, fmax, dur, mismatch = SCENARIOS[scenario]
-    params = dataclasses.replace(default_inner_params(), inner_mode=mode, **overrides)
-    loop = InnerLoop(veh, params)
-    plant = TruthPlant(veh.perturbed(mismatch))
-    sens = Sensors(plant, np.random.default_rng(seed))
-    des = lambda t: chirp_position(t % dur, amp, fmax, dur)  # noqa: E731  (repeated chirp)
-    n = int(seconds * 1000)
-    t_step = np.zeros(n)
-    t_total = np.zeros(n)
-    its = np.zeros(n, int)
-    sat = np.zeros(n, bool)
-    methods: dict[str, int] = {}
+    """tdcqp_bringup.bench.fly_inner_raw (times in us here), optionally recording every QP posed."""
     problems = []
-    crashed = False
-    if record_qp:   # capture (H, g, lo, hi) of every QP the loop poses (it poses the scaled form)
+
+    def spy_on(loop):   # capture (H, g, lo, hi) of every QP the loop poses (it poses the scaled form)
         bq = loop.qp
         orig = bq.solve_scaled
 
@@ -67,30 +47,9 @@ def fly(mode: str, scenario: str, seconds: float, seed: int = 0, record_qp: bool
             problems.append((P / bq._kH, q / bq._kg, np.array(lz) * bq.s, np.array(uz) * bq.s))
             return orig(P, q, lz, uz)
         bq.solve_scaled = spy
-    for k in range(n):
-        t = k * 1e-3
-        f, g = sens.imu()
-        loop.on_imu(t, f, g)
-        for m in sens.mocap(t):
-            loop.on_mocap(*m)
-        if k % 10 == 0:
-            loop.on_horizon(feedforward_horizon(veh, t, des))
-        t0 = time.perf_counter()
-        out = loop.step(t)
-        t_step[k] = time.perf_counter() - t0
-        t_total[k] = out.compute_time
-        its[k] = out.qp_iterations
-        sat[k] = out.at_limit.any()
-        if out.qp_method:
-            methods[out.qp_method] = methods.get(out.qp_method, 0) + 1
-        plant.step(out.command_rad_s)
-        if not np.all(np.isfinite(plant.x)) or abs(plant.x[2]) > 50:
-            crashed = True
-            n = k + 1
-            break
-    warm = slice(100, n)   # skip the first 0.1 s (idle until the first horizon, filter start)
-    return dict(step=t_step[warm] * 1e6, total=t_total[warm] * 1e6, its=its[warm], sat=sat[warm].mean(),
-                methods=methods, problems=problems, crashed=crashed, loop=loop)
+    r = fly_inner_raw(mode, scenario, seconds, seed, loop_hook=spy_on if record_qp else None, **overrides)
+    return dict(step=r["step"] * 1e6, total=r["total"] * 1e6, its=r["its"], sat=r["sat"].mean(),
+                methods=r["methods"], problems=problems, crashed=r["crashed"], loop=r["loop"])
 
 
 def _fmt(x):

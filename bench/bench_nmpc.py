@@ -16,12 +16,13 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-for pkg in ("tdcqp_core", "tdcqp_nmpc"):
+for pkg in ("tdcqp_core", "tdcqp_nmpc", "tdcqp_bringup"):
     sys.path.insert(0, str(ROOT / "src" / pkg))
 
 import numpy as np  # noqa: E402
 
-from tdcqp_core.model import NominalModel, hover_state  # noqa: E402
+from tdcqp_bringup.bench import nmpc_closed_loop  # noqa: E402
+from tdcqp_core.model import NominalModel  # noqa: E402
 from tdcqp_core.trajectories import chirp_trajectory  # noqa: E402
 from tdcqp_core.vehicle import load_vehicle  # noqa: E402
 from tdcqp_nmpc.params import default_nmpc_params  # noqa: E402
@@ -29,21 +30,9 @@ from tdcqp_nmpc.solver import Nmpc  # noqa: E402
 
 
 def run(nmpc, seconds, model, traj):
-    nmpc.reset()
-    nmpc.set_trajectory(traj)
-    x = hover_state((0.0, 0.0, 1.0))
-    times, err, viol, fails = [], [], 0.0, 0
-    for i in range(int(round(seconds / 0.01))):
-        t = 0.01 * i
-        h = nmpc.solve(t, x)
-        times.append(h.solve_time)
-        fails += h.status != 0
-        viol = max(viol, nmpc.stats.get("bound_violation", 0.0))
-        for _ in range(2):
-            x = model.rk4_step(x, h.inputs[0], 0.005)
-        err.append(np.linalg.norm(x[0:3] - traj.sample(t + 0.01).p))
-    ms = np.array(times[1:]) * 1e3  # the first call does the initial iterations
-    return ms, float(np.sqrt(np.mean(np.square(err)))), viol, fails
+    """tdcqp bench's closed loop (tdcqp_bringup.bench.nmpc_closed_loop): solve times [ms], rms, viol, fails."""
+    r = nmpc_closed_loop(nmpc, seconds, model, traj)
+    return r["ms"], r["rms_position_error_m"], r["bound_violation_hz2"], r["not_ok"]
 
 
 def line(name, ms, rms, viol, fails):

@@ -195,10 +195,11 @@ def test_injected_qp_failure_falls_back_to_clipped_tdc():
 
 
 def test_qp_out_of_iterations_falls_back_and_is_counted():
-    """A real ProxQP that runs out of iterations (max_iter 1, no polish, no shortcut)."""
+    """A real ProxQP that runs out of iterations (max_iter 1, no polish, no shortcuts)."""
     kw = dict(amp=1.0, fmax=1.2, dur=4.0, mismatch={"mass_scale": 1.15})
     _, _, e_ref, _ = _fly(1.5, **kw)
-    loop, outs, e, _ = _fly(1.5, qp_max_iter=1, qp_polish=False, qp_skip_unconstrained=False, **kw)
+    loop, outs, e, _ = _fly(1.5, qp_max_iter=1, qp_polish=False, qp_skip_unconstrained=False,
+                          qp_warm_active_set=False, **kw)
     c = loop.counters
     bad = [o for o in outs if o.qp_status in (laws.QP_MAX_ITER, laws.QP_FAILED)]
     assert c["qp_max_iter"] > 100 and c["qp_fallbacks"] == c["qp_max_iter"] + c["qp_failed"] == len(bad)

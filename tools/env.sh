@@ -14,6 +14,8 @@ export PATH="$_tdcqp_venv/bin:$PATH"
 # Discovery stays on this machine unless the user says otherwise.
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 export MPLBACKEND="${MPLBACKEND:-Agg}"
+# Faster Fast DDS discovery (why: src/tdcqp_bringup/config/fastdds.xml), unless the user has a profile.
+export FASTRTPS_DEFAULT_PROFILES_FILE="${FASTRTPS_DEFAULT_PROFILES_FILE:-$_tdcqp_root/src/tdcqp_bringup/config/fastdds.xml}"
 if [ -f "$_tdcqp_root/ros_ws/install/setup.bash" ]; then
   # colcon's scripts read unset variables; relax nounset while sourcing
   case $- in *u*) set +u; . "$_tdcqp_root/ros_ws/install/setup.bash"; set -u;; *) . "$_tdcqp_root/ros_ws/install/setup.bash";; esac

@@ -19,6 +19,7 @@ setup(
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
         (f'share/{PACKAGE}', ['package.xml']),
         share('config', '*.yaml'),
+        share('config', '*.xml'),
         share('config/scenarios', '*.yaml'),
         share('launch', '*.py'),
         share('models', '*.xml'),

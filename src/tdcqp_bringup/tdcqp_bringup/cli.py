@@ -6,6 +6,7 @@
   tdcqp demo [--out DIR]          the paper's headline scenario (S4) with the three controllers
   tdcqp table2 [--out DIR]        Table II: four scenarios x three controllers, figures like Fig. 3-5
   tdcqp report BAG --out DIR      metrics.json and figure from a recorded bag
+  tdcqp bench [--out DIR]         every budget of the stack measured -> DIR/bench.json
 
 Exit status: 0 on a completed run, 1 on a crash, 2 on a failed node or bad arguments, 130 when
 stopped by Ctrl-C or SIGTERM
@@ -197,6 +198,8 @@ def main(argv=None) -> int:
     rp = sub.add_parser("report", help="metrics.json and figure from a bag recorded with tdcqp run --record")
     rp.add_argument("bag")
     rp.add_argument("--out", required=True)
+    from tdcqp_bringup import bench
+    bench.add_parser(sub)
     a = ap.parse_args(argv)
     if getattr(a, "func", None) is not None:
         return a.func(a)

@@ -40,6 +40,7 @@ inner_node:
     qp_polish: true                # exact active-set KKT check / refinement of the answer
     qp_polish_max_iter: 12
     qp_skip_unconstrained: true    # no bound active at the unconstrained minimiser: it is the answer
+    qp_warm_active_set: true       # a bound active on the last tick: try its active set first (exact KKT check)
     # --- estimator (match the sensors; defaults = hexa_sim's sensor noise) --------
     estimator_accel_noise: 0.05    # m/s^2, accelerometer white noise per sample
     estimator_gyro_noise: 0.003    # rad/s, gyro white noise per sample

@@ -128,7 +128,8 @@ class InnerLoop:
                 eps_abs=params.qp_eps_abs, eps_rel=params.qp_eps_rel, max_iter=params.qp_max_iter,
                 initial_guess=params.qp_initial_guess, reset_proximal=params.qp_reset_proximal,
                 check_duality_gap=params.qp_check_duality_gap, polish=params.qp_polish,
-                polish_max_iter=params.qp_polish_max_iter, skip_unconstrained=params.qp_skip_unconstrained))
+                polish_max_iter=params.qp_polish_max_iter, skip_unconstrained=params.qp_skip_unconstrained,
+                warm_active_set=params.qp_warm_active_set))
         # per-tick constants (the hot path works on Python floats, see step())
         self._kp = tuple(self.k_p.tolist())
         self._kv = tuple(self.k_v.tolist())

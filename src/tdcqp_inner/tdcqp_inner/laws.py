@@ -108,6 +108,11 @@ class QpSettings:
     polish: bool = True
     polish_max_iter: int = 12
     skip_unconstrained: bool = True   # exact shortcut: the unconstrained minimiser is inside the box
+    # exact shortcut for saturated flight: primal-dual active-set steps seeded by the previous
+    # tick's active set, accepted only if the KKT conditions hold (then ProxQP is not called;
+    # method 'active_set'); ProxQP + polish otherwise.  See BoxQp; the node turns it on
+    # (inner.yaml qp_warm_active_set).
+    warm_active_set: bool = False
 
 
 @dataclasses.dataclass
@@ -131,6 +136,16 @@ class BoxQp:
     minimiser: the active set read off ProxQP's answer is refined by primal-dual active
     set steps (Hintermueller-Ito-Kunisch) until the KKT conditions hold to round-off;
     if that fails the (clipped) ProxQP answer is kept and reported.
+
+    `warm_active_set` (the inner loop's default, qp_warm_active_set): the active set of one tick is usually that of the
+    previous one (a rotor stays at its limit for many ms), so after a tick with a bound active
+    the same primal-dual active set steps are tried first, from that active set; when they end
+    on a point that passes the same exact KKT check, it is THE minimiser (strictly convex QP)
+    and ProxQP is not called (method 'active_set', 0 iterations; 'unconstrained' if the steps
+    end with no bound active); otherwise ProxQP + polish as above.  After a tick without an
+    active bound the unconstrained shortcut comes first, as without the option.  The answer is
+    the same to round-off (bit-identical on the recorded ticks of bench/), the QP's cost in
+    saturated flight about half.
     """
 
     def __init__(self, n: int, u_range: float, h_scale: float, settings: QpSettings = QpSettings()):
@@ -160,6 +175,7 @@ class BoxQp:
         self.qp = qp
         self._status_ok = proxqp.PROXQP_SOLVED
         self._status_maxit = proxqp.PROXQP_MAX_ITER_REACHED
+        self._side = None      # active set of the last exact answer (warm_active_set)
 
     def solve(self, H: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> QpResult:
         """du* of (15)-(17) (Hz^2)."""
@@ -180,7 +196,8 @@ class BoxQp:
         message): the fields of QpResult without building it (the per-tick path).
         """
         st = self.settings
-        if st.skip_unconstrained:
+        warm = st.warm_active_set and self._side is not None    # a bound was active on the last tick
+        if st.skip_unconstrained and not warm:
             # (15) without (17): P z = -q.  Inside the box it satisfies the KKT conditions of
             # (15)-(17) with zero multipliers, i.e. it IS the constrained minimiser (H > 0).
             _, x, info = _dposv(P, q)
@@ -194,7 +211,25 @@ class BoxQp:
                     inside = False
                     break
             if inside:
+                self._side = None
                 return zu, QP_SOLVED, 0, 0.0, 0.0, True, "unconstrained", ""
+        if st.warm_active_set:
+            n = self.n
+            Pl = P.tolist()
+            ql = q.tolist()
+            side0 = self._side or (0,) * n
+            r = _pdas(Pl, ql, lz, uz, None, None, list(side0), st.polish_max_iter, P.dot,
+                      1e-10 * (1.0 + max(max(ql), -min(ql)) + max([Pl[i][i] for i in range(n)])))
+            if r is not None:
+                z, grad, side = r
+                dual = _projected_gradient_max(grad, z, lz, uz)
+                if any(side):
+                    self._side = side
+                    return z, QP_SOLVED, 0, 0.0, dual, True, "active_set", ""
+                # every component free and the KKT conditions hold: the unconstrained minimiser
+                self._side = None
+                return z, QP_SOLVED, 0, 0.0, dual, True, "unconstrained", ""
+            self._side = None
         qp = self.qp
         lza = np.array(lz)
         uza = np.array(uz)
@@ -242,7 +277,7 @@ class BoxQp:
             r = _polish_lists(Pl, ql, lz, uz, z, st.polish_max_iter, P,
                               max([Pl[i][i] for i in range(self.n)]))   # P = kH H: SPD
             if r is not None:
-                z, grad = r
+                z, grad, self._side = r
                 polished = True
                 method = "proxqp+polish"
                 if status != QP_SOLVED:
@@ -373,7 +408,7 @@ def polish_box_qp(P, q, lz, uz, z, max_iter: int = 12):
 
 
 def _polish_lists(P, q, lz, uz, z, max_iter, Pa=None, pmax=None):
-    """`polish_box_qp` on lists of floats; returns (z*, gradient P z* + q) or None.
+    """`polish_box_qp` on lists of floats; returns (z*, gradient P z* + q, active set) or None.
 
     Pa: P as an (n, n) array (the matrix-vector products are numpy's), made if None.
     pmax: max |P_ij| (scale of the multiplier tolerance), computed if None; for a
@@ -383,25 +418,37 @@ def _polish_lists(P, q, lz, uz, z, max_iter, Pa=None, pmax=None):
         Pa = np.array(P, dtype=float)
     if pmax is None:
         pmax = max(max(map(max, P)), -min(map(min, P)))
-    rng = range(len(q))
     dot = Pa.dot
     lam = [-(gi + qi) for gi, qi in zip(dot(z).tolist(), q)]   # multiplier estimate: lam_hi - lam_lo
     tol = 1e-10 * (1.0 + max(max(q), -min(q)) + pmax)
+    return _pdas(P, q, lz, uz, z, lam, None, max_iter, dot, tol)
+
+
+def _pdas(P, q, lz, uz, z, lam, side, max_iter, dot, tol):
+    """Primal-dual active set iterations of `polish_box_qp`, from (z, lam) or, if `side` is given
+    (+1 upper, -1 lower, 0 free per component), from that active set.  Returns (z*, P z* + q,
+    active set as a tuple) once the KKT conditions hold to round-off (tol on the multipliers),
+    None if not within max_iter iterations or if the active set cycles."""
+    n = len(q)
+    rng = range(n)
     prev = None
     for _ in range(max_iter + 1):
-        # active set: +1 at the upper bound (lam + (z - uz) > 0), -1 at the lower one, 0 free
-        side = []
-        zn = []
-        for li, zi, lo, up in zip(lam, z, lz, uz):
-            if li + (zi - up) > 0.0:
-                side.append(1)
-                zn.append(up)
-            elif li + (zi - lo) < 0.0:
-                side.append(-1)
-                zn.append(lo)
-            else:
-                side.append(0)
-                zn.append(0.0)
+        if side is None:
+            # active set: +1 at the upper bound (lam + (z - uz) > 0), -1 at the lower one, 0 free
+            side = []
+            zn = []
+            for li, zi, lo, up in zip(lam, z, lz, uz):
+                if li + (zi - up) > 0.0:
+                    side.append(1)
+                    zn.append(up)
+                elif li + (zi - lo) < 0.0:
+                    side.append(-1)
+                    zn.append(lo)
+                else:
+                    side.append(0)
+                    zn.append(0.0)
+        else:
+            zn = [uz[i] if si == 1 else (lz[i] if si == -1 else 0.0) for i, si in enumerate(side)]
         F = [i for i in rng if not side[i]]
         if F:
             # the free components from P_FF z_F = -q_F - P_FA z_A
@@ -434,12 +481,13 @@ def _polish_lists(P, q, lz, uz, z, max_iter, Pa=None, pmax=None):
             zc = [up if zi > up else (lo if zi < lo else zi) for zi, lo, up in zip(zn, lz, uz)]
             if zc != zn:
                 grad = [gi + qi for gi, qi in zip(dot(zc).tolist(), q)]
-            return zc, grad
+            return zc, grad, tuple(side)
         if side == prev:
             return None
         prev = side
         z = zn
         lam = [-gi if si else 0.0 for gi, si in zip(grad, side)]
+        side = None
     return None
 
 

@@ -60,6 +60,7 @@ class InnerParams:
     qp_polish: bool = True                 # exact active-set check/refinement of the answer
     qp_polish_max_iter: int = 12
     qp_skip_unconstrained: bool = True     # exact shortcut when no bound is active (see README)
+    qp_warm_active_set: bool = True        # exact shortcut in saturation: last tick's active set, KKT-checked
     # --- estimator (match the simulator's / the hardware's sensors) ------------
     estimator_accel_noise: float = 0.05        # m/s^2, IMU accelerometer white noise, per sample
     estimator_gyro_noise: float = 0.003        # rad/s, gyro white noise, per sample
@@ -115,6 +116,7 @@ _SCHEMA: dict[str, tuple] = {
     "qp_polish": ("bool", None, None, None),
     "qp_polish_max_iter": ("int", 0, 1000, None),
     "qp_skip_unconstrained": ("bool", None, None, None),
+    "qp_warm_active_set": ("bool", None, None, None),
     "estimator_accel_noise": ("float", 0.0, 100.0, None),
     "estimator_gyro_noise": ("float", 0.0, 10.0, None),
     "estimator_gyro_bias_walk": ("float", 0.0, 10.0, None),

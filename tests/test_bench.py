@@ -1,0 +1,124 @@
+"""tdcqp bench: the harness and the shape of bench.json (issue 8), never its timings."""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from tdcqp_bringup import bench
+
+STATS = {"p50", "p99", "max"}
+
+
+def _keys(d: dict, keys) -> None:
+    missing = set(keys) - set(d)
+    assert not missing, f"missing {missing} in {sorted(d)}"
+
+
+def check_schema(b: dict, sections) -> None:
+    _keys(b, {"machine", "date", "load", "wall_s"})
+    _keys(b["machine"], {"cores", "python"})
+    if "nmpc" in sections:
+        for mode in ("rti", "converged"):
+            _keys(b["nmpc"][mode], STATS | {"by_N"})
+            assert set(b["nmpc"][mode]["by_N"]) == {"10", "20", "40"}
+            for r in b["nmpc"][mode]["by_N"].values():
+                _keys(r, STATS)
+                assert 0 < r["p50"] <= r["p99"] <= r["max"]
+    if "inner" in sections:
+        for key in ("inner", "inner_saturated"):
+            assert set(b[key]) == {"tdc", "tdcqp", "indi"}
+            for mode, r in b[key].items():
+                _keys(r, STATS)
+                assert 0 < r["p50"] <= r["p99"] <= r["max"]
+            _keys(b[key]["tdcqp"]["qp_iterations"], {"mean", "max"})
+    if "sim" in sections:
+        _keys(b["sim"]["step_us"], {"p50", "p99"})
+    if "graph" in sections:
+        for key in ("in_process_lockstep", "processes_lockstep"):
+            _keys(b["graph"][key], {"wall_s", "realtime_factor"})
+            assert b["graph"][key]["realtime_factor"] > 0
+        rt = b["graph"]["realtime"]
+        _keys(rt, {"deadline_miss_fraction_1khz", "deadline_miss_fraction_100hz", "cpu_percent_total", "latency_us"})
+        _keys(rt["latency_us"], {"p50", "p99"})
+        assert 0.0 <= rt["deadline_miss_fraction_1khz"] <= 1.0
+    if "cold" in sections:
+        _keys(b["cold_start_s"], {"cold", "warm"})
+
+
+def test_bench_json_of_the_ros_free_sections(tmp_path):
+    sections = ("nmpc", "inner", "sim")
+    b = bench.run_bench(tmp_path, bench.Sizes.quick(), sections, quick=True, log=lambda *a: None)
+    on_disk = json.loads((tmp_path / "bench.json").read_text())
+    check_schema(on_disk, sections)
+    assert on_disk["nmpc"]["rti"]["p50"] == b["nmpc"]["rti"]["p50"]
+    md = (tmp_path / "bench.md").read_text()
+    assert "NMPC RTI solve" in md and "inner tick tdcqp, saturated" in md
+    assert md.count("**met**") + md.count("**missed**") >= 7       # a verdict on every target row
+
+
+def test_bench_json_of_the_graph_sections(tmp_path):
+    """The graph runs (lockstep in one process and in processes, realtime with the probe) and
+    the cold starts, at tiny durations: every key is there and the probe heard the graph."""
+    sections = ("graph", "cold")
+    b = bench.run_bench(tmp_path, bench.Sizes.quick(), sections, quick=True, log=lambda *a: None)
+    check_schema(json.loads((tmp_path / "bench.json").read_text()), sections)
+    probe = b["graph"]["realtime"]["probe"]      # best effort: a late match may lose a topic's first samples
+    assert probe["imu_seen"] + probe["cmd_seen"] + probe["horizons_seen"] > 0
+    assert b["cold_start_s"]["cold"] is not None and b["cold_start_s"]["warm"] is not None
+
+
+def test_add_parser_registers_bench():
+    ap = argparse.ArgumentParser(prog="tdcqp")
+    sub = ap.add_subparsers(dest="cmd")
+    bench.add_parser(sub)
+    a = ap.parse_args(["bench", "--out", "x", "--quick", "--sections", "sim"])
+    assert a.func is bench.cmd_bench and a.quick and a.sections == "sim"
+    assert bench.cmd_bench(argparse.Namespace(out="x", quick=True, sections="nope")) == 2
+
+
+def test_probe_analysis_on_a_made_up_run():
+    """1 kHz ticks, commands 300 us after their IMU sample except every 10th (1.5 ms: late),
+    a horizon in every 10 ms period but the third."""
+    ms = 1_000_000
+    wall0 = 5_000_000_000
+    stamps = np.arange(0, 100) * ms
+    imu = np.stack([stamps, wall0 + stamps, wall0 + stamps + 10_000], axis=1)
+    delay = np.where(np.arange(100) % 10 == 5, 1_500_000, 300_000)
+    cmd = np.stack([stamps, wall0 + stamps + delay, wall0 + stamps + delay + 10_000], axis=1)
+    periods = [k for k in range(10) if k != 2]
+    hor = np.array([[k * 10 * ms, wall0 + k * 10 * ms + 700_000, 0] for k in periods])
+    a = bench.analyse_probe({"imu": imu, "rotor_speed_cmd": cmd, "mpc/horizon": hor})
+    assert a["latency_us"]["p50"] == pytest.approx(300.0)
+    assert a["latency_us"]["max"] == pytest.approx(1500.0)
+    assert a["late_fraction_1khz_probe"] == pytest.approx(10 / 99)    # the last tick has no successor
+    assert a["nmpc_periods"] == 9 and a["deadline_miss_fraction_100hz"] == pytest.approx(1 / 9)
+    assert a["horizon_age_at_publish_us"]["p50"] == pytest.approx(700.0)
+
+
+def test_a_failing_section_is_reported_and_the_others_still_run(tmp_path, monkeypatch):
+    def broken(sizes, log=print):
+        raise RuntimeError("simulated failure")
+    monkeypatch.setattr(bench, "bench_nmpc", broken)
+    sizes = dataclasses.replace(bench.Sizes.quick(), sim_ticks=200)
+    b = bench.run_bench(tmp_path, sizes, ("nmpc", "sim"), quick=True, log=lambda *a: None)
+    assert "simulated failure" in b["errors"]["nmpc"] and "nmpc" not in b
+    on_disk = json.loads((tmp_path / "bench.json").read_text())
+    check_schema(on_disk, ("sim",))
+    assert "FAILED" in (tmp_path / "bench.md").read_text()
+
+
+def test_probe_analysis_ignores_what_a_late_match_missed():
+    """The probe matched the NMPC and the inner loop late: nothing before their first message counts."""
+    ms = 1_000_000
+    wall0 = 5_000_000_000
+    stamps = np.arange(0, 100) * ms
+    imu = np.stack([stamps, wall0 + stamps, wall0 + stamps], axis=1)
+    cmd = np.stack([stamps, wall0 + stamps + 200_000, wall0 + stamps], axis=1)[30:]
+    hor = np.array([[k * 10 * ms, wall0 + k * 10 * ms + 500_000, 0] for k in range(3, 10)])
+    a = bench.analyse_probe({"imu": imu, "rotor_speed_cmd": cmd, "mpc/horizon": hor})
+    assert a["late_fraction_1khz_probe"] == 0.0
+    assert a["nmpc_periods"] == 6 and a["deadline_miss_fraction_100hz"] == 0.0
