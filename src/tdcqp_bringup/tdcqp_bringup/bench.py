@@ -310,21 +310,18 @@ def fly_inner(mode: str, flight: str, seconds: float, seed: int = 0, loop_hook=N
     return r
 
 
-def _warm_active_set(loop) -> None:
-    """The opt-in QP path of tdcqp_inner.laws (QpSettings.warm_active_set) on this loop."""
-    loop.qp.settings = dataclasses.replace(loop.qp.settings, warm_active_set=True)
+def _proxqp_only(loop) -> None:
+    """The QP without the warm active set (qp_warm_active_set off): ProxQP + polish on every
+    constrained tick, for comparison with the node's default."""
+    loop.qp.settings = dataclasses.replace(loop.qp.settings, warm_active_set=False)
 
 
 def bench_inner(sizes: Sizes, log=print) -> tuple[dict, dict, dict]:
-    """inner (unsaturated), inner_saturated, and variants: tdcqp with the opt-in warm active set."""
-    from tdcqp_inner.laws import QpSettings
+    """inner (unsaturated), inner_saturated, and variants: tdcqp with ProxQP + polish only."""
     res = {"unsaturated": {}, "saturated": {}}
     variants = {}
-    has_warm = "warm_active_set" in {f.name for f in dataclasses.fields(QpSettings)}
     configs = [(flight, mode, mode, None) for flight in ("unsaturated", "saturated") for mode in INNER_MODES]
-    if has_warm:
-        configs += [(flight, "tdcqp", "tdcqp_warm_active_set", _warm_active_set)
-                    for flight in ("unsaturated", "saturated")]
+    configs += [(flight, "tdcqp", "tdcqp_proxqp_only", _proxqp_only) for flight in ("unsaturated", "saturated")]
     runs = {c[:3]: [] for c in configs}
     for _ in range(sizes.repeat):           # interleaved: a burst of load hits every mode alike
         for flight, mode, name, hook in configs:
@@ -766,9 +763,8 @@ def table_rows(b: dict) -> list[tuple[str, str, str, str]]:
         for title, r in flights.items():
             fig = (f"median {_f(r['p50'], '{:.0f}')} / p99 {_f(r['p99'], '{:.0f}')} / max {_f(r['max'], '{:.0f}')} us"
                    f"; ProxQP {r['qp_iterations']['mean']:.2f} it/tick; methods {r.get('qp_methods')}")
-            rows.append((f"inner tick {name} (opt-in, not the node's default), {title}", fig,
-                         "median <= 50 us, p99 <= 150 us",
-                         _verdict(_le(r["p50"], TARGETS["inner_p50"]) and _le(r["p99"], TARGETS["inner_p99"]))))
+            rows.append((f"inner tick {name} (qp_warm_active_set off: ProxQP + polish), {title}", fig,
+                         "reference", ""))
     s = b.get("sim")
     if s:
         st = s["step_us"]
