@@ -282,8 +282,21 @@ def s1(tmp_path_factory):
     from tdcqp_bringup.runner import run
     from tdcqp_bringup.scenario import RunConfig
     out = tmp_path_factory.mktemp("s1_faults")
-    m = run(RunConfig("S1", inner="tdcqp", duration=19.0, faults=S1_FAULTS), out, in_process=True)
+    m = run(RunConfig("S1", inner="tdcqp", duration=19.0, faults=S1_FAULTS), out, in_process=True, record=True)
     return m, {f["spec"]: f for f in m["faults"]}
+
+
+def test_report_from_the_bag_alone_lists_the_same_faults(s1, tmp_path):
+    from tdcqp_bringup.report import report_bag
+    m, _ = s1
+    r = report_bag(Path(m["bag"]), tmp_path)
+    assert [f["spec"] for f in r["faults"]] == list(S1_FAULTS)
+    for live, again in zip(m["faults"], r["faults"]):
+        assert again["survived"] == live["survived"], live["spec"]
+        # what the topics show in the fault's window (the nodes' own _in_run counters come, in the
+        # bag, from their last periodic /diagnostics and may lag the end of the run)
+        measured = {k: v for k, v in live["triggered"].items() if not k.endswith("_in_run")}
+        assert {k: again["triggered"].get(k) for k in measured} == measured, live["spec"]
 
 
 def test_s1_with_tdcqp_survives_every_fault(s1):

@@ -121,6 +121,7 @@ def data_from_bag(bag: Path):
 
 def report_bag(bag: Path, out: Path) -> dict:
     """metrics.json and the scenario figure of one recorded run, from the bag alone."""
+    from tdcqp_bringup.faults import summarize
     from tdcqp_bringup.runner import metrics_from_data
     from tdcqp_bringup.scenario import RunConfig
 
@@ -132,9 +133,13 @@ def report_bag(bag: Path, out: Path) -> dict:
     scen = out / "scenario.yaml"
     scen.write_text(custom["tdcqp.scenario_yaml"])
     cfg = RunConfig(str(scen), inner=run["inner"], seed=run["seed"], clock=run["clock"],
-                    duration=run["duration"], namespace=run.get("namespace", ""))
+                    duration=run["duration"], namespace=run.get("namespace", ""),
+                    faults=tuple(run.get("faults", ())))
     m = metrics_from_data(cfg, data, None, Path(bag))
     m["scenario"] = run["scenario"]
+    # the faults and what they triggered, from the recorded topics and the nodes' last reports
+    m["faults"] = summarize(cfg.faults, data, data.node_reports(), crashed=m["crashed"],
+                            crash_time=m["crash_time_s"], trajectory=cfg.trajectory()) if cfg.faults else []
     (out / "metrics.json").write_text(json.dumps(m, indent=2) + "\n")
     ts = {"truth_t": data.truth_t, "truth_p": data.truth_p, "truth_q": data.truth_q,
           "cmd_t": data.cmd_t, "cmd_speeds": data.cmd_speeds}
