@@ -23,7 +23,7 @@ from tdcqp_inner.inner_loop import InnerLoop
 from tdcqp_core.time_windows import in_windows, time_windows as fault_windows
 from tdcqp_inner.params import default_inner_params
 from tdcqp_inner.reference import HorizonInterpolator
-from tdcqp_inner.synthetic import Sensors, TruthPlant, chirp_position, feedforward_horizon
+from tdcqp_inner.synthetic import Sensors, TruthPlant, chirp_position, feedforward_horizon, fly
 
 VEH = load_vehicle()
 P = default_inner_params()
@@ -176,16 +176,8 @@ def test_injected_qp_failure_falls_back_to_clipped_tdc():
     sens = Sensors(plant, np.random.default_rng(0))
     des = lambda t: chirp_position(t, 1.0, 1.2, 4.0)  # noqa: E731
     clipped = 0
-    for k in range(1200):
-        t = k * 1e-3
-        loop.on_imu(t, *sens.imu())
-        for m in sens.mocap(t):
-            loop.on_mocap(*m)
-        if k % 10 == 0:
-            loop.on_horizon(feedforward_horizon(VEH, t, des))
-        loop.inject_qp_failure = k >= 1000
-        out = loop.step(t)
-        plant.step(out.command_rad_s)
+    for k, t, out in fly(loop, VEH, plant, sens, des, 1200):
+        loop.inject_qp_failure = k + 1 >= 1000     # for the next tick
         if k >= 1000:
             R = quat.to_rotation_matrix(loop.estimate().q)
             u = laws.law_incremental(out.u0, out.acceleration, out.nu, laws.tdc_gain_pinv(gbar, R, Gp))

@@ -20,7 +20,7 @@ from tdcqp_inner.inner_loop import InnerLoop, InnerOutput
 from tdcqp_inner.params import default_inner_params, inner_params_from_dict, inner_params_to_dict
 from tdcqp_inner.reference import (HorizonInterpolator, ModelInverse, attitude_error_body,
                                    hover_reference, pd_acceleration)
-from tdcqp_inner.synthetic import Sensors, TruthPlant, chirp_position, feedforward_horizon
+from tdcqp_inner.synthetic import Sensors, TruthPlant, chirp_position, feedforward_horizon, fly
 
 VEH = load_vehicle()
 P = default_inner_params()
@@ -523,15 +523,7 @@ def test_loop_tick_equals_pure_functions(mode):
     gbar = np.array(params.effective_gbar())
     qp = make_qp()
     n_sat = 0
-    for k in range(1500):
-        t = k * 1e-3
-        loop.on_imu(t, *sens.imu())
-        for m in sens.mocap(t):
-            loop.on_mocap(*m)
-        if k % 10 == 0:
-            loop.on_horizon(feedforward_horizon(VEH, t, des))
-        out = loop.step(t)
-        plant.step(out.command_rad_s)
+    for k, t, out in fly(loop, VEH, plant, sens, des, 1500):
         if out.holding_hover:
             continue
         e = loop.estimate()

@@ -107,4 +107,21 @@ def feedforward_horizon(vehicle: Vehicle, t0: float, desired, dt: float = 0.05, 
     return Horizon(t0=t0, dt=dt, states=states, inputs=inputs)
 
 
-__all__ = ["TruthPlant", "Sensors", "chirp_position", "feedforward_horizon"]
+def fly(loop, vehicle: Vehicle, plant: "TruthPlant", sensors: "Sensors", desired, ticks: int,
+        dt: float = 1e-3, nmpc_every: int = 10):
+    """The closed loop, tick by tick: IMU and due mocap samples into `loop` (an InnerLoop), a
+    feed-forward horizon every `nmpc_every` ticks, the loop's step, the plant's step.
+    Yields (k, t, out) after each tick; set loop attributes before the next one as needed."""
+    for k in range(ticks):
+        t = k * dt
+        loop.on_imu(t, *sensors.imu())
+        for m in sensors.mocap(t):
+            loop.on_mocap(*m)
+        if k % nmpc_every == 0:
+            loop.on_horizon(feedforward_horizon(vehicle, t, desired))
+        out = loop.step(t)
+        plant.step(out.command_rad_s)
+        yield k, t, out
+
+
+__all__ = ["TruthPlant", "Sensors", "chirp_position", "feedforward_horizon", "fly"]
