@@ -343,9 +343,7 @@ class SimNode(Node):
                 f = w = (math.nan,) * 3                # injected: a broken driver's sample, same stamp
                 self.faults_injected["imu_nan"] += 1
             sec, nanosec = rosio.sec_nanosec(ts)
-            self._last_imu_msg = self._imu_encoder.encode(sec, nanosec, (0.0, 0.0, 0.0, 1.0),
-                                                          tuple(w.tolist() if hasattr(w, "tolist") else w),
-                                                          tuple(f.tolist() if hasattr(f, "tolist") else f))
+            self._last_imu_msg = self._imu_encoder.encode(sec, nanosec, (0.0, 0.0, 0.0, 1.0), w, f)
             self.pub_imu.publish(self._last_imu_msg)
             self.published["imu"] += 1
 

@@ -78,12 +78,13 @@ class Sizes:
 
 
 def pct(values, scale: float = 1.0, keys=("p50", "p99", "max")) -> dict:
-    a = np.asarray(values, dtype=float) * scale
-    if a.size == 0:
+    """tdcqp_core.metrics.percentiles restricted to `keys`, plus the sample size `n`."""
+    from tdcqp_core.metrics import percentiles
+    n = int(np.size(values))
+    if n == 0:
         return {k: None for k in keys}
-    out = {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)), "max": float(a.max())}
-    out["n"] = int(a.size)
-    return {k: out[k] for k in (*keys, "n")}
+    out = percentiles(values, scale)
+    return {**{k: out[k] for k in keys}, "n": n}
 
 
 def best_of(runs: list[dict]) -> dict:
