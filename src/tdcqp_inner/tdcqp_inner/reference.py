@@ -113,8 +113,8 @@ class HorizonInterpolator:
         # the public node-0/1 view (segment 0), as before
         self.x0 = self._X[0].copy()
         self.dx = self._X[1] - self._X[0]
-        self.q0 = np.array(self._seg_q0)
-        self.q1 = np.array(self._seg_q1)
+        self.q0 = np.array(self._q0t)
+        self.q1 = np.array(self._q1t)
         self.u0 = self._U[0].copy()
         self.du = (self._U[1] - self._U[0]) if self._U.shape[0] > 1 else np.zeros_like(self._U[0])
 
@@ -129,8 +129,8 @@ class HorizonInterpolator:
         d = min(1.0, float(np.dot(q0, q1)))
         self._theta = math.acos(d)
         self._sin = math.sin(self._theta)
-        self._seg_q0 = self._q0t = tuple(float(c) for c in q0)
-        self._seg_q1 = self._q1t = tuple(float(c) for c in q1)
+        self._q0t = tuple(float(c) for c in q0)
+        self._q1t = tuple(float(c) for c in q1)
         xl, dxl = x0.tolist(), (x1 - x0).tolist()
         self._p0, self._dp = tuple(xl[0:3]), tuple(dxl[0:3])
         self._v0, self._dv = tuple(xl[7:10]), tuple(dxl[7:10])
