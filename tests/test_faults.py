@@ -24,6 +24,7 @@ from tdcqp_core.time_windows import in_windows, time_windows as fault_windows
 from tdcqp_inner.params import default_inner_params
 from tdcqp_inner.reference import HorizonInterpolator
 from tdcqp_inner.synthetic import Sensors, TruthPlant, chirp_position, feedforward_horizon, fly
+from domains import domain
 
 VEH = load_vehicle()
 P = default_inner_params()
@@ -251,7 +252,7 @@ def test_bad_parameter_stops_the_node_naming_it_and_the_allowed_range(node, over
 
 
 def test_bad_parameter_exits_the_executable_with_status_2(tmp_path):
-    env = dict(os.environ, ROS_DOMAIN_ID="79")
+    env = dict(os.environ, ROS_DOMAIN_ID=domain(9))
     exe = INSTALL / "tdcqp_inner" / "lib" / "tdcqp_inner" / "inner_node"
     r = subprocess.run([str(exe), "--ros-args", "-p", "k_v:=[4.2, -1.0, 4.2]"],
                        capture_output=True, text=True, env=env, timeout=120)
@@ -260,7 +261,7 @@ def test_bad_parameter_exits_the_executable_with_status_2(tmp_path):
 
 
 # =========================================================================== whole graphs
-os.environ.setdefault("ROS_DOMAIN_ID", "43")
+os.environ.setdefault("ROS_DOMAIN_ID", domain(3))
 
 #: one S1 flight (TDC-QP) through every runtime fault: a 1.5 s stall while it hovers before the
 #: chirp (beyond the horizon: hover hold), a 0.5 s stall in the chirp's fastest part (covered),
@@ -356,7 +357,7 @@ def test_nmpc_process_killed_inner_holds_hover_launcher_reports_it(tmp_path):
 
 def test_sigterm_to_the_launcher_stops_every_node_and_the_bag_holds_every_message(tmp_path):
     from mcap.reader import make_reader
-    env = dict(os.environ, ROS_DOMAIN_ID="44", PYTHONUNBUFFERED="1")
+    env = dict(os.environ, ROS_DOMAIN_ID=domain(4), PYTHONUNBUFFERED="1")
     out = tmp_path / "run"
     log = tmp_path / "launcher.log"
     with open(log, "w") as f:

@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 import pytest
+from domains import domain
 
 ROOT = Path(__file__).resolve().parents[1]
 INSTALL = ROOT / "ros_ws" / "install"
@@ -70,7 +71,7 @@ def test_executable_is_installed(pkg, exe):
 @pytest.mark.parametrize("pkg,exe", EXECUTABLES)
 def test_node_starts_and_stops_on_sigint(pkg, exe, tmp_path):
     """`ros2 run PKG EXE` equivalent: it says it is ready, spins, exits 0 on SIGINT."""
-    env = dict(os.environ, ROS_DOMAIN_ID="77", PYTHONUNBUFFERED="1")
+    env = dict(os.environ, ROS_DOMAIN_ID=domain(7), PYTHONUNBUFFERED="1")
     log = tmp_path / "out.log"
     with open(log, "w") as f:
         p = subprocess.Popen([str(INSTALL / pkg / "lib" / pkg / exe)], stdout=f, stderr=subprocess.STDOUT, env=env)
@@ -89,7 +90,7 @@ def test_node_starts_and_stops_on_sigint(pkg, exe, tmp_path):
 
 
 def test_node_rejects_a_bad_parameter_with_its_name(tmp_path):
-    env = dict(os.environ, ROS_DOMAIN_ID="78")
+    env = dict(os.environ, ROS_DOMAIN_ID=domain(8))
     r = subprocess.run([str(INSTALL / "hexa_sim" / "lib" / "hexa_sim" / "sim_node"), "--ros-args",
                         "-p", "clock_mode:=sometimes"], capture_output=True, text=True, env=env, timeout=120)
     assert r.returncode != 0

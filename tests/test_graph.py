@@ -10,8 +10,9 @@ pytest.importorskip("rclpy")
 
 from tdcqp_bringup.runner import run  # noqa: E402
 from tdcqp_bringup.scenario import RunConfig  # noqa: E402
+from domains import domain
 
-os.environ.setdefault("ROS_DOMAIN_ID", "42")
+os.environ.setdefault("ROS_DOMAIN_ID", domain(2))
 
 
 def hover_error(out_dir, cfg):

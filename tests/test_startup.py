@@ -17,8 +17,9 @@ from std_srvs.srv import Trigger  # noqa: E402
 from hexa_sim.sim_node import SimNode  # noqa: E402
 from tdcqp_core.node_util import make_executor  # noqa: E402
 from tdcqp_msgs.msg import MpcHorizon, RotorSpeeds  # noqa: E402
+from domains import domain
 
-os.environ.setdefault("ROS_DOMAIN_ID", "43")
+os.environ.setdefault("ROS_DOMAIN_ID", domain(3))
 
 
 def _spin(executor, seconds, until=lambda: False):
