@@ -82,6 +82,9 @@ NODE_DESCRIPTIONS = {
 
 STATE_WAITING, STATE_RUNNING, STATE_FINISHED, STATE_CRASHED, STATE_FAILED = (
     "waiting", "running", "finished", "crashed", "failed")
+#: exit status of the sim_node executable once the run has ended by itself (`ros2 run`,
+#: `ros2 launch`: the launch file shuts the graph down when the simulator exits)
+EXIT_CODES = {STATE_FINISHED: 0, STATE_CRASHED: 1, STATE_FAILED: 3}
 
 
 def _qos(depth=10):
@@ -145,6 +148,7 @@ class SimNode(Node):
         self.state = STATE_WAITING
         self.published = {t: 0 for t in ("/clock", "imu", "mocap/pose", "rotor_speeds", "ground_truth")}
         self._wall_start = time.monotonic()
+        self._wall_end = None                        # when the run ended (finished, crashed, failed)
         self._last_progress = time.monotonic()
         self._last_outputs = None
         self._present_since = None
@@ -293,10 +297,12 @@ class SimNode(Node):
         self._publish_outputs(out)
         if self.sim.crashed:
             self.state = STATE_CRASHED
+            self._wall_end = time.monotonic()
             self.get_logger().error(f"CRASH at t={self.sim.crash_time:.3f} s: {self.sim.crash_reason}")
             self.publish_diagnostics()
         elif self.p["duration"] > 0.0 and self.k * self.dt >= self.p["duration"] - 0.5 * self.dt:
             self.state = STATE_FINISHED
+            self._wall_end = time.monotonic()
             self.get_logger().info(f"finished at t={self.k * self.dt:.3f} s")
             self.publish_diagnostics()
 
@@ -349,12 +355,27 @@ class SimNode(Node):
 
     def _fail(self, why: str) -> None:
         self.state = STATE_FAILED
+        self._wall_end = time.monotonic()
         self.get_logger().error(why)
         self.publish_diagnostics()
 
     # --- diagnostics --------------------------------------------------------
+    @property
+    def exit_code(self) -> int | None:
+        """The executable's exit status once the run has ended by itself (EXIT_CODES), else None.
+        Only `main` exits on it (run_node); the in-process runner keeps the node."""
+        return EXIT_CODES.get(self.state)
+
+    def final_log_line(self) -> str:
+        """The run's summary, the executable's last log line."""
+        s = self.summary()
+        line = (f"{s['state']} at t={s['sim_time']:.3f} s: {s['ticks']} ticks in {s['wall_time']:.1f} s wall "
+                f"({s['realtime_factor']:.2f}x real time), {s['deadline_misses']} deadline misses, "
+                f"rejected {sum(s['rejected'].values())}, published {s['published']}")
+        return line + (f"; CRASH {s['crash_reason']}" if s["crashed"] else "")
+
     def summary(self) -> dict:
-        wall = time.monotonic() - self._wall_start
+        wall = (self._wall_end or time.monotonic()) - self._wall_start
         t = self.k * self.dt
         steps = np.asarray(self._step_wall[-20000:]) * 1e6
         return {

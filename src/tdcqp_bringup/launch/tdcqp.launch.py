@@ -4,12 +4,18 @@
 The graph of `tdcqp run` (same arguments) for a full ROS 2 Jazzy install: sim_node,
 nmpc_node and inner_node with the scenario's params file.  Recording: `ros2 bag record -a
 -s mcap`; metrics and figures from it: `tdcqp report BAG`.
+
+With duration > 0 the launch ends like `tdcqp run`: sim_node exits when the run has
+finished (exit 0) or crashed (exit 1), its summary in its last log line, and its exit
+shuts the whole graph down (OnProcessExit -> Shutdown).
 """
 import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler
+from launch.event_handlers import OnProcessExit
+from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
@@ -22,14 +28,18 @@ def _nodes(context):
     lockstep = arg("clock") == "lockstep"
     ns = arg("namespace")
     common = dict(namespace=ns, output="screen", emulate_tty=True)
+    sim = Node(package="hexa_sim", executable="sim_node", name="sim_node",
+               parameters=[scenario, {"clock_mode": arg("clock"), "seed": int(arg("seed")),
+                                      "duration": float(arg("duration"))}], **common)
     return [
-        Node(package="hexa_sim", executable="sim_node", name="sim_node",
-             parameters=[scenario, {"clock_mode": arg("clock"), "seed": int(arg("seed")),
-                                    "duration": float(arg("duration"))}], **common),
+        sim,
         Node(package="tdcqp_nmpc", executable="nmpc_node", name="nmpc_node",
              parameters=[scenario, {"use_sim_time": True, "trigger": "odometry" if lockstep else "timer"}], **common),
         Node(package="tdcqp_inner", executable="inner_node", name="inner_node",
              parameters=[scenario, {"use_sim_time": True, "inner_mode": arg("inner")}], **common),
+        # the simulator's exit (run finished or crashed, or the node died) ends the launch
+        RegisterEventHandler(OnProcessExit(target_action=sim, on_exit=[
+            EmitEvent(event=Shutdown(reason="sim_node exited: the run is over"))])),
     ]
 
 

@@ -35,6 +35,8 @@ class RunFailed(RuntimeError):
 
 #: nodes without which a run cannot go on (the world, and the loop that flies the vehicle)
 ESSENTIAL_NODES = ("sim_node", "inner_node")
+#: sim_node's exit codes when the run ended by itself (hexa_sim.sim_node.EXIT_CODES: finished, crashed)
+SIM_ENDED_CODES = (0, 1)
 
 
 class StopSignals:
@@ -243,6 +245,7 @@ def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, lo
         starter = _Starter(monitor, log)
         t_end = time.monotonic() + wall_timeout
         cpu0 = None
+        sim_exited = None
         try:
             while not monitor.done and time.monotonic() < t_end and not stop.stop:
                 executor.spin_once(timeout_sec=0.1)
@@ -251,12 +254,22 @@ def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, lo
                     cpu0 = {n: process_cpu_seconds(p.pid) for n, p in procs.items()}
                     cpu0["monitor"] = time.process_time()
                 for n, p in procs.items():
+                    if n == "sim_node" and p.poll() in SIM_ENDED_CODES:
+                        # the simulator ended the run by itself (its last /diagnostics, acked,
+                        # says how); give the monitor a moment to take it, then stop the rest
+                        sim_exited = sim_exited or time.monotonic()
+                        continue
                     if p.poll() is not None and not any(f[0] == n for f in failed):
                         failed.append((n, p.returncode))
                         t_sim = monitor.get_clock().now().nanoseconds * 1e-9
                         log(f"run: FAILED NODE {n} (exit {p.returncode}) at t = {t_sim:.3f} s"
                             + ("" if n in ESSENTIAL_NODES else "; the run goes on without it"))
                 if any(f[0] in ESSENTIAL_NODES for f in failed):
+                    break
+                if sim_exited and time.monotonic() - sim_exited > 5.0:
+                    code = procs["sim_node"].returncode
+                    log(f"run: FAILED NODE sim_node (exit {code}): its end-of-run /diagnostics never arrived")
+                    failed.append(("sim_node", code))
                     break
         except KeyboardInterrupt:
             interrupted = True
@@ -274,6 +287,8 @@ def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, lo
     finally:
         codes = _stop_processes(procs)
         for n, code in codes.items():
+            if n == "sim_node" and code in SIM_ENDED_CODES and monitor is not None and monitor.done:
+                continue   # exited by itself at the end of the run (finished 0, crashed 1)
             if code not in (0, None) and not any(f[0] == n for f in failed):
                 failed.append((n, code))
         for f in logs.values():

@@ -132,7 +132,9 @@ def run_node(node_class, name: str, args=None) -> int:
     up): the node then publishes its final /diagnostics (its published-message counts, so
     a recorder can prove it lost nothing) before it is destroyed.  A bad parameter
     (ValueError from the node's validation) is printed with the node's name and exits 2;
-    a clean stop exits 0.
+    a clean stop exits 0.  A node with an `exit_code` property ends the spin by itself when
+    that is no longer None (sim_node: its run finished, crashed or failed) and the process
+    exits with it, its `final_log_line()` (if any) the last line it logs.
     """
     import signal
     import sys
@@ -146,11 +148,16 @@ def run_node(node_class, name: str, args=None) -> int:
     code, node = 0, None
     try:
         node = node_class()
-        spin_node(node, until=lambda: bool(stop))
+        ended = lambda: getattr(node, "exit_code", None) is not None  # noqa: E731
+        spin_node(node, until=lambda: bool(stop) or ended())
         if hasattr(node, "publish_diagnostics"):
             from rclpy.duration import Duration
             node.publish_diagnostics()
             node.pub_diag.wait_for_all_acked(Duration(seconds=1.0))
+        if ended():
+            code = node.exit_code
+        if hasattr(node, "final_log_line"):
+            node.get_logger().info(node.final_log_line())
     except ValueError as e:
         print(f"{name}: {e}", file=sys.stderr)
         code = 2

@@ -1,0 +1,101 @@
+"""The sim_node executable ends by itself when its run is over (issue 15.4): exit 0 when the
+run finished, 1 when the vehicle crashed, the run's summary in its last log line, so that
+`ros2 launch` (OnProcessExit -> Shutdown) ends like `tdcqp run`.
+
+The simulator runs as its own process (as `ros2 run` starts it); this test process stands
+in for the inner loop: it answers every IMU sample with a command of the same stamp."""
+import os
+import subprocess
+import time
+
+import pytest
+
+pytest.importorskip("rclpy")
+
+from domains import domain  # noqa: E402
+
+DOMAIN = domain(7)
+
+
+def _fly(tmp_path, speed: float, extra: list[str]):
+    """sim_node in lockstep for 0.3 s of sim time, every rotor commanded at `speed` rad/s;
+    returns (exit code, log lines, IMU samples answered)."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import Imu
+    from tdcqp_core.node_util import make_executor
+    from tdcqp_msgs.msg import RotorSpeeds
+    from tdcqp_bringup.runner import executable
+
+    env = dict(os.environ, ROS_DOMAIN_ID=DOMAIN)
+    params = ["duration:=0.3", "lockstep.wait_for_horizon:=false", "startup.settle:=0.2",
+              "startup.timeout:=60.0", *extra]
+    cmd = [executable("hexa_sim", "sim_node"), "--ros-args"] + sum((["-p", p] for p in params), [])
+    log = tmp_path / "sim_node.log"
+    context = Context()
+    rclpy.init(context=context, domain_id=int(DOMAIN))
+    node = rclpy.create_node("fake_inner", context=context)
+    qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    pub = node.create_publisher(RotorSpeeds, "rotor_speed_cmd", qos)
+    answered = []
+
+    def on_imu(msg):
+        out = RotorSpeeds()
+        out.header.stamp = msg.header.stamp
+        out.speeds = [speed] * 6
+        pub.publish(out)
+        answered.append(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
+
+    node.create_subscription(Imu, "imu", on_imu, qos)
+    executor = make_executor(context=context)
+    executor.add_node(node)
+    with open(log, "w") as f:
+        proc = subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, env=env)
+        try:
+            t_end = time.monotonic() + 90.0
+            while proc.poll() is None and time.monotonic() < t_end:
+                executor.spin_once(timeout_sec=0.05)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+            code = proc.wait()
+            executor.shutdown()
+            node.destroy_node()
+            rclpy.shutdown(context=context)
+    lines = [ln for ln in log.read_text().splitlines() if ln.strip()]
+    return code, lines, answered
+
+
+def test_sim_node_exits_0_when_the_run_finished(tmp_path):
+    code, lines, answered = _fly(tmp_path, 0.0, [])      # motors off: the vehicle sits on the ground
+    assert code == 0, lines
+    assert "finished at t=0.300 s" in lines[-1], lines[-1]
+    assert "300 ticks" in lines[-1], lines[-1]
+    assert len(answered) == 300
+
+
+def test_sim_node_exits_1_when_the_vehicle_crashed(tmp_path):
+    # every rotor at full speed: the vehicle climbs and passes crash.max_speed = 0.5 m/s
+    code, lines, answered = _fly(tmp_path, 471.24, ["crash.max_speed:=0.5"])
+    assert code == 1, lines
+    assert lines[-1].count("crashed at t=") == 1 and "CRASH divergence: speed" in lines[-1], lines[-1]
+    assert len(answered) < 300
+
+
+def test_the_launch_file_shuts_the_graph_down_when_the_simulator_exits():
+    launch = pytest.importorskip("launch")
+    pytest.importorskip("launch_ros")
+    from launch.event_handlers import OnProcessExit
+    from tdcqp_core.config import share_file
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("tdcqp_launch", share_file("tdcqp_bringup", "launch/tdcqp.launch.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    ctx = launch.LaunchContext()
+    for a in mod.generate_launch_description().entities:
+        if isinstance(a, launch.actions.DeclareLaunchArgument):
+            ctx.launch_configurations[a.name] = a.default_value[0].perform(ctx)
+    entities = mod._nodes(ctx)
+    handlers = [e for e in entities if isinstance(e, launch.actions.RegisterEventHandler)]
+    assert len(handlers) == 1 and isinstance(handlers[0].event_handler, OnProcessExit)
