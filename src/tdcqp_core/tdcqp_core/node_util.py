@@ -153,7 +153,8 @@ def run_node(node_class, name: str, args=None) -> int:
         if hasattr(node, "publish_diagnostics"):
             from rclpy.duration import Duration
             node.publish_diagnostics()
-            node.pub_diag.wait_for_all_acked(Duration(seconds=1.0))
+            for pub in node.publishers:   # every message sent (the last tick's too) reaches its readers
+                pub.wait_for_all_acked(Duration(seconds=1.0))
         if ended():
             code = node.exit_code
         if hasattr(node, "final_log_line"):
