@@ -39,8 +39,9 @@ from sensor_msgs.msg import Imu
 from std_srvs.srv import Trigger
 
 from tdcqp_core import cdr, rosio
+from tdcqp_core.lockstep import NMPC_PERIOD, SimGate
 from tdcqp_core.time_windows import in_windows, time_windows
-from tdcqp_core.node_util import (flat_summary, RejectCounter, declare_parameters_from_defaults, diagnostic_array,
+from tdcqp_core.node_util import (WRITER_DEPTH, flat_summary, RejectCounter, declare_parameters_from_defaults, diagnostic_array,
                                   reject_unknown_overrides, run_node)
 from tdcqp_core.vehicle import load_vehicle
 from tdcqp_msgs.msg import MpcHorizon, RotorSpeeds
@@ -54,7 +55,7 @@ NODE_DEFAULTS = {
     "duration": 0.0,                   # s of sim time, then stop (0: run until shut down)
     "vehicle_file": "",                # vehicle YAML (empty: tdcqp_core's tilthex.yaml)
     "lockstep.wait_for_horizon": True, # on NMPC ticks also wait for the horizon of that tick
-    "lockstep.nmpc_period": 0.01,      # s, NMPC period (ticks whose time is a multiple of it)
+    "lockstep.nmpc_period": NMPC_PERIOD,  # s, NMPC period (ticks whose time is a multiple of it)
     "startup.timeout": 120.0,   # s wall, to wait for the controllers before giving up
     "startup.min_imu_subscribers": 1,    # start once this many nodes listen to imu (inner loop, recorder...)
     "startup.settle": 0.5,      # s wall the controllers must have been present: discovery of every pair completes
@@ -119,11 +120,11 @@ class SimNode(Node):
         self.nmpc_every = max(1, rosio.tick_of(node_p["lockstep.nmpc_period"], self.dt))
         self.lockstep = node_p["clock_mode"] == "lockstep"
 
-        self.pub_clock = self.create_publisher(ClockMsg, "/clock", _qos())
-        self.pub_imu = self.create_publisher(Imu, "imu", _qos())
-        self.pub_mocap = self.create_publisher(PoseStamped, "mocap/pose", _qos())
-        self.pub_rotors = self.create_publisher(RotorSpeeds, "rotor_speeds", _qos())
-        self.pub_truth = self.create_publisher(Odometry, "ground_truth", _qos())
+        self.pub_clock = self.create_publisher(ClockMsg, "/clock", _qos(WRITER_DEPTH))
+        self.pub_imu = self.create_publisher(Imu, "imu", _qos(WRITER_DEPTH))
+        self.pub_mocap = self.create_publisher(PoseStamped, "mocap/pose", _qos(WRITER_DEPTH))
+        self.pub_rotors = self.create_publisher(RotorSpeeds, "rotor_speeds", _qos(WRITER_DEPTH))
+        self.pub_truth = self.create_publisher(Odometry, "ground_truth", _qos(WRITER_DEPTH))
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", _qos())
         # the 1 kHz topics go as serialized CDR (tdcqp_core.cdr: rclpy's message objects cost
         # more than the physics); the wire format is the same
@@ -136,13 +137,10 @@ class SimNode(Node):
 
         self.rejects = RejectCounter(self.get_logger())
         self.k = 0                                   # index of the tick last published (sim time k dt)
-        self.awaited = None                          # tick (stamp) of the last IMU sample sent, to be answered
         self.cmd = np.zeros(self.n_rotors)           # rad/s, applied until replaced
-        self.cmd_tick = -1                           # tick of the last command received
-        self.horizon_tick = -1
+        # the lockstep protocol (tdcqp_core.lockstep): which stamps answer the tick last sent
+        self.gate = SimGate(self.nmpc_every, self.dt, node_p["lockstep.wait_for_horizon"], self.horizon_gaps)
         self.deadline_misses = 0
-        self.wait_for_horizon = bool(node_p["lockstep.wait_for_horizon"])
-        self.horizon_ticks_not_awaited = 0           # NMPC ticks stepped without a horizon (gaps, dead NMPC)
         self.faults_injected = {"imu_nan": 0, "mocap_dropout": 0}
         self.ticks_stepped = 0
         self.state = STATE_WAITING
@@ -180,33 +178,18 @@ class SimNode(Node):
             self.rejects.reject("rotor_speed_cmd", f"need {self.n_rotors} finite non-negative speeds, got {list(speeds)}")
         else:
             self.cmd = speeds
-        self.cmd_tick = max(self.cmd_tick, tick)
+        self.gate.on_command(tick)
         if self.lockstep:
             self._lockstep_advance()
 
     def _on_horizon(self, msg: MpcHorizon) -> None:
-        self.horizon_tick = max(self.horizon_tick, rosio.tick_of(rosio.stamp_to_sec(msg.header.stamp), self.dt))
+        self.gate.on_horizon(rosio.tick_of(rosio.stamp_to_sec(msg.header.stamp), self.dt))
         if self.lockstep:
             self._lockstep_advance()
 
     # --- lockstep -----------------------------------------------------------
-    def _ready(self) -> bool:
-        """Has the IMU sample last sent (stamp t_j) been answered by a command stamped t_j,
-        and, if t_j is on the NMPC grid, by a horizon stamped t_j?"""
-        j = self.awaited
-        if j is None:  # no IMU sample on this tick: nothing to wait for
-            return True
-        if self.cmd_tick < j:
-            return False
-        if self.wait_for_horizon and j % self.nmpc_every == 0 and self.horizon_tick < j:
-            if self.horizon_gaps and in_windows(j * self.dt, self.horizon_gaps):
-                self.horizon_ticks_not_awaited += 1
-                return True
-            return False
-        return True
-
     def _lockstep_advance(self) -> None:
-        while self.state == STATE_RUNNING and self._ready():
+        while self.state == STATE_RUNNING and self.gate.ready():
             self._step_and_publish()
 
     def _controllers_present(self) -> bool:
@@ -250,19 +233,18 @@ class SimNode(Node):
                                if self.p["startup.wait_for_start"] and not self._start_requested
                                else "the controllers")
                 self._fail(f"no start after startup.timeout = {self.p['startup.timeout']} s: waited for {waiting_for}")
-        elif (self.state == STATE_RUNNING and self.wait_for_horizon and self.awaited is not None
-              and self.awaited % self.nmpc_every == 0 and self.cmd_tick >= self.awaited
-              and self.horizon_tick < self.awaited and now - self._last_progress > self.p["lockstep.resend_period"]
+        elif (self.state == STATE_RUNNING and self.gate.waiting_only_for_horizon()
+              and now - self._last_progress > self.p["lockstep.resend_period"]
               and self.count_publishers("mpc/horizon") == 0):
             # an NMPC died unannounced: do not wait for horizons that will never come
             self.get_logger().error(f"lockstep: nobody publishes mpc/horizon any more (t={self.k * self.dt:.3f} s): "
                                     f"no longer waiting for horizons")
-            self.wait_for_horizon = False
+            self.gate.wait_for_horizon = False
             self._last_progress = now
             self._lockstep_advance()
         elif self.state == STATE_RUNNING and now - self._last_progress > self.p["lockstep.resend_period"]:
             # a lost message must not stall the run: re-send the current tick
-            self.get_logger().warning(f"lockstep: no answer to the IMU sample of tick {self.awaited} "
+            self.get_logger().warning(f"lockstep: no answer to the IMU sample of tick {self.gate.awaited} "
                                       f"(t={self.k * self.dt:.3f} s), re-sending")
             self._publish_outputs(self._last_outputs, imu_only=True)
             self._last_progress = now
@@ -281,7 +263,7 @@ class SimNode(Node):
         now = time.monotonic()
         # catch up on every tick that is due, so sim time tracks the wall clock
         while self.state == STATE_RUNNING and now >= self._rt_next + self.dt:
-            if self.awaited is not None and self.cmd_tick < self.awaited:
+            if self.gate.awaited is not None and self.gate.cmd_tick < self.gate.awaited:
                 self.deadline_misses += 1
             self._step_and_publish()
             self._rt_next += self.dt
@@ -341,10 +323,10 @@ class SimNode(Node):
             rosio.set_quaternion(pose.pose.orientation, q)
             self.pub_mocap.publish(pose)
             self.published["mocap/pose"] += 1
-        self.awaited = None
+        self.gate.sent(None)
         if out.imu is not None:  # last: the inner loop steps on it
             ts, f, w = out.imu
-            self.awaited = rosio.tick_of(ts, self.dt)
+            self.gate.sent(rosio.tick_of(ts, self.dt))
             if self.fault_imu_nan and in_windows(t, self.fault_imu_nan):
                 f = w = (math.nan,) * 3                # injected: a broken driver's sample, same stamp
                 self.faults_injected["imu_nan"] += 1
@@ -386,7 +368,7 @@ class SimNode(Node):
             "crash_reason": self.sim.crash_reason if self.sim.crashed else "",
             "deadline_misses": self.deadline_misses, "ticks": self.ticks_stepped,
             "rejected": dict(self.rejects.counts),
-            "horizon_ticks_not_awaited": self.horizon_ticks_not_awaited,
+            "horizon_ticks_not_awaited": self.gate.horizon_ticks_not_awaited,
             "faults_injected": dict(self.faults_injected),
             "step_us_p50": float(np.percentile(steps, 50)) if steps.size else 0.0,
             "published": dict(self.published),

@@ -36,7 +36,8 @@ def _nodes(context):
         Node(package="tdcqp_nmpc", executable="nmpc_node", name="nmpc_node",
              parameters=[scenario, {"use_sim_time": True, "trigger": "odometry" if lockstep else "timer"}], **common),
         Node(package="tdcqp_inner", executable="inner_node", name="inner_node",
-             parameters=[scenario, {"use_sim_time": True, "inner_mode": arg("inner")}], **common),
+             parameters=[scenario, {"use_sim_time": True, "inner_mode": arg("inner"), "lockstep": lockstep}],
+             **common),
         # the simulator's exit (run finished or crashed, or the node died) ends the launch
         RegisterEventHandler(OnProcessExit(target_action=sim, on_exit=[
             EmitEvent(event=Shutdown(reason="sim_node exited: the run is over"))])),

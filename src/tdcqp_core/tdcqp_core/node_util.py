@@ -9,6 +9,11 @@ import time
 
 from rcl_interfaces.msg import ParameterDescriptor
 
+#: history depth of the graph's reliable high-rate writers: a KEEP_LAST writer overwrites
+#: samples a slow reader (the recorder on a loaded machine) has not acknowledged yet, so keep
+#: 1 s of 1 kHz samples (depth 10 lost 700 of 8000 commands, S4 with both cores busy)
+WRITER_DEPTH = 1000
+
 
 def declare_parameters_from_defaults(node, defaults: dict, descriptions: dict | None = None) -> dict:
     """Declare one ROS parameter per (flat) key of `defaults`; return the values in

@@ -29,9 +29,10 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu
 
 from tdcqp_core import cdr, rosio, units
+from tdcqp_core.lockstep import NMPC_PERIOD, FusionDelay, InnerGate
 from tdcqp_core.config import ros_parameters, share_file
 from tdcqp_core.time_windows import in_windows, time_windows
-from tdcqp_core.node_util import (flat_summary, RejectCounter, declare_parameters_from_defaults, diagnostic_array,
+from tdcqp_core.node_util import (WRITER_DEPTH, flat_summary, RejectCounter, declare_parameters_from_defaults, diagnostic_array,
                                   reject_unknown_overrides, run_node)
 from tdcqp_core.vehicle import load_vehicle
 from tdcqp_msgs.msg import InnerLoopStatus, MpcHorizon, RotorSpeeds
@@ -43,6 +44,10 @@ from tdcqp_inner.params import inner_params_from_dict
 NODE_DEFAULTS = {
     "mocap_fusion_delay": 0.007,        # s; a mocap sample stamped t is fused at the first tick >= t + this
     "publish_status": True,             # inner/status every tick
+    "lockstep": True,                   # sim_node runs in lockstep: wait for the horizon it waited for
+    "lockstep.horizon_gaps": [],        # [start, end, ...] s: sim_node's (the NMPC is known to be silent)
+    "lockstep.nmpc_period": NMPC_PERIOD,  # s: sim_node's
+    "lockstep.horizon_timeout": 2.0,    # s wall a tick waits for that horizon at most (logged, counted)
     "frame_id.world": "world",
     "frame_id.body": "base_link",
     "fault.cmd_nan": [],                # [start, end, ...] s: publish NaN commands (fault injection)
@@ -53,6 +58,9 @@ NODE_DESCRIPTIONS = {
                      "instead of the command ([] = off)",
     "fault.qp_fail": "fault injection: [start, end, ...] s of sim time in which the QP reports failure and the "
                      "inner loop's fallback (TDC (11) clipped to the bounds) runs ([] = off)",
+    "lockstep": "true when sim_node's clock_mode is lockstep: the tick after an NMPC tick waits until the "
+                "horizon the simulator waited for has arrived here too (repeatable separate-process runs)",
+    "lockstep.horizon_gaps": "sim_node's lockstep.horizon_gaps: windows in which no horizon is awaited",
     "mocap_fusion_delay": "s; fuse a mocap sample at a fixed tick after its stamp so that lockstep runs "
                           "are repeatable (must exceed the mocap latency)",
 }
@@ -82,9 +90,9 @@ class InnerNode(Node):
         self.odom_every = max(1, rosio.tick_of(1.0 / self.params.odometry_rate, self.dt))
         self._odom_tick = None  # tick of the last odometry published
 
-        self.pub_cmd = self.create_publisher(RotorSpeeds, "rotor_speed_cmd", _qos())
-        self.pub_odom = self.create_publisher(Odometry, "odometry", _qos())
-        self.pub_status = self.create_publisher(InnerLoopStatus, "inner/status", _qos(100))
+        self.pub_cmd = self.create_publisher(RotorSpeeds, "rotor_speed_cmd", _qos(WRITER_DEPTH))
+        self.pub_odom = self.create_publisher(Odometry, "odometry", _qos(WRITER_DEPTH))
+        self.pub_status = self.create_publisher(InnerLoopStatus, "inner/status", _qos(WRITER_DEPTH))
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", _qos())
         # depth 2: a loop that falls behind works on the newest samples, not on a backlog
         # the 1 kHz topics go as serialized CDR (tdcqp_core.cdr: rclpy's message objects cost
@@ -94,7 +102,10 @@ class InnerNode(Node):
         self.create_subscription(MpcHorizon, "mpc/horizon", self._on_horizon, _qos())
 
         self.rejects = RejectCounter(self.get_logger())
-        self._mocap_buffer: list[tuple[float, np.ndarray, np.ndarray]] = []
+        self._fusion = FusionDelay(node_p["mocap_fusion_delay"])
+        self.gate = InnerGate(max(1, rosio.tick_of(node_p["lockstep.nmpc_period"], self.dt)), self.dt, node_p["lockstep"],
+                              time_windows("lockstep.horizon_gaps", node_p["lockstep.horizon_gaps"]),
+                              node_p["lockstep.horizon_timeout"])
         self._last_imu = None
         self._last_tick = None
         self._cmd_encoder = cdr.RotorSpeedsEncoder(self.p["frame_id.body"], self.n_rotors)
@@ -109,7 +120,10 @@ class InnerNode(Node):
         if self.fault_cmd_nan or self.fault_qp_fail:
             self.get_logger().warning(f"fault injection armed: cmd_nan {list(self.fault_cmd_nan)}, "
                                       f"qp_fail {list(self.fault_qp_fail)}")
-        self.create_timer(1.0, self.publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(1.0, self.publish_diagnostics, clock=steady)
+        if self.gate.enabled:
+            self.create_timer(0.05, self._gate_watchdog, clock=steady)
         self.get_logger().info(f"inner_node ready: mode {self.params.inner_mode}")
 
     # --- inputs -------------------------------------------------------------
@@ -120,9 +134,33 @@ class InnerNode(Node):
         if not rosio.finite(p, q) or abs(n - 1.0) > 1e-3:
             self.rejects.reject("mocap/pose", f"non-finite or non-unit pose p={p}, |q|={n}")
             return
-        self._mocap_buffer.append((rosio.stamp_to_sec(msg.header.stamp), p, q / n))
+        self._fusion.push(rosio.stamp_to_sec(msg.header.stamp), p, q / n)
 
     def _on_horizon(self, msg: MpcHorizon) -> None:
+        # its arrival releases a tick held for it (valid or not: the simulator took it)
+        run = self.gate.on_horizon(rosio.tick_of(rosio.stamp_to_sec(msg.header.stamp), self.dt))
+        self._on_horizon_msg(msg)
+        self._run(run)
+
+    def _gate_watchdog(self) -> None:
+        """A tick held for a horizon: released after lockstep.horizon_timeout (logged, counted),
+        at once if nobody publishes mpc/horizon any more."""
+        if self.gate.pending is None:
+            return
+        run = self.gate.expire(time.monotonic())
+        if run:
+            self.get_logger().warning(f"lockstep: no horizon for tick {run[0][0]} after "
+                                      f"{self.gate.timeout} s (#{self.gate.timed_out}): ticking with the last one")
+        elif self.count_publishers("mpc/horizon") == 0:
+            self.get_logger().error("lockstep: nobody publishes mpc/horizon any more: no longer waiting for horizons")
+            run = self.gate.stop_waiting()
+        self._run(run)
+
+    def _run(self, ticks) -> None:
+        for tick, (t, f, w) in ticks:
+            self._tick(t, tick, f, w)
+
+    def _on_horizon_msg(self, msg: MpcHorizon) -> None:
         try:
             h = rosio.horizon_from_msg(msg, self.n_rotors)
         except ValueError as e:
@@ -138,6 +176,8 @@ class InnerNode(Node):
             return
         t = sec + nanosec * 1e-9
         tick = rosio.tick_of(t, self.dt)
+        if self.gate.pending is not None and tick == self.gate.pending[0]:
+            return   # the simulator re-sent the tick held for its horizon: answered when it runs
         if self._last_tick is not None and tick <= self._last_tick:
             if tick == self._last_tick:  # the simulator re-sent this tick: answer it again
                 self._publish(self.pub_cmd, "rotor_speed_cmd", self._cmd_msg)
@@ -153,21 +193,14 @@ class InnerNode(Node):
                 return
             f, w = self._last_imu  # hold the last good sample for this tick: the loop must still answer
         self._last_imu = (f, w)
-        self._tick(t, tick, f, w)
+        self._run(self.gate.admit(tick, (t, f, w), time.monotonic()))
 
     # --- the tick -----------------------------------------------------------
     def _tick(self, t: float, tick: int, f: np.ndarray, w: np.ndarray) -> None:
         w0 = time.perf_counter()
         self.loop.on_imu(t, f, w)
-        due = t - self.p["mocap_fusion_delay"] + 1e-9
-        if self._mocap_buffer and self._mocap_buffer[0][0] <= due:
-            keep = []
-            for sample in sorted(self._mocap_buffer, key=lambda s: s[0]):
-                if sample[0] <= due:
-                    self.loop.on_mocap(*sample)
-                else:
-                    keep.append(sample)
-            self._mocap_buffer = keep
+        for sample in self._fusion.due(t):
+            self.loop.on_mocap(*sample)
         if self.fault_qp_fail:
             self.loop.inject_qp_failure = inject = in_windows(t, self.fault_qp_fail)
             self.faults_injected["qp_fail"] += inject
@@ -215,6 +248,7 @@ class InnerNode(Node):
                 "hover_ticks": self.hover_ticks, "rejected": dict(self.rejects.counts),
                 "loop": dict(self.loop.counters), "estimator": dict(self.loop.estimator.counters),
                 "mocap_lost": self.loop._mocap_lost, "faults_injected": dict(self.faults_injected),
+                "lockstep": {**self.gate.counters, "mocap_late": self._fusion.late},
                 "tick_us_p50": float(np.percentile(c, 50)) if c.size else 0.0,
                 "tick_us_p99": float(np.percentile(c, 99)) if c.size else 0.0}
 

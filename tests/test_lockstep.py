@@ -1,0 +1,128 @@
+"""The lockstep protocol (tdcqp_core.lockstep, DESIGN.md "Time"): the simulator's gate, the
+inner loop's gate and the mocap fusion delay on their own, then two separate-process runs of
+one seed on a saturating scenario with both cores busy, bit for bit (issue 15.6)."""
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from tdcqp_core.lockstep import FusionDelay, InnerGate, SimGate
+
+DT = 1e-3
+
+
+# --- the simulator's gate -------------------------------------------------------------
+def test_sim_gate_waits_for_the_command_and_on_nmpc_ticks_for_the_horizon():
+    g = SimGate(nmpc_every=10, dt=DT)
+    assert g.ready()                    # nothing sent yet
+    g.sent(9)
+    assert not g.ready()
+    g.on_command(8)                     # an older command does not answer tick 9
+    assert not g.ready()
+    g.on_command(9)
+    assert g.ready()                    # tick 9 is not an NMPC tick
+    g.sent(10)
+    g.on_command(10)
+    assert not g.ready() and g.waiting_only_for_horizon()
+    g.on_horizon(10)
+    assert g.ready() and not g.waiting_only_for_horizon()
+
+
+def test_sim_gate_does_not_wait_for_horizons_in_a_gap_and_counts_them():
+    g = SimGate(nmpc_every=10, dt=DT, horizon_gaps=((0.015, 0.035),))
+    for j, waits in ((10, True), (20, False), (30, False), (40, True)):
+        g.sent(j)
+        g.on_command(j)
+        assert g.ready() is (not waits), j
+    assert g.horizon_ticks_not_awaited == 2
+
+
+# --- the inner loop's gate ------------------------------------------------------------
+def test_inner_gate_holds_the_tick_after_an_nmpc_tick_until_its_horizon_arrives():
+    g = InnerGate(nmpc_every=10, dt=DT)
+    assert g.admit(5, "s5", now=0.0) == [(5, "s5")]       # no NMPC tick before it in this period
+    g.on_horizon(0)
+    assert g.admit(11, "s11", now=0.0) == []                # the simulator had horizon 10, we do not
+    assert g.pending[0] == 11 and g.deferred == 1 and g.early == 1
+    assert g.on_horizon(10) == [(11, "s11")]                # released by its arrival
+    assert g.admit(12, "s12", now=0.0) == [(12, "s12")]     # later ticks of the period run at once
+    assert g.admit(21, "s21", now=0.0) == []
+    assert g.on_horizon(30) == [(21, "s21")]                # a newer horizon releases it too
+
+
+def test_inner_gate_times_out_counts_and_does_not_wait_in_gaps_or_when_disabled():
+    g = InnerGate(nmpc_every=10, dt=DT, timeout=0.5, horizon_gaps=((0.015, 0.025),))
+    assert g.admit(11, "a", now=0.0) == []
+    assert g.expire(now=0.4) == []
+    assert g.expire(now=0.6) == [(11, "a")] and g.timed_out == 1
+    assert g.admit(21, "b", now=1.0) == [(21, "b")]         # tick 20 is in the gap: not awaited
+    assert g.stop_waiting() == [] and not g.enabled
+    assert g.admit(31, "c", now=1.0) == [(31, "c")]
+    assert g.early == 2 and g.deferred == 1                 # the race still counted, not held
+    off = InnerGate(nmpc_every=10, dt=DT, enabled=False)
+    assert off.admit(11, "d", now=0.0) == [(11, "d")] and off.early == 1
+
+
+def test_inner_gate_never_holds_two_ticks():
+    g = InnerGate(nmpc_every=10, dt=DT)
+    assert g.admit(11, "a", now=0.0) == []
+    assert g.admit(12, "b", now=0.0) == [(11, "a"), (12, "b")] and g.overtaken == 1
+
+
+# --- the mocap fusion delay -----------------------------------------------------------
+def test_fusion_delay_fuses_each_sample_at_the_first_tick_past_its_delay_and_counts_late_ones():
+    f = FusionDelay(0.007)
+    f.push(0.010, "m10")
+    f.push(0.005, "m5")
+    assert f.due(0.011) == []
+    assert f.due(0.012) == [(0.005, "m5")]
+    assert f.due(0.016) == []
+    assert f.due(0.017) == [(0.010, "m10")]                 # exactly t + delay
+    f.push(0.009, "late")                                   # its tick (0.016) has passed
+    assert f.late == 1 and f.due(0.018) == [(0.009, "late")]
+
+
+# --- separate processes, both cores busy ----------------------------------------------
+@pytest.mark.skipif(pytest.importorskip("rclpy") is None, reason="needs rclpy")
+def test_separate_process_lockstep_runs_of_one_seed_are_identical_under_load(tmp_path):
+    """S4 with 45 % more mass (a rotor at its upper limit on ~170 of the 4000 ticks) as
+    separate processes, twice, with two busy-loop processes taking both cores: the commands
+    and the vehicle's path are the same bit for bit.  Before
+    the inner loop's gate, the IMU sample after an NMPC tick came before that tick's horizon
+    on 62 ticks of one 8 s run and on none of the other, and the runs parted at 1.03 s."""
+    from domains import domain
+    from tdcqp_bringup.runner import run
+    from tdcqp_bringup.scenario import RunConfig
+    from tdcqp_core.config import share_file
+    from tdcqp_core.vehicle import load_vehicle
+    os.environ["ROS_DOMAIN_ID"] = domain(8)
+    s4 = share_file("tdcqp_bringup", "config/scenarios/S4.yaml").read_text()
+    assert "mismatch.mass_scale: 1.01" in s4
+    scenario = tmp_path / "S4_heavy.yaml"
+    scenario.write_text(s4.replace("mismatch.mass_scale: 1.01", "mismatch.mass_scale: 1.45"))
+    busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2)]
+    try:
+        ms = [run(RunConfig(str(scenario), inner="tdcqp", seed=3, duration=4.0), tmp_path / f"r{i}", in_process=False,
+                  log=lambda *a: None) for i in range(2)]
+    finally:
+        for b in busy:
+            b.kill()
+            b.wait()
+    series = []
+    for i, m in enumerate(ms):
+        assert m["end_state"] == "finished" and not m["failed_nodes"], m
+        z = np.load(tmp_path / f"r{i}" / "timeseries.npz")
+        t, first = np.unique(z["cmd_t"], return_index=True)     # a re-sent tick is answered twice
+        tt, ft = np.unique(z["truth_t"], return_index=True)
+        assert len(t) == 4000, len(t)                           # every command of the run recorded
+        series.append((t, z["cmd_speeds"][first], tt, z["truth_p"][ft]))
+    (ta, ca, tta, pa), (tb, cb, ttb, pb) = series
+    np.testing.assert_array_equal(ta, tb)
+    np.testing.assert_array_equal(ca, cb)
+    np.testing.assert_array_equal(tta, ttb)
+    np.testing.assert_array_equal(pa, pb)
+    assert ms[0]["rms_attitude_deg"] == ms[1]["rms_attitude_deg"]
+    top = load_vehicle().speed_max
+    assert np.sum(np.any(ca >= top - 1e-6, axis=1)) > 50        # it did saturate
