@@ -116,7 +116,8 @@ def test_separate_process_lockstep_runs_of_one_seed_are_identical_under_load(tmp
         z = np.load(tmp_path / f"r{i}" / "timeseries.npz")
         t, first = np.unique(z["cmd_t"], return_index=True)     # a re-sent tick is answered twice
         tt, ft = np.unique(z["truth_t"], return_index=True)
-        assert len(t) == 4000, len(t)                           # every command of the run recorded
+        missing = sorted(set(range(4000)) - set(np.rint(t * 1000).astype(int).tolist()))
+        assert not missing, (len(missing), missing[:5], missing[-5:], m["messages"], m["published"])
         series.append((t, z["cmd_speeds"][first], tt, z["truth_p"][ft]))
     (ta, ca, tta, pa), (tb, cb, ttb, pb) = series
     np.testing.assert_array_equal(ta, tb)

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 import sys
+import threading
 import time
 
 import numpy as np
@@ -40,6 +41,7 @@ from std_srvs.srv import Trigger
 
 from tdcqp_core import cdr, rosio
 from tdcqp_core.lockstep import NMPC_PERIOD, SimGate
+from tdcqp_core.rtclock import set_sched_fifo, wait_until
 from tdcqp_core.time_windows import in_windows, time_windows
 from tdcqp_core.node_util import (WRITER_DEPTH, flat_summary, RejectCounter, declare_parameters_from_defaults, diagnostic_array,
                                   reject_unknown_overrides, run_node)
@@ -67,6 +69,7 @@ NODE_DEFAULTS = {
     "lockstep.horizon_gaps": [],       # [start, end, ...] s: do not wait for horizons (NMPC stalled / killed)
     "fault.imu_nan": [],               # [start, end, ...] s: IMU samples carry NaN (fault injection)
     "fault.mocap_dropout": [],         # [start, end, ...] s: no mocap/pose (fault injection)
+    "realtime.sched_fifo_priority": 0, # realtime clock thread under SCHED_FIFO at this priority (0: off)
 }
 NODE_DESCRIPTIONS = {
     "clock_mode": "lockstep | realtime (DESIGN.md Time)",
@@ -78,6 +81,8 @@ NODE_DESCRIPTIONS = {
                              "(the NMPC is known to be silent: an injected stall or kill; [] = none)",
     "fault.imu_nan": "fault injection: [start, end, ...] s of sim time whose IMU samples are NaN ([] = off)",
     "fault.mocap_dropout": "fault injection: [start, end, ...] s of sim time without mocap/pose ([] = off)",
+    "realtime.sched_fifo_priority": "realtime: run the clock thread under SCHED_FIFO at this priority "
+                                    "(1-99; needs CAP_SYS_NICE or root; 0 = off, normal scheduling)",
 }
 
 
@@ -147,10 +152,14 @@ class SimNode(Node):
         self.published = {t: 0 for t in ("/clock", "imu", "mocap/pose", "rotor_speeds", "ground_truth")}
         self._wall_start = time.monotonic()
         self._wall_end = None                        # when the run ended (finished, crashed, failed)
+        self._cpu_start = self._cpu_end = None       # this process's CPU time at the start and end of the run
         self._last_progress = time.monotonic()
         self._last_outputs = None
         self._present_since = None
         self._step_wall = []
+        self._imu_sent_wall = {}                     # tick -> wall time its IMU sample went out (realtime)
+        self._latency = []                           # s, IMU sample out -> its command in (realtime)
+        self.sched_fifo = "off"
         self._msgs = (PoseStamped(), RotorSpeeds(), Odometry())
         self._last_imu_msg = None                    # the IMU message last sent, serialized (re-sent by the watchdog)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -158,8 +167,12 @@ class SimNode(Node):
         if self.lockstep:
             self._watchdog = self.create_timer(0.05, self._lockstep_watchdog, clock=steady)
         else:
-            self._rt_next = None
-            self._rt_timer = self.create_timer(self.dt, self._realtime_tick, clock=steady)
+            # the clock runs in a thread of its own with a precise wait (an rclpy timer jitters
+            # and catches up in bursts); the executor thread only takes the commands
+            self._lock = threading.Lock()
+            self._clock_stop = False
+            self._rt_thread = threading.Thread(target=self._realtime_loop, name="sim_clock", daemon=True)
+            self._rt_start = self.create_timer(0.02, self._realtime_start, clock=steady)
         self.get_logger().info(
             f"sim_node ready: {node_p['clock_mode']}, dt={self.dt * 1e3:.1f} ms, duration={node_p['duration']} s, "
             f"true mass {self.sim.vehicle_true.mass:.3f} kg ({len(self.params.payloads)} payloads)")
@@ -173,14 +186,23 @@ class SimNode(Node):
             return
         speeds = np.asarray(speeds, dtype=float)
         tick = rosio.tick_of(sec + nanosec * 1e-9, self.dt)
+        if not self.lockstep:
+            with self._lock:
+                sent = self._imu_sent_wall.pop(tick, None)
+                if sent is not None:
+                    self._latency.append(time.perf_counter() - sent)
+                self._apply_cmd(tick, speeds)
+            return
+        self._apply_cmd(tick, speeds)
+        self._lockstep_advance()
+
+    def _apply_cmd(self, tick: int, speeds: np.ndarray) -> None:
         if speeds.shape != (self.n_rotors,) or not np.all(np.isfinite(speeds)) or np.any(speeds < 0.0):
             # the motors keep their last valid command; in lockstep the tick still counts as answered
             self.rejects.reject("rotor_speed_cmd", f"need {self.n_rotors} finite non-negative speeds, got {list(speeds)}")
         else:
             self.cmd = speeds
         self.gate.on_command(tick)
-        if self.lockstep:
-            self._lockstep_advance()
 
     def _on_horizon(self, msg: MpcHorizon) -> None:
         self.gate.on_horizon(rosio.tick_of(rosio.stamp_to_sec(msg.header.stamp), self.dt))
@@ -250,26 +272,35 @@ class SimNode(Node):
             self._last_progress = now
 
     # --- realtime -----------------------------------------------------------
-    def _realtime_tick(self) -> None:
-        if self.state == STATE_WAITING:
-            if not self._may_start(time.monotonic()):
-                return
+    def _realtime_start(self) -> None:
+        if self.state == STATE_WAITING and self._may_start(time.monotonic()):
+            self._rt_start.cancel()
             self.state = STATE_RUNNING
-            self._rt_next = time.monotonic()
-            self._wall_start = self._rt_next
+            self._rt_thread.start()
+
+    def _realtime_loop(self) -> None:
+        """Tick k at wall time start + k dt: sleep to ~0.3 ms before it, then yield until
+        it is due; a tick whose command has not come by then is a deadline miss.  Late ticks
+        are stepped at once (sim time keeps up with the wall clock)."""
+        prio = int(self.p["realtime.sched_fifo_priority"])
+        if prio > 0:
+            self.sched_fifo = set_sched_fifo(prio)
+            self.get_logger().info(f"realtime clock thread: SCHED_FIFO {self.sched_fifo}")
+        t_next = self._wall_start = time.monotonic()
+        with self._lock:
             self._step_and_publish()
-        if self.state != STATE_RUNNING:
-            return
-        now = time.monotonic()
-        # catch up on every tick that is due, so sim time tracks the wall clock
-        while self.state == STATE_RUNNING and now >= self._rt_next + self.dt:
-            if self.gate.awaited is not None and self.gate.cmd_tick < self.gate.awaited:
-                self.deadline_misses += 1
-            self._step_and_publish()
-            self._rt_next += self.dt
+        while self.state == STATE_RUNNING and not self._clock_stop and self.context.ok():
+            t_next += self.dt
+            wait_until(t_next)
+            with self._lock:
+                if self.gate.awaited is not None and self.gate.cmd_tick < self.gate.awaited:
+                    self.deadline_misses += 1
+                self._step_and_publish()
 
     # --- stepping -----------------------------------------------------------
     def _step_and_publish(self) -> None:
+        if self._cpu_start is None:
+            self._cpu_start = time.process_time()
         w0 = time.perf_counter()
         out = self.sim.step(self.cmd)
         self._step_wall.append(time.perf_counter() - w0)
@@ -327,6 +358,10 @@ class SimNode(Node):
         if out.imu is not None:  # last: the inner loop steps on it
             ts, f, w = out.imu
             self.gate.sent(rosio.tick_of(ts, self.dt))
+            if not self.lockstep:
+                self._imu_sent_wall[self.gate.awaited] = time.perf_counter()
+                if len(self._imu_sent_wall) > 1000:     # unanswered samples: keep the newest
+                    self._imu_sent_wall.pop(next(iter(self._imu_sent_wall)))
             if self.fault_imu_nan and in_windows(t, self.fault_imu_nan):
                 f = w = (math.nan,) * 3                # injected: a broken driver's sample, same stamp
                 self.faults_injected["imu_nan"] += 1
@@ -342,6 +377,12 @@ class SimNode(Node):
         self.publish_diagnostics()
 
     # --- diagnostics --------------------------------------------------------
+    def destroy_node(self):
+        if not self.lockstep and self._rt_thread.is_alive():
+            self._clock_stop = True
+            self._rt_thread.join(timeout=1.0)
+        super().destroy_node()
+
     @property
     def exit_code(self) -> int | None:
         """The executable's exit status once the run has ended by itself (EXIT_CODES), else None.
@@ -353,11 +394,16 @@ class SimNode(Node):
         s = self.summary()
         line = (f"{s['state']} at t={s['sim_time']:.3f} s: {s['ticks']} ticks in {s['wall_time']:.1f} s wall "
                 f"({s['realtime_factor']:.2f}x real time), {s['deadline_misses']} deadline misses, "
+                + ("" if self.lockstep else f"latency imu->cmd p50 {s['latency_us_p50']:.0f} / p99 "
+                                            f"{s['latency_us_p99']:.0f} us, ") +
                 f"rejected {sum(s['rejected'].values())}, published {s['published']}")
         return line + (f"; CRASH {s['crash_reason']}" if s["crashed"] else "")
 
     def summary(self) -> dict:
         wall = (self._wall_end or time.monotonic()) - self._wall_start
+        if self._cpu_start is not None and self._cpu_end is None and self._wall_end is not None:
+            self._cpu_end = time.process_time()
+        cpu = ((self._cpu_end or time.process_time()) - self._cpu_start) if self._cpu_start is not None else 0.0
         t = self.k * self.dt
         steps = np.asarray(self._step_wall[-20000:]) * 1e6
         return {
@@ -371,6 +417,8 @@ class SimNode(Node):
             "horizon_ticks_not_awaited": self.gate.horizon_ticks_not_awaited,
             "faults_injected": dict(self.faults_injected),
             "step_us_p50": float(np.percentile(steps, 50)) if steps.size else 0.0,
+            "sched_fifo": self.sched_fifo, "cpu_s": cpu,
+            **({} if self.lockstep else latency_summary(self._latency[-100000:])),
             "published": dict(self.published),
         }
 
@@ -380,6 +428,13 @@ class SimNode(Node):
         msg = f"{self.state} at t={s['sim_time']:.3f} s" + (f": CRASH {s['crash_reason']}" if s["crashed"] else "")
         flat = flat_summary(s)
         self.pub_diag.publish(diagnostic_array(self, rosio.sec_to_stamp(s["sim_time"]), "hexa_sim", level, msg, flat))
+
+
+def latency_summary(latency_s) -> dict:
+    lat = np.asarray(latency_s) * 1e6
+    return {"latency_us_p50": float(np.percentile(lat, 50)) if lat.size else float("nan"),
+            "latency_us_p99": float(np.percentile(lat, 99)) if lat.size else float("nan"),
+            "latency_samples": int(lat.size)}
 
 
 def main(args=None) -> int:

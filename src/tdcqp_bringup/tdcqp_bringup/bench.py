@@ -52,7 +52,9 @@ NMPC_NS = (10, 20, 40)
 TARGETS = {
     "nmpc_p50": 1.0, "nmpc_p99": 2.0,            # ms, RTI, N = 20
     "inner_p50": 50.0, "inner_p99": 150.0,       # us per tick
-    "rtf_in_process": 2.0,                        # in-process lockstep, x real time
+    "rtf_in_process": 3.0,                        # in-process lockstep, x real time (issue 12)
+    "rtf_record": 2.0,                            # ... recording
+    "rtf_processes": 2.0,                         # separate processes, lockstep
     "miss_1khz": 0.01,                            # realtime, separate processes
     "cpu_total": 100.0,                           # % of one core
     "warm_start": 5.0,                            # s, launch -> first horizon, warm cache
@@ -68,13 +70,14 @@ class Sizes:
     inner_seconds: float = 6.0          # per mode and flight (ticks at 1 kHz)
     sim_ticks: int = 20000
     graph_duration: float = 20.0        # s of sim time per graph run
+    floor_seconds: float = 3.0          # s of wall time per ping-pong figure (graph.floor)
     cold_duration: float = 0.5          # s of sim time of the cold-start runs
     repeat: int = 3                     # RTI, inner and sim runs, interleaved; the lowest median is kept
 
     @classmethod
     def quick(cls) -> "Sizes":
         return cls(nmpc_seconds=0.5, converged_seconds=0.1, converged_by_n_seconds=0.05, inner_seconds=0.3,
-                   sim_ticks=500, graph_duration=0.5, cold_duration=0.1, repeat=1)
+                   sim_ticks=500, graph_duration=0.5, floor_seconds=0.3, cold_duration=0.1, repeat=1)
 
 
 def pct(values, scale: float = 1.0, keys=("p50", "p99", "max")) -> dict:
@@ -598,10 +601,15 @@ def bench_graph(sizes: Sizes, out: Path, log=print) -> dict:
     res = {"setup": f"S1 (chirp), TDC-QP, seed 0, {sizes.graph_duration:g} s of sim time, executor "
                     f"{os.environ.get('TDCQP_EXECUTOR', 'events')}"}
     quiet = lambda *a, **k: None  # noqa: E731
-    for key, in_process in (("in_process_lockstep", True), ("processes_lockstep", False)):
+    from tdcqp_bringup.floor import bench_floor
+    meter = LoadMeter().start()
+    res["floor"] = bench_floor(sizes.floor_seconds, log)
+    res["floor"]["load"] = meter.stop()
+    for key, in_process, record in (("in_process_lockstep", True, False), ("in_process_lockstep_record", True, True),
+                                    ("processes_lockstep", False, False)):
         cfg = RunConfig("S1", inner="tdcqp", clock="lockstep", duration=sizes.graph_duration)
         meter = LoadMeter().start()
-        m = run(cfg, out / key, in_process=in_process, log=quiet)
+        m = run(cfg, out / key, in_process=in_process, record=record, log=quiet)
         r = _graph_summary(m)
         r["load"] = meter.stop()   # the nodes are waited-for children: their CPU is counted as ours
         res[key] = r
@@ -611,7 +619,7 @@ def bench_graph(sizes: Sizes, out: Path, log=print) -> dict:
     cfg = _probed(RunConfig("S1", inner="tdcqp", clock="realtime", duration=sizes.graph_duration))
     meter = LoadMeter().start()
     with Probe(out / "realtime_probe.npz", log) as probe:
-        m = run(cfg, out / "realtime", in_process=False, log=quiet)
+        m = run(cfg, out / "realtime", in_process=False, record=True, log=quiet)
     r = _graph_summary(m)
     cpu = m.get("cpu_s") or {}
     node_cpu = sum(v for k, v in cpu.items() if v and k != "monitor")
@@ -774,22 +782,44 @@ def table_rows(b: dict) -> list[tuple[str, str, str, str]]:
                      "reference", ""))
     g = b.get("graph")
     if g:
-        r = g["in_process_lockstep"]
-        rows.append(("graph, in-process lockstep (S1, 20 s)",
-                     f"realtime factor {_f(r['realtime_factor'])} ({_f(r['wall_s'], '{:.1f}')} s wall, "
-                     f"{_f(r['cpu_percent_total'], '{:.0f}')} % of a core)",
-                     ">= 2x real time", _verdict(None if r["realtime_factor"] is None
-                                                 else r["realtime_factor"] >= TARGETS["rtf_in_process"])))
-        r = g["processes_lockstep"]
-        rows.append(("graph, separate processes, lockstep",
-                     f"realtime factor {_f(r['realtime_factor'])} ({_f(r['wall_s'], '{:.1f}')} s wall, "
-                     f"{_f(r['cpu_percent_total'], '{:.0f}')} % of a core)", "reference", ""))
+        fl = g.get("floor") or {}
+        if fl:
+            rt, ff = fl["realtime_processes"], fl["realtime_processes_sched_fifo"]
+            rows.append(("graph.floor: bare ping-pong, lockstep round trips/s (one process / two)",
+                         f"{_f(fl['lockstep_in_process_round_trips_per_s'], '{:.0f}')} / "
+                         f"{_f(fl['lockstep_processes_round_trips_per_s'], '{:.0f}')}", "reference", ""))
+            rows.append(("graph.floor: realtime 1 kHz from a thread, two processes",
+                         f"{_f(100 * rt['late_fraction'], '{:.2f}')} % late (SCHED_FIFO "
+                         f"{_f(100 * ff['late_fraction'], '{:.2f}')} %), latency p50 {_f(rt['latency_us']['p50'], '{:.0f}')}"
+                         f" / p99 {_f(rt['latency_us']['p99'], '{:.0f}')} us, {_f(rt.get('cpu_percent_both'), '{:.0f}')}"
+                         f" % of a core", "reference", ""))
+
+        def of_floor(rtf, key):   # a graph's realtime factor against the floor's (1 round trip per tick)
+            f = fl.get(key)
+            return f" = {rtf / (f / 1000.0):.2f} of the floor's {f / 1000.0:.1f}x" if f and rtf else ""
+        for key, title, target in (("in_process_lockstep", "graph, in-process lockstep (S1, 20 s)",
+                                    TARGETS["rtf_in_process"]),
+                                   ("in_process_lockstep_record", "graph, in-process lockstep, recording",
+                                    TARGETS["rtf_record"]),
+                                   ("processes_lockstep", "graph, separate processes, lockstep",
+                                    TARGETS["rtf_processes"])):
+            r = g.get(key)
+            if not r:
+                continue
+            floor_key = "lockstep_in_process_round_trips_per_s" if "in_process" in key else \
+                "lockstep_processes_round_trips_per_s"
+            rows.append((title, f"realtime factor {_f(r['realtime_factor'])}{of_floor(r['realtime_factor'], floor_key)}"
+                         f" ({_f(r['wall_s'], '{:.1f}')} s wall, {_f(r['cpu_percent_total'], '{:.0f}')} % of a core)",
+                         f">= {target:g}x real time", _verdict(None if r["realtime_factor"] is None
+                                                              else r["realtime_factor"] >= target)))
         r = g["realtime"]
         per = ", ".join(f"{k} {_f(v, '{:.0f}')}" for k, v in (r.get("cpu_percent_per_node") or {}).items())
         lat = r.get("latency_us") or {}
         crash = f"; vehicle lost at {r['crash_time_s']:.1f} s" if r.get("crashed") and r.get("crash_time_s") else ""
-        rows.append(("graph, realtime, separate processes: missed 1 kHz deadlines",
-                     f"{_f(100 * r['deadline_miss_fraction_1khz'], '{:.1f}')} % of {r['ticks']} ticks{crash}",
+        fl_late = (fl.get("realtime_processes") or {}).get("late_fraction")
+        rows.append(("graph, realtime, separate processes, recording: missed 1 kHz deadlines",
+                     f"{_f(100 * r['deadline_miss_fraction_1khz'], '{:.1f}')} % of {r['ticks']} ticks{crash}"
+                     + (f" (floor {100 * fl_late:.2f} %)" if fl_late is not None else ""),
                      "< 1 %", _verdict(r["deadline_miss_fraction_1khz"] < TARGETS["miss_1khz"])))
         m100 = r.get("deadline_miss_fraction_100hz")
         rows.append(("... missed 100 Hz (NMPC) deadlines", f"{_f(None if m100 is None else 100 * m100, '{:.1f}')} %",

@@ -104,6 +104,8 @@ def run(cfg: RunConfig, out_dir: Path, in_process: bool = False, record: bool = 
                                     stop)
     metrics = make_metrics(cfg, result, bag if record else None)
     (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    if cfg.clock == "realtime":
+        log(realtime_line(metrics))
     result["monitor"].data.save(out_dir / "timeseries.npz")
     return metrics
 
@@ -274,10 +276,16 @@ def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, lo
         except KeyboardInterrupt:
             interrupted = True
         interrupted = interrupted or stop.stop
+        if monitor.done:   # the simulator ends by itself (exit 0 / 1): do not interrupt its last acks
+            t_exit = time.monotonic() + 5.0
+            while procs["sim_node"].poll() is None and time.monotonic() < t_exit:
+                executor.spin_once(timeout_sec=0.05)
         cpu = {n: process_cpu_seconds(p.pid) for n, p in procs.items()}
         cpu["monitor"] = time.process_time()
         if cpu0:  # CPU of the run itself, start-up excluded
             cpu = {n: (c - cpu0[n]) if c is not None and cpu0.get(n) is not None else None for n, c in cpu.items()}
+        if cpu.get("sim_node") is None and "cpu_s" in monitor.data.sim_status:   # it has exited: its own count
+            cpu["sim_node"] = float(monitor.data.sim_status["cpu_s"])
         # stop the nodes while the monitor still listens: each one's last /diagnostics
         # carries its published-message counts, to be compared with what was recorded
         _stop_processes(procs, spin=lambda: executor.spin_once(timeout_sec=0.05))
@@ -326,6 +334,18 @@ def _stop_processes(procs: dict, timeout: float = 10.0, spin=lambda: time.sleep(
 
 
 # --- metrics ---------------------------------------------------------------------
+def realtime_line(m: dict) -> str:
+    """The one line a realtime run ends with: late ticks, latency, CPU."""
+    frac, lat, cpu = m.get("deadline_miss_fraction"), m.get("latency_imu_cmd_us") or {}, m.get("cpu_percent_total")
+    per = ", ".join(f"{k} {100 * v / m['wall_s']:.0f}" for k, v in (m.get("cpu_s") or {}).items()
+                    if v is not None and m.get("wall_s"))
+    return (f"realtime: late 1 kHz ticks {m['deadline_misses']}"
+            + (f" ({100 * frac:.2f} %)" if frac is not None else "")
+            + (f", latency imu->rotor_speed_cmd p50 {lat['p50']:.0f} / p99 {lat['p99']:.0f} us" if lat else "")
+            + (f", CPU {cpu:.0f} % of a core ({per})" if cpu is not None else "")
+            + f", SCHED_FIFO {m.get('sched_fifo') or 'off'}")
+
+
 def saturated_fraction(m, trajectory) -> float:
     """Fraction of the tracking phase's ticks with a rotor at a limit (take-off and landing,
     where idle rotors sit at u_min on the ground, are excluded like the RMS errors)."""
@@ -379,6 +399,7 @@ def metrics_from_data(cfg: RunConfig, m, wall_start: float | None, bag: Path | N
     violations = int(np.sum((u_rng[:, 0] < vehicle.speed_min ** 2 - u_tol) | (u_rng[:, 1] > vehicle.speed_max ** 2 + u_tol)))
     wall = float(sim_status.get("wall_time", time.monotonic() - wall_start if wall_start else 0.0))
     sim_time = float(sim_status.get("sim_time", 0.0))
+    ticks = int(sim_status.get("ticks", 0))
     return {
         "scenario": cfg.scenario, "inner": cfg.inner, "seed": cfg.seed, "clock": cfg.clock,
         "duration_s": sim_time,
@@ -392,6 +413,11 @@ def metrics_from_data(cfg: RunConfig, m, wall_start: float | None, bag: Path | N
         "nmpc_solve_ms": percentiles(m.solve_times, 1e3),
         "inner_compute_us": percentiles(m.status_compute, 1e6),
         "deadline_misses": int(sim_status.get("deadline_misses", 0)),
+        "deadline_miss_fraction": int(sim_status.get("deadline_misses", 0)) / ticks if ticks else None,
+        # realtime: wall time from an IMU sample's publish to its command's arrival, at the simulator
+        "latency_imu_cmd_us": ({k: float(sim_status[f"latency_us_{k}"]) for k in ("p50", "p99")}
+                               if "latency_us_p50" in sim_status else None),
+        "sched_fifo": sim_status.get("sched_fifo"),
         "wall_s": wall,
         "realtime_factor": sim_time / wall if wall > 0 else None,
         "messages": dict(m.counts),
