@@ -38,7 +38,12 @@ def check_schema(b: dict, sections) -> None:
     if "sim" in sections:
         _keys(b["sim"]["step_us"], {"p50", "p99"})
     if "graph" in sections:
-        for key in ("in_process_lockstep", "processes_lockstep"):
+        fl = b["graph"]["floor"]                     # graph.floor: the bare ping-pong of the same run
+        assert fl["lockstep_in_process_round_trips_per_s"] > 0 and fl["lockstep_processes_round_trips_per_s"] > 0
+        for key in ("realtime_processes", "realtime_processes_sched_fifo"):
+            assert 0.0 <= fl[key]["late_fraction"] <= 1.0 and fl[key]["ticks"] > 0
+            _keys(fl[key]["latency_us"], {"p50", "p99"})
+        for key in ("in_process_lockstep", "in_process_lockstep_record", "processes_lockstep"):
             _keys(b["graph"][key], {"wall_s", "realtime_factor"})
             assert b["graph"][key]["realtime_factor"] > 0
         rt = b["graph"]["realtime"]

@@ -99,3 +99,24 @@ def test_the_launch_file_shuts_the_graph_down_when_the_simulator_exits():
     entities = mod._nodes(ctx)
     handlers = [e for e in entities if isinstance(e, launch.actions.RegisterEventHandler)]
     assert len(handlers) == 1 and isinstance(handlers[0].event_handler, OnProcessExit)
+
+
+def test_a_realtime_run_ends_with_one_line_of_late_ticks_latency_and_cpu():
+    from tdcqp_bringup.runner import realtime_line
+    m = {"deadline_misses": 25, "deadline_miss_fraction": 0.0125, "latency_imu_cmd_us": {"p50": 310.0, "p99": 880.0},
+         "cpu_percent_total": 92.5, "cpu_s": {"sim_node": 4.0, "inner_node": 6.0, "monitor": None}, "wall_s": 20.0,
+         "sched_fifo": "priority 50"}
+    line = realtime_line(m)
+    assert "\n" not in line
+    for part in ("late 1 kHz ticks 25 (1.25 %)", "p50 310 / p99 880 us", "CPU 92 % of a core", "sim_node 20",
+                 "inner_node 30", "SCHED_FIFO priority 50"):
+        assert part in line, (part, line)
+
+
+def test_sim_node_realtime_clock_thread_runs_the_ticks_and_exits(tmp_path):
+    """clock_mode realtime: the clock thread steps 300 ticks at 1 kHz of wall time (the count
+    is what is checked, never the timing), the executor thread takes the commands."""
+    code, lines, answered = _fly(tmp_path, 0.0, ["clock_mode:=realtime"])
+    assert code == 0, lines
+    assert "finished at t=0.300 s: 300 ticks" in lines[-1] and "latency imu->cmd p50" in lines[-1], lines[-1]
+    assert len(answered) >= 290      # a sample sent while the executor was busy may still be queued at the end

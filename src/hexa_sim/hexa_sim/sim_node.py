@@ -70,6 +70,7 @@ NODE_DEFAULTS = {
     "fault.imu_nan": [],               # [start, end, ...] s: IMU samples carry NaN (fault injection)
     "fault.mocap_dropout": [],         # [start, end, ...] s: no mocap/pose (fault injection)
     "realtime.sched_fifo_priority": 0, # realtime clock thread under SCHED_FIFO at this priority (0: off)
+    "clock_rate": 100.0,               # Hz of /clock (README "Time": 1 kHz cost 0.25 CPU-s per sim-s)
 }
 NODE_DESCRIPTIONS = {
     "clock_mode": "lockstep | realtime (DESIGN.md Time)",
@@ -81,6 +82,8 @@ NODE_DESCRIPTIONS = {
                              "(the NMPC is known to be silent: an injected stall or kill; [] = none)",
     "fault.imu_nan": "fault injection: [start, end, ...] s of sim time whose IMU samples are NaN ([] = off)",
     "fault.mocap_dropout": "fault injection: [start, end, ...] s of sim time without mocap/pose ([] = off)",
+    "clock_rate": "Hz at which /clock is published (the physics rate divided by a whole number); every "
+                  "use_sim_time node takes each /clock message, the 1 kHz topics carry their own stamps",
     "realtime.sched_fifo_priority": "realtime: run the clock thread under SCHED_FIFO at this priority "
                                     "(1-99; needs CAP_SYS_NICE or root; 0 = off, normal scheduling)",
 }
@@ -123,6 +126,9 @@ class SimNode(Node):
         self.n_rotors = nominal.n_rotors
         self.dt = self.params.physics.dt
         self.nmpc_every = max(1, rosio.tick_of(node_p["lockstep.nmpc_period"], self.dt))
+        if not node_p["clock_rate"] > 0.0:
+            raise ValueError(f"parameter clock_rate = {node_p['clock_rate']}; allowed: > 0")
+        self.clock_every = max(1, rosio.tick_of(1.0 / node_p["clock_rate"], self.dt))
         self.lockstep = node_p["clock_mode"] == "lockstep"
 
         self.pub_clock = self.create_publisher(ClockMsg, "/clock", _qos(WRITER_DEPTH))
@@ -330,8 +336,9 @@ class SimNode(Node):
                 self.pub_imu.publish(self._last_imu_msg)
                 self.published["imu"] += 1
             return
-        self.pub_clock.publish(cdr.encode_clock(*rosio.sec_nanosec(t)))
-        self.published["/clock"] += 1
+        if self.k % self.clock_every == 0 or self.k == 1:   # tick 1: the start is seen at once
+            self.pub_clock.publish(cdr.encode_clock(*rosio.sec_nanosec(t)))
+            self.published["/clock"] += 1
         if out.rotor_speeds is not None:
             ts, speeds = out.rotor_speeds
             rosio.sec_to_stamp(ts, rotors.header.stamp)

@@ -5,8 +5,16 @@ the graph: it counts messages, writes them to a rosbag2 bag (MCAP storage,
 through the `rosbags` library, custom message definitions included so the bag
 is self-describing) when asked, keeps what the metrics need, and sees the
 simulator's end-of-run status on /diagnostics.
+
+Cost (issue 12): the monitor takes every message of the graph, so it does the least per
+message: it is not a use_sim_time node (that would be a second /clock subscription); its
+sim time, the bag's receive stamps, is the newest stamp of /clock and imu it has seen (the
+same time a sim-time clock would read); the 1 kHz commands and inner/status are kept as
+bytes and decoded only when the metrics ask for them.
 """
 from __future__ import annotations
+
+import struct
 
 import time
 from pathlib import Path
@@ -40,6 +48,8 @@ GRAPH_TOPICS = {
 }
 CUSTOM_TYPES = ("RotorSpeeds", "MpcHorizon", "InnerLoopStatus")
 
+
+_LE, _BE = struct.Struct("<iI").unpack_from, struct.Struct(">iI").unpack_from
 
 #: publishers each topic has in the graph (every node reports on /diagnostics)
 GRAPH_PUBLISHERS = {name: (3 if name == "/diagnostics" else 1) for name in GRAPH_TOPICS}
@@ -87,18 +97,35 @@ class BagRecorder:
             self.closed = True
 
 
+_DECODED = ("cmd_t", "cmd_speeds", "status_t", "status_at_limit", "status_compute", "status_u_range",
+            "status_holding", "status_age", "status_qp", "status_messages")
+
+
+def _decoded(name: str) -> property:
+    return property(lambda self: self.decoded()[name])
+
+
 class RunData:
     """What the metrics and figures need from a run, fed message by message
     (live by RunMonitor, or from a bag by tdcqp_bringup.report)."""
 
+    #: series decoded from the kept bytes on first access (RunData.decoded)
+    cmd_t = _decoded("cmd_t")
+    cmd_speeds = _decoded("cmd_speeds")
+    status_t = _decoded("status_t")
+    status_at_limit = _decoded("status_at_limit")
+    status_compute = _decoded("status_compute")
+    status_u_range = _decoded("status_u_range")    # (min, max) of the law's input u = u0 + du [(rad/s)^2] per tick
+    status_holding = _decoded("status_holding")    # hover hold per tick
+    status_age = _decoded("status_age")            # horizon age [s]
+    status_qp = _decoded("status_qp")              # QP status
+    status_messages = _decoded("status_messages")  # (t, status_message) of the ticks that had one
+
     def __init__(self):
         self.counts = {name: 0 for name in GRAPH_TOPICS}
         self.truth_t, self.truth_p, self.truth_q = [], [], []
-        self.cmd_t, self.cmd_speeds = [], []
-        self.status_t, self.status_at_limit, self.status_compute = [], [], []
-        self.status_u_range = []   # (min, max) of the law's input u = u0 + du [(rad/s)^2] per tick
-        self.status_holding, self.status_age, self.status_qp = [], [], []   # hover hold, horizon age [s], QP status
-        self.status_messages = []  # (t, status_message) of the ticks that had one
+        self._raw_cmd, self._raw_status = [], []   # serialized rotor_speed_cmd / inner/status, not yet decoded
+        self._series = {k: [] for k in _DECODED}
         self.solve_times = []
         self.horizon_t, self.horizon_bad = [], []   # stamp of each horizon; malformed (NaN, sizes) on the wire
         self.mocap_t = []
@@ -107,7 +134,7 @@ class RunData:
         self.sim_status: dict = {}
         self.node_status: dict = {}
         self.end_state = None
-        self._raw_handlers = {"rotor_speed_cmd": self._on_cmd, "inner/status": self._on_status}
+        self._raw_handlers = {"rotor_speed_cmd": self._raw_cmd.append, "inner/status": self._raw_status.append}
         self._handlers = {"ground_truth": self._on_truth, "mpc/horizon": self._on_horizon,
                           "/diagnostics": self._on_diagnostics, "mocap/pose": self._on_mocap,
                           "odometry": self._on_odometry, "rotor_speeds": self._on_motors}
@@ -128,25 +155,28 @@ class RunData:
         self.truth_p.append(rosio.vector3(msg.pose.pose.position))
         self.truth_q.append(rosio.quaternion_from_msg(msg.pose.pose.orientation))
 
-    def _on_cmd(self, raw: bytes) -> None:
-        """tdcqp_msgs/RotorSpeeds on rotor_speed_cmd."""
-        sec, nanosec, speeds = cdr.decode_rotor_speeds(raw)
-        self.cmd_t.append(sec + nanosec * 1e-9)
-        self.cmd_speeds.append(np.asarray(speeds, float))
-
-    def _on_status(self, raw: bytes) -> None:
-        """tdcqp_msgs/InnerLoopStatus on inner/status."""
-        m = cdr.decode_inner_status(raw)
-        self.status_t.append(m["sec"] + m["nanosec"] * 1e-9)
-        self.status_at_limit.append(any(m["at_limit"]))
-        u = [a + b for a, b in zip(m["u0"], m["du"])]
-        self.status_u_range.append((min(u), max(u)) if u else (0.0, 0.0))
-        self.status_compute.append(m["compute_time"])
-        self.status_holding.append(m["holding_hover"])
-        self.status_age.append(m["horizon_age"])
-        self.status_qp.append(m["qp_status"])
-        if m["status_message"]:
-            self.status_messages.append((self.status_t[-1], m["status_message"]))
+    def decoded(self) -> dict:
+        """Decode the bytes kept since the last call into the cmd_* / status_* series."""
+        s = self._series
+        raw_cmd, raw_status, self._raw_cmd, self._raw_status = self._raw_cmd, self._raw_status, [], []
+        for raw in raw_cmd:           # tdcqp_msgs/RotorSpeeds on rotor_speed_cmd
+            sec, nanosec, speeds = cdr.decode_rotor_speeds(raw)
+            s["cmd_t"].append(sec + nanosec * 1e-9)
+            s["cmd_speeds"].append(np.asarray(speeds, float))
+        for raw in raw_status:        # tdcqp_msgs/InnerLoopStatus on inner/status
+            m = cdr.decode_inner_status(raw)
+            t = m["sec"] + m["nanosec"] * 1e-9
+            s["status_t"].append(t)
+            s["status_at_limit"].append(any(m["at_limit"]))
+            u = [a + b for a, b in zip(m["u0"], m["du"])]
+            s["status_u_range"].append((min(u), max(u)) if u else (0.0, 0.0))
+            s["status_compute"].append(m["compute_time"])
+            s["status_holding"].append(m["holding_hover"])
+            s["status_age"].append(m["horizon_age"])
+            s["status_qp"].append(m["qp_status"])
+            if m["status_message"]:
+                s["status_messages"].append((t, m["status_message"]))
+        return s
 
     def _on_horizon(self, msg: MpcHorizon) -> None:
         self.solve_times.append(msg.solve_time)
@@ -209,6 +239,7 @@ class RunMonitor(Node):
         self.recorder = BagRecorder(bag_path, {self.resolved[n]: GRAPH_TOPICS[n][1] for n in GRAPH_TOPICS},
                                     bag_metadata) if bag_path else None
         self.wall_start = time.monotonic()
+        self.sim_time_ns = 0      # newest /clock or imu stamp seen (ns of sim time)
         self.subscriptions_by_topic = {
             name: self.create_subscription(GRAPH_TOPICS[name][0], name, self._make_cb(name), _qos(), raw=True)
             for name in GRAPH_TOPICS}
@@ -228,10 +259,14 @@ class RunMonitor(Node):
         data = self.data
         wanted = data.wants(name)
 
-        def cb(raw: bytes) -> None:
+        stamped = name in ("/clock", "imu")     # CDR: 4-byte header, then the stamp (sec, nanosec) first
+        def cb(raw: bytes) -> None:     # noqa: E306
             data.counts[name] += 1
+            if stamped:
+                sec, nsec = (_LE if raw[1] == 1 else _BE)(raw, 4)
+                self.sim_time_ns = max(self.sim_time_ns, sec * 1_000_000_000 + nsec)
             if self.recorder is not None and not self.recorder.closed:
-                self.recorder.write(topic, self.get_clock().now().nanoseconds, raw)
+                self.recorder.write(topic, self.sim_time_ns, raw)
             if wanted:
                 data.add(name, raw)
         return cb

@@ -112,14 +112,12 @@ def run(cfg: RunConfig, out_dir: Path, in_process: bool = False, record: bool = 
 
 # --- shared by both modes ---------------------------------------------------------
 def _start_monitor(cfg: RunConfig, bag, context):
-    """The RunMonitor (on sim time) in the run's context and namespace."""
-    import rclpy
+    """The RunMonitor in the run's context and namespace."""
     from tdcqp_bringup.monitor import RunMonitor
     kw = {"context": context}
     if cfg.namespace:
         kw["namespace"] = cfg.namespace
-    return RunMonitor(bag, cfg.bag_metadata(),
-                      parameter_overrides=[rclpy.parameter.Parameter("use_sim_time", value=True)], **kw), kw
+    return RunMonitor(bag, cfg.bag_metadata(), **kw), kw   # not use_sim_time: its clock is the stamps it sees
 
 
 class _Starter:
@@ -263,7 +261,7 @@ def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, lo
                         continue
                     if p.poll() is not None and not any(f[0] == n for f in failed):
                         failed.append((n, p.returncode))
-                        t_sim = monitor.get_clock().now().nanoseconds * 1e-9
+                        t_sim = monitor.sim_time_ns * 1e-9
                         log(f"run: FAILED NODE {n} (exit {p.returncode}) at t = {t_sim:.3f} s"
                             + ("" if n in ESSENTIAL_NODES else "; the run goes on without it"))
                 if any(f[0] in ESSENTIAL_NODES for f in failed):
