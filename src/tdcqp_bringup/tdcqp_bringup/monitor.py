@@ -240,6 +240,7 @@ class RunMonitor(Node):
                                     bag_metadata) if bag_path else None
         self.wall_start = time.monotonic()
         self.sim_time_ns = 0      # newest /clock or imu stamp seen (ns of sim time)
+        self.last_cmd_ns = -1     # newest rotor_speed_cmd stamp seen
         self.subscriptions_by_topic = {
             name: self.create_subscription(GRAPH_TOPICS[name][0], name, self._make_cb(name), _qos(), raw=True)
             for name in GRAPH_TOPICS}
@@ -259,12 +260,15 @@ class RunMonitor(Node):
         data = self.data
         wanted = data.wants(name)
 
-        stamped = name in ("/clock", "imu")     # CDR: 4-byte header, then the stamp (sec, nanosec) first
+        stamped = name in ("/clock", "imu", "rotor_speed_cmd")   # CDR: 4-byte header, then the stamp first
         def cb(raw: bytes) -> None:     # noqa: E306
             data.counts[name] += 1
             if stamped:
                 sec, nsec = (_LE if raw[1] == 1 else _BE)(raw, 4)
-                self.sim_time_ns = max(self.sim_time_ns, sec * 1_000_000_000 + nsec)
+                if name == "rotor_speed_cmd":
+                    self.last_cmd_ns = max(self.last_cmd_ns, sec * 1_000_000_000 + nsec)
+                else:
+                    self.sim_time_ns = max(self.sim_time_ns, sec * 1_000_000_000 + nsec)
             if self.recorder is not None and not self.recorder.closed:
                 self.recorder.write(topic, self.sim_time_ns, raw)
             if wanted:

@@ -274,9 +274,11 @@ def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, lo
         except KeyboardInterrupt:
             interrupted = True
         interrupted = interrupted or stop.stop
-        if monitor.done:   # the simulator ends by itself (exit 0 / 1): do not interrupt its last acks
-            t_exit = time.monotonic() + 5.0
-            while procs["sim_node"].poll() is None and time.monotonic() < t_exit:
+        if monitor.done:   # the simulator ends by itself (exit 0 / 1): do not interrupt its last acks,
+            t_exit = time.monotonic() + 5.0   # and let the inner loop answer the last IMU sample
+            last_ns = monitor.sim_time_ns if cfg.clock == "lockstep" and "inner_node" in procs else -1
+            while ((procs["sim_node"].poll() is None or monitor.last_cmd_ns < last_ns)
+                   and time.monotonic() < t_exit and procs["inner_node"].poll() is None):
                 executor.spin_once(timeout_sec=0.05)
         cpu = {n: process_cpu_seconds(p.pid) for n, p in procs.items()}
         cpu["monitor"] = time.process_time()

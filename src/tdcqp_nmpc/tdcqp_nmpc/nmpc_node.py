@@ -38,7 +38,7 @@ from tdcqp_core import rosio
 from tdcqp_core.config import ros_parameters, share_file
 from tdcqp_core.horizon import STATUS_OK
 from tdcqp_core.time_windows import in_windows, time_windows
-from tdcqp_core.node_util import (flat_summary, RejectCounter, declare_parameters_from_defaults, diagnostic_array,
+from tdcqp_core.node_util import (WRITER_DEPTH, flat_summary, RejectCounter, declare_parameters_from_defaults, diagnostic_array,
                                   reject_unknown_overrides, run_node)
 from tdcqp_core.trajectories import parameter_defaults, trajectory_from_dict
 from tdcqp_core.vehicle import load_vehicle
@@ -92,8 +92,8 @@ class NmpcNode(Node):
         self.nmpc = Nmpc(self.vehicle, self.params)
         self.nmpc.set_trajectory(self.trajectory)
 
-        self.pub_horizon = self.create_publisher(MpcHorizon, "mpc/horizon", _qos())
-        self.pub_reference = self.create_publisher(Odometry, "reference", _qos())
+        self.pub_horizon = self.create_publisher(MpcHorizon, "mpc/horizon", _qos(WRITER_DEPTH))
+        self.pub_reference = self.create_publisher(Odometry, "reference", _qos(WRITER_DEPTH))
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", _qos())
         self.create_subscription(Odometry, "odometry", self._on_odometry, _qos())
         self.rejects = RejectCounter(self.get_logger())
