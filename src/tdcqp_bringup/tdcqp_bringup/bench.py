@@ -592,7 +592,12 @@ def _bench_domain() -> None:
 def _graph_summary(m: dict) -> dict:
     keys = ("wall_s", "realtime_factor", "duration_s", "cpu_s", "cpu_percent_total", "deadline_misses",
             "end_state", "crashed", "crash_time_s", "nmpc_solve_ms", "inner_compute_us")
-    return {k: m.get(k) for k in keys}
+    r = {k: m.get(k) for k in keys}
+    # CPU seconds per simulated second: what the graph costs, much less sensitive to other load
+    # than the realtime factor (1 / this = the realtime factor it would reach on one free core)
+    cpu = sum(v for v in (m.get("cpu_s") or {}).values() if v)
+    r["cpu_s_per_sim_s"] = cpu / m["duration_s"] if m.get("duration_s") else None
+    return r
 
 
 def bench_graph(sizes: Sizes, out: Path, log=print) -> dict:
@@ -809,7 +814,8 @@ def table_rows(b: dict) -> list[tuple[str, str, str, str]]:
             floor_key = "lockstep_in_process_round_trips_per_s" if "in_process" in key else \
                 "lockstep_processes_round_trips_per_s"
             rows.append((title, f"realtime factor {_f(r['realtime_factor'])}{of_floor(r['realtime_factor'], floor_key)}"
-                         f" ({_f(r['wall_s'], '{:.1f}')} s wall, {_f(r['cpu_percent_total'], '{:.0f}')} % of a core)",
+                         f" ({_f(r['wall_s'], '{:.1f}')} s wall, {_f(r['cpu_percent_total'], '{:.0f}')} % of a core, "
+                         f"{_f(r.get('cpu_s_per_sim_s'), '{:.2f}')} CPU-s per sim-s)",
                          f">= {target:g}x real time", _verdict(None if r["realtime_factor"] is None
                                                               else r["realtime_factor"] >= target)))
         r = g["realtime"]

@@ -117,7 +117,7 @@ def node_overrides(faults, sim_duration: float) -> dict:
             gaps += [float(f.t), float(f.end)]
     if gaps:
         out["sim_node"]["lockstep.horizon_gaps"] = gaps
-        out["inner_node"]["lockstep.horizon_gaps"] = gaps   # the inner loop's lockstep gate waits for the same
+        out["inner_node"]["lockstep.horizon_gaps"] = list(gaps)   # (a copy: no YAML alias) the inner loop's lockstep gate waits for the same
     return {node: p for node, p in out.items() if p}
 
 
