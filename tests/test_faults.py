@@ -237,7 +237,7 @@ def _sim():
     (_inner, {"k_pp": [1.0, 1.0, 1.0]}, ["unknown", "k_pp"]),
     (_inner, {"mocap_timeout": -0.1}, ["'mocap_timeout'", "[0.0, 10.0]"]),
     (_inner, {"fault.qp_fail": [3.0]}, ["'fault.qp_fail'", "0 <= start < end"]),
-    (_nmpc, {"weights.position": [-250.0, 250.0, 250.0]}, ["weights.position", ">= 0"]),
+    (_nmpc, {"weights.position": [-250.0, 250.0, 250.0]}, ["weights.position", "[0.0, inf)"]),
     (_nmpc, {"horizon.nodes": 1}, ["horizon.nodes", "[2, 200]"]),
     (_nmpc, {"fault.stall": [5.0, 4.0]}, ["'fault.stall'", "0 <= start < end"]),
     (_sim, {"mismatch.mass_scale": -1.0}, ["mismatch.mass_scale"]),

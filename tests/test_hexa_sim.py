@@ -47,7 +47,7 @@ def test_default_params_file_is_flat_and_valid(params):
     for name, value in raw.items():                     # ROS rule: scalars or homogeneous lists
         assert not isinstance(value, dict), name
         if isinstance(value, list):
-            assert value and len({type(x) for x in value}) == 1, name
+            assert len({type(x) for x in value}) <= 1, name     # [] = none (fault windows)
     assert params.physics.dt == 0.001 and params.imu.rate == 1000.0 and params.mocap.rate == 200.0
     assert sim_params_from_dict(sim_params_to_dict(params)) == params
 

@@ -81,11 +81,12 @@ def test_invalid_params_name_the_parameter(key, value):
         nmpc_params_from_dict(d)
 
 
-def test_weights_are_required():
+def test_missing_weights_come_from_the_config_file_not_from_code():
     d = to_dict(default_nmpc_params())
     del d["weights.position"]
+    assert nmpc_params_from_dict(d).q_position == (250.0,) * 3     # config/nmpc.yaml, Table I
     with pytest.raises(ValueError, match="weights.position"):
-        nmpc_params_from_dict(d)
+        nmpc_params_from_dict({}, defaults={})
 
 
 def test_input_weight_length_must_match_rotors(params):

@@ -1,6 +1,7 @@
 # HexaSim parameters (ROS 2 params file).  Flat dotted names, scalar or homogeneous-list
-# values.  Every value is validated by hexa_sim.params.sim_params_from_dict (ranges there);
-# a scenario file overrides only what it changes.  SI units; rotor speeds in rad/s.
+# values.  The only place that holds defaults: every parameter of sim_node is here.  Every
+# value is validated by hexa_sim.params.SPEC (ranges there; `ros2 param describe`); a
+# scenario file overrides only what it changes.  All are read-only while the node runs.  SI units; rotor speeds in rad/s.
 # The vehicle itself is tdcqp_core/config/tilthex.yaml; `mismatch.*` turns that nominal
 # vehicle into the simulated (true) one via Vehicle.perturbed.
 sim_node:
@@ -77,3 +78,25 @@ sim_node:
     payload.anchor_y: [0.0]
     payload.anchor_z: [-0.05]
     payload.radius: [0.03]                # m
+
+    # --- the node: clock protocol, start-up, command stamps, frames, fault injection ---
+    clock_mode: lockstep              # lockstep | realtime (DESIGN.md Time)
+    duration: 0.0                     # s of sim time, then stop (0: run until shut down)
+    vehicle_file: ""                  # '' = tdcqp_core config/tilthex.yaml; same name in every node
+    lockstep.wait_for_horizon: true   # on NMPC ticks also wait for the horizon of that tick
+    lockstep.nmpc_period: 0.01        # s, NMPC period (ticks whose time is a multiple of it)
+    lockstep.resend_period: 1.0       # s wall without progress -> re-send the current tick
+    lockstep.horizon_gaps: []         # [start, end, ...] s: do not wait for horizons (NMPC stalled / killed)
+    startup.timeout: 120.0            # s wall, to wait for the controllers before giving up
+    startup.min_imu_subscribers: 1    # start once this many nodes listen to imu (inner loop, recorder...)
+    startup.settle: 0.5               # s wall the controllers must have been present (discovery completes)
+    startup.wait_for_start: false     # also wait for a call of the ~/start service (a recorder is ready)
+    clock_rate: 100.0                 # Hz of /clock (README "Time": 1 kHz cost 0.25 CPU-s per sim-s)
+    realtime.sched_fifo_priority: 0   # realtime clock thread under SCHED_FIFO at this priority (0: off)
+    command_max_lead: 0.01            # s; a command stamped further ahead of the sim time is rejected, counted
+    command_max_age: 0.1              # s; a command stamped further behind the sim time is rejected, counted
+    frame_id.world: world
+    frame_id.body: base_link
+    frame_id.imu: imu_link
+    fault.imu_nan: []                 # [start, end, ...] s: IMU samples carry NaN (fault injection)
+    fault.mocap_dropout: []           # [start, end, ...] s: no mocap/pose (fault injection)

@@ -8,17 +8,30 @@ turns such a flat dict into a typed, validated `SimParams` and back:
     sim_params_to_dict(p)   -> dict          # flat, ROS-parameter-shaped (round trip)
     default_sim_params()    -> SimParams     # config/sim.yaml, block `sim_node`
 
-Keys missing from `d` take the defaults of the dataclasses below (the same numbers
-as config/sim.yaml), so a scenario file only states what it changes.  Unknown keys
-are an error (they are almost always typos), unless `allow_unknown=True`.
+Keys missing from `d` take the values of config/sim.yaml, the only place that holds
+defaults, so a scenario file only states what it changes.  Unknown keys are an error
+(they are almost always typos), unless `allow_unknown=True`.  `SPEC`
+(tdcqp_core.param_spec) is what the node declares; every simulator parameter is
+read-only while it runs (the physics is set up once).
+
+Adding a parameter (e.g. a realism effect of the simulator):
+  1. a field in the group dataclass below (no default: sim.yaml holds it), with its unit;
+  2. one `_SCHEMA` row: flat name -> (group, field, kind, lo, hi, length);
+  3. its value, unit and a short comment in config/sim.yaml (every name must be there,
+     tests/test_hexa_sim.py checks it);
+  4. read it in HexaSim from `params.<group>.<field>`.
+A parameter of the node itself (not the physics) goes in NODE_FIELDS instead.
 
 Units: SI throughout; angles in degrees only where the name says `_deg`.
 """
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from typing import Any
+
+from tdcqp_core.param_spec import Field, Spec
 
 #: keys a ROS node always has that are not simulator parameters
 _ROS_KEYS = {"use_sim_time", "start_type_description_service"}
@@ -27,70 +40,70 @@ _ROS_KEYS = {"use_sim_time", "start_type_description_service"}
 # --------------------------------------------------------------------------- groups
 @dataclasses.dataclass(frozen=True)
 class PhysicsParams:
-    dt: float = 0.001                 # s, one tick = one mj_step
-    integrator: str = "rk4"           # rk4 | implicitfast | euler
-    gravity: float = 0.0              # m/s^2; 0 = take the vehicle's gravity
+    dt: float                 # s, one tick = one mj_step
+    integrator: str           # rk4 | implicitfast | euler
+    gravity: float              # m/s^2; 0 = take the vehicle's gravity
 
 
 @dataclasses.dataclass(frozen=True)
 class ImuParams:
-    rate: float = 1000.0              # Hz
-    latency: float = 0.0              # s, extra delivery delay (the sample is stamped at the tick's start)
-    accel_noise_std: float = 0.05     # m/s^2, white, per sample
-    gyro_noise_std: float = 0.003     # rad/s, white, per sample
-    accel_bias: tuple = (0.0, 0.0, 0.0)            # m/s^2, initial bias
-    gyro_bias: tuple = (0.0, 0.0, 0.0)             # rad/s, initial bias
-    accel_bias_random_walk: float = 1e-4           # m/s^2/sqrt(s)
-    gyro_bias_random_walk: float = 1e-5            # rad/s/sqrt(s)
-    vibration_accel_amplitude: float = 0.0         # m/s^2 at max rotor speed (rotor imbalance)
-    vibration_gyro_amplitude: float = 0.0          # rad/s at max rotor speed
+    rate: float              # Hz
+    latency: float              # s, extra delivery delay (the sample is stamped at the tick's start)
+    accel_noise_std: float     # m/s^2, white, per sample
+    gyro_noise_std: float     # rad/s, white, per sample
+    accel_bias: tuple            # m/s^2, initial bias
+    gyro_bias: tuple             # rad/s, initial bias
+    accel_bias_random_walk: float           # m/s^2/sqrt(s)
+    gyro_bias_random_walk: float            # rad/s/sqrt(s)
+    vibration_accel_amplitude: float         # m/s^2 at max rotor speed (rotor imbalance)
+    vibration_gyro_amplitude: float          # rad/s at max rotor speed
 
 
 @dataclasses.dataclass(frozen=True)
 class MocapParams:
-    rate: float = 200.0               # Hz
-    latency: float = 0.005            # s
-    position_noise_std: float = 0.0005      # m, white, per axis
-    attitude_noise_std: float = 0.002       # rad, white rotation vector, per axis
+    rate: float               # Hz
+    latency: float            # s
+    position_noise_std: float      # m, white, per axis
+    attitude_noise_std: float       # rad, white rotation vector, per axis
 
 
 @dataclasses.dataclass(frozen=True)
 class RotorSensorParams:
-    rate: float = 100.0               # Hz (ESC telemetry is slower than the loop)
-    latency: float = 0.0              # s
-    noise_std: float = 1.0            # rad/s, white
+    rate: float               # Hz (ESC telemetry is slower than the loop)
+    latency: float              # s
+    noise_std: float            # rad/s, white
 
 
 @dataclasses.dataclass(frozen=True)
 class GroundTruthParams:
-    rate: float = 200.0               # Hz; for metrics only, never for control
+    rate: float               # Hz; for metrics only, never for control
 
 
 @dataclasses.dataclass(frozen=True)
 class CrashParams:
-    max_tilt_deg: float = 75.0        # angle between body z and world z
-    max_touchdown_speed: float = 1.5  # m/s, vertical speed at a ground contact after take-off
-    takeoff_clearance: float = 0.05   # m, feet above the ground that counts as airborne
-    max_distance: float = 100.0       # m from the world origin (divergence)
-    max_speed: float = 30.0           # m/s (divergence)
-    max_angular_rate: float = 40.0    # rad/s (divergence)
+    max_tilt_deg: float        # angle between body z and world z
+    max_touchdown_speed: float  # m/s, vertical speed at a ground contact after take-off
+    takeoff_clearance: float   # m, feet above the ground that counts as airborne
+    max_distance: float       # m from the world origin (divergence)
+    max_speed: float           # m/s (divergence)
+    max_angular_rate: float    # rad/s (divergence)
 
 
 @dataclasses.dataclass(frozen=True)
 class StartParams:
-    x: float = 0.0                    # m
-    y: float = 0.0                    # m
-    height: float = 0.0               # m of the feet above the ground (0: standing on it)
-    yaw_deg: float = 0.0
-    rotors_at_hover: bool = False     # start with rotors at the true hover speeds (else idle)
+    x: float                    # m
+    y: float                    # m
+    height: float               # m of the feet above the ground (0: standing on it)
+    yaw_deg: float
+    rotors_at_hover: bool     # start with rotors at the true hover speeds (else idle)
 
 
 @dataclasses.dataclass(frozen=True)
 class FrameParams:
     """Simulator-only geometry (collision / visuals); the dynamics is the Vehicle's."""
-    gear_height: float = 0.20         # m, body origin above the feet's contact points
-    gear_radius: float = 0.22         # m, horizontal distance of the 4 feet from the centre
-    propeller_radius: float = 0.165   # m (13 in propellers), visual only
+    gear_height: float         # m, body origin above the feet's contact points
+    gear_radius: float         # m, horizontal distance of the 4 feet from the centre
+    propeller_radius: float   # m (13 in propellers), visual only
 
 
 @dataclasses.dataclass(frozen=True)
@@ -100,11 +113,11 @@ class WindParams:
     v_wind = mean + n(t), n a first-order Gauss-Markov (Ornstein-Uhlenbeck) process
     per axis: n_{k+1} = a n_k + sigma sqrt(1 - a^2) xi,  a = exp(-dt / T).
     """
-    velocity: tuple = (0.0, 0.0, 0.0)      # m/s, mean wind (world)
-    turbulence_std: float = 0.0            # m/s, stationary std of n per axis
-    turbulence_time_constant: float = 0.5  # s, T
-    drag_coefficient: float = 0.3          # N s/m, k_d (linear in the air-relative velocity)
-    torque_std: float = 0.0                # N m, stationary std of the random torque per axis
+    velocity: tuple      # m/s, mean wind (world)
+    turbulence_std: float            # m/s, stationary std of n per axis
+    turbulence_time_constant: float  # s, T
+    drag_coefficient: float          # N s/m, k_d (linear in the air-relative velocity)
+    torque_std: float                # N m, stationary std of the random torque per axis
 
 
 @dataclasses.dataclass(frozen=True)
@@ -118,22 +131,27 @@ class Payload:
 
 @dataclasses.dataclass(frozen=True)
 class SimParams:
-    seed: int = 0
-    physics: PhysicsParams = PhysicsParams()
-    imu: ImuParams = ImuParams()
-    mocap: MocapParams = MocapParams()
-    rotor_sensor: RotorSensorParams = RotorSensorParams()
-    ground_truth: GroundTruthParams = GroundTruthParams()
-    crash: CrashParams = CrashParams()
-    start: StartParams = StartParams()
-    frame: FrameParams = FrameParams()
-    wind: WindParams = WindParams()
-    payloads: tuple = ()                    # tuple[Payload, ...]
-    mismatch: dict = dataclasses.field(default_factory=dict)  # for Vehicle.perturbed
-    noise_enabled: bool = True              # master switch: False = every sensor exact
+    seed: int
+    physics: PhysicsParams
+    imu: ImuParams
+    mocap: MocapParams
+    rotor_sensor: RotorSensorParams
+    ground_truth: GroundTruthParams
+    crash: CrashParams
+    start: StartParams
+    frame: FrameParams
+    wind: WindParams
+    payloads: tuple                         # tuple[Payload, ...]
+    mismatch: dict                          # for Vehicle.perturbed
+    noise_enabled: bool                     # master switch: False = every sensor exact
 
     def without_noise(self) -> "SimParams":
         return dataclasses.replace(self, noise_enabled=False)
+
+
+_GROUPS = {"physics": PhysicsParams, "imu": ImuParams, "mocap": MocapParams, "rotor_sensor": RotorSensorParams,
+           "ground_truth": GroundTruthParams, "crash": CrashParams, "start": StartParams, "frame": FrameParams,
+           "wind": WindParams}
 
 
 # --------------------------------------------------------------------------- flat schema
@@ -210,52 +228,81 @@ _PAYLOAD_LISTS = {
 }
 _MAX_PAYLOADS = 8
 
+#: parameters of sim_node itself (clock protocol, start-up, frames, fault injection)
+NODE_FIELDS = (
+    Field("clock_mode", "str", "lockstep | realtime (DESIGN.md Time)", choices=("lockstep", "realtime")),
+    Field("duration", "float", "sim time after which the simulation stops; 0 runs until shutdown", "s", 0.0, None),
+    Field("vehicle_file", "str", "nominal vehicle description YAML ('' = tdcqp_core config/tilthex.yaml); "
+          "the scenario's mismatch.* perturbs it"),
+    Field("lockstep.wait_for_horizon", "bool", "on NMPC ticks also wait for the horizon of that tick"),
+    Field("lockstep.nmpc_period", "float", "NMPC period (ticks whose time is a multiple of it)", "s", 0.0, 10.0,
+          lo_open=True),
+    Field("lockstep.resend_period", "float", "wall time without progress before the current tick is re-sent",
+          "s", 0.0, 1e3, lo_open=True),
+    Field("lockstep.horizon_gaps", "float[]", "[start, end, ...] s of sim time in which lockstep does not wait "
+          "for mpc/horizon (the NMPC is known to be silent: an injected stall or kill; [] = none)", "s"),
+    Field("startup.timeout", "float", "wall time to wait for the controllers before giving up", "s", 0.0, None,
+          lo_open=True),
+    Field("startup.min_imu_subscribers", "int", "start once this many nodes listen to imu", "", 0, 1000),
+    Field("startup.settle", "float", "wall time the controllers must have been present before tick 1", "s",
+          0.0, 1e3),
+    Field("startup.wait_for_start", "bool", "hold tick 0 until std_srvs/Trigger ~/start is called (e.g. once a "
+          "recorder has matched every publisher)"),
+    Field("command_max_lead", "float", "a rotor_speed_cmd stamped more than this ahead of the sim time is "
+          "rejected (not applied, not a lockstep answer), counted and logged", "s", 0.0, 1e3),
+    Field("command_max_age", "float", "a rotor_speed_cmd stamped more than this behind the sim time is "
+          "rejected, counted and logged", "s", 0.0, 1e3),
+    Field("clock_rate", "float", "rate of /clock (the physics rate divided by a whole number); every use_sim_time "
+          "node takes each /clock message, the 1 kHz topics carry their own stamps", "Hz", 0.0, 1e5, lo_open=True),
+    Field("realtime.sched_fifo_priority", "int", "realtime: run the clock thread under SCHED_FIFO at this "
+          "priority (1-99; needs CAP_SYS_NICE or root; 0 = off, normal scheduling)", "", 0, 99),
+    Field("frame_id.world", "str", "frame of mocap/pose and ground_truth"),
+    Field("frame_id.body", "str", "frame of the body"),
+    Field("frame_id.imu", "str", "frame of the IMU"),
+    Field("fault.imu_nan", "float[]", "fault injection: [start, end, ...] s of sim time whose IMU samples are NaN "
+          "([] = off)", "s"),
+    Field("fault.mocap_dropout", "float[]", "fault injection: [start, end, ...] s of sim time without mocap/pose "
+          "([] = off)", "s"),
+)
+NODE_NAMES = tuple(f.name for f in NODE_FIELDS)
+_DOC = "simulator parameter (hexa_sim.params; unit and meaning: config/sim.yaml)"
+
+
+def _field(name: str, kind: str, lo, hi, length) -> Field:
+    if kind == "str":
+        return Field(name, "str", _DOC, choices=tuple(lo))
+    if kind == "vec":
+        return Field(name, "float[]", _DOC, lo=lo, hi=hi, size=length, min_size=1 if length is None else 0)
+    return Field(name, kind, _DOC, lo=lo, hi=hi)
+
+
+#: every parameter of sim_node; all read-only while running (the physics is set up once)
+SPEC = Spec([_field(name, kind, lo, hi, length) for name, (_g, _f, kind, lo, hi, length) in _SCHEMA.items()]
+            + [_field(f"mismatch.{k}", kind, lo, hi, length) for k, (kind, lo, hi, length) in _MISMATCH.items()]
+            + [Field("payload.count", "int", "how many entries of the payload.* lists are used", "", 0, _MAX_PAYLOADS)]
+            + [Field(name, "float[]", _DOC, lo=lo, hi=hi) for name, (lo, hi) in _PAYLOAD_LISTS.items()]
+            + list(NODE_FIELDS))
+
 
 def parameter_names() -> list[str]:
-    """Every flat parameter name the simulator understands."""
-    return (list(_SCHEMA) + [f"mismatch.{k}" for k in _MISMATCH] + ["payload.count"] + list(_PAYLOAD_LISTS))
+    """Every flat parameter name of sim_node (the simulator's and the node's, NODE_NAMES)."""
+    return SPEC.names()
+
+
+@functools.lru_cache(maxsize=1)
+def _yaml_defaults() -> tuple:
+    from tdcqp_core.config import ros_parameters
+    return tuple(ros_parameters(default_params_file(), "sim_node").items())
+
+
+def yaml_defaults() -> dict:
+    """Every parameter of sim_node with its value in the package's config/sim.yaml."""
+    return dict(_yaml_defaults())
 
 
 # --------------------------------------------------------------------------- validation helpers
 def _fail(name: str, value: Any, allowed: str) -> None:
     raise ValueError(f"sim parameter '{name}' = {value!r}: {allowed}")
-
-
-def _as_float(name: str, value: Any, lo: float, hi: float) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        _fail(name, value, f"must be a number in [{lo}, {hi}]")
-    x = float(value)
-    if not (math.isfinite(x) and lo <= x <= hi):
-        _fail(name, value, f"must be a finite number in [{lo}, {hi}]")
-    return x
-
-
-def _as_vec(name: str, value: Any, lo: float, hi: float, length: int | None) -> tuple:
-    if not isinstance(value, (list, tuple)):
-        _fail(name, value, f"must be a list of {length or 'n'} numbers in [{lo}, {hi}]")
-    if length is not None and len(value) != length:
-        _fail(name, value, f"must have exactly {length} entries")
-    return tuple(_as_float(f"{name}[{i}]", v, lo, hi) for i, v in enumerate(value))
-
-
-def _convert(name: str, value: Any, kind: str, lo, hi, length):
-    if kind == "float":
-        return _as_float(name, value, lo, hi)
-    if kind == "int":
-        if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
-            _fail(name, value, f"must be an integer in [{lo}, {hi}]")
-        return int(value)
-    if kind == "bool":
-        if not isinstance(value, bool):
-            _fail(name, value, "must be true or false")
-        return value
-    if kind == "str":
-        if value not in lo:
-            _fail(name, value, f"must be one of {list(lo)}")
-        return value
-    if kind == "vec":
-        return _as_vec(name, value, lo, hi, length)
-    raise AssertionError(kind)
 
 
 def _check_rate(name: str, rate: float, dt: float) -> None:
@@ -266,60 +313,47 @@ def _check_rate(name: str, rate: float, dt: float) -> None:
 
 
 # --------------------------------------------------------------------------- public
-def sim_params_from_dict(d: dict, allow_unknown: bool = False) -> SimParams:
-    """Validate a flat ROS-parameter dict and build SimParams (missing keys: defaults)."""
+def checked_values(d: dict, allow_unknown: bool = False) -> dict:
+    """sim.yaml < d, every parameter of SPEC checked and converted."""
     if not isinstance(d, dict):
         raise ValueError(f"sim parameters must be a mapping, got {type(d).__name__}")
-    known = set(parameter_names())
-    unknown = sorted(k for k in d if k not in known and k not in _ROS_KEYS)
-    if unknown and not allow_unknown:
-        raise ValueError(f"unknown sim parameter(s) {unknown}; known: {sorted(known)}")
+    if allow_unknown:
+        d = {k: v for k, v in d.items() if k in SPEC}
+    return SPEC.complete(yaml_defaults(), d, ignore=_ROS_KEYS)
 
-    defaults = SimParams()
+
+def sim_params_from_dict(d: dict, allow_unknown: bool = False) -> SimParams:
+    """Validate a flat ROS-parameter dict and build SimParams (missing keys: config/sim.yaml)."""
+    v = checked_values(d, allow_unknown)
     groups: dict[str, dict] = {}
     top: dict[str, Any] = {}
-    for name, (group, field, kind, lo, hi, length) in _SCHEMA.items():
-        if name not in d:
-            continue
-        value = _convert(name, d[name], kind, lo, hi, length)
+    for name, (group, field, *_rest) in _SCHEMA.items():
         if group is None:
-            top[field] = value
+            top[field] = v[name]
         else:
-            groups.setdefault(group, {})[field] = value
-    built = {g: dataclasses.replace(getattr(defaults, g), **kw) for g, kw in groups.items()}
+            groups.setdefault(group, {})[field] = v[name]
+    built = {g: _GROUPS[g](**kw) for g, kw in groups.items()}
 
     mismatch: dict[str, Any] = {}
-    for key, (kind, lo, hi, length) in _MISMATCH.items():
-        name = f"mismatch.{key}"
-        if name in d:
-            v = _convert(name, d[name], kind, lo, hi, length)
-            if kind == "vec":
-                if key == "tilt_deg" and len(v) < 1:
-                    _fail(name, d[name], "needs 1 entry (all rotors) or one per rotor")
-                v = list(v)
-            if v != _MISMATCH_IDENTITY[key]:
-                mismatch[key] = v
+    for key, (kind, _lo, _hi, _length) in _MISMATCH.items():
+        x = v[f"mismatch.{key}"]
+        x = list(x) if kind == "vec" else x
+        if x != _MISMATCH_IDENTITY[key]:
+            mismatch[key] = x
     if "tilt_deg" in mismatch and len(mismatch["tilt_deg"]) == 1:
         mismatch["tilt_deg"] = mismatch["tilt_deg"][0]
 
-    payloads = []
-    count = d.get("payload.count", 0)
-    if isinstance(count, bool) or not isinstance(count, int) or not 0 <= count <= _MAX_PAYLOADS:
-        _fail("payload.count", count, f"must be an integer in [0, {_MAX_PAYLOADS}]")
-    lists = {}
-    for name, (lo, hi) in _PAYLOAD_LISTS.items():
-        raw = d.get(name, [Payload.radius] * count if name == "payload.radius" else [])
-        vals = _as_vec(name, raw, lo, hi, None)
+    count = v["payload.count"]
+    lists = {name: v[name] for name in _PAYLOAD_LISTS}
+    for name, vals in lists.items():
         if len(vals) < count:
-            _fail(name, raw, f"needs at least payload.count = {count} entries")
-        lists[name] = vals
-    for i in range(count):
-        payloads.append(Payload(mass=lists["payload.mass"][i], rope_length=lists["payload.rope_length"][i],
-                                anchor=(lists["payload.anchor_x"][i], lists["payload.anchor_y"][i],
-                                        lists["payload.anchor_z"][i]),
-                                radius=lists["payload.radius"][i]))
+            _fail(name, list(vals), f"needs at least payload.count = {count} entries")
+    payloads = tuple(Payload(mass=lists["payload.mass"][i], rope_length=lists["payload.rope_length"][i],
+                             anchor=(lists["payload.anchor_x"][i], lists["payload.anchor_y"][i],
+                                     lists["payload.anchor_z"][i]),
+                             radius=lists["payload.radius"][i]) for i in range(count))
 
-    p = dataclasses.replace(defaults, **top, **built, payloads=tuple(payloads), mismatch=mismatch)
+    p = SimParams(**top, **built, payloads=payloads, mismatch=mismatch)
     dt = p.physics.dt
     ticks_per_second = 1.0 / dt
     if abs(ticks_per_second - round(ticks_per_second)) > 1e-6:
@@ -331,6 +365,17 @@ def sim_params_from_dict(d: dict, allow_unknown: bool = False) -> SimParams:
         if pl.radius >= pl.rope_length:
             _fail("payload.radius", pl.radius, f"must be smaller than its rope_length {pl.rope_length}")
     return p
+
+
+def node_values(d: dict) -> dict:
+    """sim_node's own parameters (NODE_NAMES) of sim.yaml < d, checked; time windows as
+    ((start, end), ...)."""
+    from tdcqp_core.time_windows import time_windows
+    v = checked_values(d)
+    out = {k: v[k] for k in NODE_NAMES}
+    for name in ("lockstep.horizon_gaps", "fault.imu_nan", "fault.mocap_dropout"):
+        out[name] = time_windows(name, v[name])
+    return out
 
 
 def sim_params_to_dict(p: SimParams) -> dict:
@@ -362,11 +407,10 @@ def default_params_file():
 
 def default_sim_params() -> SimParams:
     """SimParams of config/sim.yaml (block `sim_node`)."""
-    from tdcqp_core.config import ros_parameters
-    return sim_params_from_dict(ros_parameters(default_params_file(), "sim_node"))
+    return sim_params_from_dict({})
 
 
 __all__ = ["SimParams", "PhysicsParams", "ImuParams", "MocapParams", "RotorSensorParams",
            "GroundTruthParams", "CrashParams", "StartParams", "FrameParams", "WindParams", "Payload",
            "sim_params_from_dict", "sim_params_to_dict", "default_sim_params", "default_params_file",
-           "parameter_names"]
+           "parameter_names", "SPEC", "NODE_NAMES", "node_values", "yaml_defaults"]

@@ -40,54 +40,17 @@ from sensor_msgs.msg import Imu
 from std_srvs.srv import Trigger
 
 from tdcqp_core import cdr, rosio
-from tdcqp_core.lockstep import NMPC_PERIOD, SimGate
+from tdcqp_core.lockstep import SimGate
 from tdcqp_core.rtclock import set_sched_fifo, wait_until
-from tdcqp_core.time_windows import in_windows, time_windows
-from tdcqp_core.node_util import (WRITER_DEPTH, flat_summary, RejectCounter, declare_parameters_from_defaults, diagnostic_array,
-                                  reject_unknown_overrides, run_node)
+from tdcqp_core.time_windows import in_windows
+from tdcqp_core.node_util import (WRITER_DEPTH, flat_summary, LiveParameters, RejectCounter, declare_spec,
+                                  diagnostic_array, run_node, watch_graph)
+from tdcqp_core.stamp_guard import StampGuard
 from tdcqp_core.vehicle import load_vehicle
 from tdcqp_msgs.msg import MpcHorizon, RotorSpeeds
 
-from hexa_sim.params import default_sim_params, sim_params_from_dict, sim_params_to_dict
+from hexa_sim.params import SPEC, node_values, sim_params_from_dict, yaml_defaults
 from hexa_sim.sim import HexaSim
-
-#: node-level parameters (the simulator's own are in config/sim.yaml)
-NODE_DEFAULTS = {
-    "clock_mode": "lockstep",          # lockstep | realtime
-    "duration": 0.0,                   # s of sim time, then stop (0: run until shut down)
-    "vehicle_file": "",                # vehicle YAML (empty: tdcqp_core's tilthex.yaml)
-    "lockstep.wait_for_horizon": True, # on NMPC ticks also wait for the horizon of that tick
-    "lockstep.nmpc_period": NMPC_PERIOD,  # s, NMPC period (ticks whose time is a multiple of it)
-    "startup.timeout": 120.0,   # s wall, to wait for the controllers before giving up
-    "startup.min_imu_subscribers": 1,    # start once this many nodes listen to imu (inner loop, recorder...)
-    "startup.settle": 0.5,      # s wall the controllers must have been present: discovery of every pair completes
-    "startup.wait_for_start": False,  # also wait for a call of the ~/start service (a recorder is ready)
-    "lockstep.resend_period": 1.0,     # s wall without progress -> re-send the current tick
-    "frame_id.world": "world",
-    "frame_id.body": "base_link",
-    "frame_id.imu": "imu_link",
-    "lockstep.horizon_gaps": [],       # [start, end, ...] s: do not wait for horizons (NMPC stalled / killed)
-    "fault.imu_nan": [],               # [start, end, ...] s: IMU samples carry NaN (fault injection)
-    "fault.mocap_dropout": [],         # [start, end, ...] s: no mocap/pose (fault injection)
-    "realtime.sched_fifo_priority": 0, # realtime clock thread under SCHED_FIFO at this priority (0: off)
-    "clock_rate": 100.0,               # Hz of /clock (README "Time": 1 kHz cost 0.25 CPU-s per sim-s)
-}
-NODE_DESCRIPTIONS = {
-    "clock_mode": "lockstep | realtime (DESIGN.md Time)",
-    "duration": "s of sim time after which the simulation stops; 0 runs until shutdown",
-    "vehicle_file": "nominal vehicle description YAML; the scenario's mismatch.* perturbs it",
-    "startup.wait_for_start": "hold tick 0 until std_srvs/Trigger ~/start is called (e.g. once a "
-                              "recorder has matched every publisher), besides the controllers",
-    "lockstep.horizon_gaps": "[start, end, ...] s of sim time in which lockstep does not wait for mpc/horizon "
-                             "(the NMPC is known to be silent: an injected stall or kill; [] = none)",
-    "fault.imu_nan": "fault injection: [start, end, ...] s of sim time whose IMU samples are NaN ([] = off)",
-    "fault.mocap_dropout": "fault injection: [start, end, ...] s of sim time without mocap/pose ([] = off)",
-    "clock_rate": "Hz at which /clock is published (the physics rate divided by a whole number); every "
-                  "use_sim_time node takes each /clock message, the 1 kHz topics carry their own stamps",
-    "realtime.sched_fifo_priority": "realtime: run the clock thread under SCHED_FIFO at this priority "
-                                    "(1-99; needs CAP_SYS_NICE or root; 0 = off, normal scheduling)",
-}
-
 
 STATE_WAITING, STATE_RUNNING, STATE_FINISHED, STATE_CRASHED, STATE_FAILED = (
     "waiting", "running", "finished", "crashed", "failed")
@@ -103,31 +66,17 @@ def _qos(depth=10):
 class SimNode(Node):
     def __init__(self, **kwargs):
         super().__init__("sim_node", **kwargs)
-        sim_defaults = sim_params_to_dict(default_sim_params())  # every simulator parameter, config/sim.yaml
-        overlap = set(sim_defaults) & set(NODE_DEFAULTS)
-        assert not overlap, overlap
-        node_p = declare_parameters_from_defaults(self, NODE_DEFAULTS, NODE_DESCRIPTIONS)
-        sim_p = declare_parameters_from_defaults(self, sim_defaults)
-        reject_unknown_overrides(self, {**node_p, **sim_p})
-        if node_p["clock_mode"] not in ("lockstep", "realtime"):
-            raise ValueError(f"parameter clock_mode = {node_p['clock_mode']!r}; allowed: lockstep, realtime")
-        if not node_p["duration"] >= 0.0:
-            raise ValueError(f"parameter duration = {node_p['duration']}; allowed: >= 0")
-        if not node_p["lockstep.nmpc_period"] > 0.0:
-            raise ValueError("parameter lockstep.nmpc_period must be > 0")
-        self.p = node_p
-        self.horizon_gaps = time_windows("lockstep.horizon_gaps", node_p["lockstep.horizon_gaps"])
-        self.fault_imu_nan = time_windows("fault.imu_nan", node_p["fault.imu_nan"])
-        self.fault_mocap_dropout = time_windows("fault.mocap_dropout", node_p["fault.mocap_dropout"])
-        self.params = sim_params_from_dict(sim_p)
+        values = declare_spec(self, SPEC, yaml_defaults())       # config/sim.yaml < params files < -p
+        self.p = node_p = node_values(values)
+        self.horizon_gaps = node_p["lockstep.horizon_gaps"]
+        self.fault_imu_nan, self.fault_mocap_dropout = node_p["fault.imu_nan"], node_p["fault.mocap_dropout"]
+        self.params = sim_params_from_dict(values)
         nominal = load_vehicle(node_p["vehicle_file"] or None)
         self.sim = HexaSim(nominal, self.params, seed=self.params.seed)
         self.sim.reset()
         self.n_rotors = nominal.n_rotors
         self.dt = self.params.physics.dt
         self.nmpc_every = max(1, rosio.tick_of(node_p["lockstep.nmpc_period"], self.dt))
-        if not node_p["clock_rate"] > 0.0:
-            raise ValueError(f"parameter clock_rate = {node_p['clock_rate']}; allowed: > 0")
         self.clock_every = max(1, rosio.tick_of(1.0 / node_p["clock_rate"], self.dt))
         self.lockstep = node_p["clock_mode"] == "lockstep"
 
@@ -147,6 +96,12 @@ class SimNode(Node):
         self.create_service(Trigger, "~/start", self._on_start)
 
         self.rejects = RejectCounter(self.get_logger())
+        # a command's stamp against the sim time (issue 15.2); every parameter is read-only while running
+        self._cmd_guard = StampGuard(node_p["command_max_lead"], node_p["command_max_age"], monotonic=False)
+        self.live = LiveParameters(self, SPEC, values, lambda values: None)
+        self.graph = watch_graph(self, {
+            "rotor_speed_cmd": "the motors take every valid command, the last one received wins",
+            "mpc/horizon": "lockstep waits for a horizon of each NMPC tick from any of them"})
         self.k = 0                                   # index of the tick last published (sim time k dt)
         self.cmd = np.zeros(self.n_rotors)           # rad/s, applied until replaced
         # the lockstep protocol (tdcqp_core.lockstep): which stamps answer the tick last sent
@@ -191,7 +146,13 @@ class SimNode(Node):
             self.rejects.reject("rotor_speed_cmd", f"malformed message: {e}")
             return
         speeds = np.asarray(speeds, dtype=float)
-        tick = rosio.tick_of(sec + nanosec * 1e-9, self.dt)
+        stamp = sec + nanosec * 1e-9
+        why = self._cmd_guard.check(stamp, self.k * self.dt)
+        if why is not None:
+            # far in the past or the future: not this tick's answer (a stray publisher, a replay)
+            self.rejects.reject("rotor_speed_cmd", why)
+            return
+        tick = rosio.tick_of(stamp, self.dt)
         if not self.lockstep:
             with self._lock:
                 sent = self._imu_sent_wall.pop(tick, None)
@@ -205,7 +166,7 @@ class SimNode(Node):
     def _apply_cmd(self, tick: int, speeds: np.ndarray) -> None:
         if speeds.shape != (self.n_rotors,) or not np.all(np.isfinite(speeds)) or np.any(speeds < 0.0):
             # the motors keep their last valid command; in lockstep the tick still counts as answered
-            self.rejects.reject("rotor_speed_cmd", f"need {self.n_rotors} finite non-negative speeds, got {list(speeds)}")
+            self.rejects.reject("rotor_speed_cmd", "need {} finite non-negative speeds, got {}", self.n_rotors, speeds)
         else:
             self.cmd = speeds
         self.gate.on_command(tick)
@@ -421,6 +382,7 @@ class SimNode(Node):
             "crash_reason": self.sim.crash_reason if self.sim.crashed else "",
             "deadline_misses": self.deadline_misses, "ticks": self.ticks_stepped,
             "rejected": dict(self.rejects.counts),
+            "graph": dict(self.graph.counts), "parameters": dict(self.live.counts),
             "horizon_ticks_not_awaited": self.gate.horizon_ticks_not_awaited,
             "faults_injected": dict(self.faults_injected),
             "step_us_p50": float(np.percentile(steps, 50)) if steps.size else 0.0,
@@ -430,6 +392,7 @@ class SimNode(Node):
         }
 
     def publish_diagnostics(self) -> None:
+        self.graph.check()
         s = self.summary()
         level = {STATE_CRASHED: 2, STATE_FAILED: 2}.get(self.state, 0)
         msg = f"{self.state} at t={s['sim_time']:.3f} s" + (f": CRASH {s['crash_reason']}" if s["crashed"] else "")

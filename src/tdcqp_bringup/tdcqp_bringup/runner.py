@@ -389,7 +389,7 @@ def metrics_from_data(cfg: RunConfig, m, wall_start: float | None, bag: Path | N
     traj = cfg.trajectory()
     err = tracking_errors(m.truth_t, m.truth_p, m.truth_q, traj) if m.truth_t else {
         "rms_position_m": None, "rms_attitude_deg": None}
-    vehicle = load_vehicle(cfg.node_parameters("inner_node").get("nominal_vehicle_file") or None)
+    vehicle = load_vehicle(cfg.node_parameters("inner_node").get("vehicle_file") or None)
     tol = 1e-9 * vehicle.speed_max
     cmds = np.asarray(m.cmd_speeds) if m.cmd_speeds else np.zeros((0, vehicle.n_rotors))
     cmd_violations = int(np.sum(np.any((cmds < vehicle.speed_min - tol) | (cmds > vehicle.speed_max + tol), axis=1)))

@@ -74,8 +74,17 @@ class RunConfig:
         return params
 
     def trajectory(self):
-        """The desired trajectory the NMPC tracks (from the scenario)."""
-        return trajectory_from_dict(self.base_parameters("nmpc_node"))
+        """The desired trajectory the NMPC tracks (nmpc.yaml < scenario, as nmpc_node reads it).
+
+        nmpc.yaml holds every trajectory.* name (the defaults of all motion types), so the
+        merged set is read as the node reads it (names of other types ignored); the
+        scenario file's own names are checked strictly against its type (a typo, or a name
+        of another type, is an error)."""
+        merged = self.base_parameters("nmpc_node")
+        own = ros_parameters(self.scenario_file, "nmpc_node")
+        trajectory_from_dict({**{k: v for k, v in own.items() if k.startswith("trajectory.")},
+                              "trajectory.type": merged["trajectory.type"]})
+        return trajectory_from_dict(merged, strict=False)
 
     def sim_duration(self) -> float:
         return float(self.duration) if self.duration else float(self.trajectory().duration)

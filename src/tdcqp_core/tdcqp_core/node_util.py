@@ -1,10 +1,12 @@
-"""Small helpers shared by the nodes (rclpy): parameters from a dict of
-defaults with descriptors, throttled rejection counters, diagnostics.
+"""Small helpers shared by the nodes (rclpy): parameters declared from a
+tdcqp_core.param_spec.Spec with descriptors and an on-set callback, throttled
+rejection counters, diagnostics.
 
 Imported by nodes only; algorithms never import rclpy.
 """
 from __future__ import annotations
 
+import math
 import time
 
 from rcl_interfaces.msg import ParameterDescriptor
@@ -15,59 +17,244 @@ from rcl_interfaces.msg import ParameterDescriptor
 WRITER_DEPTH = 1000
 
 
-def declare_parameters_from_defaults(node, defaults: dict, descriptions: dict | None = None) -> dict:
-    """Declare one ROS parameter per (flat) key of `defaults`; return the values in
-    effect (defaults overridden by params files / command line).
+_ROS_TYPE = {"float": "DOUBLE", "int": "INTEGER", "bool": "BOOL", "str": "STRING",
+             "float[]": "DOUBLE_ARRAY", "str[]": "STRING_ARRAY"}
 
-    Types are dynamic (an int where a float is expected is fine): the core's
-    `*_params_from_dict` validates every value with a message naming it.  An
-    empty-list default is declared as a double array.
+
+def descriptor(field) -> ParameterDescriptor:
+    """The ParameterDescriptor of a tdcqp_core.param_spec.Field: fixed type (no dynamic
+    typing), description with unit, allowed values and live/read-only, and a
+    FloatingPointRange / IntegerRange for scalars so that rclpy itself refuses an
+    out-of-range set (an open lower bound is enforced by the on-set callback)."""
+    from rcl_interfaces.msg import FloatingPointRange, IntegerRange
+    from rclpy.parameter import Parameter
+    d = ParameterDescriptor(name=field.name, type=getattr(Parameter.Type, _ROS_TYPE[field.type]).value,
+                            description=field.summary(), dynamic_typing=False)
+    if field.type == "float" and (field.lo is not None or field.hi is not None):
+        lo = -math.inf if field.lo is None else float(field.lo)
+        hi = math.inf if field.hi is None else float(field.hi)
+        d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
+    elif field.type == "int" and field.lo is not None and field.hi is not None:
+        d.integer_range = [IntegerRange(from_value=int(field.lo), to_value=int(field.hi), step=0)]
+    if field.choices:
+        d.additional_constraints = f"one of: {field.allowed()}"
+    return d
+
+
+def _to_ros(field, value):
+    """A checked value as rclpy takes it (lists for arrays, floats for float fields)."""
+    if field.type == "float[]":
+        return [float(v) for v in value]
+    if field.type == "str[]":
+        return [str(v) for v in value]
+    if field.type == "float":
+        return float(value)
+    return value
+
+
+def declare_spec(node, spec, defaults: dict) -> dict:
+    """Declare every parameter of `spec` (tdcqp_core.param_spec.Spec) with its default from
+    `defaults` (the package's config YAML) and its descriptor; return the values in effect,
+    checked and converted (tuples for arrays).
+
+    A value given at start-up (params file, -p) is checked by the spec first, so a bad one
+    stops the node with the spec's message (ValueError) rather than rclpy's; an integer
+    where a float is declared is taken as that float (YAML `9` for `9.0`).  Unknown
+    overrides are an error (reject_unknown_overrides).
     """
     from rclpy.parameter import Parameter
-    descriptions = descriptions or {}
+    overrides = getattr(node, "_parameter_overrides", {})
+    reject_unknown_overrides(node, spec.names())
     values = {}
-    for name, default in defaults.items():
-        desc = ParameterDescriptor(description=descriptions.get(name, ""), dynamic_typing=True)
-        if isinstance(default, (list, tuple)) and len(default) == 0:
-            desc.dynamic_typing = False  # a typed declaration may not be dynamic
-            param = node.declare_parameter(name, Parameter.Type.DOUBLE_ARRAY, desc)
-            values[name] = list(param.value) if param.type_ != Parameter.Type.NOT_SET else []
-            continue
-        if isinstance(default, tuple):
-            default = list(default)
-        param = node.declare_parameter(name, default, desc)
-        v = param.value
-        values[name] = list(v) if hasattr(v, "__len__") and not isinstance(v, str) else v
+    for field in spec:
+        if field.name not in defaults:
+            raise ValueError(f"{node.get_name()}: parameter '{field.name}' has no default in the package's config file")
+        default = field.check(defaults[field.name])
+        if field.name in overrides:
+            given = overrides[field.name].value
+            if given is None and field.type.endswith("[]"):
+                given = []            # rcl reads `[]` in a params file as "not set"
+            given = field.check(given)
+            overrides[field.name] = Parameter(field.name, value=_to_ros(field, given))
+        desc = descriptor(field)
+        ros_default = _to_ros(field, default)
+        if isinstance(ros_default, list) and not ros_default:
+            param = node.declare_parameter(field.name, getattr(Parameter.Type, _ROS_TYPE[field.type]), desc)
+            value = param.value if param.type_ != Parameter.Type.NOT_SET else []
+        else:
+            value = node.declare_parameter(field.name, ros_default, desc).value
+        values[field.name] = field.check(list(value) if isinstance(value, (list, tuple)) or hasattr(value, "tolist")
+                                         else value)
     return values
 
 
-def reject_unknown_overrides(node, declared: dict) -> None:
+def reject_unknown_overrides(node, declared) -> None:
     """Raise ValueError if the user set parameters this node does not know."""
     overrides = node._parameter_overrides if hasattr(node, "_parameter_overrides") else {}
-    unknown = sorted(k for k in overrides if k not in declared and k != "use_sim_time")
+    known = set(declared) | {"use_sim_time", "start_type_description_service"}
+    unknown = sorted(k for k in overrides if k not in known and not k.startswith("qos_overrides."))
     if unknown:
         raise ValueError(f"{node.get_name()}: unknown parameter(s) {unknown}; known: {sorted(declared)}")
 
 
-class RejectCounter:
-    """Counts rejected inputs by reason and logs at most once per `period` s per reason."""
+class LiveParameters:
+    """The on-set-parameters callback of a node, from its Spec.
 
-    def __init__(self, logger, period: float = 1.0):
+    A runtime set (`ros2 param set`, the set_parameters service) of a `live` parameter is
+    checked by the Field and then by `build(values)`, the same rules as at start-up (a
+    ValueError refuses the whole set with its message); what `build` returns is handed to
+    the node by `take()` at its next tick boundary.  A set of any other parameter is
+    refused: "read-only while running: restart the node".  Integers given for float
+    parameters are taken as floats (pre-set callback), other type changes are refused by
+    rclpy (types are fixed).  Counters: `counts` (accepted, refused).
+    """
+
+    def __init__(self, node, spec, values: dict, build):
+        from tdcqp_core.param_spec import READ_ONLY_REASON
+        self.node, self.spec, self.values, self.build = node, spec, dict(values), build
+        self._read_only = READ_ONLY_REASON
+        self._pending = None
+        self.counts = {"accepted": 0, "refused": 0}
+        node.add_pre_set_parameters_callback(self._coerce)
+        node.add_on_set_parameters_callback(self._on_set)
+
+    def _coerce(self, params: list) -> list:
+        from rclpy.parameter import Parameter
+        out = []
+        for p in params:
+            f = self.spec.fields.get(p.name)
+            if f is not None and f.type == "float" and p.type_ == Parameter.Type.INTEGER:
+                p = Parameter(p.name, value=float(p.value))
+            elif f is not None and f.type == "float[]" and p.type_ == Parameter.Type.INTEGER_ARRAY:
+                p = Parameter(p.name, value=[float(v) for v in p.value])
+            out.append(p)
+        return out
+
+    def _refuse(self, reason: str):
+        from rcl_interfaces.msg import SetParametersResult
+        self.counts["refused"] += 1
+        self.node.get_logger().warning(f"parameter set refused: {reason}")
+        return SetParametersResult(successful=False, reason=reason)
+
+    def _on_set(self, params: list):
+        from rcl_interfaces.msg import SetParametersResult
+        changes = {}
+        for p in params:
+            if p.name == "use_sim_time":
+                continue                      # rclpy's own; never set by tdcqp at runtime
+            f = self.spec.fields.get(p.name)
+            if f is None or not f.live:
+                return self._refuse(f"parameter '{p.name}': {self._read_only}")
+            value = p.value
+            changes[p.name] = list(value) if hasattr(value, "tolist") or isinstance(value, (list, tuple)) else value
+        if not changes:
+            return SetParametersResult(successful=True)
+        try:
+            checked = self.spec.check(changes)
+            candidate = {**self.values, **checked}
+            built = self.build(candidate)
+        except ValueError as e:
+            return self._refuse(str(e))
+        self.values = candidate
+        self._pending = built
+        self.counts["accepted"] += 1
+        from tdcqp_core.param_spec import plain
+        self.node.get_logger().info("parameters set (applied at the next tick): " + ", ".join(
+            f"{k} = {plain(v)}" for k, v in checked.items()))
+        return SetParametersResult(successful=True)
+
+    def take(self):
+        """What `build` made of the latest accepted set, once (None if nothing new)."""
+        built, self._pending = self._pending, None
+        return built
+
+
+class RejectCounter:
+    """Counts rejected (or otherwise anomalous) inputs by reason and logs at most once per
+    `period` s per reason (WARN).
+
+    `reject(reason, detail, *values)`: `detail` may hold `{}` fields filled with `values`
+    printed as plain numbers (tdcqp_core.param_spec.plain: `nan`, `[1.0, 2.0]`, never
+    `np.float64(nan)`); the text is only built when a line is logged."""
+
+    def __init__(self, logger, period: float = 1.0, verb: str = "rejected"):
         self.logger = logger
         self.period = period
+        self.verb = verb
         self.counts: dict[str, int] = {}
         self._last: dict[str, float] = {}
 
-    def reject(self, reason: str, detail: str) -> None:
+    def reject(self, reason: str, detail: str, *values) -> None:
         self.counts[reason] = self.counts.get(reason, 0) + 1
         now = time.monotonic()
         if now - self._last.get(reason, -1e9) >= self.period:
             self._last[reason] = now
-            self.logger.warning(f"rejected {reason} (#{self.counts[reason]}): {detail}")
+            if values:
+                from tdcqp_core.param_spec import plain
+                detail = detail.format(*(plain(v) for v in values))
+            self.logger.warning(f"{self.verb} {reason} (#{self.counts[reason]}): {detail}")
 
     @property
     def total(self) -> int:
         return sum(self.counts.values())
+
+
+class GraphWatch:
+    """What a node sees of the graph around it that it cannot reject message by message.
+
+    * More than one publisher on a topic the node obeys (a second NMPC, a stray
+      `ros2 topic pub`): `check()` (called from the node's 1 s diagnostics timer) counts
+      it (`second_publisher.<topic>`) and warns, naming every publishing node, at most
+      every `period` s, and says how the node chooses between them (`policy`).
+    * /clock going backwards (use_sim_time nodes): an rclpy time-jump callback counts it
+      (`clock_backwards`) and warns with the two times.  The nodes' control runs on the
+      stamps of the messages that drive them (the IMU tick, the odometry), not on /clock,
+      so the vehicle is not affected; the count says that something is wrong.
+    """
+
+    def __init__(self, node, topics: dict, period: float = 10.0):
+        self.node = node
+        self.topics = dict(topics)            # topic -> policy text
+        self.period = period
+        self.counts: dict[str, int] = {}
+        self._last_warn: dict[str, float] = {}
+        self._jump_handle = None
+        if node.get_parameter("use_sim_time").value:
+            from rclpy.clock import JumpThreshold
+            from rclpy.duration import Duration
+            threshold = JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-1), on_clock_change=False)
+            self._jump_handle = node.get_clock().create_jump_callback(threshold, post_callback=self._on_jump)
+
+    def _on_jump(self, jump) -> None:
+        self.counts["clock_backwards"] = self.counts.get("clock_backwards", 0) + 1
+        dt = jump.delta.nanoseconds * 1e-9
+        now = self.node.get_clock().now().nanoseconds * 1e-9
+        self.node.get_logger().warning(
+            f"/clock jumped backwards by {-dt:.6f} s (to {now:.6f} s; #{self.counts['clock_backwards']}): "
+            f"a second clock publisher or a restarted simulator; control runs on message stamps")
+
+    def check(self) -> None:
+        for topic, policy in self.topics.items():
+            infos = self.node.get_publishers_info_by_topic(self._resolve(topic))
+            if len(infos) <= 1:
+                continue
+            key = f"second_publisher.{topic}"
+            self.counts[key] = self.counts.get(key, 0) + 1
+            now = time.monotonic()
+            if now - self._last_warn.get(key, -1e9) >= self.period:
+                self._last_warn[key] = now
+                names = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos)
+                self.node.get_logger().warning(f"{len(infos)} publishers on {topic}: {', '.join(names)}; {policy}")
+
+    def _resolve(self, topic: str) -> str:
+        return self.node.resolve_topic_name(topic)
+
+
+def watch_graph(node, topics) -> GraphWatch:
+    """GraphWatch for `topics` ({topic: policy} or a sequence: the default policy)."""
+    if not isinstance(topics, dict):
+        topics = {t: "each message passes the same checks and the newest stamp is used" for t in topics}
+    return GraphWatch(node, topics)
 
 
 def diagnostic_array(node, stamp, name: str, level: int, message: str, values: dict):

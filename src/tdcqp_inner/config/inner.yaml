@@ -1,13 +1,15 @@
 # Parameters of inner_node (tdcqp_inner): the 1 kHz inner loop of the paper, Sec. IV.
-# Flat names, scalar or homogeneous-list values (ROS 2 rules); validated by
-# tdcqp_inner.params.inner_params_from_dict.  Inputs u are squared rotor speeds in
+# Flat names, scalar or homogeneous-list values (ROS 2 rules).  The only place that
+# holds defaults: every parameter of inner_node is here; what each one means, its unit,
+# range and whether `ros2 param set` may change it in flight is tdcqp_inner.params.SPEC
+# (`ros2 param describe /inner_node k_p` shows it).  Inputs u are squared rotor speeds in
 # Hz^2 (tdcqp_core.units), the unit in which Table I holds.
 inner_node:
   ros__parameters:
     # --- loop ------------------------------------------------------------------
     inner_mode: tdcqp              # none | tdc (11) | tdcqp (14)-(18) | indi (13)
     rate: 1000.0                   # Hz, tick rate; the filters are designed for it
-    nominal_vehicle_file: ""       # '' = tdcqp_core config/tilthex.yaml (the nominal model (2))
+    vehicle_file: ""               # '' = tdcqp_core config/tilthex.yaml (the nominal model (2)); same name in every node
     odometry_rate: 100.0           # Hz, estimator odometry for the NMPC (on ticks that are multiples of its period)
     horizon_timeout: 0.05          # s: no new horizon by node 1's time + this -> follow the last one along
                                    # its later nodes (said, counted); past its last node -> hold hover
@@ -49,3 +51,19 @@ inner_node:
     estimator_position_noise: 0.0005   # m, mocap position noise per axis
     estimator_attitude_noise: 0.002    # rad, mocap attitude noise per axis
     estimator_history: 0.1         # s, late mocap samples up to this age are fused
+    # --- node: fusion timing, input guards, frames, fault injection -----------------
+    mocap_fusion_delay: 0.007      # s; a mocap sample stamped t is fused at the first tick >= t + this
+    lockstep: true                 # sim_node runs in lockstep: the tick after an NMPC tick waits for its horizon
+    lockstep.horizon_gaps: []      # [start, end, ...] s: sim_node's (the NMPC is known to be silent)
+    lockstep.nmpc_period: 0.01     # s: sim_node's
+    lockstep.horizon_timeout: 2.0  # s wall a tick waits for that horizon at most (logged, counted)
+    horizon_max_lead: 0.01         # s; a horizon stamped further ahead of the last IMU tick is rejected
+    horizon_max_age: 0.5           # s; a horizon stamped further behind the last IMU tick is rejected
+    horizon_max_offset: 1.0        # m; a horizon whose node 0 is further from the estimate is rejected
+    mocap_max_lead: 0.05           # s; a mocap sample stamped further ahead of the last IMU tick is rejected
+    imu_max_jump: 0.1              # s; a later IMU sample is rejected until 10 consistent ones confirm the jump
+    publish_status: true           # inner/status every tick
+    frame_id.world: world
+    frame_id.body: base_link
+    fault.cmd_nan: []              # [start, end, ...] s: publish NaN commands (fault injection)
+    fault.qp_fail: []              # [start, end, ...] s: the QP reports failure (fault injection)

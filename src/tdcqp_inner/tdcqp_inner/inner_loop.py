@@ -407,6 +407,24 @@ class InnerLoop:
         out.compute_time = time.perf_counter() - t_start + self._imu_time
         return out
 
+    # ------------------------------------------------------------------ live parameters
+    #: what a runtime parameter set changes (gains, weights, bounds, mode, QP); the state
+    #: (estimator, filters, u_prev, horizon, hover hold, counters) carries on, so a mode
+    #: switch is bumpless.  Parameters outside this (rate, filters, estimator, vehicle) are
+    #: read-only while running (tdcqp_inner.params.SPEC).
+    _LIVE_ATTRS = ("params", "mode", "u_min", "u_max", "u_min_vec", "u_max_vec", "_limit_tol", "u_hover",
+                   "gbar", "q2", "u2", "k_p", "k_v", "k_q", "k_omega", "qp", "_kp", "_kv", "_kq", "_kw",
+                   "_inv_gbar", "_tick_qp")
+
+    def apply_params(self, params: InnerParams, check_only: bool = False):
+        """Use `params` from the next step() on (the start-up rules apply: ValueError if
+        not valid for this vehicle, nothing changed then).  check_only: validate only."""
+        fresh = InnerLoop(self.vehicle, params)
+        if not check_only:
+            for name in self._LIVE_ATTRS:
+                setattr(self, name, getattr(fresh, name))
+        return fresh
+
 
 def _fused_filter(lpf: Butterworth2, lag: FirstOrderLag, n: int):
     """The filters of Sec. IV-D on one tick as one matrix: Y = M V.

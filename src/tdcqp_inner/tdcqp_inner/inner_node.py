@@ -29,41 +29,16 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu
 
 from tdcqp_core import cdr, rosio, units
-from tdcqp_core.lockstep import NMPC_PERIOD, FusionDelay, InnerGate
-from tdcqp_core.config import ros_parameters, share_file
-from tdcqp_core.time_windows import in_windows, time_windows
-from tdcqp_core.node_util import (WRITER_DEPTH, flat_summary, RejectCounter, declare_parameters_from_defaults, diagnostic_array,
-                                  reject_unknown_overrides, run_node)
+from tdcqp_core.lockstep import FusionDelay, InnerGate
+from tdcqp_core.time_windows import in_windows
+from tdcqp_core.node_util import (WRITER_DEPTH, flat_summary, LiveParameters, RejectCounter, declare_spec,
+                                  diagnostic_array, run_node, watch_graph)
+from tdcqp_core.stamp_guard import JumpGuard, StampGuard
 from tdcqp_core.vehicle import load_vehicle
 from tdcqp_msgs.msg import InnerLoopStatus, MpcHorizon, RotorSpeeds
 
 from tdcqp_inner.inner_loop import InnerLoop
-from tdcqp_inner.params import inner_params_from_dict
-
-#: node-level parameters (the loop's own, with rate, odometry_rate and the vehicle, are in config/inner.yaml)
-NODE_DEFAULTS = {
-    "mocap_fusion_delay": 0.007,        # s; a mocap sample stamped t is fused at the first tick >= t + this
-    "publish_status": True,             # inner/status every tick
-    "lockstep": True,                   # sim_node runs in lockstep: wait for the horizon it waited for
-    "lockstep.horizon_gaps": [],        # [start, end, ...] s: sim_node's (the NMPC is known to be silent)
-    "lockstep.nmpc_period": NMPC_PERIOD,  # s: sim_node's
-    "lockstep.horizon_timeout": 2.0,    # s wall a tick waits for that horizon at most (logged, counted)
-    "frame_id.world": "world",
-    "frame_id.body": "base_link",
-    "fault.cmd_nan": [],                # [start, end, ...] s: publish NaN commands (fault injection)
-    "fault.qp_fail": [],                # [start, end, ...] s: the QP reports failure (fault injection)
-}
-NODE_DESCRIPTIONS = {
-    "fault.cmd_nan": "fault injection: [start, end, ...] s of sim time in which rotor_speed_cmd carries NaN "
-                     "instead of the command ([] = off)",
-    "fault.qp_fail": "fault injection: [start, end, ...] s of sim time in which the QP reports failure and the "
-                     "inner loop's fallback (TDC (11) clipped to the bounds) runs ([] = off)",
-    "lockstep": "true when sim_node's clock_mode is lockstep: the tick after an NMPC tick waits until the "
-                "horizon the simulator waited for has arrived here too (repeatable separate-process runs)",
-    "lockstep.horizon_gaps": "sim_node's lockstep.horizon_gaps: windows in which no horizon is awaited",
-    "mocap_fusion_delay": "s; fuse a mocap sample at a fixed tick after its stamp so that lockstep runs "
-                          "are repeatable (must exceed the mocap latency)",
-}
+from tdcqp_inner.params import SPEC, inner_params_from_dict, node_values, yaml_defaults
 
 
 def _qos(depth=10):
@@ -73,17 +48,11 @@ def _qos(depth=10):
 class InnerNode(Node):
     def __init__(self, **kwargs):
         super().__init__("inner_node", **kwargs)
-        law_defaults = ros_parameters(share_file("tdcqp_inner", "config/inner.yaml"), "inner_node")
-        node_p = declare_parameters_from_defaults(self, NODE_DEFAULTS, NODE_DESCRIPTIONS)
-        law_p = declare_parameters_from_defaults(self, law_defaults)
-        reject_unknown_overrides(self, {**node_p, **law_p})
-        if not node_p["mocap_fusion_delay"] >= 0.0:
-            raise ValueError(f"parameter mocap_fusion_delay = {node_p['mocap_fusion_delay']}; allowed: >= 0")
-        self.p = node_p
-        self.fault_cmd_nan = time_windows("fault.cmd_nan", node_p["fault.cmd_nan"])
-        self.fault_qp_fail = time_windows("fault.qp_fail", node_p["fault.qp_fail"])
-        self.params = inner_params_from_dict(law_p)
-        self.vehicle = load_vehicle(self.params.nominal_vehicle_file or None)
+        values = declare_spec(self, SPEC, yaml_defaults())       # config/inner.yaml < params files < -p
+        self.p = node_p = node_values(values)
+        self.fault_cmd_nan, self.fault_qp_fail = node_p["fault.cmd_nan"], node_p["fault.qp_fail"]
+        self.params = inner_params_from_dict(values)
+        self.vehicle = load_vehicle(self.params.vehicle_file or None)
         self.loop = InnerLoop(self.vehicle, self.params)
         self.n_rotors = self.vehicle.n_rotors
         self.dt = 1.0 / self.params.rate
@@ -104,8 +73,15 @@ class InnerNode(Node):
         self.rejects = RejectCounter(self.get_logger())
         self._fusion = FusionDelay(node_p["mocap_fusion_delay"])
         self.gate = InnerGate(max(1, rosio.tick_of(node_p["lockstep.nmpc_period"], self.dt)), self.dt, node_p["lockstep"],
-                              time_windows("lockstep.horizon_gaps", node_p["lockstep.horizon_gaps"]),
-                              node_p["lockstep.horizon_timeout"])
+                              node_p["lockstep.horizon_gaps"], node_p["lockstep.horizon_timeout"])
+        # a horizon's stamp against the loop's clock (its latest IMU tick): issue 15.2
+        self._horizon_guard = StampGuard(node_p["horizon_max_lead"], node_p["horizon_max_age"])
+        self._mocap_guard = StampGuard(node_p["mocap_max_lead"], math.inf, monotonic=False)
+        self._imu_guard = JumpGuard(node_p["imu_max_jump"])
+        self._imu_jump_ticks = rosio.tick_of(node_p["imu_max_jump"], self.dt)
+        # ros2 param set: live parameters checked by the start-up rules, applied at the next tick
+        self.live = LiveParameters(self, SPEC, values, self._build_live)
+        self.graph = watch_graph(self, ("mpc/horizon",))
         self._last_imu = None
         self._last_tick = None
         self._cmd_encoder = cdr.RotorSpeedsEncoder(self.p["frame_id.body"], self.n_rotors)
@@ -132,9 +108,18 @@ class InnerNode(Node):
         q = rosio.quaternion_from_msg(msg.pose.orientation)
         n = float(np.linalg.norm(q))
         if not rosio.finite(p, q) or abs(n - 1.0) > 1e-3:
-            self.rejects.reject("mocap/pose", f"non-finite or non-unit pose p={p}, |q|={n}")
+            self.rejects.reject("mocap/pose", "non-finite or non-unit pose p={}, |q|={}", p, n)
             return
-        self._fusion.push(rosio.stamp_to_sec(msg.header.stamp), p, q / n)
+        if msg.header.frame_id != self.p["frame_id.world"]:
+            self.rejects.reject("mocap/pose", "frame_id {} is not the world frame {}", msg.header.frame_id,
+                                self.p["frame_id.world"])
+            return
+        t = rosio.stamp_to_sec(msg.header.stamp)
+        why = self._mocap_guard.check(t, None if self._last_tick is None else self._last_tick * self.dt)
+        if why is not None and self._last_tick is not None:
+            self.rejects.reject("mocap/pose", why)
+            return
+        self._fusion.push(t, p, q / n)
 
     def _on_horizon(self, msg: MpcHorizon) -> None:
         # its arrival releases a tick held for it (valid or not: the simulator took it)
@@ -166,7 +151,23 @@ class InnerNode(Node):
         except ValueError as e:
             self.rejects.reject("mpc/horizon", str(e))
             return
-        self.loop.on_horizon(h)
+        if msg.header.frame_id != self.p["frame_id.world"]:
+            self.rejects.reject("mpc/horizon", "frame_id {} is not the world frame {}", msg.header.frame_id,
+                                self.p["frame_id.world"])
+            return
+        now = None if self._last_tick is None else self._last_tick * self.dt
+        why = self._horizon_guard.check(h.t0, now)
+        if why is None and self.loop.estimator.valid:
+            # the NMPC starts from this loop's estimate: node 0 far from it is not a plan to follow
+            off = float(np.linalg.norm(h.states[0, :3] - self.loop.estimate().p))
+            if off > self.p["horizon_max_offset"]:
+                why = (f"node 0 at {off:.3f} m from the estimated position "
+                       f"(allowed: {self.p['horizon_max_offset']} m)")
+        if why is not None:
+            self.rejects.reject("mpc/horizon", why)
+            return
+        if not self.loop.on_horizon(h):
+            self.rejects.reject("mpc/horizon", f"stamp {h.t0:.6f} s: not taken by the loop")
 
     def _on_imu(self, raw: bytes) -> None:
         try:
@@ -186,9 +187,14 @@ class InnerNode(Node):
             else:
                 self.rejects.reject("imu", f"stamp {t:.6f} s is older than the last tick")
             return
+        if self._last_tick is not None and tick - self._last_tick > self._imu_jump_ticks:
+            why = self._imu_guard.check(t, self._last_tick * self.dt)
+            if why is not None:
+                self.rejects.reject("imu", why)
+                return
         f, w = np.array(f), np.array(w)
         if not rosio.finite(f, w):
-            self.rejects.reject("imu", f"non-finite sample f={f}, w={w}")
+            self.rejects.reject("imu", "non-finite sample f={}, w={}", f, w)
             if self._last_imu is None:
                 return
             f, w = self._last_imu  # hold the last good sample for this tick: the loop must still answer
@@ -197,6 +203,8 @@ class InnerNode(Node):
 
     # --- the tick -----------------------------------------------------------
     def _tick(self, t: float, tick: int, f: np.ndarray, w: np.ndarray) -> None:
+        if self.live._pending is not None:
+            self._apply_live(self.live.take())
         w0 = time.perf_counter()
         self.loop.on_imu(t, f, w)
         for sample in self._fusion.due(t):
@@ -241,11 +249,28 @@ class InnerNode(Node):
         publisher.publish(msg)
         self.published[name] += 1
 
+    # --- ros2 param set ------------------------------------------------------------
+    def _build_live(self, values: dict):
+        """The start-up rules on a runtime set (LiveParameters): the loop's parameters and
+        the node's, checked; the InnerLoop built for them (not yet in use)."""
+        params = inner_params_from_dict(values)
+        return params, node_values(values), self.loop.apply_params(params, check_only=True)
+
+    def _apply_live(self, built) -> None:
+        """At a tick boundary: the new parameters replace the old; the loop's filters,
+        estimate and last input carry on (a mode switch is bumpless)."""
+        params, node_p, _ = built
+        self.loop.apply_params(params)
+        self.params, self.p = params, node_p
+        self._horizon_guard.max_lead, self._horizon_guard.max_age = node_p["horizon_max_lead"], node_p["horizon_max_age"]
+        self._mocap_guard.max_lead = node_p["mocap_max_lead"]
+
     def summary(self) -> dict:
         c = np.asarray(self._compute[-20000:]) * 1e6
         return {"mode": self.params.inner_mode, "ticks": self.ticks, "qp_failures": self.qp_failures,
                 "published": dict(self.published),
                 "hover_ticks": self.hover_ticks, "rejected": dict(self.rejects.counts),
+                "graph": dict(self.graph.counts), "parameters": dict(self.live.counts),
                 "loop": dict(self.loop.counters), "estimator": dict(self.loop.estimator.counters),
                 "mocap_lost": self.loop._mocap_lost, "faults_injected": dict(self.faults_injected),
                 "lockstep": {**self.gate.counters, "mocap_late": self._fusion.late},
@@ -253,6 +278,7 @@ class InnerNode(Node):
                 "tick_us_p99": float(np.percentile(c, 99)) if c.size else 0.0}
 
     def publish_diagnostics(self) -> None:
+        self.graph.check()
         s = self.summary()
         flat = flat_summary(s)
         c = self.loop.counters

@@ -1,18 +1,23 @@
-"""Inner-loop parameters: one flat, validated parameter set (ROS 2 params-file shaped).
+"""Inner-loop parameters: the spec of every parameter of inner_node, and the validated
+parameter set of the loop.
 
-The file is src/tdcqp_inner/config/inner.yaml (node `inner_node`).  ROS 2 parameters
-are flat names with scalar or homogeneous-list values, so these are too.
+The values are in src/tdcqp_inner/config/inner.yaml (node `inner_node`), the only place
+that holds defaults; `SPEC` (tdcqp_core.param_spec) says for each one its type, unit,
+range, size and whether it may be set while the loop runs (`live`).
 
-    inner_params_from_dict(d) -> InnerParams   # every value checked, clear ValueError
+    inner_params_from_dict(d) -> InnerParams   # inner.yaml < d, every value checked
     default_inner_params()    -> InnerParams   # the package's inner.yaml
+    node_values(d)            -> dict          # the node's own (non-loop) parameters, checked
 
 Units: gains of Table I as the paper gives them, inputs u in Hz^2 (tdcqp_core.units).
 """
 from __future__ import annotations
 
 import dataclasses
-import math
-from typing import Any
+import functools
+
+from tdcqp_core.param_spec import Field, Spec
+from tdcqp_core.time_windows import time_windows
 
 MODES = ("none", "tdc", "tdcqp", "indi")
 QP_INITIAL_GUESSES = ("cold", "warm")
@@ -20,55 +25,139 @@ QP_INITIAL_GUESSES = ("cold", "warm")
 #: keys a ROS node always has that are not inner-loop parameters (accepted, ignored)
 _ROS_KEYS = {"use_sim_time", "start_type_description_service"}
 
+_INF = None   # unbounded above
+SPEC = Spec([
+    # --- loop -------------------------------------------------------------
+    Field("inner_mode", "str", "the law: none (NMPC input), tdc (11), tdcqp (14)-(18), indi (13); "
+          "switched bumplessly in flight", choices=MODES, live=True),
+    Field("rate", "float", "tick rate; the filters are designed for it", "Hz", 0.0, 1e5, lo_open=True),
+    Field("vehicle_file", "str", "nominal vehicle description YAML ('' = tdcqp_core config/tilthex.yaml)"),
+    Field("odometry_rate", "float", "estimate published for the NMPC", "Hz", 0.0, 1e5, lo_open=True),
+    Field("horizon_timeout", "float", "no new horizon by node 1's time + this: follow the last one", "s",
+          0.0, 10.0, live=True),
+    Field("mocap_timeout", "float", "without a mocap sample fused: IMU-only estimate", "s", 0.0, 10.0, live=True),
+    Field("idle_before_first_horizon", "bool", "rotors at u_min until the first horizon"),
+    # --- Table I gains (TDC-QP) ---------------------------------------------
+    Field("gbar_fxy", "float[]", "Gbar of (7), force x, y", "1/(kg Hz^2)", 0.0, _INF, lo_open=True, size=2, live=True),
+    Field("gbar_fz", "float", "Gbar of (7), force z", "1/(kg Hz^2)", 0.0, _INF, lo_open=True, live=True),
+    Field("gbar_tau", "float[]", "Gbar of (7), torques", "1/(kg m^2 Hz^2)", 0.0, _INF, lo_open=True, size=3,
+          live=True),
+    Field("tdc_gbar_tau", "float[]", "Gbar of (7), torques, mode tdc (Sec. V-C)", "1/(kg m^2 Hz^2)", 0.0, _INF,
+          lo_open=True, size=3, live=True),
+    Field("k_p", "float[]", "K_p of (12)", "1/s^2", 0.0, 1e4, size=3, live=True),
+    Field("k_q", "float[]", "K_q of (12)", "1/s^2", 0.0, 1e4, size=3, live=True),
+    Field("k_v", "float[]", "K_v of (12)", "1/s", 0.0, 1e4, size=3, live=True),
+    Field("k_omega", "float[]", "K_omega of (12)", "1/s", 0.0, 1e4, size=3, live=True),
+    Field("q2", "float[]", "diag Q_2 of (14a)", "", 0.0, _INF, lo_open=True, size=6, live=True),
+    Field("u2", "float[]", "diag U_2 of (14a), one per rotor", "1/Hz^4", 0.0, _INF, min_size=6, live=True),
+    Field("lpf_cutoff", "float", "f of Table I: 2nd-order Butterworth on every feedback signal", "Hz",
+          0.0, _INF, lo_open=True),
+    Field("actuator_time_constant", "float", "tau_1 of Table I: A(z)", "s", 0.0, 10.0, lo_open=True),
+    # --- input bounds (17) ----------------------------------------------------
+    Field("use_vehicle_u_bounds", "bool", "u_min/u_max from the nominal vehicle's speed limits", live=True),
+    Field("u_min", "float", "lower input bound (17) if use_vehicle_u_bounds is false, inside the vehicle's",
+          "Hz^2", 0.0, 1e9, live=True),
+    Field("u_max", "float", "upper input bound (17) if use_vehicle_u_bounds is false, inside the vehicle's",
+          "Hz^2", 0.0, 1e9, live=True),
+    # --- QP (ProxQP dense, box constraints) ------------------------------------
+    Field("qp_eps_abs", "float", "ProxQP absolute tolerance on the scaled problem", "", 1e-14, 1.0),
+    Field("qp_eps_rel", "float", "ProxQP relative tolerance", "", 0.0, 1.0),
+    Field("qp_max_iter", "int", "ProxQP iterations", "", 1, 100000),
+    Field("qp_initial_guess", "str", "cold: no initial guess; warm: the previous result", choices=QP_INITIAL_GUESSES),
+    Field("qp_reset_proximal", "bool", "rho, mu_in back to their defaults every tick"),
+    Field("qp_check_duality_gap", "bool", "ProxQP duality-gap check"),
+    Field("qp_polish", "bool", "exact active-set KKT check / refinement of the answer"),
+    Field("qp_polish_max_iter", "int", "polish iterations", "", 0, 1000),
+    Field("qp_skip_unconstrained", "bool", "no bound active at the unconstrained minimiser: it is the answer"),
+    Field("qp_warm_active_set", "bool", "a bound active on the last tick: try its active set first"),
+    # --- estimator ---------------------------------------------------------------
+    Field("estimator_accel_noise", "float", "IMU accelerometer white noise per sample", "m/s^2", 0.0, 100.0),
+    Field("estimator_gyro_noise", "float", "gyro white noise per sample", "rad/s", 0.0, 10.0),
+    Field("estimator_gyro_bias_walk", "float", "gyro bias random walk", "rad/s/sqrt(s)", 0.0, 10.0),
+    Field("estimator_accel_walk", "float", "unmodelled acceleration (tuning)", "m/s^2/sqrt(s)", 0.0, 1000.0),
+    Field("estimator_position_noise", "float", "mocap position noise per axis", "m", 0.0, 10.0, lo_open=True),
+    Field("estimator_attitude_noise", "float", "mocap attitude noise per axis", "rad", 0.0, 3.0, lo_open=True),
+    Field("estimator_history", "float", "late mocap samples up to this age are fused", "s", 0.0, 10.0),
+    # --- node (inner_node itself, not the loop) ----------------------------------
+    Field("mocap_fusion_delay", "float", "a mocap sample stamped t is fused at the first tick >= t + this "
+          "(lockstep runs repeatable; must exceed the mocap latency)", "s", 0.0, 10.0),
+    Field("lockstep", "bool", "true when sim_node's clock_mode is lockstep: the tick after an NMPC tick waits "
+          "until the horizon the simulator waited for has arrived here too (repeatable separate-process runs)"),
+    Field("lockstep.horizon_gaps", "float[]", "sim_node's lockstep.horizon_gaps: [start, end, ...] s of sim time "
+          "in which no horizon is awaited ([] = none)", "s"),
+    Field("lockstep.nmpc_period", "float", "sim_node's: NMPC period", "s", 0.0, 10.0, lo_open=True),
+    Field("lockstep.horizon_timeout", "float", "wall time a tick waits for that horizon at most (logged, counted)",
+          "s", 0.0, 1e3, lo_open=True),
+    Field("horizon_max_lead", "float", "a horizon stamped more than this ahead of the last IMU tick is "
+          "rejected (a stamp from the future would lock out the NMPC)", "s", 0.0, 1e3, live=True),
+    Field("horizon_max_age", "float", "a horizon stamped more than this before the last IMU tick is "
+          "rejected (too old to follow)", "s", 0.0, 1e3, lo_open=True, live=True),
+    Field("horizon_max_offset", "float", "a horizon whose node 0 is further than this from the estimated "
+          "position is rejected (the NMPC starts from the estimate)", "m", 0.0, 1e3, lo_open=True, live=True),
+    Field("mocap_max_lead", "float", "a mocap sample stamped more than this ahead of the last IMU tick is "
+          "rejected (it would block the fusion buffer)", "s", 0.0, 1e3, live=True),
+    Field("imu_max_jump", "float", "an IMU sample more than this after the last tick is rejected until "
+          "10 consistent samples confirm the jump (one far-future stamp would lock the loop out)", "s",
+          0.0, 1e3, lo_open=True),
+    Field("publish_status", "bool", "inner/status every tick", live=True),
+    Field("frame_id.world", "str", "frame of the odometry pose"),
+    Field("frame_id.body", "str", "frame of the body (odometry twist, commands)"),
+    Field("fault.cmd_nan", "float[]", "fault injection: [start, end, ...] s of sim time in which rotor_speed_cmd "
+          "carries NaN instead of the command ([] = off)", "s"),
+    Field("fault.qp_fail", "float[]", "fault injection: [start, end, ...] s of sim time in which the QP reports "
+          "failure and the fallback (TDC (11) clipped to the bounds) runs ([] = off)", "s"),
+])
+#: parameters of the node itself (not of InnerParams)
+NODE_NAMES = ("mocap_fusion_delay", "lockstep", "lockstep.horizon_gaps", "lockstep.nmpc_period",
+              "lockstep.horizon_timeout", "horizon_max_lead", "horizon_max_age", "horizon_max_offset", "mocap_max_lead", "imu_max_jump",
+              "publish_status", "frame_id.world",
+              "frame_id.body", "fault.cmd_nan", "fault.qp_fail")
+PARAMETER_NAMES = tuple(n for n in SPEC.names() if n not in NODE_NAMES)
+
 
 @dataclasses.dataclass(frozen=True)
 class InnerParams:
-    """All parameters of the inner loop (defaults = Table I, TDC-QP column)."""
+    """All parameters of the inner loop (values: config/inner.yaml; meaning: SPEC)."""
 
-    # --- loop -------------------------------------------------------------
-    inner_mode: str = "tdcqp"              # none | tdc | tdcqp | indi
-    rate: float = 1000.0                   # Hz, tick rate (filters are designed for it)
-    nominal_vehicle_file: str = ""         # '' = tdcqp_core config/tilthex.yaml (node use)
-    odometry_rate: float = 1000.0          # Hz, estimator odometry publication (node use)
-    horizon_timeout: float = 0.05          # s, a horizon not replaced by its node-1 time + this is late
-    mocap_timeout: float = 0.05            # s without a mocap sample fused: IMU-only estimate, said
-    idle_before_first_horizon: bool = True  # on the ground before take-off: rotors at u_min
-    # --- Table I gains (TDC-QP) ---------------------------------------------
-    gbar_fxy: tuple = (0.003, 0.003)
-    gbar_fz: float = 0.0006
-    gbar_tau: tuple = (0.03, 0.03, 0.03)
-    tdc_gbar_tau: tuple = (0.015, 0.015, 0.015)   # mode tdc (paper Sec. V-C)
-    k_p: tuple = (9.0, 9.0, 9.0)
-    k_q: tuple = (9.0, 9.0, 9.0)
-    k_v: tuple = (4.242, 4.242, 4.242)
-    k_omega: tuple = (4.242, 4.242, 4.242)
-    q2: tuple = (1.0,) * 6                 # diag Q_2 of (14a)
-    u2: tuple = (1e-8,) * 6                # diag U_2 of (14a), one per rotor
-    lpf_cutoff: float = 5.0                # Hz, f of Table I (2nd-order Butterworth)
-    actuator_time_constant: float = 0.02   # s, tau_1 of Table I (A(z))
-    # --- input bounds (17) ----------------------------------------------------
-    use_vehicle_u_bounds: bool = True      # u_min/u_max from the nominal vehicle's speed limits
-    u_min: float = 400.0                   # Hz^2, used if use_vehicle_u_bounds is false
-    u_max: float = 11025.0                 # Hz^2, used if use_vehicle_u_bounds is false
-    # --- QP (ProxQP dense, box constraints) ------------------------------------
-    qp_eps_abs: float = 1e-4               # on the scaled problem (see README); polish -> exact
-    qp_eps_rel: float = 0.0
-    qp_max_iter: int = 50
-    qp_initial_guess: str = "cold"         # cold: NO_INITIAL_GUESS; warm: previous result
-    qp_reset_proximal: bool = True         # re-set rho/mu_in to their defaults every tick
-    qp_check_duality_gap: bool = False
-    qp_polish: bool = True                 # exact active-set check/refinement of the answer
-    qp_polish_max_iter: int = 12
-    qp_skip_unconstrained: bool = True     # exact shortcut when no bound is active (see README)
-    qp_warm_active_set: bool = True        # exact shortcut in saturation: last tick's active set, KKT-checked
-    # --- estimator (match the simulator's / the hardware's sensors) ------------
-    estimator_accel_noise: float = 0.05        # m/s^2, IMU accelerometer white noise, per sample
-    estimator_gyro_noise: float = 0.003        # rad/s, gyro white noise, per sample
-    estimator_gyro_bias_walk: float = 1e-4     # rad/s/sqrt(s), gyro bias random walk (tuning)
-    estimator_accel_walk: float = 0.5          # m/s^2/sqrt(s), unmodelled acceleration (tuning)
-    estimator_position_noise: float = 0.0005   # m, mocap position noise per axis
-    estimator_attitude_noise: float = 0.002    # rad, mocap attitude noise per axis
-    estimator_history: float = 0.1             # s, buffer for late (latent) mocap samples
+    inner_mode: str
+    rate: float
+    vehicle_file: str
+    odometry_rate: float
+    horizon_timeout: float
+    mocap_timeout: float
+    idle_before_first_horizon: bool
+    gbar_fxy: tuple
+    gbar_fz: float
+    gbar_tau: tuple
+    tdc_gbar_tau: tuple
+    k_p: tuple
+    k_q: tuple
+    k_v: tuple
+    k_omega: tuple
+    q2: tuple
+    u2: tuple
+    lpf_cutoff: float
+    actuator_time_constant: float
+    use_vehicle_u_bounds: bool
+    u_min: float
+    u_max: float
+    qp_eps_abs: float
+    qp_eps_rel: float
+    qp_max_iter: int
+    qp_initial_guess: str
+    qp_reset_proximal: bool
+    qp_check_duality_gap: bool
+    qp_polish: bool
+    qp_polish_max_iter: int
+    qp_skip_unconstrained: bool
+    qp_warm_active_set: bool
+    estimator_accel_noise: float
+    estimator_gyro_noise: float
+    estimator_gyro_bias_walk: float
+    estimator_accel_walk: float
+    estimator_position_noise: float
+    estimator_attitude_noise: float
+    estimator_history: float
 
     @property
     def dt(self) -> float:
@@ -80,123 +169,32 @@ class InnerParams:
         return tuple(self.gbar_fxy) + (self.gbar_fz,) + tuple(tau)
 
 
-# --------------------------------------------------------------------------- flat schema
-# name: (kind, lo, hi, size) -- kind in float | int | bool | str | vec; for str, lo is the
-# tuple of allowed values; ranges are closed [lo, hi] unless noted in _OPEN_LO.
-_INF = math.inf
-_SCHEMA: dict[str, tuple] = {
-    "inner_mode": ("str", MODES, None, None),
-    "rate": ("float", 1.0, 1e5, None),
-    "nominal_vehicle_file": ("path", None, None, None),
-    "odometry_rate": ("float", 1.0, 1e5, None),
-    "horizon_timeout": ("float", 0.0, 10.0, None),
-    "mocap_timeout": ("float", 0.0, 10.0, None),
-    "idle_before_first_horizon": ("bool", None, None, None),
-    "gbar_fxy": ("vec", 0.0, _INF, 2),
-    "gbar_fz": ("float", 0.0, _INF, None),
-    "gbar_tau": ("vec", 0.0, _INF, 3),
-    "tdc_gbar_tau": ("vec", 0.0, _INF, 3),
-    "k_p": ("vec", 0.0, 1e4, 3),
-    "k_q": ("vec", 0.0, 1e4, 3),
-    "k_v": ("vec", 0.0, 1e4, 3),
-    "k_omega": ("vec", 0.0, 1e4, 3),
-    "q2": ("vec", 0.0, _INF, 6),
-    "u2": ("vec", 0.0, _INF, -6),     # negative size: at least |size| (one per rotor)
-    "lpf_cutoff": ("float", 0.0, _INF, None),
-    "actuator_time_constant": ("float", 0.0, 10.0, None),
-    "use_vehicle_u_bounds": ("bool", None, None, None),
-    "u_min": ("float", 0.0, 1e9, None),
-    "u_max": ("float", 0.0, 1e9, None),
-    "qp_eps_abs": ("float", 1e-14, 1.0, None),
-    "qp_eps_rel": ("float", 0.0, 1.0, None),
-    "qp_max_iter": ("int", 1, 100000, None),
-    "qp_initial_guess": ("str", QP_INITIAL_GUESSES, None, None),
-    "qp_reset_proximal": ("bool", None, None, None),
-    "qp_check_duality_gap": ("bool", None, None, None),
-    "qp_polish": ("bool", None, None, None),
-    "qp_polish_max_iter": ("int", 0, 1000, None),
-    "qp_skip_unconstrained": ("bool", None, None, None),
-    "qp_warm_active_set": ("bool", None, None, None),
-    "estimator_accel_noise": ("float", 0.0, 100.0, None),
-    "estimator_gyro_noise": ("float", 0.0, 10.0, None),
-    "estimator_gyro_bias_walk": ("float", 0.0, 10.0, None),
-    "estimator_accel_walk": ("float", 0.0, 1000.0, None),
-    "estimator_position_noise": ("float", 0.0, 10.0, None),
-    "estimator_attitude_noise": ("float", 0.0, 3.0, None),
-    "estimator_history": ("float", 0.0, 10.0, None),
-}
-#: parameters that must be strictly positive (lower bound excluded)
-_OPEN_LO = {"rate", "odometry_rate", "gbar_fxy", "gbar_fz", "gbar_tau", "tdc_gbar_tau", "q2",
-            "lpf_cutoff", "actuator_time_constant", "estimator_position_noise",
-            "estimator_attitude_noise"}
-
-PARAMETER_NAMES = tuple(_SCHEMA)
+@functools.lru_cache(maxsize=1)
+def _yaml_defaults() -> tuple:
+    from tdcqp_core.config import ros_parameters, share_file
+    return tuple(ros_parameters(share_file("tdcqp_inner", "config/inner.yaml"), "inner_node").items())
 
 
-def _range_text(name: str, lo, hi) -> str:
-    left = "(" if name in _OPEN_LO else "["
-    return f"{left}{lo}, {hi}]"
+def yaml_defaults() -> dict:
+    """Every parameter of inner_node with its value in the package's config/inner.yaml."""
+    return dict(_yaml_defaults())
 
 
-def _check_float(name: str, value: Any, lo: float, hi: float) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValueError(f"parameter '{name}' must be a number in {_range_text(name, lo, hi)}, got {value!r}")
-    x = float(value)
-    ok = math.isfinite(x) or (x == _INF and hi == _INF)
-    if name in _OPEN_LO:
-        ok = ok and lo < x <= hi
-    else:
-        ok = ok and lo <= x <= hi
-    if not ok:
-        raise ValueError(f"parameter '{name}' = {value!r} out of range; allowed: {_range_text(name, lo, hi)}")
-    return x
-
-
-def _convert(name: str, value: Any):
-    kind, lo, hi, size = _SCHEMA[name]
-    if kind == "float":
-        return _check_float(name, value, lo, hi)
-    if kind == "int":
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ValueError(f"parameter '{name}' must be an integer in [{lo}, {hi}], got {value!r}")
-        if not lo <= value <= hi:
-            raise ValueError(f"parameter '{name}' = {value} out of range; allowed: [{lo}, {hi}]")
-        return int(value)
-    if kind == "bool":
-        if not isinstance(value, bool):
-            raise ValueError(f"parameter '{name}' must be true or false, got {value!r}")
-        return value
-    if kind == "str":
-        if not isinstance(value, str) or value not in lo:
-            raise ValueError(f"parameter '{name}' = {value!r}; allowed: {', '.join(lo)}")
-        return value
-    if kind == "path":
-        if not isinstance(value, str):
-            raise ValueError(f"parameter '{name}' must be a string (a file path, or '' for the default)")
-        return value
-    # vec
-    if not isinstance(value, (list, tuple)):
-        raise ValueError(f"parameter '{name}' must be a list of numbers, got {value!r}")
-    if size > 0 and len(value) != size:
-        raise ValueError(f"parameter '{name}' needs exactly {size} entries, got {len(value)}")
-    if size < 0 and len(value) < -size:
-        raise ValueError(f"parameter '{name}' needs at least {-size} entries (one per rotor), got {len(value)}")
-    return tuple(_check_float(name, v, lo, hi) for v in value)
+def checked_values(d: dict) -> dict:
+    """inner.yaml < d, every parameter of SPEC checked (unknown names are an error)."""
+    if not isinstance(d, dict):
+        raise ValueError(f"inner parameters must be a mapping, got {type(d).__name__}")
+    return SPEC.complete(yaml_defaults(), d, ignore=_ROS_KEYS)
 
 
 def inner_params_from_dict(d: dict) -> InnerParams:
     """Validate a flat parameter dict (the `ros__parameters` of inner.yaml) into InnerParams.
 
-    Missing keys take the defaults (Table I); unknown keys, wrong types, list sizes or
-    out-of-range values raise ValueError naming the parameter and the allowed range.
+    Missing keys take the values of config/inner.yaml; unknown keys, wrong types, list
+    sizes or out-of-range values raise ValueError naming the parameter and what is allowed.
     """
-    if not isinstance(d, dict):
-        raise ValueError(f"inner parameters must be a mapping, got {type(d).__name__}")
-    unknown = sorted(set(d) - set(_SCHEMA) - _ROS_KEYS)
-    if unknown:
-        raise ValueError(f"unknown inner-loop parameter(s) {unknown}; allowed: {sorted(_SCHEMA)}")
-    kw = {name: _convert(name, value) for name, value in d.items() if name in _SCHEMA}
-    p = InnerParams(**kw)
+    v = checked_values(d)
+    p = InnerParams(**{k: v[k] for k in PARAMETER_NAMES})
     if not p.u_min < p.u_max:
         raise ValueError(f"parameters 'u_min' = {p.u_min} and 'u_max' = {p.u_max}: need 0 <= u_min < u_max [Hz^2]")
     nyquist = 0.5 * p.rate
@@ -206,10 +204,20 @@ def inner_params_from_dict(d: dict) -> InnerParams:
     return p
 
 
+def node_values(d: dict) -> dict:
+    """The node's own parameters (NODE_NAMES) of inner.yaml < d, checked; fault windows as
+    ((start, end), ...)."""
+    v = checked_values(d)
+    out = {k: v[k] for k in NODE_NAMES}
+    for name in ("fault.cmd_nan", "fault.qp_fail", "lockstep.horizon_gaps"):
+        out[name] = time_windows(name, v[name])
+    return out
+
+
 def inner_params_to_dict(p: InnerParams) -> dict:
     """The flat (ROS) form of `p`: lists for vectors."""
     out = {}
-    for name in _SCHEMA:
+    for name in PARAMETER_NAMES:
         v = getattr(p, name)
         out[name] = list(v) if isinstance(v, tuple) else v
     return out
@@ -217,10 +225,8 @@ def inner_params_to_dict(p: InnerParams) -> dict:
 
 def default_inner_params() -> InnerParams:
     """InnerParams of the package's config/inner.yaml (node `inner_node`)."""
-    from tdcqp_core.config import ros_parameters, share_file
-    path = share_file("tdcqp_inner", "config/inner.yaml")
-    return inner_params_from_dict(ros_parameters(path, "inner_node"))
+    return inner_params_from_dict({})
 
 
-__all__ = ["InnerParams", "MODES", "PARAMETER_NAMES", "inner_params_from_dict",
-           "inner_params_to_dict", "default_inner_params"]
+__all__ = ["InnerParams", "MODES", "SPEC", "NODE_NAMES", "PARAMETER_NAMES", "inner_params_from_dict",
+           "inner_params_to_dict", "default_inner_params", "node_values", "yaml_defaults", "checked_values"]

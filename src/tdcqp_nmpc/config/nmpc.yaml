@@ -2,6 +2,8 @@
 # Weights hold with the input u = w^2 in Hz^2 (see tdcqp_core/units.py and
 # src/tdcqp_nmpc/README.md); positions m, attitude error (4) dimensionless,
 # velocities m/s, rates rad/s.  Q_N = weights.terminal_scale * Q (paper: Q_N = Q).
+# The only place that holds defaults: every parameter of nmpc_node is here; meaning, unit,
+# range and live / read-only: tdcqp_nmpc.params.SPEC (`ros2 param describe`).
 nmpc_node:
   ros__parameters:
     # --- OCP (3a)-(3d) --------------------------------------------------------
@@ -31,9 +33,34 @@ nmpc_node:
     codegen.compiler: gcc
     codegen.flags: ["-O2"]
     # --- nominal vehicle (the model (2) the NMPC believes in) -----------------
-    vehicle.description: ""                        # "" = tdcqp_core/config/tilthex.yaml
-    # --- reference (a scenario file sets the rest: see tdcqp_core/trajectories.py) ---
+    vehicle_file: ""                               # "" = tdcqp_core/config/tilthex.yaml; same name in every node
+    # --- node -----------------------------------------------------------------
+    trigger: odometry                              # odometry (lockstep) | timer (100 Hz on sim time, realtime)
+    max_odometry_age: 0.05                         # s; an older estimate is not solved from (timer trigger)
+    odometry_max_lead: 0.1                         # s; an estimate stamped further ahead of /clock is rejected
+    frame_id.world: world
+    fault.stall: []                                # [start, end, ...] s: no solve, no horizon (fault injection)
+    fault.kill_at: -1.0                            # s: the process kills itself at this sim time (< 0: off)
+    fault.horizon_nan: []                          # [start, end, ...] s: publish horizons with NaN states
+    fault.horizon_bad_size: []                     # [start, end, ...] s: publish horizons one state short
+    # --- reference: a scenario file sets the motion (tdcqp_core/trajectories.py says what
+    # each name means; the names of the other motion types are ignored) ----------------
     trajectory.type: hover                         # hover | step | chirp | figure_eight
-    trajectory.duration: 20.0                      # s of the tracking phase
     trajectory.height: 1.0                         # m, z_bar
+    trajectory.origin: [0.0, 0.0]                  # m, x, y of the motion's centre
+    trajectory.takeoff_duration: 5.0               # s
+    trajectory.takeoff_hold: 2.0                   # s
+    trajectory.landing_hold: 1.0                   # s
+    trajectory.landing_duration: 5.0               # s
     trajectory.ground_height: 0.2                  # m, body origin standing on the ground (hexa_sim frame.gear_height)
+    trajectory.duration: 20.0                      # s of the tracking phase (hover, step, chirp)
+    trajectory.step_time: 1.0                      # s into tracking (step)
+    trajectory.step_offset: [0.0, 1.0, 0.0]        # m (step)
+    trajectory.amplitude: 1.0                      # m, A (chirp)
+    trajectory.peak_frequency: 0.4                 # Hz, f_m (chirp)
+    trajectory.axis: "y"                           # x | y | z (chirp); quoted: a bare y is a YAML 1.1 boolean
+    trajectory.radius_x: 1.0                       # m (figure_eight)
+    trajectory.radius_y: 1.0                       # m (figure_eight)
+    trajectory.period: 8.0                         # s per lap (figure_eight)
+    trajectory.laps: 2.0                           # (figure_eight)
+    trajectory.ramp_duration: 2.0                  # s (figure_eight)

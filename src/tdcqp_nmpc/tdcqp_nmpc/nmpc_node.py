@@ -35,37 +35,17 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from tdcqp_core import rosio
-from tdcqp_core.config import ros_parameters, share_file
 from tdcqp_core.horizon import STATUS_OK
-from tdcqp_core.time_windows import in_windows, time_windows
-from tdcqp_core.node_util import (WRITER_DEPTH, flat_summary, RejectCounter, declare_parameters_from_defaults, diagnostic_array,
-                                  reject_unknown_overrides, run_node)
-from tdcqp_core.trajectories import parameter_defaults, trajectory_from_dict
+from tdcqp_core.time_windows import in_windows
+from tdcqp_core.node_util import (WRITER_DEPTH, flat_summary, LiveParameters, RejectCounter, declare_spec,
+                                  diagnostic_array, run_node, watch_graph)
+from tdcqp_core.stamp_guard import StampGuard
+from tdcqp_core.trajectories import trajectory_from_dict
 from tdcqp_core.vehicle import load_vehicle
 from tdcqp_msgs.msg import MpcHorizon
 
-from tdcqp_nmpc.params import nmpc_params_from_dict
+from tdcqp_nmpc.params import FAULT_WINDOWS, SPEC, nmpc_params_from_dict, node_values, yaml_defaults
 from tdcqp_nmpc.solver import Nmpc
-
-#: node-level parameters (the OCP's, solver.rate_hz and vehicle.description are in config/nmpc.yaml)
-NODE_DEFAULTS = {
-    "trigger": "odometry",         # odometry | timer
-    "max_odometry_age": 0.05,      # s; an older estimate is not solved from (timer trigger)
-    "frame_id.world": "world",
-    "fault.stall": [],             # [start, end, ...] s: no solve, no horizon (fault injection)
-    "fault.kill_at": -1.0,         # s: the process kills itself at this sim time (< 0: off)
-    "fault.horizon_nan": [],       # [start, end, ...] s: publish horizons with NaN states
-    "fault.horizon_bad_size": [],  # [start, end, ...] s: publish horizons one state short
-}
-NODE_DESCRIPTIONS = {
-    "fault.stall": "fault injection: [start, end, ...] s of sim time without solve or horizon ([] = off)",
-    "fault.kill_at": "fault injection: s of sim time at which the process kills itself with SIGKILL (< 0 = off)",
-    "fault.horizon_nan": "fault injection: [start, end, ...] s of sim time whose horizons carry NaN ([] = off)",
-    "fault.horizon_bad_size": "fault injection: [start, end, ...] s of sim time whose horizons lack the last "
-                              "state ([] = off)",
-}
-FAULT_WINDOWS = ("fault.stall", "fault.horizon_nan", "fault.horizon_bad_size")
-
 
 def _qos(depth=10):
     return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
@@ -74,21 +54,14 @@ def _qos(depth=10):
 class NmpcNode(Node):
     def __init__(self, **kwargs):
         super().__init__("nmpc_node", **kwargs)
-        defaults = {**parameter_defaults(), **ros_parameters(share_file("tdcqp_nmpc", "config/nmpc.yaml"), "nmpc_node")}
-        node_p = declare_parameters_from_defaults(self, NODE_DEFAULTS, NODE_DESCRIPTIONS)
-        solver_p = declare_parameters_from_defaults(self, defaults)
-        reject_unknown_overrides(self, {**node_p, **solver_p})
-        if node_p["trigger"] not in ("odometry", "timer"):
-            raise ValueError(f"parameter trigger = {node_p['trigger']!r}; allowed: odometry, timer")
-        self.faults = {name[len("fault."):]: time_windows(name, node_p[name]) for name in FAULT_WINDOWS}
-        kill_at = node_p["fault.kill_at"]
-        if isinstance(kill_at, bool) or not isinstance(kill_at, (int, float)) or not math.isfinite(kill_at):
-            raise ValueError(f"parameter 'fault.kill_at' = {kill_at!r}; allowed: a finite number of s (< 0 = off)")
-        self.kill_at = float(kill_at)
-        self.params = nmpc_params_from_dict({k: v for k, v in solver_p.items() if not k.startswith("trajectory.")})
+        values = declare_spec(self, SPEC, yaml_defaults())       # config/nmpc.yaml < params files < -p
+        node_p = node_values(values)
+        self.faults = {name[len("fault."):]: node_p[name] for name in FAULT_WINDOWS}
+        self.kill_at = node_p["fault.kill_at"]
+        self.params = nmpc_params_from_dict(values)
         self.p = dict(node_p, period=1.0 / self.params.rate_hz)
-        self.vehicle = load_vehicle(solver_p.get("vehicle.description") or None)
-        self.trajectory = trajectory_from_dict(solver_p, strict=False)
+        self.vehicle = load_vehicle(self.params.vehicle_file or None)
+        self.trajectory = trajectory_from_dict(node_p["trajectory"], strict=False)
         self.nmpc = Nmpc(self.vehicle, self.params)
         self.nmpc.set_trajectory(self.trajectory)
 
@@ -97,6 +70,12 @@ class NmpcNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", _qos())
         self.create_subscription(Odometry, "odometry", self._on_odometry, _qos())
         self.rejects = RejectCounter(self.get_logger())
+        # ros2 param set: the weights (and max_odometry_age) live, checked by the start-up rules
+        self.live = LiveParameters(self, SPEC, values, self._build_live)
+        self.graph = watch_graph(self, ("odometry",))
+        # an estimate stamped ahead of /clock by more than odometry_max_lead is rejected
+        self._sim_time = bool(self.get_parameter("use_sim_time").value)
+        self._odom_guard = StampGuard(node_p["odometry_max_lead"], math.inf, monotonic=False)
         self._x = None
         self._t_x = None
         self._last_solved_tick = None
@@ -122,6 +101,11 @@ class NmpcNode(Node):
         except ValueError as e:
             self.rejects.reject("odometry", str(e))
             return
+        if self._sim_time:
+            why = self._odom_guard.check(t, self.get_clock().now().nanoseconds * 1e-9)
+            if why is not None:   # a stamp from the future would stop every later solve (issue 15.2)
+                self.rejects.reject("odometry", why)
+                return
         self._t_x, self._x = t, x
         if 0.0 <= self.kill_at <= t + 1e-6:
             self._die(t)
@@ -151,7 +135,16 @@ class NmpcNode(Node):
         self.get_logger().error(f"fault.kill_at = {self.kill_at} s reached (t = {t:.3f} s): killing this process")
         os.kill(os.getpid(), signal.SIGKILL)
 
+    def _build_live(self, values: dict):
+        params = nmpc_params_from_dict(values)
+        params.U_diag(self.vehicle.n_rotors)          # one weight or one per rotor: ValueError otherwise
+        return params, node_values(values)
+
     def _solve(self, t: float, x: np.ndarray, tick: int) -> None:
+        if self.live._pending is not None:           # a runtime set, at a solve boundary
+            self.params, node_p = self.live.take()
+            self.nmpc.set_weights(self.params)
+            self.p = dict(node_p, period=self.p["period"])
         if self.faults["stall"] and in_windows(t, self.faults["stall"]):
             if not self._stalled:
                 self.get_logger().warning(f"fault.stall: no horizon from t = {t:.3f} s")
@@ -187,11 +180,13 @@ class NmpcNode(Node):
     def summary(self) -> dict:
         s = np.asarray(self.solve_times[-20000:]) * 1e3
         return {"solves": self.solves, "failed": self.failed, "rejected": dict(self.rejects.counts),
+                "graph": dict(self.graph.counts), "parameters": dict(self.live.counts),
                 "published": dict(self.published), "faults_injected": dict(self.faults_injected),
                 "solve_ms_p50": float(np.percentile(s, 50)) if s.size else 0.0,
                 "solve_ms_p99": float(np.percentile(s, 99)) if s.size else 0.0}
 
     def publish_diagnostics(self) -> None:
+        self.graph.check()
         s = self.summary()
         flat = flat_summary(s)
         self.pub_diag.publish(diagnostic_array(self, self.get_clock().now().to_msg(), "tdcqp_nmpc",

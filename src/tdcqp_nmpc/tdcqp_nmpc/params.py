@@ -1,21 +1,32 @@
-"""NMPC parameters: one validated dataclass, read from config/nmpc.yaml (ROS params file).
+"""NMPC parameters: the spec of every parameter of nmpc_node (SPEC, tdcqp_core.param_spec)
+and one validated dataclass of the OCP's, read from config/nmpc.yaml (ROS params file), the
+only place that holds defaults.
 
 Names are flat, as ROS 2 parameters (`weights.position: [250.0, 250.0, 250.0]`).
 `nmpc_params_from_dict` validates every value and raises ValueError naming the
-parameter and its allowed range.  Keys outside the NMPC's own groups (weights.,
-horizon., solver., codegen., vehicle.) are ignored, so a node can pass its whole
-parameter dict (trajectory.* is read by tdcqp_core.trajectories.trajectory_from_dict).
+parameter and what is allowed.  The weights are live (`ros2 param set` in flight,
+applied to the next solve); the rest is read-only while the node runs.  trajectory.* is
+read by tdcqp_core.trajectories.trajectory_from_dict.
 """
 from __future__ import annotations
 
 import dataclasses
-import math
+import functools
 import os
 from pathlib import Path
 
 import numpy as np
 
-GROUPS = ("weights.", "horizon.", "solver.", "codegen.", "vehicle.")
+from tdcqp_core.param_spec import Field, Spec
+from tdcqp_core.time_windows import time_windows
+
+#: trajectory.* parameters the node declares (type only: trajectory_from_dict checks the values)
+TRAJECTORY_FIELDS = (("type", "str"), ("height", "float"), ("origin", "float[]"), ("takeoff_duration", "float"),
+                     ("takeoff_hold", "float"), ("landing_hold", "float"), ("landing_duration", "float"),
+                     ("ground_height", "float"), ("duration", "float"), ("step_time", "float"),
+                     ("step_offset", "float[]"), ("amplitude", "float"), ("peak_frequency", "float"),
+                     ("axis", "str"), ("radius_x", "float"), ("radius_y", "float"), ("period", "float"),
+                     ("laps", "float"), ("ramp_duration", "float"))
 MODES = ("rti", "converged")
 QP_SOLVERS = ("hpipm", "qrqp", "osqp")
 HPIPM_MODES = ("speed_abs", "speed", "balance", "robust")
@@ -24,8 +35,8 @@ CONVERGED_SOLVERS = ("ipopt", "fatrop")
 
 @dataclasses.dataclass(frozen=True)
 class NmpcParams:
-    """Weights and horizon (Table I, no defaults here: they come from the config file)
-    plus solver options (defaults given)."""
+    """Weights and horizon (Table I) plus solver options; values from config/nmpc.yaml
+    (no defaults here), meaning in SPEC."""
 
     q_position: tuple                        # Q_p diagonal
     q_attitude: tuple                        # Q_q diagonal (error vector of (4))
@@ -34,23 +45,23 @@ class NmpcParams:
     u_weight: tuple                          # U [1/Hz^4], length n_p (or 1: broadcast)
     N: int
     dt: float
-    terminal_scale: float = 1.0              # Q_N = terminal_scale * Q (paper: Q_N = Q)
-    mode: str = "rti"
-    rate_hz: float = 100.0
-    qp_solver: str = "hpipm"
-    hpipm_mode: str = "speed"
-    qp_max_iter: int = 50
-    qp_tol: float = 1e-6
-    initial_iterations: int = 5
-    converged_solver: str = "ipopt"
-    converged_max_iter: int = 200
-    converged_tol: float = 1e-8
-    max_failures: int = 5
-    codegen: bool = True
-    cache_dir: str = ""
-    compiler: str = "gcc"
-    compiler_flags: tuple = ("-O2",)
-    vehicle_description: str = ""
+    terminal_scale: float              # Q_N = terminal_scale * Q (paper: Q_N = Q)
+    mode: str
+    rate_hz: float
+    qp_solver: str
+    hpipm_mode: str
+    qp_max_iter: int
+    qp_tol: float
+    initial_iterations: int
+    converged_solver: str
+    converged_max_iter: int
+    converged_tol: float
+    max_failures: int
+    codegen: bool
+    cache_dir: str
+    compiler: str
+    compiler_flags: tuple
+    vehicle_file: str
 
     @property
     def Q_diag(self) -> np.ndarray:
@@ -79,122 +90,112 @@ class NmpcParams:
         return nmpc_params_from_dict(to_dict(p))
 
 
-# name -> (field, kind, spec)   kind: vec3 | vecpos | float | int | choice | bool | str | strlist
-_SPEC = {
-    "weights.position": ("q_position", "vec3", None),
-    "weights.attitude": ("q_attitude", "vec3", None),
-    "weights.velocity": ("q_velocity", "vec3", None),
-    "weights.angular_velocity": ("q_angular_velocity", "vec3", None),
-    "weights.input": ("u_weight", "vecpos", None),
-    "weights.terminal_scale": ("terminal_scale", "float", (0.0, 1e6)),
-    "horizon.nodes": ("N", "int", (2, 200)),
-    "horizon.dt": ("dt", "float", (1e-3, 1.0)),
-    "solver.mode": ("mode", "choice", MODES),
-    "solver.rate_hz": ("rate_hz", "float", (0.1, 1000.0)),
-    "solver.qp_solver": ("qp_solver", "choice", QP_SOLVERS),
-    "solver.hpipm_mode": ("hpipm_mode", "choice", HPIPM_MODES),
-    "solver.qp_max_iter": ("qp_max_iter", "int", (1, 1000)),
-    "solver.qp_tol": ("qp_tol", "float", (1e-12, 1e-1)),
-    "solver.initial_iterations": ("initial_iterations", "int", (1, 100)),
-    "solver.converged_solver": ("converged_solver", "choice", CONVERGED_SOLVERS),
-    "solver.converged_max_iter": ("converged_max_iter", "int", (1, 10000)),
-    "solver.converged_tol": ("converged_tol", "float", (1e-12, 1e-2)),
-    "solver.max_failures": ("max_failures", "int", (1, 1000)),
-    "codegen.enabled": ("codegen", "bool", None),
-    "codegen.cache_dir": ("cache_dir", "str", None),
-    "codegen.compiler": ("compiler", "str", None),
-    "codegen.flags": ("compiler_flags", "strlist", None),
-    "vehicle.description": ("vehicle_description", "str", None),
+def _w(name, what, unit, size=3, lo_open=False, min_size=0):
+    return Field(f"weights.{name}", "float[]", what, unit, 0.0, None, lo_open=lo_open, size=size,
+                 min_size=min_size, live=True)
+
+
+#: every parameter of nmpc_node (values: config/nmpc.yaml, the only defaults)
+SPEC = Spec([
+    _w("position", "Q_p of (3a)", "1/m^2"),
+    _w("attitude", "Q_q of (3a), on the error vector of (4)", ""),
+    _w("velocity", "Q_v of (3a)", "s^2/m^2"),
+    _w("angular_velocity", "Q_omega of (3a)", "s^2/rad^2"),
+    _w("input", "U of (3a) on u - u_hover, 1 or one per rotor", "1/Hz^4", size=None, lo_open=True, min_size=1),
+    Field("weights.terminal_scale", "float", "Q_N = terminal_scale * Q", "", 0.0, 1e6, live=True),
+    Field("horizon.nodes", "int", "N", "", 2, 200),
+    Field("horizon.dt", "float", "RK4 step and node spacing", "s", 1e-3, 1.0),
+    Field("solver.mode", "str", "rti: one Gauss-Newton SQP step; converged", choices=MODES),
+    Field("solver.rate_hz", "float", "call rate of the node", "Hz", 0.1, 1000.0),
+    Field("solver.qp_solver", "str", "RTI QP solver", choices=QP_SOLVERS),
+    Field("solver.hpipm_mode", "str", "HPIPM mode", choices=HPIPM_MODES),
+    Field("solver.qp_max_iter", "int", "QP interior-point iterations", "", 1, 1000),
+    Field("solver.qp_tol", "float", "QP residual tolerance", "", 1e-12, 1e-1),
+    Field("solver.initial_iterations", "int", "SQP steps on the first call / after a reset", "", 1, 100),
+    Field("solver.converged_solver", "str", "converged mode NLP solver", choices=CONVERGED_SOLVERS),
+    Field("solver.converged_max_iter", "int", "converged mode iterations", "", 1, 10000),
+    Field("solver.converged_tol", "float", "converged mode tolerance", "", 1e-12, 1e-2),
+    Field("solver.max_failures", "int", "consecutive failures before the warm start is reset to hover", "", 1, 1000),
+    Field("codegen.enabled", "bool", "compile the QP-data function to C (else casadi's VM)"),
+    Field("codegen.cache_dir", "str", "'' = $TDCQP_CACHE_DIR or ~/.cache/tdcqp/nmpc"),
+    Field("codegen.compiler", "str", "C compiler command"),
+    Field("codegen.flags", "str[]", "compiler flags"),
+    Field("vehicle_file", "str", "nominal vehicle description YAML ('' = tdcqp_core config/tilthex.yaml)"),
+    # --- the node ------------------------------------------------------------------
+    Field("trigger", "str", "odometry: solve on each estimate on the NMPC grid (lockstep); timer: 100 Hz on sim "
+          "time (realtime)", choices=("odometry", "timer")),
+    Field("max_odometry_age", "float", "an older estimate is not solved from (timer trigger)", "s", 0.0, 10.0,
+          live=True),
+    Field("odometry_max_lead", "float", "an estimate stamped more than this ahead of /clock is rejected (use_sim_time)",
+          "s", 0.0, 1e3, live=True),
+    Field("frame_id.world", "str", "frame of the horizon and the reference"),
+    Field("fault.stall", "float[]", "fault injection: [start, end, ...] s of sim time without solve or horizon "
+          "([] = off)", "s"),
+    Field("fault.kill_at", "float", "fault injection: s of sim time at which the process kills itself with "
+          "SIGKILL (< 0 = off)", "s", None, None),
+    Field("fault.horizon_nan", "float[]", "fault injection: [start, end, ...] s of sim time whose horizons carry "
+          "NaN ([] = off)", "s"),
+    Field("fault.horizon_bad_size", "float[]", "fault injection: [start, end, ...] s of sim time whose horizons "
+          "lack the last state ([] = off)", "s"),
+] + [Field(f"trajectory.{k}", kind, f"reference trajectory (tdcqp_core.trajectories.trajectory_from_dict "
+           f"checks it): {k}") for k, kind in TRAJECTORY_FIELDS])
+#: the OCP's parameters (NmpcParams), name -> field
+_FIELDS = {
+    "weights.position": "q_position", "weights.attitude": "q_attitude", "weights.velocity": "q_velocity",
+    "weights.angular_velocity": "q_angular_velocity", "weights.input": "u_weight",
+    "weights.terminal_scale": "terminal_scale", "horizon.nodes": "N", "horizon.dt": "dt",
+    "solver.mode": "mode", "solver.rate_hz": "rate_hz", "solver.qp_solver": "qp_solver",
+    "solver.hpipm_mode": "hpipm_mode", "solver.qp_max_iter": "qp_max_iter", "solver.qp_tol": "qp_tol",
+    "solver.initial_iterations": "initial_iterations", "solver.converged_solver": "converged_solver",
+    "solver.converged_max_iter": "converged_max_iter", "solver.converged_tol": "converged_tol",
+    "solver.max_failures": "max_failures", "codegen.enabled": "codegen", "codegen.cache_dir": "cache_dir",
+    "codegen.compiler": "compiler", "codegen.flags": "compiler_flags", "vehicle_file": "vehicle_file",
 }
-PARAMETER_NAMES = tuple(_SPEC)
-REQUIRED = ("weights.position", "weights.attitude", "weights.velocity", "weights.angular_velocity",
-            "weights.input", "horizon.nodes", "horizon.dt")
+PARAMETER_NAMES = tuple(_FIELDS)
+NODE_NAMES = ("trigger", "max_odometry_age", "odometry_max_lead", "frame_id.world", "fault.stall", "fault.kill_at",
+              "fault.horizon_nan", "fault.horizon_bad_size")
+FAULT_WINDOWS = ("fault.stall", "fault.horizon_nan", "fault.horizon_bad_size")
+_ROS_KEYS = {"use_sim_time", "start_type_description_service"}
 
 
-def _fail(name, value, allowed):
-    raise ValueError(f"NMPC parameter {name} = {value!r} invalid; allowed: {allowed}")
+@functools.lru_cache(maxsize=1)
+def _yaml_defaults() -> tuple:
+    from tdcqp_core.config import ros_parameters, share_file
+    return tuple(ros_parameters(share_file("tdcqp_nmpc", "config/nmpc.yaml"), "nmpc_node").items())
 
 
-def _convert(name, value, kind, spec):
-    if kind in ("vec3", "vecpos"):
-        allowed = "3 finite numbers >= 0" if kind == "vec3" else "1 or n_rotors finite numbers > 0"
-        if isinstance(value, (str, bytes)) or not hasattr(value, "__len__"):
-            _fail(name, value, allowed)
-        try:
-            a = np.asarray(value, float).reshape(-1)
-        except (TypeError, ValueError):
-            _fail(name, value, allowed)
-        if kind == "vec3" and (a.size != 3 or not np.all(np.isfinite(a)) or np.any(a < 0)):
-            _fail(name, value, allowed)
-        if kind == "vecpos" and (a.size < 1 or not np.all(np.isfinite(a)) or np.any(a <= 0)):
-            _fail(name, value, allowed)
-        return tuple(float(x) for x in a)
-    if kind == "float":
-        lo, hi = spec
-        if isinstance(value, bool):
-            _fail(name, value, f"a number in [{lo}, {hi}]")
-        try:
-            x = float(value)
-        except (TypeError, ValueError):
-            _fail(name, value, f"a number in [{lo}, {hi}]")
-        if not (math.isfinite(x) and lo <= x <= hi):
-            _fail(name, value, f"a number in [{lo}, {hi}]")
-        return x
-    if kind == "int":
-        lo, hi = spec
-        ok = isinstance(value, (int, np.integer)) and not isinstance(value, bool)
-        if isinstance(value, float) and value.is_integer():
-            ok, value = True, int(value)
-        if not ok or not lo <= int(value) <= hi:
-            _fail(name, value, f"an integer in [{lo}, {hi}]")
-        return int(value)
-    if kind == "choice":
-        v = str(value).strip().lower()
-        if v not in spec:
-            _fail(name, value, " | ".join(spec))
-        return v
-    if kind == "bool":
-        if not isinstance(value, (bool, np.bool_)):
-            _fail(name, value, "true | false")
-        return bool(value)
-    if kind == "str":
-        if not isinstance(value, str):
-            _fail(name, value, "a string")
-        return value
-    if kind == "strlist":
-        if isinstance(value, str) or not all(isinstance(s, str) for s in value):
-            _fail(name, value, "a list of strings")
-        return tuple(value)
-    raise AssertionError(kind)
+def yaml_defaults() -> dict:
+    """Every parameter of nmpc_node with its value in the package's config/nmpc.yaml."""
+    return dict(_yaml_defaults())
 
 
-def nmpc_params_from_dict(d: dict) -> NmpcParams:
-    """Validated NmpcParams from a flat dict.
+def nmpc_params_from_dict(d: dict, defaults: dict | None = None) -> NmpcParams:
+    """Validated NmpcParams from a flat dict: config/nmpc.yaml (or `defaults`) < d.
 
-    weights.{position,attitude,velocity,angular_velocity,input} and horizon.{nodes,dt}
-    are required (Table I lives in config/nmpc.yaml, not in code); the rest have defaults.
-    """
-    kw = {}
-    for key, value in d.items():
-        if not key.startswith(GROUPS):
-            continue
-        if key not in _SPEC:
-            raise ValueError(f"unknown NMPC parameter {key!r}; allowed: {', '.join(PARAMETER_NAMES)}")
-        field, kind, spec = _SPEC[key]
-        kw[field] = _convert(key, value, kind, spec)
-    missing = [name for name in REQUIRED if _SPEC[name][0] not in kw]
-    if missing:
-        raise ValueError(f"NMPC parameters missing: {', '.join(missing)} (see config/nmpc.yaml)")
-    p = NmpcParams(**kw)
+    Names outside SPEC are an error (typos), except the ROS node's own; a value is
+    checked by its Field (message naming the parameter and what is allowed)."""
+    v = SPEC.complete(yaml_defaults() if defaults is None else defaults, d, ignore=_ROS_KEYS)
+    p = NmpcParams(**{field: v[name] for name, field in _FIELDS.items()})
     if p.compiler and not p.compiler.strip():
-        _fail("codegen.compiler", p.compiler, "a compiler command, e.g. gcc")
+        raise ValueError(f"parameter 'codegen.compiler' = {p.compiler!r}; allowed: a compiler command, e.g. gcc")
     return p
+
+
+def node_values(d: dict) -> dict:
+    """The node's own parameters (NODE_NAMES) of nmpc.yaml < d, checked; fault windows as
+    ((start, end), ...); trajectory.* as given (trajectory_from_dict checks them)."""
+    v = SPEC.complete(yaml_defaults(), d, ignore=_ROS_KEYS)
+    out = {k: v[k] for k in NODE_NAMES}
+    for name in FAULT_WINDOWS:
+        out[name] = time_windows(name, v[name])
+    out["trajectory"] = {k: v[k] for k in v if k.startswith("trajectory.")}
+    return out
 
 
 def to_dict(p: NmpcParams) -> dict:
     """The flat parameter dict of `p` (inverse of nmpc_params_from_dict)."""
     out = {}
-    for name, (field, kind, _) in _SPEC.items():
+    for name, field in _FIELDS.items():
         v = getattr(p, field)
         out[name] = list(v) if isinstance(v, tuple) else v
     return out
@@ -202,9 +203,11 @@ def to_dict(p: NmpcParams) -> dict:
 
 def default_nmpc_params(path: str | Path | None = None) -> NmpcParams:
     """NmpcParams of the package's config/nmpc.yaml (block `nmpc_node`), or of `path`."""
-    from tdcqp_core.config import ros_parameters, share_file
-    p = Path(path) if path else share_file("tdcqp_nmpc", "config/nmpc.yaml")
-    return nmpc_params_from_dict(ros_parameters(p, "nmpc_node"))
+    if not path:
+        return nmpc_params_from_dict({})
+    from tdcqp_core.config import ros_parameters
+    return nmpc_params_from_dict(ros_parameters(Path(path), "nmpc_node"))
 
 
-__all__ = ["NmpcParams", "nmpc_params_from_dict", "default_nmpc_params", "to_dict", "PARAMETER_NAMES"]
+__all__ = ["NmpcParams", "SPEC", "nmpc_params_from_dict", "default_nmpc_params", "to_dict", "PARAMETER_NAMES",
+           "NODE_NAMES", "node_values", "yaml_defaults"]

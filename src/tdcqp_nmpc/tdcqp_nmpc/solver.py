@@ -324,6 +324,16 @@ class Nmpc:
             return DesiredState(np.zeros(3), np.zeros(3), np.zeros(3))
         return self.trajectory.sample(t)
 
+    def set_weights(self, params: NmpcParams) -> None:
+        """Use the weights of `params` (Q, U, terminal scale of (3a)) from the next solve on
+        (a runtime `ros2 param set`; everything else of `params` is read-only while running)."""
+        self.W[:] = self.ocp.weights(params.Q_diag, params.U_diag(self.nu))
+        self.WN[:] = params.terminal_scale * params.Q_diag
+        if self.mode == "rti":
+            self._qd_in[4][:] = self.W
+            self._qd_in[5][:] = self.WN
+        self.params = params
+
     def reset(self) -> None:
         """Forget the warm start (the next solve starts from hover at the measured state)."""
         self._X = None   # (N+1, nx) current iterate

@@ -1,0 +1,414 @@
+"""Hostile input of a ROS graph (issue 15.2) and runtime parameter sets (issue 15.3).
+
+The nodes are built in-process in a private rclpy context and their callbacks are fed
+messages directly (the stamps a `ros2 topic pub` would give), so each case is exact and
+needs no spinning graph; the parameter tests go through the real set_parameters service
+(an AsyncParameterClient in the same process).
+"""
+import math
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+
+from domains import domain  # noqa: E402
+from tdcqp_core import cdr, rosio  # noqa: E402
+from tdcqp_core.horizon import Horizon  # noqa: E402
+from tdcqp_core.vehicle import load_vehicle  # noqa: E402
+
+DT = 0.001
+VEHICLE = load_vehicle()
+
+
+@pytest.fixture
+def ctx(monkeypatch):
+    from rclpy.context import Context
+    monkeypatch.setenv("ROS_DOMAIN_ID", domain(5))
+    c = Context()
+    rclpy.init(args=[], context=c)
+    yield c
+    rclpy.shutdown(context=c)
+
+
+def make_node(cls, ctx, **overrides):
+    from rclpy.parameter import Parameter
+    return cls(context=ctx, parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
+
+
+def inner_node(ctx, **overrides):
+    from tdcqp_inner.inner_node import InnerNode
+    node = make_node(InnerNode, ctx, **overrides)
+    node.outs = []
+    node._publish_status = lambda sec, nanosec, out: node.outs.append(out)   # capture, not publish
+    return node
+
+
+_IMU = cdr.ImuEncoder("imu_link")
+
+
+def feed_imu(node, tick):
+    """One IMU sample at rest (specific force = g up) stamped tick * DT: one inner-loop tick."""
+    sec, nanosec = rosio.sec_nanosec(tick * DT)
+    node._on_imu(_IMU.encode(sec, nanosec, (0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0), (0.0, 0.0, 9.81)))
+
+
+def feed_mocap(node, t, p=(0.0, 0.0, 1.0)):
+    from geometry_msgs.msg import PoseStamped
+    m = PoseStamped()
+    rosio.sec_to_stamp(t, m.header.stamp)
+    m.header.frame_id = "world"
+    rosio.set_vector3(m.pose.position, p)
+    rosio.set_quaternion(m.pose.orientation, np.array([1.0, 0.0, 0.0, 0.0]))
+    node._on_mocap(m)
+
+
+def hover_horizon(t0, N=20, dt=0.05, p=(0.0, 0.0, 1.0)):
+    """A well-formed hover horizon stamped t0 (what `ros2 topic pub` of a valid one gives)."""
+    from tdcqp_msgs.msg import MpcHorizon
+    x = np.concatenate((p, [1.0, 0.0, 0.0, 0.0], np.zeros(6)))
+    h = Horizon(t0=t0, dt=dt, states=np.tile(x, (N + 1, 1)),
+                inputs=np.tile(VEHICLE.hover_input(), (N, 1)), status=0, status_message="", cost=0.0,
+                solve_time=0.0, iterations=1)
+    return rosio.horizon_to_msg(h, MpcHorizon())
+
+
+# =========================================================================== 15.2 stamps
+def test_a_future_stamped_horizon_is_rejected_and_does_not_lock_out_the_nmpc(ctx):
+    """Issue 15.2: one well-formed horizon stamped t0 = 100000 s made the inner loop drop every
+    real horizon after it as "older than the one in use" (horizon_age -99984 s), silently."""
+    node = inner_node(ctx)
+    try:
+        for k in range(1, 11):
+            feed_imu(node, k)
+        node._on_horizon(hover_horizon(100000.0))           # hostile: far in the future
+        node._on_horizon(hover_horizon(10 * DT))            # the real NMPC, stamped at the loop's tick
+        feed_imu(node, 11)
+        age = node.outs[-1].horizon_age
+        assert abs(age - DT) < 1e-9, f"the loop follows the hostile horizon: age {age} s"
+        assert node.rejects.counts.get("mpc/horizon", 0) == 1
+        for k in range(12, 30):                              # and it keeps taking real horizons
+            node._on_horizon(hover_horizon((k - 1) * DT))
+            feed_imu(node, k)
+            assert abs(node.outs[-1].horizon_age - DT) < 1e-9
+    finally:
+        node.destroy_node()
+
+
+def test_past_and_backwards_horizon_stamps_are_rejected_and_counted(ctx):
+    node = inner_node(ctx)
+    try:
+        for k in range(1, 2001):                             # 2 s of ticks
+            feed_imu(node, k)
+        node._on_horizon(hover_horizon(2.0))
+        node._on_horizon(hover_horizon(0.5))                 # 1.5 s old: older than horizon_max_age
+        node._on_horizon(hover_horizon(1.99))                # backwards relative to the one in use
+        assert node.rejects.counts["mpc/horizon"] == 2
+        feed_imu(node, 2001)
+        assert abs(node.outs[-1].horizon_age - DT) < 1e-9   # still the horizon stamped 2.0
+    finally:
+        node.destroy_node()
+
+
+def test_reject_lines_print_plain_numbers():
+    """Log lines said `np.float64(nan)`: RejectCounter prints plain numbers."""
+    from tdcqp_core.node_util import RejectCounter
+    lines = []
+
+    class Log:
+        def warning(self, s):
+            lines.append(s)
+    r = RejectCounter(Log())
+    r.reject("rotor_speed_cmd", "need 6 finite non-negative speeds, got {}", np.array([np.nan, 1.0]))
+    assert lines == ["rejected rotor_speed_cmd (#1): need 6 finite non-negative speeds, got [nan, 1.0]"]
+
+
+def test_a_future_stamped_imu_sample_or_mocap_sample_does_not_lock_out_the_loop(ctx):
+    """The same class at the loop's own clock: one IMU sample stamped 100000 s made every real
+    one "older than the last tick" (no command ever again); one mocap sample from the future
+    sat at the head of the fusion buffer, so no later sample was fused (IMU-only for good)."""
+    node = flying_inner(ctx, 300)
+    try:
+        sec, nanosec = rosio.sec_nanosec(100000.0)
+        node._on_imu(_IMU.encode(sec, nanosec, (0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0), (0.0, 0.0, 9.81)))
+        feed_mocap(node, 100000.0)
+        n = len(node.outs)
+        fly(node, 100)
+        assert len(node.outs) == n + 100                         # every real tick answered
+        assert node.rejects.counts["imu"] == 1 and node.rejects.counts["mocap/pose"] == 1
+        assert node.loop.counters["mocap_dropouts"] == 0           # mocap kept being fused
+    finally:
+        node.destroy_node()
+
+
+def test_horizon_in_another_frame_or_far_from_the_estimate_is_rejected(ctx):
+    node = flying_inner(ctx, 100)
+    try:
+        h = hover_horizon(100 * DT)
+        h.header.frame_id = "map"
+        node._on_horizon(h)
+        assert node.rejects.counts["mpc/horizon"] == 1
+        node._on_horizon(hover_horizon(100 * DT, p=(1000.0, 0.0, 1.0)))   # would ask for nu_x = 9000 m/s^2
+        assert node.rejects.counts["mpc/horizon"] == 2
+        assert abs(fly(node, 1).nu[0]) < 5.0
+    finally:
+        node.destroy_node()
+
+
+def test_sim_node_rejects_commands_stamped_far_from_its_time(ctx):
+    from hexa_sim.sim_node import SimNode
+    node = make_node(SimNode, ctx)
+    try:
+        enc = cdr.RotorSpeedsEncoder("base_link", 6)
+        node.k = 5000                                                 # sim time 5 s
+        for t in (100000.0, 1.0):                                     # far future, 4 s old
+            node._on_cmd(enc.encode(*rosio.sec_nanosec(t), [300.0] * 6))
+        assert node.rejects.counts["rotor_speed_cmd"] == 2
+        assert node.cmd_tick == -1 and not np.any(node.cmd)           # neither applied nor an answer
+        node._on_cmd(enc.encode(*rosio.sec_nanosec(5.0), [300.0] * 6))
+        assert node.cmd_tick == 5000 and np.all(node.cmd == 300.0)
+    finally:
+        node.destroy_node()
+
+
+def test_second_publisher_and_clock_going_backwards_are_counted_and_said(ctx):
+    """A second publisher on mpc/horizon is counted and named; /clock jumping back is counted."""
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rosgraph_msgs.msg import Clock
+    from tdcqp_msgs.msg import MpcHorizon
+    node = inner_node(ctx, use_sim_time=True)
+    rogue = Node("rogue", context=ctx)
+    pubs = [rogue.create_publisher(MpcHorizon, "mpc/horizon", 10) for _ in range(2)]
+    clock = rogue.create_publisher(Clock, "/clock", 10)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    ex.add_node(rogue)
+    try:
+        for t in (10.0, 11.0, 5.0):
+            m = Clock()
+            rosio.sec_to_stamp(t, m.clock)
+            clock.publish(m)
+            for _ in range(20):
+                ex.spin_once(timeout_sec=0.01)
+        assert node.graph.counts.get("clock_backwards") == 1
+        assert len(node.get_publishers_info_by_topic("/mpc/horizon")) == len(pubs)
+        node.graph.check()
+        assert node.graph.counts["second_publisher.mpc/horizon"] == 1
+    finally:
+        ex.shutdown()
+        rogue.destroy_node()
+        node.destroy_node()
+
+
+# =========================================================================== 15.3 ros2 param set
+class ParamClient:
+    """A real set_parameters service call to `node`, from a client node in the same process."""
+
+    def __init__(self, ctx, node):
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+        from rclpy.parameter_client import AsyncParameterClient
+        self.client_node = Node("param_client", context=ctx)
+        self.executor = SingleThreadedExecutor(context=ctx)
+        self.executor.add_node(node)
+        self.executor.add_node(self.client_node)
+        self.client = AsyncParameterClient(self.client_node, node.get_fully_qualified_name())
+        assert self._spin_until(lambda: self.client.services_are_ready(), 30.0)
+
+    def _spin_until(self, done, timeout):
+        import time
+        t_end = time.monotonic() + timeout
+        while not done() and time.monotonic() < t_end:
+            self.executor.spin_once(timeout_sec=0.05)
+        return done()
+
+    def set(self, **values):
+        """(successful, reason) of one set_parameters call with `values` ('.' in names as '__')."""
+        from rclpy.parameter import Parameter
+        future = self.client.set_parameters([Parameter(k.replace("__", "."), value=v) for k, v in values.items()])
+        assert self._spin_until(future.done, 30.0), "no answer from the set_parameters service"
+        r = future.result().results[0]
+        return r.successful, r.reason
+
+    def close(self):
+        self.executor.shutdown()
+        self.client_node.destroy_node()
+
+
+def flying_inner(ctx, ticks=300, **overrides):
+    """inner_node at hover: mocap at (0, 0, 1), IMU at rest, a hover horizon at (0.1, 0, 1) on the NMPC grid."""
+    node = inner_node(ctx, **overrides)
+    node.tick = 0
+    fly(node, ticks)
+    return node
+
+
+def fly(node, ticks, horizon_p=(0.1, 0.0, 1.0)):
+    for _ in range(ticks):
+        node.tick += 1
+        k = node.tick
+        if k % 5 == 0:
+            feed_mocap(node, k * DT)
+        feed_imu(node, k)
+        if k % 10 == 0:
+            node._on_horizon(hover_horizon(k * DT, p=horizon_p))
+    return node.outs[-1]
+
+
+@pytest.mark.parametrize("values, words", [
+    ({"k_v": -1.0}, ["Wrong parameter type"]),                        # was accepted and made the array a scalar
+    ({"k_p": [-1.0, 9.0, 9.0]}, ["'k_p'", "[0.0, 10000.0]"]),          # the start-up rule
+    ({"q2": [1.0] * 5}, ["'q2'", "exactly 6 entries"]),
+    ({"inner_mode": "bogus"}, ["'inner_mode'", "none, tdc, tdcqp, indi"]),
+    ({"u_max": -5.0}, ["u_max", "out of range"]),                       # rclpy's own range check
+    ({"use_vehicle_u_bounds": False, "u_min": 9000.0, "u_max": 500.0}, ["u_min < u_max"]),
+    ({"use_vehicle_u_bounds": False, "u_min": 400.0, "u_max": 1e6}, ["the vehicle's speed limits"]),
+    ({"mocap_timeout": -0.1}, ["mocap_timeout"]),
+    ({"rate": 500.0}, ["read-only while running: restart the node"]),
+    ({"fault__qp_fail": [3.0, 4.0]}, ["read-only while running"]),
+    ({"lpf_cutoff": 600.0}, ["read-only while running"]),
+])
+def test_inner_node_refuses_bad_or_read_only_sets_with_the_reason(ctx, values, words):
+    node = flying_inner(ctx, 50)
+    pc = ParamClient(ctx, node)
+    try:
+        if len(values) == 1:
+            ok, reason = pc.set(**values)
+        else:   # atomically, as one ros2 param load would
+            from rclpy.parameter import Parameter
+            fut = pc.client.set_parameters_atomically([Parameter(k, value=v) for k, v in values.items()])
+            assert pc._spin_until(fut.done, 30.0)
+            ok, reason = fut.result().result.successful, fut.result().result.reason
+        assert not ok
+        for w in words:
+            assert w in reason, reason
+        before = node.params
+        fly(node, 5)
+        assert node.params == before                                   # nothing changed
+        assert list(node.get_parameter("k_v").value) == [4.242] * 3    # the declared type is kept
+    finally:
+        pc.close()
+        node.destroy_node()
+
+
+def test_inner_gain_change_is_applied_at_the_next_tick(ctx):
+    node = flying_inner(ctx, 400)
+    pc = ParamClient(ctx, node)
+    try:
+        e = 0.1 - node.loop.estimate().p[0]                            # the horizon is 0.1 m away in x
+        nu_before = fly(node, 1).nu[0]
+        ok, reason = pc.set(k_p=[20, 20, 20])                             # integers: taken as floats
+        assert ok, reason
+        nu_after = fly(node, 1).nu[0]
+        # nu (12): K_p (p_ref - p) + ...; the rest of nu changes by far less in one tick
+        assert nu_after - nu_before == pytest.approx((20.0 - 9.0) * e, rel=0.05, abs=1e-3)
+        assert node.params.k_p == (20.0,) * 3 and node.live.counts["accepted"] == 1
+    finally:
+        pc.close()
+        node.destroy_node()
+
+
+def test_inner_mode_switch_in_flight_is_bumpless(ctx):
+    node = flying_inner(ctx, 400)
+    pc = ParamClient(ctx, node)
+    try:
+        outs = [fly(node, 1) for _ in range(3)]
+        ok, reason = pc.set(inner_mode="tdc")
+        assert ok, reason
+        outs += [fly(node, 1) for _ in range(3)]
+        assert [o.mode for o in outs] == ["tdcqp"] * 3 + ["tdc"] * 3
+        cmd = np.array([o.command_rad_s for o in outs])
+        u0 = np.array([o.u0 for o in outs])
+        # the filters and u0 carry on (a loop built anew would restart them from u_min, a step of
+        # hundreds of rad/s); what remains is the two laws' different answer to the same error
+        steps = np.abs(np.diff(cmd, axis=0)).max(axis=1)
+        assert steps[2] < 0.02 * VEHICLE.speed_max, steps                  # rad/s
+        assert np.abs(u0[3] - u0[2]).max() < 1e-3 * VEHICLE.u_max
+        ok, reason = pc.set(inner_mode="tdcqp")                          # and back, the QP built again
+        assert ok, reason
+        assert fly(node, 1).qp_status != 0
+    finally:
+        pc.close()
+        node.destroy_node()
+
+
+def test_sim_node_refuses_every_runtime_set(ctx):
+    from hexa_sim.sim_node import SimNode
+    node = make_node(SimNode, ctx)
+    pc = ParamClient(ctx, node)
+    try:
+        ok, reason = pc.set(mismatch__mass_scale=1.5)
+        assert not ok and "read-only while running: restart the node" in reason
+    finally:
+        pc.close()
+        node.destroy_node()
+
+
+def test_nmpc_weights_are_live_and_bad_ones_refused(ctx):
+    from tdcqp_nmpc.nmpc_node import NmpcNode
+    node = make_node(NmpcNode, ctx)          # the generated code from the shared cache
+    pc = ParamClient(ctx, node)
+    try:
+        ok, reason = pc.set(weights__position=[-250.0, 250.0, 250.0])
+        assert not ok and "weights.position" in reason and "[0.0, inf)" in reason
+        ok, reason = pc.set(weights__input=[1e-8] * 4)                   # 6 rotors
+        assert not ok and "weights.input" in reason
+        ok, reason = pc.set(horizon__nodes=10)
+        assert not ok and "read-only while running" in reason
+        ok, reason = pc.set(weights__position=[100.0, 100.0, 100.0])
+        assert ok, reason
+        assert node.nmpc.W[0] == 250.0                                  # applied at the next solve, not now
+        x = np.concatenate(([0.0, 0.0, 0.2], [1.0, 0.0, 0.0, 0.0], np.zeros(6)))
+        node._solve(0.0, x, 0)
+        assert node.nmpc.W[:3].tolist() == [100.0] * 3 and node.params.q_position == (100.0,) * 3
+    finally:
+        pc.close()
+        node.destroy_node()
+
+
+# =========================================================================== 15.5 every trajectory type
+TRAJECTORIES = {
+    "hover": {"trajectory.duration": 5.0},
+    "step": {"trajectory.duration": 5.0, "trajectory.step_time": 1.0, "trajectory.step_offset": [0.0, 0.5, 0.0]},
+    "chirp": {"trajectory.duration": 20.0, "trajectory.amplitude": 0.5, "trajectory.peak_frequency": 0.3,
+              "trajectory.axis": "x"},
+    "figure_eight": {"trajectory.radius_x": 1.0, "trajectory.radius_y": 0.5, "trajectory.period": 8.0,
+                     "trajectory.laps": 1, "trajectory.ramp_duration": 2.0},
+}
+
+
+def scenario_file(path, kind, extra):
+    import yaml
+    path.write_text(yaml.safe_dump({"/**/nmpc_node": {"ros__parameters": {"trajectory.type": kind, **extra}}}))
+    return path
+
+
+def test_every_trajectory_type_is_accepted_by_the_launcher():
+    """Issue 15.5: `tdcqp run` refused a figure-eight ("trajectory.duration is not a parameter of
+    a figure_eight trajectory": nmpc.yaml's names were checked strictly against the type)."""
+    import tempfile
+    from pathlib import Path
+    from tdcqp_bringup.scenario import RunConfig
+    with tempfile.TemporaryDirectory() as d:
+        for kind, extra in TRAJECTORIES.items():
+            cfg = RunConfig(str(scenario_file(Path(d) / f"{kind}.yaml", kind, extra)))
+            assert cfg.trajectory().motion.name == kind
+            assert cfg.sim_duration() > 5.0
+        bad = scenario_file(Path(d) / "bad.yaml", "figure_eight", {"trajectory.amplitude": 1.0})
+        with pytest.raises(ValueError, match="trajectory.amplitude is not a parameter of a figure_eight"):
+            RunConfig(str(bad)).trajectory()      # a scenario's own names are still checked against its type
+
+
+@pytest.mark.parametrize("kind", list(TRAJECTORIES))
+def test_every_trajectory_type_flies_through_tdcqp_run_in_process(kind, tmp_path, monkeypatch):
+    import json
+    from tdcqp_bringup.cli import main
+    monkeypatch.setenv("ROS_DOMAIN_ID", domain(6))
+    f = scenario_file(tmp_path / f"{kind}.yaml", kind, TRAJECTORIES[kind])
+    code = main(["run", "--scenario", str(f), "--inner", "tdcqp", "--in-process", "--duration", "1.0",
+                 "--out", str(tmp_path / "run")])
+    assert code == 0
+    m = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert m["end_state"] == "finished" and not m["crashed"] and m["duration_s"] == pytest.approx(1.0)
+    assert m["messages"]["mpc/horizon"] >= 95            # the NMPC flew it (100 Hz)
