@@ -155,7 +155,7 @@ def test_horizon_in_another_frame_or_far_from_the_estimate_is_rejected(ctx):
         node.destroy_node()
 
 
-def test_sim_node_rejects_commands_stamped_far_from_its_time(ctx):
+def test_sim_node_rejects_commands_and_horizons_stamped_far_from_its_time(ctx):
     from hexa_sim.sim_node import SimNode
     node = make_node(SimNode, ctx)
     try:
@@ -164,9 +164,11 @@ def test_sim_node_rejects_commands_stamped_far_from_its_time(ctx):
         for t in (100000.0, 1.0):                                     # far future, 4 s old
             node._on_cmd(enc.encode(*rosio.sec_nanosec(t), [300.0] * 6))
         assert node.rejects.counts["rotor_speed_cmd"] == 2
-        assert node.cmd_tick == -1 and not np.any(node.cmd)           # neither applied nor an answer
+        assert node.gate.cmd_tick == -1 and not np.any(node.cmd)      # neither applied nor an answer
         node._on_cmd(enc.encode(*rosio.sec_nanosec(5.0), [300.0] * 6))
-        assert node.cmd_tick == 5000 and np.all(node.cmd == 300.0)
+        assert node.gate.cmd_tick == 5000 and np.all(node.cmd == 300.0)
+        node._on_horizon(hover_horizon(100000.0))                     # lockstep would stop waiting for the NMPC
+        assert node.rejects.counts["mpc/horizon"] == 1 and node.gate.horizon_tick == -1
     finally:
         node.destroy_node()
 

@@ -93,8 +93,8 @@ sim_node:
     startup.wait_for_start: false     # also wait for a call of the ~/start service (a recorder is ready)
     clock_rate: 100.0                 # Hz of /clock (README "Time": 1 kHz cost 0.25 CPU-s per sim-s)
     realtime.sched_fifo_priority: 0   # realtime clock thread under SCHED_FIFO at this priority (0: off)
-    command_max_lead: 0.01            # s; a command stamped further ahead of the sim time is rejected, counted
-    command_max_age: 0.1              # s; a command stamped further behind the sim time is rejected, counted
+    stamp_max_lead: 0.01              # s; a command or horizon stamped further ahead of the sim time is rejected
+    stamp_max_age: 0.1                # s; a command or horizon stamped further behind the sim time is rejected
     frame_id.world: world
     frame_id.body: base_link
     frame_id.imu: imu_link

@@ -248,10 +248,10 @@ NODE_FIELDS = (
           0.0, 1e3),
     Field("startup.wait_for_start", "bool", "hold tick 0 until std_srvs/Trigger ~/start is called (e.g. once a "
           "recorder has matched every publisher)"),
-    Field("command_max_lead", "float", "a rotor_speed_cmd stamped more than this ahead of the sim time is "
-          "rejected (not applied, not a lockstep answer), counted and logged", "s", 0.0, 1e3),
-    Field("command_max_age", "float", "a rotor_speed_cmd stamped more than this behind the sim time is "
-          "rejected, counted and logged", "s", 0.0, 1e3),
+    Field("stamp_max_lead", "float", "a rotor_speed_cmd or mpc/horizon stamped more than this ahead of the sim "
+          "time is rejected (not applied, not a lockstep answer), counted and logged", "s", 0.0, 1e3),
+    Field("stamp_max_age", "float", "a rotor_speed_cmd or mpc/horizon stamped more than this behind the sim "
+          "time is rejected, counted and logged", "s", 0.0, 1e3),
     Field("clock_rate", "float", "rate of /clock (the physics rate divided by a whole number); every use_sim_time "
           "node takes each /clock message, the 1 kHz topics carry their own stamps", "Hz", 0.0, 1e5, lo_open=True),
     Field("realtime.sched_fifo_priority", "int", "realtime: run the clock thread under SCHED_FIFO at this "

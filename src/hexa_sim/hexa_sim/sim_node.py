@@ -96,8 +96,9 @@ class SimNode(Node):
         self.create_service(Trigger, "~/start", self._on_start)
 
         self.rejects = RejectCounter(self.get_logger())
-        # a command's stamp against the sim time (issue 15.2); every parameter is read-only while running
-        self._cmd_guard = StampGuard(node_p["command_max_lead"], node_p["command_max_age"], monotonic=False)
+        # the stamps of what answers a tick (commands, horizons) against the sim time (issue 15.2); every parameter is read-only while running
+        self._cmd_guard = StampGuard(node_p["stamp_max_lead"], node_p["stamp_max_age"], monotonic=False)
+        self._horizon_guard = StampGuard(node_p["stamp_max_lead"], node_p["stamp_max_age"], monotonic=False)
         self.live = LiveParameters(self, SPEC, values, lambda values: None)
         self.graph = watch_graph(self, {
             "rotor_speed_cmd": "the motors take every valid command, the last one received wins",
@@ -172,7 +173,12 @@ class SimNode(Node):
         self.gate.on_command(tick)
 
     def _on_horizon(self, msg: MpcHorizon) -> None:
-        self.gate.on_horizon(rosio.tick_of(rosio.stamp_to_sec(msg.header.stamp), self.dt))
+        stamp = rosio.stamp_to_sec(msg.header.stamp)
+        why = self._horizon_guard.check(stamp, self.k * self.dt)
+        if why is not None:   # a future stamp would end lockstep's wait for the NMPC for good
+            self.rejects.reject("mpc/horizon", why)
+            return
+        self.gate.on_horizon(rosio.tick_of(stamp, self.dt))
         if self.lockstep:
             self._lockstep_advance()
 

@@ -123,7 +123,11 @@ class InnerNode(Node):
 
     def _on_horizon(self, msg: MpcHorizon) -> None:
         # its arrival releases a tick held for it (valid or not: the simulator took it)
-        run = self.gate.on_horizon(rosio.tick_of(rosio.stamp_to_sec(msg.header.stamp), self.dt))
+        stamp = rosio.stamp_to_sec(msg.header.stamp)
+        if self._last_tick is None or stamp - self._last_tick * self.dt <= self._horizon_guard.max_lead:
+            run = self.gate.on_horizon(rosio.tick_of(stamp, self.dt))
+        else:
+            run = []   # from the future: not the horizon the simulator waits for (rejected below)
         self._on_horizon_msg(msg)
         self._run(run)
 
