@@ -67,12 +67,19 @@ def unexpected_failures(m: dict) -> list[str]:
 
 
 def cmd_run(a) -> int:
+    from tdcqp_bringup import twohosts
+    from tdcqp_bringup.faults import check_faults
     from tdcqp_bringup.runner import RunFailed, run
     try:
         cfg = RunConfig(a.scenario, inner=a.inner, seed=a.seed, clock=a.clock, duration=a.duration,
                         namespace=a.namespace or "", faults=tuple(a.fault or ()))
+        if a.hosts == "two" and twohosts.PLAN_ENV not in os.environ:
+            if a.in_process:
+                raise ValueError("--hosts two runs the NMPC on another host: separate processes (no --in-process)")
+            check_faults(cfg.faults, cfg.sim_duration(), False, cfg.inner, two_hosts=True)
+            return twohosts.launch_on_two_hosts(_launcher() + a.argv, Path(a.out), a.link_mtu, a.link_rate)
         m = run(cfg, Path(a.out), in_process=a.in_process, record=a.record, executor=a.executor)
-    except (ValueError, RunFailed) as e:
+    except (ValueError, RunFailed, twohosts.HostsError) as e:
         print(f"tdcqp run: {e}", file=sys.stderr)
         return 2
     e_p, e_q = cell(m)
@@ -182,6 +189,10 @@ def add_run_parser(sub) -> None:
     r.add_argument("--namespace", default="", help="run the vehicle's graph under this namespace")
     r.add_argument("--executor", default=None, choices=("events", "single", "multi"))
     r.add_argument("--fault", action="append", metavar="NAME@T[:DURATION]", help=FAULT_HELP)
+    r.add_argument("--hosts", default="one", choices=("one", "two"),
+                   help="two: the NMPC on a second host, DDS over UDP across a veth link (README \"Two machines\")")
+    r.add_argument("--link-mtu", type=int, default=1500, help="--hosts two: the link's MTU in bytes")
+    r.add_argument("--link-rate", type=float, default=None, help="--hosts two: the link's rate limit in kbit/s (tbf)")
     r.add_argument("--out", required=True)
     r.set_defaults(func=cmd_run)
 
@@ -200,7 +211,9 @@ def main(argv=None) -> int:
     rp.add_argument("--out", required=True)
     from tdcqp_bringup import bench
     bench.add_parser(sub)
+    argv = sys.argv[1:] if argv is None else list(argv)
     a = ap.parse_args(argv)
+    a.argv = argv
     if getattr(a, "func", None) is not None:
         return a.func(a)
     if a.cmd == "report":

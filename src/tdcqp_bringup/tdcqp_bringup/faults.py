@@ -15,6 +15,9 @@ simulator does not wait for horizons while the NMPC is stalled or dead:
   horizon_bad_size@T:D  nmpc_node: horizons one state short   (fault.horizon_bad_size)
   cmd_nan@T:D           inner_node: rotor_speed_cmd of NaN instead of the command   (fault.cmd_nan)
   qp_fail@T:D           inner_node: the QP reports failure   (fault.qp_fail)
+  link_down@T:D         the launcher: the link between the two hosts of `--hosts two` goes down
+                        at sim time T for D s of WALL time (in lockstep sim time stands still
+                        meanwhile: the simulator waits for a horizon that cannot arrive)
 
 Without DURATION a fault lasts one sample of the stream it hits (1 ms for the 1 kHz
 streams, 5 ms for mocap, 10 ms for horizons).  `summarize` says, per fault, what the
@@ -38,6 +41,8 @@ FAULTS = {
     "horizon_bad_size": ("nmpc_node", "fault.horizon_bad_size", 0.01, "horizons are one state short"),
     "cmd_nan": ("inner_node", "fault.cmd_nan", 0.001, "rotor_speed_cmd carries NaN"),
     "qp_fail": ("inner_node", "fault.qp_fail", 0.001, "the QP reports failure"),
+    # applied by the launcher, not a node (tdcqp_bringup.twohosts): DURATION in s of wall time
+    "link_down": ("link", None, 0.5, "the link between the two hosts is down (tdcqp run --hosts two)"),
 }
 _SPEC = re.compile(r"^([a-z_]+)@([^:]+)(?::(.+))?$")
 
@@ -88,8 +93,10 @@ def parse_fault(spec: str) -> Fault:
     return Fault(name, t, d)
 
 
-def check_faults(faults, sim_duration: float, in_process: bool, inner: str = "tdcqp") -> None:
+def check_faults(faults, sim_duration: float, in_process: bool, inner: str = "tdcqp", two_hosts: bool = False) -> None:
     """ValueError if the faults cannot run as asked."""
+    if any(f.name == "link_down" for f in faults) and not two_hosts:
+        raise ValueError("fault link_down needs a link: tdcqp run --hosts two")
     if any(f.name == "qp_fail" for f in faults) and inner != "tdcqp":
         raise ValueError(f"fault qp_fail needs the QP: --inner tdcqp (not {inner})")
     kills = [f for f in faults if f.name == "nmpc_kill"]
@@ -108,6 +115,8 @@ def node_overrides(faults, sim_duration: float) -> dict:
     gaps = []
     for f in sorted(faults, key=lambda f: f.t):
         node, param, _, _ = FAULTS[f.name]
+        if node == "link":
+            continue
         if f.name == "nmpc_kill":
             out[node][param] = float(f.t)
             gaps += [float(f.t), float(sim_duration) + 1.0]     # no horizon ever again

@@ -24,6 +24,7 @@ from tdcqp_core.metrics import percentiles, tracking_errors
 from tdcqp_core.vehicle import load_vehicle
 from tdcqp_bringup.faults import check_faults, summarize
 from tdcqp_bringup.scenario import RunConfig
+from tdcqp_bringup.twohosts import NODE_HOST, PLAN_ENV, LinkSchedule, TwoHosts, write_udp_only_profile
 
 EXECUTABLES = {"sim_node": ("hexa_sim", "sim_node"), "nmpc_node": ("tdcqp_nmpc", "nmpc_node"),
                "inner_node": ("tdcqp_inner", "inner_node")}
@@ -90,7 +91,7 @@ def run(cfg: RunConfig, out_dir: Path, in_process: bool = False, record: bool = 
     if record and bag.exists():
         raise RunFailed(f"{bag} exists already; choose another --out")
     duration = cfg.sim_duration()
-    check_faults(cfg.faults, duration, in_process, cfg.inner)
+    check_faults(cfg.faults, duration, in_process, cfg.inner, two_hosts=PLAN_ENV in os.environ)
     overrides = cfg.write_overrides(out_dir / "run_params.yaml")
     wall_timeout = wall_timeout or max(120.0, 20.0 * duration + 60.0)
     log(f"run: scenario {cfg.scenario} ({cfg.scenario_file.name}), inner {cfg.inner}, clock {cfg.clock}, "
@@ -225,6 +226,10 @@ def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, lo
     env = dict(os.environ)
     if executor_kind:
         env["TDCQP_EXECUTOR"] = executor_kind
+    hosts = TwoHosts.from_environment()       # tdcqp run --hosts two: this launcher is on the vehicle host
+    if hosts is not None:
+        udp = write_udp_only_profile(Path(env["FASTRTPS_DEFAULT_PROFILES_FILE"]), out_dir / "fastdds_udp.xml")
+        link = LinkSchedule(hosts, cfg.faults, log)
     context = Context()
     rclpy.init(args=["tdcqp"] + _ros_args(cfg, overrides), context=context)
     procs: dict[str, subprocess.Popen] = {}
@@ -239,8 +244,10 @@ def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, lo
         executor.add_node(monitor)
         for node, (pkg, exe) in EXECUTABLES.items():
             logs[node] = open(out_dir / f"{node}.log", "w")
-            procs[node] = subprocess.Popen([executable(pkg, exe)] + _ros_args(cfg, overrides),
-                                           stdout=logs[node], stderr=subprocess.STDOUT, env=env,
+            argv, node_env = [executable(pkg, exe)] + _ros_args(cfg, overrides), env
+            if hosts is not None:
+                argv, node_env = hosts.command(NODE_HOST[node], argv), hosts.env(NODE_HOST[node], env, str(udp))
+            procs[node] = subprocess.Popen(argv, stdout=logs[node], stderr=subprocess.STDOUT, env=node_env,
                                            start_new_session=True)
         starter = _Starter(monitor, log)
         t_end = time.monotonic() + wall_timeout
@@ -250,6 +257,8 @@ def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, lo
             while not monitor.done and time.monotonic() < t_end and not stop.stop:
                 executor.spin_once(timeout_sec=0.1)
                 starter.poll()
+                if hosts is not None:
+                    link.poll(monitor.get_clock().now().nanoseconds * 1e-9)
                 if cpu0 is None and monitor.data.counts["/clock"] > 0:  # the run has started
                     cpu0 = {n: process_cpu_seconds(p.pid) for n, p in procs.items()}
                     cpu0["monitor"] = time.process_time()
@@ -290,8 +299,12 @@ def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, lo
         # carries its published-message counts, to be compared with what was recorded
         _stop_processes(procs, spin=lambda: executor.spin_once(timeout_sec=0.05))
         _drain(executor, context, monitor)
+        two_hosts = None
+        if hosts is not None:
+            link.close()
+            two_hosts = {"plan": hosts.plan(), "link_events": link.events, "counters": hosts.counters()}
         return {"monitor": monitor, "sim": None, "interrupted": interrupted,
-                "failed_nodes": failed, "node_summaries": {}, "cpu_s": cpu}
+                "failed_nodes": failed, "node_summaries": {}, "cpu_s": cpu, "two_hosts": two_hosts}
     finally:
         codes = _stop_processes(procs)
         for n, code in codes.items():
@@ -376,6 +389,7 @@ def make_metrics(cfg: RunConfig, result: dict, bag: Path | None) -> dict:
     m["published"] = published or result["monitor"].data.published_counts() or None
     cpu = result.get("cpu_s") or {"process": time.process_time() - result.get("cpu_start", 0.0)}
     m["cpu_s"] = cpu
+    m["two_hosts"] = result.get("two_hosts")
     m["cpu_percent_total"] = 100.0 * sum(v for v in cpu.values() if v) / m["wall_s"] if m["wall_s"] else None
     return m
 
