@@ -24,16 +24,21 @@ def _namespaces() -> set[str]:
     return {line.split()[0] for line in out.splitlines() if line.strip()}
 
 
-def test_udp_only_profile_keeps_the_discovery_settings_and_drops_shared_memory(tmp_path):
+def test_host_profile_is_udp_on_the_link_address_unicast_discovery_and_keeps_the_discovery_timing(tmp_path):
     src = ROOT / "src" / "tdcqp_bringup" / "config" / "fastdds.xml"
-    out = twohosts.write_udp_only_profile(src, tmp_path / "udp.xml")
+    out = twohosts.write_host_profile(src, tmp_path / "g.xml", "192.0.2.1", ["192.0.2.2"])
     ns = {"f": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
     root = ET.parse(out).getroot()
     part = root.find("f:participant[@is_default_profile='true']", ns)
-    assert part.find("f:rtps/f:useBuiltinTransports", ns).text == "false"      # no SHM
+    assert part.find("f:rtps/f:useBuiltinTransports", ns).text == "false"      # no shared memory
     tid = part.find("f:rtps/f:userTransports/f:transport_id", ns).text
     desc = root.find(f"f:transport_descriptors/f:transport_descriptor[f:transport_id='{tid}']", ns)
     assert desc.find("f:type", ns).text == "UDPv4"
+    assert [a.text for a in desc.findall("f:interfaceWhiteList/f:address", ns)] == ["192.0.2.1"]
+    addresses = lambda path: [a.text for a in part.findall(path + "/f:locator/f:udpv4/f:address", ns)]  # noqa: E731
+    assert addresses("f:rtps/f:builtin/f:initialPeersList") == ["192.0.2.1", "192.0.2.2"]
+    assert addresses("f:rtps/f:builtin/f:metatrafficUnicastLocatorList") == ["192.0.2.1"]
+    assert part.find("f:rtps/f:builtin/f:metatrafficMulticastLocatorList", ns) is None      # no multicast
     src_count = ET.parse(src).getroot().find(".//f:initialAnnouncements/f:count", ns).text
     assert part.find(".//f:initialAnnouncements/f:count", ns).text == src_count
 
@@ -107,6 +112,8 @@ def test_two_hosts_lockstep_flies_over_the_link_loses_nothing_and_repeats(tmp_pa
     assert m["two_hosts"]["counters"]["ground"]["tx_bytes"] > n_h * horizon_bytes
     for topic, n in m["published"].items():
         assert m["messages"][topic] == n, topic
+    for host in ("ground", "vehicle"):                    # no datagram dropped on either host
+        assert m["two_hosts"]["counters"][host]["udp_RcvbufErrors"] == 0
     # lockstep across two hosts is repeatable with one seed
     a, b = (np.load(tmp_path / f"r{i}" / "timeseries.npz") for i in range(2))
     assert np.array_equal(a["truth_p"], b["truth_p"]) and np.array_equal(a["cmd_speeds"], b["cmd_speeds"])

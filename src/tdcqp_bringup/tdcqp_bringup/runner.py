@@ -24,7 +24,7 @@ from tdcqp_core.metrics import percentiles, tracking_errors
 from tdcqp_core.vehicle import load_vehicle
 from tdcqp_bringup.faults import check_faults, summarize
 from tdcqp_bringup.scenario import RunConfig
-from tdcqp_bringup.twohosts import NODE_HOST, PLAN_ENV, LinkSchedule, TwoHosts, write_udp_only_profile
+from tdcqp_bringup.twohosts import NODE_HOST, PLAN_ENV, LinkSchedule, TwoHosts
 
 EXECUTABLES = {"sim_node": ("hexa_sim", "sim_node"), "nmpc_node": ("tdcqp_nmpc", "nmpc_node"),
                "inner_node": ("tdcqp_inner", "inner_node")}
@@ -228,7 +228,6 @@ def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, lo
         env["TDCQP_EXECUTOR"] = executor_kind
     hosts = TwoHosts.from_environment()       # tdcqp run --hosts two: this launcher is on the vehicle host
     if hosts is not None:
-        udp = write_udp_only_profile(Path(env["FASTRTPS_DEFAULT_PROFILES_FILE"]), out_dir / "fastdds_udp.xml")
         link = LinkSchedule(hosts, cfg.faults, log)
     context = Context()
     rclpy.init(args=["tdcqp"] + _ros_args(cfg, overrides), context=context)
@@ -246,22 +245,23 @@ def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, lo
             logs[node] = open(out_dir / f"{node}.log", "w")
             argv, node_env = [executable(pkg, exe)] + _ros_args(cfg, overrides), env
             if hosts is not None:
-                argv, node_env = hosts.command(NODE_HOST[node], argv), hosts.env(NODE_HOST[node], env, str(udp))
+                argv, node_env = hosts.command(NODE_HOST[node], argv), hosts.env(NODE_HOST[node], env, hosts.profile(NODE_HOST[node], out_dir))
             procs[node] = subprocess.Popen(argv, stdout=logs[node], stderr=subprocess.STDOUT, env=node_env,
                                            start_new_session=True)
         starter = _Starter(monitor, log)
         t_end = time.monotonic() + wall_timeout
-        cpu0 = None
+        cpu0 = link0 = None
         sim_exited = None
         try:
             while not monitor.done and time.monotonic() < t_end and not stop.stop:
                 executor.spin_once(timeout_sec=0.1)
                 starter.poll()
                 if hosts is not None:
-                    link.poll(monitor.get_clock().now().nanoseconds * 1e-9)
+                    link.poll(monitor.sim_time_ns * 1e-9)
                 if cpu0 is None and monitor.data.counts["/clock"] > 0:  # the run has started
                     cpu0 = {n: process_cpu_seconds(p.pid) for n, p in procs.items()}
                     cpu0["monitor"] = time.process_time()
+                    link0 = hosts.counters() if hosts is not None else None
                 for n, p in procs.items():
                     if n == "sim_node" and p.poll() in SIM_ENDED_CODES:
                         # the simulator ended the run by itself (its last /diagnostics, acked,
@@ -302,7 +302,8 @@ def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, lo
         two_hosts = None
         if hosts is not None:
             link.close()
-            two_hosts = {"plan": hosts.plan(), "link_events": link.events, "counters": hosts.counters()}
+            two_hosts = {"plan": hosts.plan(), "link_events": link.events,
+                         "counters": hosts.counters(), "counters_at_start": link0}
         return {"monitor": monitor, "sim": None, "interrupted": interrupted,
                 "failed_nodes": failed, "node_summaries": {}, "cpu_s": cpu, "two_hosts": two_hosts}
     finally:

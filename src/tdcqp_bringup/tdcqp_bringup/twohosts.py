@@ -32,6 +32,7 @@ HOSTS = ("ground", "vehicle")
 NODE_HOST = {"nmpc_node": "ground", "sim_node": "vehicle", "inner_node": "vehicle", "monitor": "vehicle"}
 ADDRESSES = {"ground": "192.0.2.1", "vehicle": "192.0.2.2"}
 PREFIX_LEN = 30
+SOCKET_BUFFER = 4 * 1024 * 1024    # bytes, each DDS socket's send and receive buffer
 _NS = re.compile(r"^tdcqp-(\d+)-(ground|vehicle)$")
 #: the environment variable that tells a launcher it runs on the vehicle host of a two-host run
 PLAN_ENV = "TDCQP_TWO_HOSTS_PLAN"
@@ -100,6 +101,10 @@ class TwoHosts:
     def plan(self) -> dict:
         return {"ns": self.ns, "dev": self.dev, "mtu": self.mtu, "rate_kbit": self.initial_rate}
 
+    def profile(self, host: str, out_dir: Path) -> str:
+        """The Fast DDS profile written by write_profiles for `host`."""
+        return str(out_dir / f"fastdds_{host}.xml")
+
     @classmethod
     def attach(cls, plan: dict) -> "TwoHosts":
         """The hosts another process made (it removes them): run nodes, apply link faults."""
@@ -151,14 +156,17 @@ class TwoHosts:
         """argv run on `host`."""
         return ["ip", "netns", "exec", self.ns[host], *argv]
 
-    def env(self, host: str, base: dict, udp_profile: str) -> dict:
-        """The environment of a process on `host`: discovery by static peer, no multicast;
-        the ground host on UDP only (see the module docstring)."""
-        other = [a for h, a in ADDRESSES.items() if h != host]
-        env = dict(base, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_STATIC_PEERS=";".join(other))
-        if host == "ground":
-            env["FASTRTPS_DEFAULT_PROFILES_FILE"] = udp_profile
+    def env(self, host: str, base: dict, profile: str) -> dict:
+        """The environment of a process on `host`: its Fast DDS profile (write_host_profile),
+        which the rmw must not override (discovery range SYSTEM_DEFAULT: the profile's)."""
+        env = dict(base, ROS_AUTOMATIC_DISCOVERY_RANGE="SYSTEM_DEFAULT", FASTRTPS_DEFAULT_PROFILES_FILE=profile)
+        env.pop("ROS_STATIC_PEERS", None)
         return env
+
+    def write_profiles(self, profile: Path, out_dir: Path) -> dict:
+        """{host: path of its Fast DDS profile} in out_dir."""
+        return {h: str(write_host_profile(profile, out_dir / f"fastdds_{h}.xml", ADDRESSES[h],
+                                          [a for o, a in ADDRESSES.items() if o != h])) for h in HOSTS}
 
     # --- link faults ----------------------------------------------------------
     def set_link(self, up: bool) -> None:
@@ -192,32 +200,76 @@ class TwoHosts:
                           "rx_packets": st["rx"]["packets"]}
             except (ValueError, KeyError, IndexError):
                 out[h] = {}
+            out[h].update(_snmp(self.ns[h]))
         return out
+
+
+def _snmp(ns: str) -> dict:
+    """The namespace's UDP receive errors and failed IP reassemblies (/proc/net/snmp): where a
+    sample lost on the link was dropped."""
+    r = subprocess.run(["ip", "netns", "exec", ns, "cat", "/proc/net/snmp"], capture_output=True, text=True)
+    rows: dict = {}
+    for line in r.stdout.splitlines():
+        proto, _, rest = line.partition(":")
+        rows.setdefault(proto, []).append(rest.split())
+    want = {"Udp": ("InErrors", "RcvbufErrors"), "Ip": ("ReasmFails",)}
+    out = {}
+    for proto, keys in want.items():
+        if len(rows.get(proto, [])) == 2:
+            table = dict(zip(*rows[proto]))
+            out.update({f"{proto.lower()}_{k}": int(table[k]) for k in keys if k in table})
+    return out
 
 
 _FASTDDS_NS = "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"
 
 
-def write_udp_only_profile(profile: Path, out: Path) -> Path:
-    """`profile` (the project's Fast DDS profile, config/fastdds.xml) with its default
-    participant on UDPv4 alone (no shared memory), written to `out`."""
+def write_host_profile(profile: Path, out: Path, address: str, peers: list[str]) -> Path:
+    """The Fast DDS profile of one host, written to `out`: `profile` (the project's,
+    config/fastdds.xml: its discovery timing) with the default participant on UDPv4 alone
+    (no shared memory), bound to the link's `address` alone, discovering by unicast to
+    `peers` (no multicast).  Why not ROS_STATIC_PEERS: with it (and the LOCALHOST range it
+    needs to stay off multicast) the ground host sent every sample through two sockets, once
+    from a socket bound to 0.0.0.0: measured 2.7x the packets of this profile for one topic."""
     ET.register_namespace("", _FASTDDS_NS)
     q = lambda tag: f"{{{_FASTDDS_NS}}}{tag}"   # noqa: E731
     tree = ET.parse(profile)
     root = tree.getroot()
+
+    def sub(parent, tag, text=None):
+        e = ET.SubElement(parent, q(tag))
+        e.text = text
+        return e
+
+    def locators(parent, tag, addresses):
+        lst = sub(parent, tag)
+        for a in addresses:
+            sub(sub(sub(lst, "locator"), "udpv4"), "address", a)
+
     descriptors = ET.Element(q("transport_descriptors"))
-    d = ET.SubElement(descriptors, q("transport_descriptor"))
-    ET.SubElement(d, q("transport_id")).text = "tdcqp_udp"
-    ET.SubElement(d, q("type")).text = "UDPv4"
+    d = sub(descriptors, "transport_descriptor")
+    sub(d, "transport_id", "tdcqp_udp")
+    sub(d, "type", "UDPv4")
+    sub(sub(d, "interfaceWhiteList"), "address", address)
+    # the kernel's default socket buffer (212 kB) overflowed when the run monitor lagged: 306
+    # datagrams dropped (Udp RcvbufErrors) in a 6 s hover; capped by net.core.rmem_max / wmem_max
+    for tag in ("sendBufferSize", "receiveBufferSize"):
+        sub(d, tag, str(SOCKET_BUFFER))
     root.insert(0, descriptors)
     part = next(p for p in root.iter(q("participant")) if p.get("is_default_profile") == "true")
     rtps = part.find(q("rtps"))
     user = ET.Element(q("userTransports"))
-    ET.SubElement(user, q("transport_id")).text = "tdcqp_udp"
+    sub(user, "transport_id", "tdcqp_udp")
     builtin = ET.Element(q("useBuiltinTransports"))
     builtin.text = "false"
-    rtps.insert(0, builtin)
-    rtps.insert(0, user)
+    for i, e in enumerate((user, builtin)):
+        rtps.insert(i, e)
+    b = rtps.find(q("builtin"))
+    if b is None:
+        b = sub(rtps, "builtin")
+    locators(b, "metatrafficUnicastLocatorList", [address])
+    locators(b, "initialPeersList", [address, *peers])
+    locators(rtps, "defaultUnicastLocatorList", [address])
     out.parent.mkdir(parents=True, exist_ok=True)
     tree.write(out, xml_declaration=True, encoding="UTF-8")
     return out
@@ -265,7 +317,8 @@ def launch_on_two_hosts(argv: list[str], out_dir: Path, mtu: int, rate_kbit: flo
         log(f"run: two hosts: ground {hosts.ns['ground']} ({ADDRESSES['ground']}, nmpc_node), vehicle "
             f"{hosts.ns['vehicle']} ({ADDRESSES['vehicle']}: sim_node, inner_node, monitor), MTU {mtu}"
             + (f", {rate_kbit:g} kbit/s" if rate_kbit else ""))
-        env = hosts.env("vehicle", dict(os.environ, **{PLAN_ENV: str(plan)}), udp_profile="")
+        profiles = hosts.write_profiles(Path(os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"]), out_dir)
+        env = hosts.env("vehicle", dict(os.environ, **{PLAN_ENV: str(plan)}), profiles["vehicle"])
         child = subprocess.Popen(hosts.command("vehicle", argv), env=env)
         old = {sig: signal.signal(sig, signal.SIG_IGN) for sig in (signal.SIGINT,)}
         old[signal.SIGTERM] = signal.signal(signal.SIGTERM, lambda s, f: child.send_signal(signal.SIGTERM))
