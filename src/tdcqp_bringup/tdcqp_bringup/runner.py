@@ -245,7 +245,8 @@ def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, lo
             logs[node] = open(out_dir / f"{node}.log", "w")
             argv, node_env = [executable(pkg, exe)] + _ros_args(cfg, overrides), env
             if hosts is not None:
-                argv, node_env = hosts.command(NODE_HOST[node], argv), hosts.env(NODE_HOST[node], env, hosts.profile(NODE_HOST[node], out_dir))
+                host = NODE_HOST[node]
+                argv, node_env = hosts.command(host, argv), hosts.env(host, env, hosts.profile(host, out_dir))
             procs[node] = subprocess.Popen(argv, stdout=logs[node], stderr=subprocess.STDOUT, env=node_env,
                                            start_new_session=True)
         starter = _Starter(monitor, log)
