@@ -112,6 +112,7 @@ def test_two_hosts_lockstep_flies_over_the_link_loses_nothing_and_repeats(tmp_pa
     assert m["two_hosts"]["counters"]["ground"]["tx_bytes"] > n_h * horizon_bytes
     for topic, n in m["published"].items():
         assert m["messages"][topic] == n, topic
+    assert m["horizon_latency_ms"]["p50"] > 0.0           # DDS source -> reception, across the link
     for host in ("ground", "vehicle"):                    # no datagram dropped on either host
         assert m["two_hosts"]["counters"][host]["udp_RcvbufErrors"] == 0
     # lockstep across two hosts is repeatable with one seed

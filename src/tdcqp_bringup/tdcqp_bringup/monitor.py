@@ -23,6 +23,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
+import rclpy
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
@@ -128,6 +129,7 @@ class RunData:
         self._series = {k: [] for k in _DECODED}
         self.solve_times = []
         self.horizon_t, self.horizon_bad = [], []   # stamp of each horizon; malformed (NaN, sizes) on the wire
+        self.horizon_latency_ns = []                # DDS reception - source timestamp of each horizon (live runs)
         self.mocap_t = []
         self.odom_t, self.odom_p = [], []           # the inner loop's estimate (odometry)
         self.motor_t, self.motor_finite = [], []    # measured rotor speeds (rotor_speeds): all finite?
@@ -243,7 +245,25 @@ class RunMonitor(Node):
         self.last_cmd_ns = -1     # newest rotor_speed_cmd stamp seen
         self.subscriptions_by_topic = {
             name: self.create_subscription(GRAPH_TOPICS[name][0], name, self._make_cb(name), _qos(), raw=True)
-            for name in GRAPH_TOPICS}
+            for name in GRAPH_TOPICS if name != "mpc/horizon"}
+        # mpc/horizon is taken by poll() rather than by the executor, on a node the executor does
+        # not spin: a take gives the sample's DDS source and reception timestamps (the horizon's
+        # latency, across a link too), which the EventsExecutor cannot pass to a callback
+        self._probe = rclpy.create_node("tdcqp_monitor_horizons", context=self.context,
+                                        namespace=self.get_namespace())
+        self.subscriptions_by_topic["mpc/horizon"] = self._probe.create_subscription(
+            MpcHorizon, "mpc/horizon", lambda raw: None, _qos(), raw=True)
+        self._horizon_cb = self._make_cb("mpc/horizon")
+
+    def poll(self) -> None:
+        """Take every horizon that has arrived (call it whenever the executor has spun)."""
+        sub = self.subscriptions_by_topic["mpc/horizon"]
+        latency, cb = self.data.horizon_latency_ns, self._horizon_cb
+        with sub.handle:
+            while (taken := sub.handle.take_message(MpcHorizon, True)) is not None:
+                raw, info = taken
+                latency.append(info["received_timestamp"] - info["source_timestamp"])
+                cb(raw)
 
     def unmatched_topics(self) -> list[str]:
         """Topics whose publishers this monitor has not matched yet; a run starts only when
@@ -275,6 +295,11 @@ class RunMonitor(Node):
                 data.add(name, raw)
         return cb
 
+    def destroy_node(self) -> None:
+        self._probe.destroy_node()
+        super().destroy_node()
+
     def close(self) -> None:
+        self.poll()
         if self.recorder is not None:
             self.recorder.close()

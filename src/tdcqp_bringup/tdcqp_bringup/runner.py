@@ -156,6 +156,7 @@ def _drain(executor, context, monitor, quiet: float = 0.3, limit: float = 15.0) 
     last_total, last_change = -1, time.monotonic()
     while context.ok() and time.monotonic() < t_end:
         executor.spin_once(timeout_sec=0.05)
+        monitor.poll()
         total = sum(monitor.data.counts.values())
         now = time.monotonic()
         if total != last_total:
@@ -190,6 +191,7 @@ def _run_in_process(cfg, overrides, bag, wall_timeout, executor_kind, stop):
         try:
             while context.ok() and not monitor.done and time.monotonic() < t_end and not stop.stop:
                 executor.spin_once(timeout_sec=0.1)
+                monitor.poll()
                 starter.poll()
         except KeyboardInterrupt:
             interrupted = True
@@ -256,6 +258,7 @@ def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, lo
         try:
             while not monitor.done and time.monotonic() < t_end and not stop.stop:
                 executor.spin_once(timeout_sec=0.1)
+                monitor.poll()
                 starter.poll()
                 if hosts is not None:
                     link.poll(monitor.sim_time_ns * 1e-9)
@@ -428,6 +431,9 @@ def metrics_from_data(cfg: RunConfig, m, wall_start: float | None, bag: Path | N
         "saturated_fraction": saturated_fraction(m, traj),
         "nmpc_solve_ms": percentiles(m.solve_times, 1e3),
         "inner_compute_us": percentiles(m.status_compute, 1e6),
+        "horizon_latency_ms": percentiles(m.horizon_latency_ns, 1e-6),
+        "horizon_age_ms": percentiles([a for a in m.status_age if a >= 0.0], 1e3),
+        "hover_hold_s": float(np.sum(m.status_holding)) * 1e-3,
         "deadline_misses": int(sim_status.get("deadline_misses", 0)),
         "deadline_miss_fraction": int(sim_status.get("deadline_misses", 0)) / ticks if ticks else None,
         # realtime: wall time from an IMU sample's publish to its command's arrival, at the simulator
