@@ -91,7 +91,9 @@ class SimNode(Node):
         self.create_subscription(RotorSpeeds, "rotor_speed_cmd", self._on_cmd, _qos(), raw=True)
         self._imu_encoder = cdr.ImuEncoder(node_p["frame_id.imu"],
                                            orientation_covariance=[-1.0] + [0.0] * 8)  # no orientation (REP 145)
-        self.create_subscription(MpcHorizon, "mpc/horizon", self._on_horizon, _qos())
+        if self.lockstep:   # only lockstep waits for horizons: in realtime the
+            # subscription would only cost a copy of every horizon (across a link: README "Two machines")
+            self.create_subscription(MpcHorizon, "mpc/horizon", self._on_horizon, _qos())
         self._start_requested = False
         self.create_service(Trigger, "~/start", self._on_start)
 
