@@ -98,6 +98,14 @@ def cmd_run(a) -> int:
     return 130 if m["end_state"] == "interrupted" else 0   # 130: stopped by a signal, as a shell says
 
 
+def cmd_dds_profile(a) -> int:
+    from tdcqp_core.config import share_file
+    from tdcqp_bringup.twohosts import write_host_profile
+    out = write_host_profile(share_file("tdcqp_bringup", "config/fastdds.xml"), Path(a.out), a.address, a.peer)
+    print(f"wrote {out}: export FASTRTPS_DEFAULT_PROFILES_FILE={out.resolve()} ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT")
+    return 0
+
+
 def _launcher() -> list[str]:
     return [sys.executable, "-m", "tdcqp_bringup.cli"]
 
@@ -211,6 +219,12 @@ def main(argv=None) -> int:
     rp.add_argument("--out", required=True)
     from tdcqp_bringup import bench
     bench.add_parser(sub)
+    dp = sub.add_parser("dds-profile", help="a Fast DDS profile for one of two hosts: UDP on ADDRESS, "
+                                            "unicast discovery to the peers, no multicast (README \"Two machines\")")
+    dp.add_argument("--address", required=True, help="this host's address on the link")
+    dp.add_argument("--peer", action="append", required=True, help="the other host's address (repeatable)")
+    dp.add_argument("--out", required=True, help="the profile file to write")
+    dp.set_defaults(func=cmd_dds_profile)
     argv = sys.argv[1:] if argv is None else list(argv)
     a = ap.parse_args(argv)
     a.argv = argv
