@@ -124,25 +124,33 @@ def _fly(seconds, horizon_off=(), mocap_off=(), qp_fail=(), mode="tdcqp", amp=0.
 
 def test_stall_covered_by_the_horizon_keeps_tracking_it():
     """A 0.5 s stall during a chirp: the last horizon (1 s) covers it, so the loop follows its
-    later nodes (said and counted), never holds hover, and tracks as well as without the stall."""
+    later nodes (said and counted; failsafe_follow_time = 1 s: the whole horizon), never brakes,
+    and tracks as well as without the stall."""
     kw = dict(amp=0.2, fmax=0.2, dur=4.0, mismatch={"mass_scale": 1.05})
     _, _, e_ref, _ = _fly(3.0, **kw)
     loop, outs, e, _ = _fly(3.0, horizon_off=((1.0, 1.5),), **kw)
     late = [o for o in outs[1000:1500] if "following the last one" in o.status_message]
     assert len(late) == 1499 - 1091 + 1        # t > t0 + dt + horizon_timeout = 1.09 s (t0 = 0.99 s)
     assert not any(o.holding_hover for o in outs[100:])
-    assert loop.counters["late_horizon_ticks"] == len(late) and loop.counters["hover_ticks"] <= 100
+    assert loop.counters["late_horizon_ticks"] == len(late) and loop.counters["brakes"] == 0
     assert np.max(e[1000:2000]) < np.max(e_ref[1000:2000]) + 0.005
 
 
-def test_stall_beyond_the_horizon_holds_hover_then_resumes():
-    loop, outs, e, _ = _fly(4.0, horizon_off=((1.0, 2.5),))
+def test_stall_beyond_the_horizon_brakes_holds_then_resumes():
+    """A 1.5 s stall in hover: the last horizon is followed while it covers t, then the failsafe
+    (a braking reference from the estimate, here from rest: a hold where the vehicle is); the
+    returning horizons plan no tilt, so after failsafe_handback_wait the NMPC has it again."""
+    loop, outs, e, _ = _fly(3.5, horizon_off=((1.0, 2.5),))
     hold = [k for k, o in enumerate(outs) if o.holding_hover and k > 100]
-    # the last horizon (t0 = 0.99 s) covers t <= 1.99 s; hover from 1.991 s until the next horizon (2.5 s)
-    assert hold[0] == 1991 and hold[-1] == 2499 and len(hold) == 2499 - 1991 + 1
-    assert "holding hover" in outs[2000].status_message
-    assert not outs[2500].holding_hover and outs[2500].horizon_age == 0.0       # resumed at once
-    assert np.max(e[1991:2600]) < max(0.03, np.max(e[1000:1991]) + 0.005)       # hover at 1 m, held
+    # the last horizon (t0 = 0.99 s) covers t <= 1.99 s; the failsafe from 1.991 s
+    back = round((2.5 + P.failsafe_handback_wait) * 1000)
+    assert hold[0] == 1991 and hold[-1] == back - 1 and len(hold) == back - 1991
+    assert "braking from" in outs[1991].status_message
+    assert "holding hover at the stop point" in outs[2600].status_message
+    assert "NMPC back: its horizons within failsafe_handback_tilt" in outs[2600].status_message
+    assert loop.counters["brakes"] == 1 and loop.counters["handbacks"] == 1
+    assert not outs[back].holding_hover and outs[back].horizon_age == 0.0       # handed back
+    assert np.max(e[1000:3100]) < 0.03                                          # hover at 1 m, held
 
 
 def test_mocap_dropout_estimates_on_the_imu_and_says_so():
@@ -313,8 +321,9 @@ def test_s1_stall_inside_the_horizon_follows_it_and_one_beyond_holds_hover(s1):
     # still uses the last horizon before the stall (t0 = 15.99 s): late on 16.091 .. 16.500 s
     assert short["hover_hold_ticks"] == 0 and short["late_horizon_ticks"] == 410
     assert short["max_position_error_m"] < 0.1     # at the chirp's peak frequency (no stall: 0.032 m)
-    # the last horizon (t0 = 4.99 s) covers t <= 5.99 s: hover hold 5.991 .. 6.500 s
-    assert long_["late_horizon_ticks"] == 900 and long_["hover_hold_ticks"] == 510
+    # the last horizon (t0 = 4.99 s) covers t <= 5.99 s: the failsafe (from rest: a hold) from 5.991 s
+    # to the window's end + 50 ms (the hand-back comes failsafe_handback_wait after the NMPC's return)
+    assert long_["late_horizon_ticks"] == 900 and long_["hover_hold_ticks"] == 6549 - 5991 + 1
     assert long_["max_position_error_m"] < 0.05
 
 
@@ -340,6 +349,32 @@ def test_s1_qp_failure_and_mocap_dropout_are_handled_and_counted(s1):
     assert mo["estimate_error_max_m"] < 0.05
 
 
+def test_s1_nmpc_lost_at_the_chirps_fastest_part_brakes_holds_and_hands_back(tmp_path):
+    """Issue 15.1: S1 with a 1.5 s stall at 15.9 s, where the chirp runs at 2 m/s and 4.7 m/s^2.
+    Before the failsafe the loop followed the last horizon to its end, latched a hover reference
+    level and at rest while the vehicle moved at 2.5 m/s (rotors saturated, yaw running away),
+    and the returning NMPC's plan (77 deg of tilt) took it over at once: tilt beyond 75 deg at
+    17.66 s, CRASH.  Now: 250 ticks on the last horizon (failsafe_follow_time), a braking
+    reference to rest, hover at the stop point, and the hand-back only once the NMPC's horizons
+    plan no more than failsafe_handback_tilt; no crash, tilt within the braking's limit."""
+    from tdcqp_bringup.runner import run
+    from tdcqp_bringup.scenario import RunConfig
+    m = run(RunConfig("S1", inner="tdcqp", duration=19.0, faults=("nmpc_stall@15.9:1.5",)), tmp_path,
+            in_process=True)
+    assert m["end_state"] == "finished" and not m["crashed"] and m["faults"][0]["survived"], m
+    trig = m["faults"][0]["triggered"]
+    assert trig["horizons_in_window"] == 0 and trig["resumed_at_s"] == pytest.approx(17.401, abs=1e-6)
+    # the last horizon (t0 = 15.89 s) is late from 15.991 s and followed to its end, 16.89 s; then the failsafe
+    assert trig["late_horizon_ticks"] == 900
+    assert trig["hover_hold_ticks"] == 17450 - 16891                              # to the window's end + 50 ms
+    ts = np.load(tmp_path / "timeseries.npz")
+    t, p, q = ts["truth_t"], ts["truth_p"], ts["truth_q"]
+    tilt = np.degrees(np.arccos(np.clip(1 - 2 * (q[:, 1] ** 2 + q[:, 2] ** 2), -1, 1)))
+    assert np.max(tilt[t >= 15.9]) < 30.0
+    speed = np.linalg.norm(np.gradient(p, t, axis=0), axis=1)
+    assert speed[np.searchsorted(t, 16.89)] > 2.0                                 # braking from speed
+
+
 def test_nmpc_process_killed_inner_holds_hover_launcher_reports_it(tmp_path):
     from tdcqp_bringup.cli import unexpected_failures
     from tdcqp_bringup.runner import run
@@ -350,7 +385,7 @@ def test_nmpc_process_killed_inner_holds_hover_launcher_reports_it(tmp_path):
     trig = m["faults"][0]["triggered"]
     assert trig["horizons_after"] == 0
     assert trig["hover_hold_from_s"] == pytest.approx(8.491, abs=1e-6)    # the last horizon (7.49 s) ran out
-    assert trig["hover_hold_ticks"] == 509 and trig["hover_drift_m"] < 0.02     # 8.491 .. 8.999 s
+    assert trig["hover_hold_ticks"] == 509 and trig["hover_drift_m"] < 0.02     # 8.491 .. 8.999 s: brake from rest
     assert m["messages"]["inner/status"] == 9000                         # the inner loop flew on, every tick
     assert "killing this process" in (tmp_path / "nmpc_node.log").read_text()
 

@@ -12,9 +12,23 @@ inner_node:
     vehicle_file: ""               # '' = tdcqp_core config/tilthex.yaml (the nominal model (2)); same name in every node
     odometry_rate: 100.0           # Hz, estimator odometry for the NMPC (on ticks that are multiples of its period)
     horizon_timeout: 0.05          # s: no new horizon by node 1's time + this -> follow the last one along
-                                   # its later nodes (said, counted); past its last node -> hold hover
+                                   # its later nodes (said, counted); then the failsafe (failsafe_*)
     mocap_timeout: 0.05            # s without a mocap sample fused -> estimate on the IMU alone (said, counted)
     idle_before_first_horizon: true  # rotors at u_min until the first horizon (safe on the ground)
+    # --- failsafe: the NMPC lost -> brake to a stop, then hover there (tdcqp_inner/failsafe.py) ---
+    failsafe_follow_time: 1.0      # s, [0, 10]: a late horizon is followed this long past node 1 + horizon_timeout,
+                                   # at most to its last node (1 s: the whole horizon), then the braking starts
+    failsafe_tilt_max: 20.0        # deg, (0, 60]: tilt limit of the braking reference
+    failsafe_accel_z: 1.0          # m/s^2, (0, 5]: vertical deceleration limit
+    failsafe_jerk: 30.0            # m/s^3, (0, 1000]: peak jerk per axis
+    failsafe_yaw_accel: 2.0        # rad/s^2, (0, 100]: the yaw rate brought to zero, then the yaw held
+    failsafe_attitude_blend: 0.3   # s, [0, 5]: from the estimated attitude to the braking one
+    failsafe_handback_time: 0.0    # s, [0, 5]: blend from the braking reference to a returning horizon (0: at once)
+    failsafe_handback_tilt: 30.0   # deg, (0, 90]: a returning horizon that plans more tilt is not taken yet
+    failsafe_handback_wait: 0.5    # s, [0, 100]: the returning horizons stay within it this long, then the hand-back
+    failsafe_probation_time: 2.0   # s, [0, 100]: after a hand-back, a horizon tilting more than that brakes again
+    failsafe_max_error: 0.5        # m, (0, 100]: position error from the braking reference that fails it (re-planned)
+    failsafe_saturation_time: 0.3  # s, (0, 10]: QP at a bound that long while braking counts as a failure
     # --- Table I (TDC-QP column) -------------------------------------------------
     gbar_fxy: [0.003, 0.003]       # Gbar = diag(gbar_fxy, gbar_fz, gbar_tau) of (7)
     gbar_fz: 0.0006

@@ -8,15 +8,22 @@ Per tick (`step(t)`, after `on_imu` for that tick):
    the filter into the angular acceleration) and u_A = A(z) u_prev, the first-order
    actuator model (tau_1) applied to the most recently computed input -> u0;
 3. reference: nodes 0/1 of the latest horizon interpolated at t, x2dot_ref by the nominal
-   model (2); or, with no usable horizon, a hover reference latched at the estimate;
+   model (2); or, with the NMPC lost, the failsafe's braking reference (failsafe.py);
 4. nu of (12); the law of `inner_mode` (laws.py); the command sqrt(u) in rad/s (18).
 
 Safety (each case says so in status_message and counts in `counters`):
 * before the first horizon (and before the first mocap sample) the rotors idle at u_min;
 * no new horizon by node 1's time + horizon_timeout (a stalled NMPC): the loop follows the
-  last horizon along its later nodes while it covers t (1 s for N = 20 x 50 ms; counter
-  `late_horizon_ticks`), then holds a hover reference latched at the estimated position
-  and yaw (`hover_ticks`); a new horizon ends either at once;
+  last horizon along its later nodes for failsafe_follow_time, at most while it covers t (1 s
+  for N = 20 x 50 ms; counter `late_horizon_ticks`); a new horizon ends that at once;
+* then the failsafe (tdcqp_inner.failsafe, `brakes`, `hover_ticks`): a braking reference from
+  the estimated state to rest (tilt, jerk and snap limited, sized from the nominal vehicle's
+  force limits), then hover at the stop point.  A returning NMPC gets the vehicle back once
+  its horizons have planned no more than failsafe_handback_tilt for failsafe_handback_wait
+  (`handbacks`; refused ones `handbacks_refused`), and for failsafe_probation_time after that a
+  horizon beyond it brakes again (`handbacks_revoked`).  A braking the vehicle does not follow
+  (position error beyond failsafe_max_error: re-planned from the current state) or a rotor at
+  a bound for failsafe_saturation_time while braking is a failure (`brake_failures`, said);
 * no mocap sample fused for mocap_timeout s: the estimate runs on the IMU alone
   (`mocap_dropouts` events, `mocap_lost_ticks`);
 * tdcqp: the QP reports max iterations or failure (or `inject_qp_failure` is set, the
@@ -39,10 +46,10 @@ from tdcqp_core import units
 from tdcqp_core.filters import Butterworth2, FirstOrderLag
 from tdcqp_core.horizon import STATUS_OK, Horizon
 from tdcqp_core.vehicle import Vehicle
-from tdcqp_inner import laws
+from tdcqp_inner import failsafe, laws
 from tdcqp_inner.estimator import EstimatedState, EstimatorParams, StateEstimator
 from tdcqp_inner.params import MODES, InnerParams
-from tdcqp_inner.reference import HorizonInterpolator, ModelInverse, Reference, hover_reference
+from tdcqp_inner.reference import HorizonInterpolator, ModelInverse
 
 
 @dataclasses.dataclass
@@ -142,11 +149,21 @@ class InnerLoop:
         self._M = np.ascontiguousarray(self.M_hat, dtype=float)
         self._tick_qp = (laws.TdcQpTick(self.qp, self.gbar, self.G_hat, self.q2, self.u2, self.u_min, self.u_max)
                          if self.qp is not None else None)
-        self._hold_f = None            # the hover reference as floats (p, q, v, omega, u, x2dot_ref)
+        # failsafe (the NMPC lost): braking limits from the nominal vehicle's force limits
+        self.brake_limits = failsafe.brake_limits(
+            vehicle_nominal, self.u_min, self.u_max, math.radians(params.failsafe_tilt_max), params.failsafe_accel_z,
+            params.failsafe_jerk, params.failsafe_yaw_accel, params.failsafe_attitude_blend)
         # loop state
         self._interp: HorizonInterpolator | None = None
         self._had_horizon = False
-        self._hold: Reference | None = None
+        self._brake: failsafe.BrakePlan | None = None   # the braking reference while the NMPC is lost
+        self._handback = None          # (t, reference) of a blend to a returning horizon
+        self._last_ref = None          # the reference of the last tick (p, q, v, omega, u, x2dot_ref)
+        self._sat_ticks = 0            # consecutive ticks at a bound while braking
+        self._handback_tilt = math.radians(params.failsafe_handback_tilt)
+        self._refused_t0 = None        # t0 of the last horizon refused for the hand-back
+        self._gentle_since = None      # t0 of the first of the returning horizons within the tilt limit
+        self._probation_end = -math.inf  # a hand-back is revoked before this time if the NMPC plans too much tilt
         self._u_prev = self.u_min_vec.copy()       # most recently computed input (A(z) input)
         self._last_good_cmd = self.u_min_vec.copy()
         self._filters_ready = False
@@ -159,6 +176,8 @@ class InnerLoop:
         self.counters = {"ticks": 0, "fallbacks": 0, "horizons": 0, "horizons_rejected": 0,
                          "qp_max_iter": 0, "qp_failed": 0, "qp_not_polished": 0, "qp_fallbacks": 0,
                          "qp_failures_injected": 0, "hover_ticks": 0, "late_horizon_ticks": 0,
+                         "brakes": 0, "brake_ticks": 0, "brake_failures": 0, "handbacks": 0,
+                         "handbacks_refused": 0, "handbacks_revoked": 0,
                          "mocap_dropouts": 0, "mocap_lost_ticks": 0}
 
     # ------------------------------------------------------------------ inputs
@@ -251,29 +270,81 @@ class InnerLoop:
         u0 = yl[6:]
         # --- reference
         interp = self._interp
-        holding = interp is None or t > interp.t_end     # the horizon no longer covers t
         age = t - interp.t0 if interp is not None else math.nan
-        if holding and not self._had_horizon and self.params.idle_before_first_horizon:
+        if interp is None and self.params.idle_before_first_horizon:
             msgs.append("no horizon yet: rotors idle")
             return self._idle_output(t, msgs, t_start, u0=u0a, x2dot0=np.array(x2dot0))
+        late = interp is None or t > interp._t1 + self.params.horizon_timeout
+        brake = self._brake
+        if brake is not None and not late:
+            # the NMPC is back (a horizon solved after the braking began): hand back to it once
+            # its horizons have planned no more tilt than failsafe_handback_tilt for
+            # failsafe_handback_wait (one the vehicle can follow from where it holds)
+            if interp.max_tilt > self._handback_tilt:
+                self._gentle_since = None
+                if interp.t0 != self._refused_t0:
+                    self._refused_t0 = interp.t0
+                    self.counters["handbacks_refused"] += 1
+                msgs.append(f"NMPC back, but its horizon tilts {math.degrees(interp.max_tilt):.0f} deg > "
+                            f"failsafe_handback_tilt {self.params.failsafe_handback_tilt:g} deg: still holding")
+            else:
+                if self._gentle_since is None:
+                    self._gentle_since = interp.t0
+                waited = t - self._gentle_since
+                if waited >= self.params.failsafe_handback_wait - 1e-9:
+                    self._brake = brake = None
+                    self._gentle_since = None
+                    self.counters["handbacks"] += 1
+                    self._probation_end = t + self.params.failsafe_probation_time
+                    if self.params.failsafe_handback_time > 0.0:
+                        self._handback = (t, self._last_ref)
+                else:
+                    msgs.append(f"NMPC back: its horizons within failsafe_handback_tilt for {waited * 1e3:.0f} of "
+                                f"{self.params.failsafe_handback_wait * 1e3:.0f} ms: still holding")
+        elif (brake is None and not late and t < self._probation_end and interp.max_tilt > self._handback_tilt
+              and interp.t0 != self._refused_t0):
+            # just handed back, and the NMPC now plans beyond the tilt the vehicle can follow: brake again
+            self._refused_t0 = interp.t0
+            self.counters["handbacks_revoked"] += 1
+            brake = self._start_brake(t, est, x2dot0, why=f"the returned NMPC plans {math.degrees(interp.max_tilt):.0f} "
+                                      f"deg of tilt within failsafe_probation_time of the hand-back")
+            self._handback = None
+        holding = brake is not None or (late and (interp is None or t > interp.t_end
+                                                  or t > interp._t1 + self.params.horizon_timeout
+                                                  + self.params.failsafe_follow_time))
         if holding:
+            # the NMPC is lost: brake from the estimated state to a stop, then hover there
             self.counters["hover_ticks"] += 1
-            if self._hold is None:
-                self._hold = h = hover_reference(np.array(est.p), np.array(q), self.u_hover)
-                h.acceleration = self.model_inv.acceleration(quat.to_rotation_matrix(h.q), h.omega, h.u)
-                self._hold_f = (tuple(h.p.tolist()), tuple(float(c) for c in h.q), tuple(h.v.tolist()),
-                                tuple(h.omega.tolist()), h.u, h.acceleration.tolist())
-            p_r, q_r, v_r, w_r, u_r, acc = self._hold_f
-            msgs.append("no horizon yet: holding hover" if interp is None else
-                        f"horizon stale (age {age * 1e3:.1f} ms, beyond its last node): holding hover")
+            if brake is None:
+                brake = self._start_brake(t, est, x2dot0)
+                self._handback = None
+            p_r, q_r, v_r, w_r, u_r, acc = brake.sample(t)
+            where = "no horizon yet" if interp is None else f"no new horizon for {age * 1e3:.0f} ms"
+            if brake.stopped(t):
+                msgs.append(f"{where}: holding hover at the stop point "
+                            f"({p_r[0]:.2f}, {p_r[1]:.2f}, {p_r[2]:.2f})")
+            else:
+                self.counters["brake_ticks"] += 1
+                msgs.append(f"{where}: braking from {brake.v_start:.2f} m/s to a stop at "
+                            f"({brake.p_stop[0]:.2f}, {brake.p_stop[1]:.2f}, {brake.p_stop[2]:.2f})")
+            self._check_brake(t, est, p_r, msgs)
         else:
-            self._hold = None
             p_r, q_r, v_r, w_r, u_r = interp.sample(t)
-            if t > interp._t1 + self.params.horizon_timeout:
+            if late:
                 self.counters["late_horizon_ticks"] += 1
                 msgs.append(f"no new horizon for {age * 1e3:.0f} ms: following the last one "
                             f"(node {interp.segment} of {interp.n_segments})")
             acc = self.model_inv.acceleration_q(q_r, w_r, u_r)
+            hb = self._handback
+            if hb is not None:
+                tau = t - hb[0]
+                T = self.params.failsafe_handback_time
+                if tau >= T:
+                    self._handback = None
+                else:
+                    p_r, q_r, v_r, w_r, u_r, acc = failsafe.blend(hb[1], (p_r, q_r, v_r, w_r, u_r, acc), tau, T)
+                    msgs.append(f"NMPC back: blending to its horizon ({tau * 1e3:.0f} of {T * 1e3:.0f} ms)")
+        self._last_ref = (p_r, q_r, v_r, w_r, u_r, acc)
         # --- nu (12): [K_p (p_ref - p) + K_v (v_ref - v); K_q q_err + K_w (w_ref - w)] + x2dot_ref
         p, v, om = est.p, est.v, est.omega
         kp, kv, kq, kw = self._kp, self._kv, self._kq, self._kw
@@ -354,6 +425,8 @@ class InnerLoop:
         self._last_good_cmd = cmd_u
         self._u_prev = cmd_u if mode == "tdcqp" else u     # tdc/indi: no anti-windup (Sec. V-C)
         lo_t, hi_t = umin + tol, umax - tol
+        if holding:
+            self._check_brake_saturation(any(c <= lo_t or c >= hi_t for c in ul), msgs)
         # InnerOutput(t, mode, command_rad_s, u, u0, du, nu, acceleration, at_limit, qp_status,
         #   qp_iterations, compute_time, horizon_age, holding_hover, status_message,
         #   qp_dual_residual, qp_polished, qp_method)  -- positional: the field order
@@ -363,6 +436,42 @@ class InnerLoop:
             float(age), holding, "; ".join(msgs) if msgs else "", dual, polished, method)
         out.compute_time = time.perf_counter() - t_start + self._imu_time
         return out
+
+    # ------------------------------------------------------------------ failsafe
+    def _start_brake(self, t: float, est, x2dot0, why: str = "") -> failsafe.BrakePlan:
+        """A braking plan from the estimate (p, v, attitude, body rates) and the reference
+        acceleration of the last tick (so the feedforward of (12) has no step; the filtered
+        measured x2dot_0 if there was none), clipped to the limits' scale."""
+        a_last = self._last_ref[5][:3] if self._last_ref is not None else x2dot0[:3]
+        lim = 2.0 * self.brake_limits.accel_h + 1.0
+        a0 = np.clip(np.array(a_last, float), -lim, lim)
+        self._brake = plan = failsafe.BrakePlan(t, est.p, est.v, a0, est.q, est.omega, self.brake_limits,
+                                                self.vehicle, self.dt)
+        self._sat_ticks = 0
+        self.counters["brakes"] += 1
+        self._pending.append(f"failsafe: {why or 'NMPC lost'}: braking from {plan.v_start:.2f} m/s, stop in "
+                             f"{plan.stop_duration:.2f} s at ({plan.p_stop[0]:.2f}, {plan.p_stop[1]:.2f}, "
+                             f"{plan.p_stop[2]:.2f})")
+        return plan
+
+    def _check_brake(self, t: float, est, p_r, msgs: list) -> None:
+        """A braking reference the vehicle no longer follows (position error beyond
+        failsafe_max_error) is a failure: counted, said, and re-planned from where it is."""
+        p = est.p
+        err = math.sqrt((p_r[0] - p[0]) ** 2 + (p_r[1] - p[1]) ** 2 + (p_r[2] - p[2]) ** 2)
+        if err > self.params.failsafe_max_error:
+            self.counters["brake_failures"] += 1
+            msgs.append(f"failsafe: braking failed: position error {err:.2f} m > failsafe_max_error "
+                        f"{self.params.failsafe_max_error:g} m: re-planned from the current state")
+            self._start_brake(t, est, self.lpf.y[:3].tolist(), why="re-planned")
+
+    def _check_brake_saturation(self, at_bound: bool, msgs: list) -> None:
+        """The QP at a bound for failsafe_saturation_time while braking: a failure (once per span)."""
+        self._sat_ticks = self._sat_ticks + 1 if at_bound else 0
+        if self._sat_ticks == max(1, int(round(self.params.failsafe_saturation_time * self.rate))):
+            self.counters["brake_failures"] += 1
+            msgs.append(f"failsafe: braking saturated: a rotor at a bound for {self._sat_ticks * self.dt * 1e3:.0f} ms "
+                        f"(failsafe_saturation_time {self.params.failsafe_saturation_time:g} s)")
 
     # ------------------------------------------------------------------ helpers
     def _reset_filters(self, est) -> None:

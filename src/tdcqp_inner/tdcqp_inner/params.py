@@ -37,6 +37,28 @@ SPEC = Spec([
           0.0, 10.0, live=True),
     Field("mocap_timeout", "float", "without a mocap sample fused: IMU-only estimate", "s", 0.0, 10.0, live=True),
     Field("idle_before_first_horizon", "bool", "rotors at u_min until the first horizon"),
+    # --- failsafe: the NMPC lost (tdcqp_inner.failsafe: brake, then hold) ----------
+    Field("failsafe_follow_time", "float", "a late horizon is followed this long past node 1 + horizon_timeout "
+          "(at most to its last node), then the braking starts", "s", 0.0, 10.0),
+    Field("failsafe_tilt_max", "float", "tilt limit of the braking reference", "deg", 0.0, 60.0, lo_open=True),
+    Field("failsafe_accel_z", "float", "vertical deceleration limit of the braking", "m/s^2", 0.0, 5.0,
+          lo_open=True),
+    Field("failsafe_jerk", "float", "peak jerk per axis of the braking", "m/s^3", 0.0, 1000.0, lo_open=True),
+    Field("failsafe_yaw_accel", "float", "the yaw rate is brought to zero with this, then the yaw held", "rad/s^2",
+          0.0, 100.0, lo_open=True),
+    Field("failsafe_attitude_blend", "float", "from the estimated attitude to the braking one", "s", 0.0, 5.0),
+    Field("failsafe_handback_time", "float", "blend from the braking reference to a returning horizon (0: at once)",
+          "s", 0.0, 5.0),
+    Field("failsafe_handback_tilt", "float", "a returning horizon planning more tilt is not taken yet", "deg",
+          0.0, 90.0, lo_open=True),
+    Field("failsafe_handback_wait", "float", "the returning horizons stay within failsafe_handback_tilt this "
+          "long, then the hand-back", "s", 0.0, 100.0),
+    Field("failsafe_probation_time", "float", "after a hand-back, a horizon beyond failsafe_handback_tilt "
+          "brakes again", "s", 0.0, 100.0),
+    Field("failsafe_max_error", "float", "position error from the braking reference that fails it "
+          "(re-planned from the current state)", "m", 0.0, 100.0, lo_open=True),
+    Field("failsafe_saturation_time", "float", "a rotor at a bound that long while braking is a failure", "s",
+          0.0, 10.0, lo_open=True),
     # --- Table I gains (TDC-QP) ---------------------------------------------
     Field("gbar_fxy", "float[]", "Gbar of (7), force x, y", "1/(kg Hz^2)", 0.0, _INF, lo_open=True, size=2, live=True),
     Field("gbar_fz", "float", "Gbar of (7), force z", "1/(kg Hz^2)", 0.0, _INF, lo_open=True, live=True),
@@ -126,6 +148,18 @@ class InnerParams:
     horizon_timeout: float
     mocap_timeout: float
     idle_before_first_horizon: bool
+    failsafe_follow_time: float
+    failsafe_tilt_max: float
+    failsafe_accel_z: float
+    failsafe_jerk: float
+    failsafe_yaw_accel: float
+    failsafe_attitude_blend: float
+    failsafe_handback_time: float
+    failsafe_handback_tilt: float
+    failsafe_handback_wait: float
+    failsafe_probation_time: float
+    failsafe_max_error: float
+    failsafe_saturation_time: float
     gbar_fxy: tuple
     gbar_fz: float
     gbar_tau: tuple

@@ -108,6 +108,9 @@ class HorizonInterpolator:
         self.n_segments = int(self._X.shape[0] - 1)
         self.t_end = self.t0 + self.n_segments * self.dt
         self._t1 = self.t0 + self.dt
+        #: the largest tilt of the planned attitudes, rad: cos(tilt) = 1 - 2 (q_x^2 + q_y^2)
+        qxy = self._X[:, 4] ** 2 + self._X[:, 5] ** 2
+        self.max_tilt = float(np.arccos(np.clip(1.0 - 2.0 * np.max(qxy / np.sum(self._X[:, 3:7] ** 2, axis=1)), -1.0, 1.0)))
         self.segment = -1
         self._set_segment(0)
         # the public node-0/1 view (segment 0), as before
