@@ -260,7 +260,7 @@ def test_a_braking_the_vehicle_cannot_follow_is_logged_counted_and_replanned():
 
 def test_failsafe_parameters_are_in_inner_yaml_and_checked():
     names = [n for n in dataclasses.asdict(P) if n.startswith("failsafe_")]
-    assert len(names) == 11
+    assert len(names) == 12
     for bad, words in (({"failsafe_tilt_max": 0.0}, ["failsafe_tilt_max", "(0.0"]),
                        ({"failsafe_jerk": -1.0}, ["failsafe_jerk"]),
                        ({"failsafe_follow_time": 11.0}, ["failsafe_follow_time", "10.0"])):

@@ -412,10 +412,10 @@ def test_idle_before_first_horizon_then_hover_hold_when_stale():
     loop.on_imu(t, *sens.imu())                           # the later nodes of the horizon followed
     out = loop.step(t)
     assert not out.holding_hover and "following the last one" in out.status_message
-    t = 0.03 + 20 * 0.05 + 0.002                          # past the horizon's last node: hover
+    t = 0.03 + 20 * 0.05 + 0.002                          # past the horizon's last node: the failsafe
     loop.on_imu(t, *sens.imu())
     out = loop.step(t)
-    assert out.holding_hover and "stale" in out.status_message
+    assert out.holding_hover and "braking from" in out.status_message     # tdcqp_inner.failsafe
     assert np.all(out.u >= VEH.u_min) and np.all(out.u <= VEH.u_max)
 
 

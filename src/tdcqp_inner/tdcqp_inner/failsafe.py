@@ -70,12 +70,22 @@ class BrakeLimits:
     level_lateral: float  # m/s^2, a_lat0: level lateral capability (kept for the feedback)
 
 
+_LEVEL_LATERAL: dict = {}      # (G, m, g, u_min, u_max) -> a_lat0: InnerLoop.apply_params builds a loop per set
+
+
 def level_lateral_acceleration(vehicle: Vehicle, u_min: float, u_max: float, directions: int = 24) -> float:
     """a_lat0: min over horizontal directions d of max d . f / m at level attitude, with
     c_f G u = [f_h; m g; 0, 0, 0], f_h parallel to d, u in [u_min, u_max] (LP per direction)."""
-    from scipy.optimize import linprog
     G = vehicle.allocation_matrix() * vehicle.thrust_coefficient_u
     m, g = vehicle.mass, vehicle.gravity
+    key = (G.tobytes(), m, g, float(u_min), float(u_max), directions)
+    if key not in _LEVEL_LATERAL:
+        _LEVEL_LATERAL[key] = _level_lateral(G, m, g, u_min, u_max, directions)
+    return _LEVEL_LATERAL[key]
+
+
+def _level_lateral(G, m, g, u_min, u_max, directions) -> float:
+    from scipy.optimize import linprog
     best = math.inf
     for az in np.linspace(0.0, 2.0 * math.pi, directions, endpoint=False):
         d = np.array([math.cos(az), math.sin(az), 0.0])
