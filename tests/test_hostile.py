@@ -38,6 +38,7 @@ def make_node(cls, ctx, **overrides):
 
 def inner_node(ctx, **overrides):
     from tdcqp_inner.inner_node import InnerNode
+    overrides.setdefault("status_rate", 1000.0)      # every tick's status captured
     node = make_node(InnerNode, ctx, **overrides)
     node.outs = []
     node._publish_status = lambda sec, nanosec, out: node.outs.append(out)   # capture, not publish

@@ -124,6 +124,10 @@ def node_overrides(faults, sim_duration: float) -> dict:
         out[node].setdefault(param, []).extend([float(f.t), float(f.end)])
         if f.name == "nmpc_stall":
             gaps += [float(f.t), float(f.end)]
+    if faults:
+        # the fault summaries read inner/status on every tick of their windows (summarize)
+        from tdcqp_inner.params import yaml_defaults
+        out["inner_node"]["status_rate"] = float(yaml_defaults()["rate"])
     if gaps:
         out["sim_node"]["lockstep.horizon_gaps"] = gaps
         out["inner_node"]["lockstep.horizon_gaps"] = list(gaps)   # (a copy: no YAML alias) the inner loop's lockstep gate waits for the same

@@ -196,6 +196,7 @@ def _run_in_process(cfg, overrides, bag, wall_timeout, executor_kind, stop):
         except KeyboardInterrupt:
             interrupted = True
         interrupted = interrupted or stop.stop
+        nodes[2].publish_diagnostics()   # the inner loop's final counts, in the bag too (tdcqp report)
         _drain(executor, context, monitor)
         return {"monitor": monitor, "sim": nodes[-1].summary(), "interrupted": interrupted,
                 "cpu_start": cpu_start,
@@ -364,9 +365,27 @@ def realtime_line(m: dict) -> str:
             + f", SCHED_FIFO {m.get('sched_fifo') or 'off'}")
 
 
-def saturated_fraction(m, trajectory) -> float:
+def inner_tick_metrics(report: dict | None) -> dict | None:
+    """The inner loop's own per-tick counts (inner_node summary, keys `metrics.*`: in-process
+    values or /diagnostics strings) as numbers, or None if the report has none."""
+    if not report or "metrics.window_ticks" not in report:
+        return None
+    out = {}
+    for key, value in report.items():
+        if key.startswith("metrics."):
+            v = None if value in (None, "None") else float(value)
+            out[key[len("metrics."):]] = v
+    return out
+
+
+def saturated_fraction(m, trajectory, inner: dict | None = None) -> float:
     """Fraction of the tracking phase's ticks with a rotor at a limit (take-off and landing,
-    where idle rotors sit at u_min on the ground, are excluded like the RMS errors)."""
+    where idle rotors sit at u_min on the ground, are excluded like the RMS errors).
+    `inner`: the loop's own counts over metrics.window (= the tracking interval), when
+    inner/status is decimated (status_rate)."""
+    if inner is not None:
+        n = int(inner["window_ticks"])
+        return int(inner["saturated_ticks"]) / n if n else 0.0
     t0, t1 = trajectory.tracking_interval
     t = np.asarray(m.status_t)
     keep = (t >= t0) & (t < t1)
@@ -375,13 +394,15 @@ def saturated_fraction(m, trajectory) -> float:
 
 def make_metrics(cfg: RunConfig, result: dict, bag: Path | None) -> dict:
     data = result["monitor"].data
+    from tdcqp_core.node_util import flat_summary
+    inner_summary = result.get("node_summaries", {}).get("inner_node")
     m = metrics_from_data(cfg, data, result["monitor"].wall_start, bag,
-                          interrupted=result["interrupted"], failed_nodes=result["failed_nodes"])
+                          interrupted=result["interrupted"], failed_nodes=result["failed_nodes"],
+                          inner_report=flat_summary(inner_summary) if inner_summary else None)
     published = {}
     for summary in [result.get("sim") or {}, *result.get("node_summaries", {}).values()]:
         published.update(summary.get("published", {}))
     if cfg.faults:
-        from tdcqp_core.node_util import flat_summary
         names = {"sim": "hexa_sim", "inner_node": "tdcqp_inner", "nmpc_node": "tdcqp_nmpc"}
         in_proc = {"sim": result.get("sim"), **result.get("node_summaries", {})}
         # the nodes' own summaries (in-process), else what they last said on /diagnostics
@@ -400,8 +421,13 @@ def make_metrics(cfg: RunConfig, result: dict, bag: Path | None) -> dict:
 
 
 def metrics_from_data(cfg: RunConfig, m, wall_start: float | None, bag: Path | None,
-                      interrupted: bool = False, failed_nodes=()) -> dict:
-    """metrics.json (README "metrics.json") from a run's data."""
+                      interrupted: bool = False, failed_nodes=(), inner_report: dict | None = None) -> dict:
+    """metrics.json (README "metrics.json") from a run's data.
+
+    The per-tick figures of the inner loop (saturated_fraction, input_bound_violations,
+    hover_hold_s, horizon_age_ms, inner_compute_us) come from inner/status when it went at
+    every tick, else from the loop's own counts (inner_report, default: its last /diagnostics),
+    which apply the same tests to every tick (inner_node._count_tick)."""
     sim_status = m.sim_status
     crashed = sim_status.get("crashed") == "True"
     crash_time = float(sim_status["crash_time"]) if crashed and sim_status.get("crash_time") not in (None, "None") else None
@@ -413,9 +439,24 @@ def metrics_from_data(cfg: RunConfig, m, wall_start: float | None, bag: Path | N
     cmds = np.asarray(m.cmd_speeds) if m.cmd_speeds else np.zeros((0, vehicle.n_rotors))
     cmd_violations = int(np.sum(np.any((cmds < vehicle.speed_min - tol) | (cmds > vehicle.speed_max + tol), axis=1)))
     # the law's own input u = u0 + du against [u_min, u_max] (squared speeds, 1e-6 relative slack)
-    u_rng = np.asarray(m.status_u_range) if m.status_u_range else np.zeros((0, 2))
-    u_tol = 1e-6 * vehicle.speed_max ** 2
-    violations = int(np.sum((u_rng[:, 0] < vehicle.speed_min ** 2 - u_tol) | (u_rng[:, 1] > vehicle.speed_max ** 2 + u_tol)))
+    if inner_report is None and hasattr(m, "node_reports"):
+        inner_report = m.node_reports().get("tdcqp_inner")
+    inner = inner_tick_metrics(inner_report)
+    if inner is not None and inner.get("status_every", 1.0) <= 1.0 and m.status_t:
+        inner = None        # inner/status at every tick: the stream itself (as recorded)
+    if inner is None:
+        u_rng = np.asarray(m.status_u_range) if m.status_u_range else np.zeros((0, 2))
+        u_tol = 1e-6 * vehicle.speed_max ** 2
+        violations = int(np.sum((u_rng[:, 0] < vehicle.speed_min ** 2 - u_tol)
+                                | (u_rng[:, 1] > vehicle.speed_max ** 2 + u_tol)))
+        compute_us = percentiles(m.status_compute, 1e6)
+        age_ms = percentiles([a for a in m.status_age if a >= 0.0], 1e3)
+        hover_hold = float(np.sum(m.status_holding)) * 1e-3
+    else:
+        violations = int(inner["input_bound_violations"])
+        compute_us = {k: inner[f"inner_compute_us_{k}"] for k in ("p50", "p99", "max")}
+        age_ms = {k: inner[f"horizon_age_ms_{k}"] for k in ("p50", "p99", "max")}
+        hover_hold = inner["hover_ticks"] * 1e-3
     wall = float(sim_status.get("wall_time", time.monotonic() - wall_start if wall_start else 0.0))
     sim_time = float(sim_status.get("sim_time", 0.0))
     ticks = int(sim_status.get("ticks", 0))
@@ -428,12 +469,12 @@ def metrics_from_data(cfg: RunConfig, m, wall_start: float | None, bag: Path | N
         "rms_attitude_deg": None if crashed else err["rms_attitude_deg"],
         "input_bound_violations": violations,
         "command_bound_violations": cmd_violations,
-        "saturated_fraction": saturated_fraction(m, traj),
+        "saturated_fraction": saturated_fraction(m, traj, inner),
         "nmpc_solve_ms": percentiles(m.solve_times, 1e3),
-        "inner_compute_us": percentiles(m.status_compute, 1e6),
+        "inner_compute_us": compute_us,
         "horizon_latency_ms": percentiles(m.horizon_latency_ns, 1e-6),
-        "horizon_age_ms": percentiles([a for a in m.status_age if a >= 0.0], 1e3),
-        "hover_hold_s": float(np.sum(m.status_holding)) * 1e-3,
+        "horizon_age_ms": age_ms,
+        "hover_hold_s": hover_hold,
         "deadline_misses": int(sim_status.get("deadline_misses", 0)),
         "deadline_miss_fraction": int(sim_status.get("deadline_misses", 0)) / ticks if ticks else None,
         # realtime: wall time from an IMU sample's publish to its command's arrival, at the simulator

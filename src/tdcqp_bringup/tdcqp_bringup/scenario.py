@@ -107,7 +107,10 @@ class RunConfig:
                 "startup.min_imu_subscribers": int(min_imu_subscribers),
                 "startup.wait_for_start": True}},  # the run monitor calls sim_node/start
             "/**/nmpc_node": {"ros__parameters": {"use_sim_time": True, "trigger": "odometry" if lock else "timer"}},
-            "/**/inner_node": {"ros__parameters": {"use_sim_time": True, "inner_mode": self.inner, "lockstep": lock}},
+            "/**/inner_node": {"ros__parameters": {
+                "use_sim_time": True, "inner_mode": self.inner, "lockstep": lock,
+                # the loop counts its saturated ticks where the metrics do (runner.saturated_fraction)
+                "metrics.window": [float(x) for x in self.trajectory().tracking_interval]}},
         }
         for node, params in node_overrides(self.faults, self.sim_duration()).items():
             out[f"/**/{node}"]["ros__parameters"].update(params)

@@ -1,9 +1,14 @@
 """inner_node: the 1 kHz inner loop (paper Sec. IV) as a ROS 2 node.
 
 Subscribes imu, mocap/pose, mpc/horizon; publishes rotor_speed_cmd, odometry
-(the estimate the NMPC starts from), inner/status and /diagnostics.
+(the estimate the NMPC starts from), inner/status (at status_rate) and /diagnostics.
 One tick per IMU sample (1 kHz, stamped by the simulator's clock): the law
 runs in the IMU callback, the command carries the IMU's stamp.
+
+The run's per-tick metrics (saturated ticks in metrics.window, input-bound violations,
+hover hold, horizon age and compute time percentiles) are counted here on every tick and
+reported in the summary (/diagnostics, key prefix `metrics.`), so that inner/status need
+not go at 1 kHz for them (README "Time").
 
 Everything received is checked at this boundary; a malformed message is
 rejected with a throttled log line and a counter, and never reaches a law.
@@ -29,6 +34,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu
 
 from tdcqp_core import cdr, rosio, units
+from tdcqp_core.metrics import percentiles
 from tdcqp_core.lockstep import FusionDelay, InnerGate
 from tdcqp_core.time_windows import in_windows
 from tdcqp_core.node_util import (WRITER_DEPTH, flat_summary, LiveParameters, RejectCounter, declare_spec,
@@ -58,6 +64,12 @@ class InnerNode(Node):
         self.dt = 1.0 / self.params.rate
         self.odom_every = max(1, rosio.tick_of(1.0 / self.params.odometry_rate, self.dt))
         self._odom_tick = None  # tick of the last odometry published
+        self.status_every = max(1, rosio.tick_of(1.0 / node_p["status_rate"], self.dt))
+        # the run's per-tick metrics, counted where the data is (README "Time")
+        self._u_sq_lo = self.vehicle.speed_min ** 2 - 1e-6 * self.vehicle.speed_max ** 2   # (rad/s)^2, as
+        self._u_sq_hi = self.vehicle.speed_max ** 2 + 1e-6 * self.vehicle.speed_max ** 2   # metrics_from_data
+        self.tick_metrics = {"window_ticks": 0, "saturated_ticks": 0, "input_bound_violations": 0}
+        self._ages, self._qp_compute = [], []   # horizon age [s] (when used), QP compute time [s], per tick
 
         self.pub_cmd = self.create_publisher(RotorSpeeds, "rotor_speed_cmd", _qos(WRITER_DEPTH))
         self.pub_odom = self.create_publisher(Odometry, "odometry", _qos(WRITER_DEPTH))
@@ -222,6 +234,7 @@ class InnerNode(Node):
         self.ticks += 1
         self.qp_failures += out.qp_status == 3
         self.hover_ticks += bool(out.holding_hover)
+        self._count_tick(t, out)
 
         sec, nanosec = rosio.sec_nanosec(t)
         speeds = out.command_rad_s.tolist()
@@ -236,8 +249,25 @@ class InnerNode(Node):
             rosio.fill_odometry(self._odom_msg, t, e.p, e.q, e.v, e.omega,
                                 self.p["frame_id.world"], self.p["frame_id.body"])
             self._publish(self.pub_odom, "odometry", self._odom_msg)
-        if self.p["publish_status"]:
+        if self.p["publish_status"] and tick % self.status_every == 0:
             self._publish_status(sec, nanosec, out)
+
+    def _count_tick(self, t: float, out) -> None:
+        """One tick into the run's metrics: the same tests runner.metrics_from_data applies to
+        every inner/status message (u = u0 + du in (rad/s)^2 against the vehicle's bounds)."""
+        m = self.tick_metrics
+        u = np.asarray(out.u0) * units.RAD2_PER_HZ2 + np.asarray(out.du) * units.RAD2_PER_HZ2
+        if u.size and (u.min() < self._u_sq_lo or u.max() > self._u_sq_hi):
+            m["input_bound_violations"] += 1
+        for a, b in self.p["metrics.window"]:
+            if a <= t < b:
+                m["window_ticks"] += 1
+                m["saturated_ticks"] += bool(np.any(out.at_limit))
+                break
+        age = float(out.horizon_age)
+        if math.isfinite(age) and age >= 0.0:
+            self._ages.append(age)
+        self._qp_compute.append(float(out.compute_time))
 
     def _publish_status(self, sec: int, nanosec: int, out) -> None:
         age = float(out.horizon_age)
@@ -278,6 +308,9 @@ class InnerNode(Node):
                 "loop": dict(self.loop.counters), "estimator": dict(self.loop.estimator.counters),
                 "mocap_lost": self.loop._mocap_lost, "faults_injected": dict(self.faults_injected),
                 "lockstep": {**self.gate.counters, "mocap_late": self._fusion.late},
+                "metrics": {**self.tick_metrics, "hover_ticks": self.hover_ticks, "status_every": self.status_every,
+                            **{f"horizon_age_ms_{k}": v for k, v in percentiles(self._ages, 1e3).items()},
+                            **{f"inner_compute_us_{k}": v for k, v in percentiles(self._qp_compute, 1e6).items()}},
                 "tick_us_p50": float(np.percentile(c, 50)) if c.size else 0.0,
                 "tick_us_p99": float(np.percentile(c, 99)) if c.size else 0.0}
 

@@ -121,7 +121,12 @@ SPEC = Spec([
     Field("imu_max_jump", "float", "an IMU sample more than this after the last tick is rejected until "
           "10 consistent samples confirm the jump (one far-future stamp would lock the loop out)", "s",
           0.0, 1e3, lo_open=True),
-    Field("publish_status", "bool", "inner/status every tick", live=True),
+    Field("publish_status", "bool", "inner/status at status_rate", live=True),
+    Field("status_rate", "float", "rate of inner/status (the tick rate divided by a whole number; the run's "
+          "per-tick metrics come from the loop's own counters, README \"Time\")", "Hz", 0.0, 1e5, lo_open=True),
+    Field("metrics.window", "float[]", "[start, end] s of sim time in which the loop counts its saturated "
+          "ticks for the run's saturated_fraction (tdcqp run: the trajectory's tracking interval; [] = none)",
+          "s"),
     Field("frame_id.world", "str", "frame of the odometry pose"),
     Field("frame_id.body", "str", "frame of the body (odometry twist, commands)"),
     Field("fault.cmd_nan", "float[]", "fault injection: [start, end, ...] s of sim time in which rotor_speed_cmd "
@@ -132,7 +137,7 @@ SPEC = Spec([
 #: parameters of the node itself (not of InnerParams)
 NODE_NAMES = ("mocap_fusion_delay", "lockstep", "lockstep.horizon_gaps", "lockstep.nmpc_period",
               "lockstep.horizon_timeout", "horizon_max_lead", "horizon_max_age", "horizon_max_offset", "mocap_max_lead", "imu_max_jump",
-              "publish_status", "frame_id.world",
+              "publish_status", "status_rate", "metrics.window", "frame_id.world",
               "frame_id.body", "fault.cmd_nan", "fault.qp_fail")
 PARAMETER_NAMES = tuple(n for n in SPEC.names() if n not in NODE_NAMES)
 
@@ -243,7 +248,7 @@ def node_values(d: dict) -> dict:
     ((start, end), ...)."""
     v = checked_values(d)
     out = {k: v[k] for k in NODE_NAMES}
-    for name in ("fault.cmd_nan", "fault.qp_fail", "lockstep.horizon_gaps"):
+    for name in ("fault.cmd_nan", "fault.qp_fail", "lockstep.horizon_gaps", "metrics.window"):
         out[name] = time_windows(name, v[name])
     return out
 
