@@ -99,3 +99,35 @@ def test_malformed_input_raises_value_error():
         cdr.decode_imu(good)                              # a RotorSpeeds is too short to be an Imu
     nan = cdr.RotorSpeedsEncoder("b", 2).encode(0, 0, [math.nan, 1.0])
     assert math.isnan(cdr.decode_rotor_speeds(nan)[2][0])  # NaN is well-formed CDR: the node rejects it
+
+
+@pytest.mark.parametrize("frame", FRAMES)
+def test_pose_stamped_encode(frame):
+    from geometry_msgs.msg import PoseStamped
+    from tdcqp_core import rosio
+    import numpy as np
+    m = PoseStamped()
+    m.header.stamp.sec, m.header.stamp.nanosec = 5, 7_000_000
+    m.header.frame_id = frame
+    p, q = np.array([0.1, -2.0, 1.5]), np.array([0.9, 0.1, -0.3, 0.2]) / np.linalg.norm([0.9, 0.1, -0.3, 0.2])
+    rosio.set_vector3(m.pose.position, p)
+    rosio.set_quaternion(m.pose.orientation, q)
+    raw = cdr.PoseStampedEncoder(frame).encode(5, 7_000_000, *rosio.pose_fields(p, q))
+    assert same_as_rclpy(raw, m)
+
+
+@pytest.mark.parametrize("frame,child", [(a, b) for a in FRAMES for b in ("", "b", "base_link", "abcdefg")])
+def test_odometry_encode(frame, child):
+    """What OdometryEncoder writes is what rosio.fill_odometry builds (REP 105: the twist in the
+    body frame), field for field, zero covariances."""
+    from nav_msgs.msg import Odometry
+    from tdcqp_core import rosio
+    import numpy as np
+    p, v, w = np.array([1.0, 2.0, -3.0]), np.array([0.5, -0.25, 2.0]), np.array([0.1, 0.2, -0.3])
+    q = np.array([0.8, 0.2, -0.1, 0.4]) / np.linalg.norm([0.8, 0.2, -0.1, 0.4])
+    m = rosio.fill_odometry(Odometry(), 12.345, p, q, v, w, frame, child)
+    raw = cdr.OdometryEncoder(frame, child).encode(*rosio.sec_nanosec(12.345), *rosio.odometry_fields(p, q, v, w))
+    assert same_as_rclpy(raw, m)
+    back = deserialize_message(raw, Odometry)
+    assert abs(back.twist.twist.linear.x - 0.5) > 1e-3           # rotated into the body frame, not world
+    assert list(back.pose.covariance) == [0.0] * 36 and list(back.twist.covariance) == [0.0] * 36

@@ -415,3 +415,71 @@ def test_every_trajectory_type_flies_through_tdcqp_run_in_process(kind, tmp_path
     m = json.loads((tmp_path / "run" / "metrics.json").read_text())
     assert m["end_state"] == "finished" and not m["crashed"] and m["duration_s"] == pytest.approx(1.0)
     assert m["messages"]["mpc/horizon"] >= 95            # the NMPC flew it (100 Hz)
+
+
+def test_the_loops_own_tick_counts_are_the_metrics_of_every_tick_status(ctx):
+    """inner/status at status_rate, the metrics from the loop's counts (runner.inner_tick_metrics):
+    the same saturated_fraction, input-bound violations, hover hold and horizon age as the
+    metrics take from a status on every tick (runner.metrics_from_data)."""
+    from types import SimpleNamespace
+    from tdcqp_bringup.runner import inner_tick_metrics, saturated_fraction
+    from tdcqp_core.metrics import percentiles
+    from tdcqp_core.node_util import flat_summary
+    window = (0.004, 0.25)     # idle rotors at u_min before the first horizon, then hover
+    node = flying_inner(ctx, 300, **{"metrics.window": list(window)})
+    try:
+        ts = [(k + 1) * DT for k in range(300)]
+        stream = SimpleNamespace(status_t=ts, status_at_limit=[bool(np.any(o.at_limit)) for o in node.outs])
+        report = {k: str(v) for k, v in flat_summary(node.summary()).items()}   # as on /diagnostics
+        inner = inner_tick_metrics(report)
+        traj = SimpleNamespace(tracking_interval=window)
+        frac = saturated_fraction(stream, traj)
+        assert frac > 0.0 and inner["window_ticks"] == sum(window[0] <= t < window[1] for t in ts) < 300
+        assert saturated_fraction(None, traj, inner) == frac
+        assert inner["hover_ticks"] == sum(bool(o.holding_hover) for o in node.outs)
+        ages = [o.horizon_age for o in node.outs if math.isfinite(o.horizon_age) and o.horizon_age >= 0.0]
+        assert inner["horizon_age_ms_p99"] == percentiles(ages, 1e3)["p99"]
+        u = [np.asarray(o.u0) + np.asarray(o.du) for o in node.outs]
+        lo, hi = VEHICLE.speed_min ** 2 / 4 / math.pi ** 2, VEHICLE.speed_max ** 2 / 4 / math.pi ** 2   # Hz^2
+        assert inner["input_bound_violations"] == sum(bool(x.min() < lo * (1 - 1e-6) or x.max() > hi * (1 + 1e-6))
+                                                      for x in u) == 0
+    finally:
+        node.destroy_node()
+
+
+def test_inner_status_goes_at_status_rate(ctx):
+    node = inner_node(ctx, status_rate=100.0)
+    node.tick = 0
+    fly(node, 100)
+    try:
+        assert len(node.outs) == 10 and node.status_every == 10
+        assert node.summary()["metrics"]["window_ticks"] == 0     # metrics.window [] by default
+    finally:
+        node.destroy_node()
+
+
+def test_cpu_affinity_pins_every_thread_of_the_process():
+    """In a child process (pinning this one would slow every later test)."""
+    import subprocess
+    import sys
+    code = """
+import os, threading
+from tdcqp_core.rtclock import set_cpu_affinity
+assert set_cpu_affinity(-1) == "off"
+cpu = min(os.sched_getaffinity(0))
+early = []
+ev = threading.Event()
+t0 = threading.Thread(target=lambda: (ev.wait(), early.append(os.sched_getaffinity(0))))
+t0.start()                                  # a thread that was running before the call
+assert set_cpu_affinity(cpu) == f"cpu {cpu}"
+assert os.sched_getaffinity(0) == {cpu}
+ev.set(); t0.join()
+late = []
+t1 = threading.Thread(target=lambda: late.append(os.sched_getaffinity(0)))
+t1.start(); t1.join()                       # one started later inherits it
+assert early == [{cpu}] and late == [{cpu}], (early, late)
+assert set_cpu_affinity(10**6).startswith("refused")   # no such CPU: said, not raised
+print("ok")
+"""
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr

@@ -254,6 +254,8 @@ NODE_FIELDS = (
           "time is rejected, counted and logged", "s", 0.0, 1e3),
     Field("clock_rate", "float", "rate of /clock (the physics rate divided by a whole number); every use_sim_time "
           "node takes each /clock message, the 1 kHz topics carry their own stamps", "Hz", 0.0, 1e5, lo_open=True),
+    Field("cpu_affinity", "int", "pin every thread of this process to this CPU (os.sched_setaffinity; "
+          "README \"Time\"; in one process the node built last decides; -1 = off)", "", -1, 1023),
     Field("realtime.sched_fifo_priority", "int", "realtime: run the clock thread under SCHED_FIFO at this "
           "priority (1-99; needs CAP_SYS_NICE or root; 0 = off, normal scheduling)", "", 0, 99),
     Field("frame_id.world", "str", "frame of mocap/pose and ground_truth"),

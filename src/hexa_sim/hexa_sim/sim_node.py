@@ -41,7 +41,7 @@ from std_srvs.srv import Trigger
 
 from tdcqp_core import cdr, rosio
 from tdcqp_core.lockstep import SimGate
-from tdcqp_core.rtclock import set_sched_fifo, wait_until
+from tdcqp_core.rtclock import set_cpu_affinity, set_sched_fifo, wait_until
 from tdcqp_core.time_windows import in_windows
 from tdcqp_core.node_util import (WRITER_DEPTH, flat_summary, LiveParameters, RejectCounter, declare_spec,
                                   diagnostic_array, run_node, watch_graph)
@@ -79,6 +79,7 @@ class SimNode(Node):
         self.nmpc_every = max(1, rosio.tick_of(node_p["lockstep.nmpc_period"], self.dt))
         self.clock_every = max(1, rosio.tick_of(1.0 / node_p["clock_rate"], self.dt))
         self.lockstep = node_p["clock_mode"] == "lockstep"
+        self.cpu_affinity = set_cpu_affinity(node_p["cpu_affinity"])   # the clock thread inherits it
 
         self.pub_clock = self.create_publisher(ClockMsg, "/clock", _qos(WRITER_DEPTH))
         self.pub_imu = self.create_publisher(Imu, "imu", _qos(WRITER_DEPTH))
@@ -86,11 +87,14 @@ class SimNode(Node):
         self.pub_rotors = self.create_publisher(RotorSpeeds, "rotor_speeds", _qos(WRITER_DEPTH))
         self.pub_truth = self.create_publisher(Odometry, "ground_truth", _qos(WRITER_DEPTH))
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", _qos())
-        # the 1 kHz topics go as serialized CDR (tdcqp_core.cdr: rclpy's message objects cost
-        # more than the physics); the wire format is the same
+        # every topic of the tick goes as serialized CDR (tdcqp_core.cdr: rclpy's message objects
+        # cost more than the physics); the wire format is the same
         self.create_subscription(RotorSpeeds, "rotor_speed_cmd", self._on_cmd, _qos(), raw=True)
         self._imu_encoder = cdr.ImuEncoder(node_p["frame_id.imu"],
                                            orientation_covariance=[-1.0] + [0.0] * 8)  # no orientation (REP 145)
+        self._pose_encoder = cdr.PoseStampedEncoder(node_p["frame_id.world"])
+        self._rotors_encoder = cdr.RotorSpeedsEncoder(node_p["frame_id.body"], self.n_rotors)
+        self._truth_encoder = cdr.OdometryEncoder(node_p["frame_id.world"], node_p["frame_id.body"])
         if self.lockstep:   # only lockstep waits for horizons: in realtime the
             # subscription would only cost a copy of every horizon (across a link: README "Two machines")
             self.create_subscription(MpcHorizon, "mpc/horizon", self._on_horizon, _qos())
@@ -124,7 +128,6 @@ class SimNode(Node):
         self._imu_sent_wall = {}                     # tick -> wall time its IMU sample went out (realtime)
         self._latency = []                           # s, IMU sample out -> its command in (realtime)
         self.sched_fifo = "off"
-        self._msgs = (PoseStamped(), RotorSpeeds(), Odometry())
         self._last_imu_msg = None                    # the IMU message last sent, serialized (re-sent by the watchdog)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._diag_timer = self.create_timer(1.0, self.publish_diagnostics, clock=steady)
@@ -297,7 +300,6 @@ class SimNode(Node):
     def _publish_outputs(self, out, imu_only: bool = False) -> None:
         self._last_outputs = out
         t = self.k * self.dt
-        pose, rotors, truth = self._msgs
         if out is None:
             return
         if imu_only:
@@ -310,25 +312,17 @@ class SimNode(Node):
             self.published["/clock"] += 1
         if out.rotor_speeds is not None:
             ts, speeds = out.rotor_speeds
-            rosio.sec_to_stamp(ts, rotors.header.stamp)
-            rotors.header.frame_id = self.p["frame_id.body"]
-            rotors.speeds = [float(s) for s in speeds]
-            self.pub_rotors.publish(rotors)
+            self.pub_rotors.publish(self._rotors_encoder.encode(*rosio.sec_nanosec(ts), [float(s) for s in speeds]))
             self.published["rotor_speeds"] += 1
         if out.ground_truth is not None:
             ts, p, q, v, w = out.ground_truth[:5]
-            rosio.fill_odometry(truth, ts, p, q, v, w, self.p["frame_id.world"], self.p["frame_id.body"])
-            self.pub_truth.publish(truth)
+            self.pub_truth.publish(self._truth_encoder.encode(*rosio.sec_nanosec(ts), *rosio.odometry_fields(p, q, v, w)))
             self.published["ground_truth"] += 1
         if out.mocap is not None and self.fault_mocap_dropout and in_windows(t, self.fault_mocap_dropout):
             self.faults_injected["mocap_dropout"] += 1      # injected: the sample is lost
         elif out.mocap is not None:
             ts, p, q = out.mocap
-            rosio.sec_to_stamp(ts, pose.header.stamp)
-            pose.header.frame_id = self.p["frame_id.world"]
-            rosio.set_vector3(pose.pose.position, p)
-            rosio.set_quaternion(pose.pose.orientation, q)
-            self.pub_mocap.publish(pose)
+            self.pub_mocap.publish(self._pose_encoder.encode(*rosio.sec_nanosec(ts), *rosio.pose_fields(p, q)))
             self.published["mocap/pose"] += 1
         self.gate.sent(None)
         if out.imu is not None:  # last: the inner loop steps on it
@@ -394,7 +388,7 @@ class SimNode(Node):
             "horizon_ticks_not_awaited": self.gate.horizon_ticks_not_awaited,
             "faults_injected": dict(self.faults_injected),
             "step_us_p50": float(np.percentile(steps, 50)) if steps.size else 0.0,
-            "sched_fifo": self.sched_fifo, "cpu_s": cpu,
+            "sched_fifo": self.sched_fifo, "cpu_affinity": self.cpu_affinity, "cpu_s": cpu,
             **({} if self.lockstep else latency_summary(self._latency[-100000:])),
             "published": dict(self.published),
         }

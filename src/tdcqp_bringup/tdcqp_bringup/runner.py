@@ -402,6 +402,13 @@ def make_metrics(cfg: RunConfig, result: dict, bag: Path | None) -> dict:
     published = {}
     for summary in [result.get("sim") or {}, *result.get("node_summaries", {}).values()]:
         published.update(summary.get("published", {}))
+    # cpu_affinity of each node (README "Time"): its own summary in-process, else its last /diagnostics
+    reports = data.node_reports()
+    summaries = {"hexa_sim": result.get("sim"), "tdcqp_inner": inner_summary,
+                 "tdcqp_nmpc": result.get("node_summaries", {}).get("nmpc_node")}
+    m["cpu_affinity"] = {node: (summaries[key] or reports.get(key) or {}).get("cpu_affinity")
+                         for key, node in (("hexa_sim", "sim_node"), ("tdcqp_inner", "inner_node"),
+                                           ("tdcqp_nmpc", "nmpc_node"))}
     if cfg.faults:
         names = {"sim": "hexa_sim", "inner_node": "tdcqp_inner", "nmpc_node": "tdcqp_nmpc"}
         in_proc = {"sim": result.get("sim"), **result.get("node_summaries", {})}

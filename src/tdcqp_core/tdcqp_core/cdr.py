@@ -6,7 +6,8 @@ callback, against ~7 us and ~11 us with serialized bytes (`publisher.publish(byt
 `create_subscription(..., raw=True)`).  At 1 kHz per topic, with four such topics in a
 tick, that is the difference between a graph that keeps up with real time and one that
 does not (README "Measured figures").  So the hot topics (imu, rotor_speed_cmd,
-inner/status, /clock) are written and read here with `struct`, in the wire format of
+inner/status, /clock; and, written only, mocap/pose, rotor_speeds, ground_truth, odometry:
+their message objects cost ~5x a pre-serialized publish) are written and read here with `struct`, in the wire format of
 ROS 2's DDS middlewares: plain CDR, little endian (encapsulation 00 01 00 00), each
 primitive aligned to its size counted from the end of the 4-byte encapsulation header.
 tests/test_cdr.py checks every codec byte for byte against rclpy's own serialisation.
@@ -214,6 +215,40 @@ def decode_rotor_speeds(raw: bytes) -> tuple[int, int, tuple]:
     r = CdrReader(raw)
     sec, nanosec, _ = r.header()
     return sec, nanosec, r.f64_sequence()
+
+
+# --- geometry_msgs/PoseStamped ----------------------------------------------------
+class PoseStampedEncoder:
+    """geometry_msgs/PoseStamped with a fixed frame_id."""
+
+    def __init__(self, frame_id: str):
+        name = frame_id.encode("utf-8") + b"\x00"
+        pad = _pad(8 + 4 + len(name), 8)
+        self._struct = struct.Struct(f"<4siII{len(name)}s{pad}x3d4d")
+        self._name = name
+
+    def encode(self, sec: int, nanosec: int, position, orientation_xyzw) -> bytes:
+        return self._struct.pack(ENCAPSULATION, sec, nanosec, len(self._name), self._name,
+                                 *position, *orientation_xyzw)
+
+
+# --- nav_msgs/Odometry -------------------------------------------------------------
+class OdometryEncoder:
+    """nav_msgs/Odometry with fixed frame_id and child_frame_id and zero covariances
+    (pose: position, orientation, 36 zeros; twist: linear, angular, 36 zeros)."""
+
+    def __init__(self, frame_id: str, child_frame_id: str):
+        name = frame_id.encode("utf-8") + b"\x00"
+        child = child_frame_id.encode("utf-8") + b"\x00"
+        end = 8 + 4 + len(name)
+        pad_child = _pad(end, 4)
+        pad_data = _pad(end + pad_child + 4 + len(child), 8)
+        self._struct = struct.Struct(f"<4siII{len(name)}s{pad_child}xI{len(child)}s{pad_data}x3d4d288x3d3d288x")
+        self._head = (len(name), name, len(child), child)
+
+    def encode(self, sec: int, nanosec: int, position, orientation_xyzw, linear, angular) -> bytes:
+        return self._struct.pack(ENCAPSULATION, sec, nanosec, *self._head, *position, *orientation_xyzw,
+                                 *linear, *angular)
 
 
 # --- tdcqp_msgs/InnerLoopStatus ----------------------------------------------------

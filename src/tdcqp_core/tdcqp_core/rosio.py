@@ -71,12 +71,29 @@ def fill_odometry(msg, t, p, q, v_world, omega_body, frame_id="world", child_fra
     sec_to_stamp(t, msg.header.stamp)
     msg.header.frame_id = frame_id
     msg.child_frame_id = child_frame_id
-    set_vector3(msg.pose.pose.position, p)
-    set_quaternion(msg.pose.pose.orientation, q)
-    R = quat.to_rotation_matrix(q)
-    set_vector3(msg.twist.twist.linear, R.T @ np.asarray(v_world))
-    set_vector3(msg.twist.twist.angular, omega_body)
+    p, q_xyzw, v_body, omega = odometry_fields(p, q, v_world, omega_body)
+    msg.pose.pose.position.x, msg.pose.pose.position.y, msg.pose.pose.position.z = p
+    o = msg.pose.pose.orientation
+    o.x, o.y, o.z, o.w = q_xyzw
+    msg.twist.twist.linear.x, msg.twist.twist.linear.y, msg.twist.twist.linear.z = v_body
+    msg.twist.twist.angular.x, msg.twist.twist.angular.y, msg.twist.twist.angular.z = omega
     return msg
+
+
+def odometry_fields(p, q, v_world, omega_body) -> tuple[tuple, tuple, tuple, tuple]:
+    """The values of a nav_msgs/Odometry (REP 105) as float tuples: position, orientation
+    (x, y, z, w), linear velocity in the body frame (the world-frame one rotated), angular
+    velocity (body).  For fill_odometry and cdr.OdometryEncoder alike."""
+    R = quat.to_rotation_matrix(q)
+    v_body = R.T @ np.asarray(v_world)
+    return ((float(p[0]), float(p[1]), float(p[2])), quat.to_ros_xyzw(q),
+            (float(v_body[0]), float(v_body[1]), float(v_body[2])),
+            (float(omega_body[0]), float(omega_body[1]), float(omega_body[2])))
+
+
+def pose_fields(p, q) -> tuple[tuple, tuple]:
+    """position, orientation (x, y, z, w) of a geometry_msgs/Pose as float tuples."""
+    return (float(p[0]), float(p[1]), float(p[2])), quat.to_ros_xyzw(q)
 
 
 def odometry_to_state(msg) -> tuple[float, np.ndarray]:

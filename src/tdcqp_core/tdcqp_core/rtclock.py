@@ -19,6 +19,26 @@ def wait_until(deadline: float, spin: float = 3e-4) -> None:
         time.sleep(0)
 
 
+def set_cpu_affinity(cpu: int) -> str:
+    """Every thread of this process on CPU `cpu` (threads started later inherit it); what
+    happened, for the metrics ("off" for cpu < 0)."""
+    if cpu < 0:
+        return "off"
+    try:
+        tids = [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:
+        tids = [0]
+    try:
+        for tid in tids:
+            try:
+                os.sched_setaffinity(tid, {cpu})
+            except ProcessLookupError:      # a thread that has ended meanwhile
+                pass
+        return f"cpu {cpu}"
+    except (OSError, AttributeError, ValueError) as e:
+        return f"refused ({e})"
+
+
 def set_sched_fifo(priority: int) -> str:
     """The calling thread under SCHED_FIFO at `priority`; what happened, for the metrics."""
     try:

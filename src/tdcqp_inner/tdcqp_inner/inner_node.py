@@ -35,6 +35,7 @@ from sensor_msgs.msg import Imu
 
 from tdcqp_core import cdr, rosio, units
 from tdcqp_core.metrics import percentiles
+from tdcqp_core.rtclock import set_cpu_affinity
 from tdcqp_core.lockstep import FusionDelay, InnerGate
 from tdcqp_core.time_windows import in_windows
 from tdcqp_core.node_util import (WRITER_DEPTH, flat_summary, LiveParameters, RejectCounter, declare_spec,
@@ -57,6 +58,7 @@ class InnerNode(Node):
         values = declare_spec(self, SPEC, yaml_defaults())       # config/inner.yaml < params files < -p
         self.p = node_p = node_values(values)
         self.fault_cmd_nan, self.fault_qp_fail = node_p["fault.cmd_nan"], node_p["fault.qp_fail"]
+        self.cpu_affinity = set_cpu_affinity(node_p["cpu_affinity"])
         self.params = inner_params_from_dict(values)
         self.vehicle = load_vehicle(self.params.vehicle_file or None)
         self.loop = InnerLoop(self.vehicle, self.params)
@@ -98,7 +100,8 @@ class InnerNode(Node):
         self._last_tick = None
         self._cmd_encoder = cdr.RotorSpeedsEncoder(self.p["frame_id.body"], self.n_rotors)
         self._cmd_msg = None            # the command last published, serialized (answers a re-sent tick)
-        self._odom_msg = Odometry()
+        self._odom_encoder = cdr.OdometryEncoder(self.p["frame_id.world"], self.p["frame_id.body"])
+        self._odom_msg = None           # the odometry last published, serialized
         self._compute = []
         self.ticks = 0
         self.published = {"rotor_speed_cmd": 0, "odometry": 0, "inner/status": 0}
@@ -246,8 +249,7 @@ class InnerNode(Node):
         if self._odom_tick is None or tick // self.odom_every != self._odom_tick // self.odom_every:
             self._odom_tick = tick  # first tick of each odometry period
             e = self.loop.estimate()
-            rosio.fill_odometry(self._odom_msg, t, e.p, e.q, e.v, e.omega,
-                                self.p["frame_id.world"], self.p["frame_id.body"])
+            self._odom_msg = self._odom_encoder.encode(sec, nanosec, *rosio.odometry_fields(e.p, e.q, e.v, e.omega))
             self._publish(self.pub_odom, "odometry", self._odom_msg)
         if self.p["publish_status"] and tick % self.status_every == 0:
             self._publish_status(sec, nanosec, out)
@@ -303,7 +305,7 @@ class InnerNode(Node):
         c = np.asarray(self._compute[-20000:]) * 1e6
         return {"mode": self.params.inner_mode, "ticks": self.ticks, "qp_failures": self.qp_failures,
                 "published": dict(self.published),
-                "hover_ticks": self.hover_ticks, "rejected": dict(self.rejects.counts),
+                "hover_ticks": self.hover_ticks, "cpu_affinity": self.cpu_affinity, "rejected": dict(self.rejects.counts),
                 "graph": dict(self.graph.counts), "parameters": dict(self.live.counts),
                 "loop": dict(self.loop.counters), "estimator": dict(self.loop.estimator.counters),
                 "mocap_lost": self.loop._mocap_lost, "faults_injected": dict(self.faults_injected),

@@ -39,6 +39,7 @@ from tdcqp_core.horizon import STATUS_OK
 from tdcqp_core.time_windows import in_windows
 from tdcqp_core.node_util import (WRITER_DEPTH, flat_summary, LiveParameters, RejectCounter, declare_spec,
                                   diagnostic_array, run_node, watch_graph)
+from tdcqp_core.rtclock import set_cpu_affinity
 from tdcqp_core.stamp_guard import StampGuard
 from tdcqp_core.trajectories import trajectory_from_dict
 from tdcqp_core.vehicle import load_vehicle
@@ -60,6 +61,7 @@ class NmpcNode(Node):
         self.kill_at = node_p["fault.kill_at"]
         self.params = nmpc_params_from_dict(values)
         self.p = dict(node_p, period=1.0 / self.params.rate_hz)
+        self.cpu_affinity = set_cpu_affinity(node_p["cpu_affinity"])
         self.vehicle = load_vehicle(self.params.vehicle_file or None)
         self.trajectory = trajectory_from_dict(node_p["trajectory"], strict=False)
         self.nmpc = Nmpc(self.vehicle, self.params)
@@ -182,6 +184,7 @@ class NmpcNode(Node):
         return {"solves": self.solves, "failed": self.failed, "rejected": dict(self.rejects.counts),
                 "graph": dict(self.graph.counts), "parameters": dict(self.live.counts),
                 "published": dict(self.published), "faults_injected": dict(self.faults_injected),
+                "cpu_affinity": self.cpu_affinity,
                 "solve_ms_p50": float(np.percentile(s, 50)) if s.size else 0.0,
                 "solve_ms_p99": float(np.percentile(s, 99)) if s.size else 0.0}
 

@@ -122,6 +122,8 @@ SPEC = Spec([
     Field("codegen.flags", "str[]", "compiler flags"),
     Field("vehicle_file", "str", "nominal vehicle description YAML ('' = tdcqp_core config/tilthex.yaml)"),
     # --- the node ------------------------------------------------------------------
+    Field("cpu_affinity", "int", "pin every thread of this process to this CPU (os.sched_setaffinity; "
+          "README \"Time\"; in one process the node built last decides; -1 = off)", "", -1, 1023),
     Field("trigger", "str", "odometry: solve on each estimate on the NMPC grid (lockstep); timer: 100 Hz on sim "
           "time (realtime)", choices=("odometry", "timer")),
     Field("max_odometry_age", "float", "an older estimate is not solved from (timer trigger)", "s", 0.0, 10.0,
@@ -152,7 +154,7 @@ _FIELDS = {
     "codegen.compiler": "compiler", "codegen.flags": "compiler_flags", "vehicle_file": "vehicle_file",
 }
 PARAMETER_NAMES = tuple(_FIELDS)
-NODE_NAMES = ("trigger", "max_odometry_age", "odometry_max_lead", "frame_id.world", "fault.stall", "fault.kill_at",
+NODE_NAMES = ("cpu_affinity", "trigger", "max_odometry_age", "odometry_max_lead", "frame_id.world", "fault.stall", "fault.kill_at",
               "fault.horizon_nan", "fault.horizon_bad_size")
 FAULT_WINDOWS = ("fault.stall", "fault.horizon_nan", "fault.horizon_bad_size")
 _ROS_KEYS = {"use_sim_time", "start_type_description_service"}
