@@ -383,10 +383,12 @@ def saturated_fraction(m, trajectory, inner: dict | None = None) -> float:
     where idle rotors sit at u_min on the ground, are excluded like the RMS errors).
     `inner`: the loop's own counts over metrics.window (= the tracking interval), when
     inner/status is decimated (status_rate)."""
-    if inner is not None:
+    t0, t1 = trajectory.tracking_interval
+    if inner is not None and (inner.get("window_start"), inner.get("window_end")) == (float(t0), float(t1)):
         n = int(inner["window_ticks"])
         return int(inner["saturated_ticks"]) / n if n else 0.0
-    t0, t1 = trajectory.tracking_interval
+    # else (a run whose loop counted in another window, e.g. started by the launch file): the
+    # status stream, every status_rate-th tick
     t = np.asarray(m.status_t)
     keep = (t >= t0) & (t < t1)
     return float(np.mean(np.asarray(m.status_at_limit)[keep])) if keep.any() else 0.0

@@ -311,6 +311,8 @@ class InnerNode(Node):
                 "mocap_lost": self.loop._mocap_lost, "faults_injected": dict(self.faults_injected),
                 "lockstep": {**self.gate.counters, "mocap_late": self._fusion.late},
                 "metrics": {**self.tick_metrics, "hover_ticks": self.hover_ticks, "status_every": self.status_every,
+                            "window_start": self.p["metrics.window"][0][0] if self.p["metrics.window"] else None,
+                            "window_end": self.p["metrics.window"][-1][1] if self.p["metrics.window"] else None,
                             **{f"horizon_age_ms_{k}": v for k, v in percentiles(self._ages, 1e3).items()},
                             **{f"inner_compute_us_{k}": v for k, v in percentiles(self._qp_compute, 1e6).items()}},
                 "tick_us_p50": float(np.percentile(c, 50)) if c.size else 0.0,
