@@ -77,12 +77,12 @@ def test_link_down_without_two_hosts_is_refused():
 
 @needs_namespaces
 def test_namespaces_are_removed_even_when_the_run_fails():
-    before = _namespaces()
     with pytest.raises(RuntimeError, match="boom"):
         with twohosts.TwoHosts(mtu=1400) as h:
-            assert set(h.ns.values()) <= _namespaces()
+            made = set(h.ns.values())
+            assert made <= _namespaces()
             raise RuntimeError("boom")
-    assert _namespaces() == before
+    assert not made & _namespaces()
 
 
 def _run_two_hosts(out: Path, *extra) -> tuple[int, dict]:
@@ -96,13 +96,13 @@ def _run_two_hosts(out: Path, *extra) -> tuple[int, dict]:
 
 @needs_namespaces
 def test_two_hosts_lockstep_flies_over_the_link_loses_nothing_and_repeats(tmp_path):
-    before = _namespaces()
     runs = []
     for i in range(2):
         rc, m = _run_two_hosts(tmp_path / f"r{i}")
         assert rc == 0, m
+        made = set(json.loads((tmp_path / f"r{i}" / "two_hosts.json").read_text())["ns"].values())
+        assert made and not made & _namespaces()          # this run's namespaces are gone
         runs.append(m)
-    assert _namespaces() == before                      # removed after each run
     m = runs[0]
     assert not m["crashed"] and m["end_state"] == "finished"
     # every horizon crossed the link: the ground host sent at least their bytes
