@@ -21,6 +21,7 @@ setup(
         share('config', '*.yaml'),
         share('config', '*.xml'),
         share('config/scenarios', '*.yaml'),
+        share('config/sweeps', '*.yaml'),
         share('launch', '*.py'),
         share('models', '*.xml'),
     ],

@@ -7,6 +7,8 @@
   tdcqp table2 [--out DIR]        Table II: four scenarios x three controllers, figures like Fig. 3-5
   tdcqp report BAG --out DIR      metrics.json and figure from a recorded bag
   tdcqp bench [--out DIR]         every budget of the stack measured -> DIR/bench.json
+  tdcqp sweep SPEC.yaml --out DIR [--jobs N | --scheduler ADDRESS]
+                                  Monte Carlo flights -> crash map, RMS box plots, summary table
 
 Exit status: 0 on a completed run, 1 on a crash, 2 on a failed node or bad arguments, 130 when
 stopped by Ctrl-C or SIGTERM
@@ -225,6 +227,8 @@ def main(argv=None) -> int:
     dp.add_argument("--peer", action="append", required=True, help="the other host's address (repeatable)")
     dp.add_argument("--out", required=True, help="the profile file to write")
     dp.set_defaults(func=cmd_dds_profile)
+    from tdcqp_bringup import sweep
+    sweep.add_parser(sub)
     argv = sys.argv[1:] if argv is None else list(argv)
     a = ap.parse_args(argv)
     a.argv = argv
