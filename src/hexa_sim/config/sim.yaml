@@ -58,6 +58,12 @@ sim_node:
     wind.drag_coefficient: 0.3        # N s/m, linear air drag on the air-relative velocity
     wind.torque_std: 0.0              # N m per axis, random torque
 
+    # realism (issue 14; sources in src/hexa_sim/README.md "Realism"): off here, on in the scenarios
+    esc.max_acceleration: 0.0         # rad/s^2, |dw/dt| limit of the ESC; 0 = none
+    esc.command_delay: 0.0            # s, rotor_speed_cmd -> motor transport delay
+    esc.battery_sag_per_minute: 0.0   # fraction of w_max lost per minute of flight
+    aero.rotor_drag_coefficient: 0.0  # N s/(m rad/s), per rotor, opposes the in-plane air velocity
+
     # true vehicle = nominal.perturbed(mismatch); identity values = no mismatch
     mismatch.mass_scale: 1.0
     mismatch.inertia_scale: [1.0, 1.0, 1.0]

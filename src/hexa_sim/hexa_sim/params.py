@@ -129,6 +129,21 @@ class Payload:
     radius: float = 0.03        # m, of the sphere (collision with the ground)
 
 
+# --------------------------------------------------------------------------- realism (issue 14)
+# ESC and aerodynamic effects a real multirotor has and the first model lacked; off (0.0) in
+# config/sim.yaml, on in the scenarios.  Values and sources: src/hexa_sim/README.md "Realism".
+@dataclasses.dataclass(frozen=True)
+class EscParams:
+    max_acceleration: float           # rad/s^2, limit of |dw/dt| (motor torque / rotor inertia); 0: none
+    command_delay: float              # s, transport delay of rotor_speed_cmd to the motors (bus + ESC)
+    battery_sag_per_minute: float     # fraction of w_max lost per minute of flight (pack voltage drop)
+
+
+@dataclasses.dataclass(frozen=True)
+class AeroParams:
+    rotor_drag_coefficient: float     # N s/(m rad/s): F_i = -k w_i (v_i - (v_i.z_i) z_i) per rotor
+
+
 @dataclasses.dataclass(frozen=True)
 class SimParams:
     seed: int
@@ -141,6 +156,8 @@ class SimParams:
     start: StartParams
     frame: FrameParams
     wind: WindParams
+    esc: EscParams
+    aero: AeroParams
     payloads: tuple                         # tuple[Payload, ...]
     mismatch: dict                          # for Vehicle.perturbed
     noise_enabled: bool                     # master switch: False = every sensor exact
@@ -151,7 +168,7 @@ class SimParams:
 
 _GROUPS = {"physics": PhysicsParams, "imu": ImuParams, "mocap": MocapParams, "rotor_sensor": RotorSensorParams,
            "ground_truth": GroundTruthParams, "crash": CrashParams, "start": StartParams, "frame": FrameParams,
-           "wind": WindParams}
+           "wind": WindParams, "esc": EscParams, "aero": AeroParams}
 
 
 # --------------------------------------------------------------------------- flat schema
@@ -202,6 +219,14 @@ _SCHEMA: dict[str, tuple] = {
     "wind.drag_coefficient": ("wind", "drag_coefficient", "float", 0.0, 100.0, None),
     "wind.torque_std": ("wind", "torque_std", "float", 0.0, 10.0, None),
 }
+
+# realism (issue 14): ESC and rotor drag
+_SCHEMA.update({
+    "esc.max_acceleration": ("esc", "max_acceleration", "float", 0.0, 1e6, None),
+    "esc.command_delay": ("esc", "command_delay", "float", 0.0, 0.1, None),
+    "esc.battery_sag_per_minute": ("esc", "battery_sag_per_minute", "float", 0.0, 0.5, None),
+    "aero.rotor_drag_coefficient": ("aero", "rotor_drag_coefficient", "float", 0.0, 0.1, None),
+})
 
 # mismatch keys (flattened as mismatch.<key>) -> (kind, lo, hi, length or None=any)
 _MISMATCH: dict[str, tuple] = {
@@ -411,6 +436,7 @@ def default_sim_params() -> SimParams:
 
 
 __all__ = ["SimParams", "PhysicsParams", "ImuParams", "MocapParams", "RotorSensorParams",
-           "GroundTruthParams", "CrashParams", "StartParams", "FrameParams", "WindParams", "Payload",
+           "GroundTruthParams", "CrashParams", "StartParams", "FrameParams", "WindParams", "EscParams",
+           "AeroParams", "Payload",
            "sim_params_from_dict", "sim_params_to_dict", "default_sim_params", "default_params_file",
            "parameter_names", "SPEC", "NODE_NAMES", "node_values", "yaml_defaults"]

@@ -21,7 +21,15 @@ One tick k -> k+1 (t_k = k dt):
      step), stamped t_k and handed out at t_{k+1} (or later with imu.latency): an IMU
      latency of max(imu.latency, dt).  Mocap, rotor speeds and ground truth sample the
      state at t_{k+1} and are handed out after their latency.
-  5. crash detection (crash.py).  After a crash the physics is frozen: further steps only
+  5. crash detection (crash.py).
+
+Realism (issue 14; each off at 0.0, see README "Realism"): `esc.command_delay` holds each
+command back ceil(delay / dt) ticks before the motors see it; `esc.battery_sag_per_minute`
+lowers the top speed linearly over the flight, w_max(t) = w_max (1 - s t / 60 s);
+`esc.max_acceleration` caps |w_{k+1} - w_k| at a_max dt after the lag;
+`aero.rotor_drag_coefficient` k adds per rotor the rotor drag F_i = -k w_i (v_i - (v_i . z_i) z_i)
+at the hub (v_i the hub's velocity relative to the air, z_i its thrust axis; body frame), the
+main unmodelled aerodynamic force of multirotors at these speeds.  After a crash the physics is frozen: further steps only
      advance time and report the (frozen) ground truth.
 
 Poses are of the body's geometric frame (rotor-plane centre, where the mocap markers
@@ -30,6 +38,7 @@ Velocities: v in the world frame (of that point), omega in the body frame.
 """
 from __future__ import annotations
 
+import collections
 import math
 
 import mujoco
@@ -125,6 +134,16 @@ class HexaSim:
         self._alpha_down = np.full(self.n_rotors, self.motor_alpha_down)
         self._alpha = np.empty(self.n_rotors)
         self._spin_down = np.zeros(self.n_rotors, dtype=bool)
+        # realism (issue 14): ESC slew limit, command transport delay, battery sag, rotor drag
+        esc = self.params.esc
+        self._slew = esc.max_acceleration * self.dt if esc.max_acceleration > 0.0 else 0.0
+        self._cmd_delay_ticks = int(math.ceil(esc.command_delay / self.dt - 1e-9)) if esc.command_delay > 0 else 0
+        self._sag_per_s = esc.battery_sag_per_minute / 60.0
+        self._w_max_now = self.speed_max
+        self._rotor_drag = self.params.aero.rotor_drag_coefficient
+        self._hub = vt.rotor_positions() + vt.com_offset      # hubs, geometric frame (origin = qvel point)
+        self._hub_com = vt.rotor_positions()                  # hubs about the CoM (torque arm)
+        self._axes = vt.thrust_axes()
         self.reset()
 
     # ------------------------------------------------------------------ setup
@@ -193,6 +212,8 @@ class HexaSim:
         self._xfrc[:] = 0.0
         if self.wind.active:
             self.wind.apply(self._qvel[:3], self._xfrc)
+        self._cmd_queue = collections.deque([self.w.copy() for _ in range(self._cmd_delay_ticks)])
+        self._w_max_now = self.speed_max
 
         self._crash_detector.reset(float(pos[2]))
         self.crashed = False
@@ -226,15 +247,22 @@ class HexaSim:
             return out
         # 1. motors: hard limits, then first-order lag (exact discretisation), with the
         #    spin-up gain where the command is above the speed and spin-down gain below
+        if self._cmd_delay_ticks:               # transport delay: the motors see the command of tick k - n
+            self._cmd_queue.append(cmd.copy())
+            cmd = self._cmd_queue.popleft()
+        if self._sag_per_s:
+            self._w_max_now = self.speed_max * max(0.0, 1.0 - self._sag_per_s * k * self.dt)
         c = self._cmd
         np.maximum(cmd, self.speed_min, out=c)
-        np.minimum(c, self.speed_max, out=c)
+        np.minimum(c, self._w_max_now, out=c)
         c -= self.w
         alpha, down = self._alpha, self._spin_down
         np.less(c, 0.0, out=down)
         np.copyto(alpha, self._alpha_up)
         np.copyto(alpha, self._alpha_down, where=down)
         c *= alpha
+        if self._slew:
+            np.clip(c, -self._slew, self._slew, out=c)
         self.w += c
         # 2. rotor thrusts gamma = c_f w^2 -> site actuators; wind/drag on the CoM
         np.multiply(self.w, self.w, out=self._ctrl)
@@ -244,6 +272,8 @@ class HexaSim:
             imu.advance_rotors(self.w)
         if self.wind.active:
             self.wind.apply(self._qvel[:3], self._xfrc)
+        if self._rotor_drag:
+            self._apply_rotor_drag()
         # 3. physics
         mujoco.mj_step(self.model, self.data)
         # 4. sensors: IMU of tick k (computed inside mj_step at t_k)
@@ -268,6 +298,26 @@ class HexaSim:
             self.crash_time = out.time
             out.crashed = True
         return out
+
+    def rotor_drag_body(self) -> tuple[np.ndarray, np.ndarray]:
+        """Rotor drag now: per-rotor forces (n, 3) at the hubs and the total torque about the CoM,
+        body frame.  F_i = -k w_i (v_i - (v_i . z_i) z_i), v_i = R^T (v - v_wind) + omega x p_i."""
+        q = self._qpos[3:]
+        R = quat.to_rotation_matrix(q)
+        v_air = self._qvel[:3] - self.wind.wind_velocity()
+        v_i = (R.T @ v_air)[None, :] + np.cross(self._qvel[3:], self._hub)
+        v_i -= np.sum(v_i * self._axes, axis=1)[:, None] * self._axes
+        F = -self._rotor_drag * self.w[:, None] * v_i
+        return F, np.cross(self._hub_com, F).sum(axis=0)
+
+    def _apply_rotor_drag(self) -> None:
+        """Adds the rotor drag (world frame) to the body's applied force (after the wind wrote it)."""
+        if not self.wind.active:
+            self._xfrc[:] = 0.0
+        F, tau = self.rotor_drag_body()
+        R = quat.to_rotation_matrix(self._qpos[3:])
+        self._xfrc[:3] += R @ F.sum(axis=0)
+        self._xfrc[3:] += R @ tau
 
     def _sample_state(self, k1: int, out: SimOutputs) -> SimOutputs:
         """Mocap, rotor-speed and ground-truth samples of the state at tick k1."""

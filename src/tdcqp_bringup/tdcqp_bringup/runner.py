@@ -392,6 +392,11 @@ def make_metrics(cfg: RunConfig, result: dict, bag: Path | None) -> dict:
         m["faults"] = []
     # publisher-side counts: the nodes' own (in-process), else their last /diagnostics
     m["published"] = published or result["monitor"].data.published_counts() or None
+    # which QP path answered how many ticks (issue 14): the inner loop's own counters, else its last /diagnostics
+    from tdcqp_core.node_util import flat_summary
+    inner = flat_summary(result.get("node_summaries", {}).get("inner_node") or {}) or \
+        result["monitor"].data.node_reports().get("tdcqp_inner", {})
+    m["qp_paths"] = {k.split("qp_path_")[1]: int(v) for k, v in inner.items() if "qp_path_" in k} or None
     cpu = result.get("cpu_s") or {"process": time.process_time() - result.get("cpu_start", 0.0)}
     m["cpu_s"] = cpu
     m["two_hosts"] = result.get("two_hosts")

@@ -14,6 +14,7 @@ inner_node:
     horizon_timeout: 0.05          # s: no new horizon by node 1's time + this -> follow the last one along
                                    # its later nodes (said, counted); then the failsafe (failsafe_*)
     mocap_timeout: 0.05            # s without a mocap sample fused -> estimate on the IMU alone (said, counted)
+    horizon_latency: 0.0           # s, NMPC latency d: a horizon stamped t0 applies from t0 + d (scenarios set it)
     idle_before_first_horizon: true  # rotors at u_min until the first horizon (safe on the ground)
     # --- failsafe: the NMPC lost -> brake to a stop, then hover there (tdcqp_inner/failsafe.py) ---
     failsafe_follow_time: 1.0      # s, [0, 10]: a late horizon is followed this long past node 1 + horizon_timeout,

@@ -35,6 +35,7 @@ Safety (each case says so in status_message and counts in `counters`):
 """
 from __future__ import annotations
 
+import collections
 import dataclasses
 import math
 import time
@@ -171,6 +172,8 @@ class InnerLoop:
         self._imu_time = 0.0
         self._pending: list[str] = []
         self._mocap_lost = False
+        self._latency = float(params.horizon_latency)   # NMPC latency d, s (issue 14)
+        self._delayed: collections.deque = collections.deque()
         #: set by the caller for the ticks of an injected QP failure (fault qp_fail)
         self.inject_qp_failure = False
         self.counters = {"ticks": 0, "fallbacks": 0, "horizons": 0, "horizons_rejected": 0,
@@ -199,7 +202,14 @@ class InnerLoop:
             self._pending.append("estimator reinitialised on a mocap jump")
 
     def on_horizon(self, h: Horizon) -> bool:
-        """Use h from now on (if valid and not older than the current one)."""
+        """Use h from now on (if valid and not older than the current one); with an NMPC latency
+        d = params.horizon_latency > 0, from the first tick t >= h.t0 + d on (issue 14)."""
+        if self._latency > 0.0 and math.isfinite(h.t0):   # NMPC latency: queued, applied in step()
+            self._delayed.append(h)
+            return True
+        return self._use_horizon(h)
+
+    def _use_horizon(self, h: Horizon) -> bool:
         try:
             h.validate(self.n)
         except ValueError as e:
@@ -226,6 +236,8 @@ class InnerLoop:
         Python floats and a handful of numpy calls (per-call overhead, not flops, is the cost
         at these sizes); equal to them to round-off (tests/test_inner.py)."""
         t_start = time.perf_counter()
+        while self._delayed and self._delayed[0].t0 + self._latency <= t + 1e-9:   # NMPC latency d
+            self._use_horizon(self._delayed.popleft())
         self.counters["ticks"] += 1
         msgs = self._pending
         self._pending = []
@@ -389,6 +401,8 @@ class InnerLoop:
                 method = "fallback_tdc"
                 self.counters["qp_fallbacks"] += 1
                 msgs.append("QP answer not usable: TDC (11) clipped to [u_min, u_max] applied")
+            path = "qp_path_" + (method or "none").replace("+", "_")     # which QP path answered (issue 14)
+            self.counters[path] = self.counters.get(path, 0) + 1
             u = np.array(ul)
         elif mode == "none":
             u = np.array(u_r, dtype=float)
