@@ -316,7 +316,7 @@ def test_s1_stall_inside_the_horizon_follows_it_and_one_beyond_holds_hover(s1):
     short, long_ = faults["nmpc_stall@16:0.5"]["triggered"], faults["nmpc_stall@5:1.5"]["triggered"]
     for trig, end in ((short, 16.5), (long_, 6.5)):
         assert trig["horizons_in_window"] == 0
-        assert trig["resumed_at_s"] == pytest.approx(end + 0.001, abs=1e-6)    # fresh horizon at once
+        assert trig["resumed_at_s"] == pytest.approx(end + 0.003, abs=1e-6)    # fresh horizon after the NMPC latency (S1.yaml horizon_latency 3 ms)
     # lockstep: the horizon of tick k reaches the inner loop after its tick k, so tick 16.500 s
     # still uses the last horizon before the stall (t0 = 15.99 s): late on 16.091 .. 16.500 s
     assert short["hover_hold_ticks"] == 0 and short["late_horizon_ticks"] == 410

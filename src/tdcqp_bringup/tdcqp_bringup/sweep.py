@@ -485,7 +485,12 @@ def summarize(spec, rows: list[dict], by=None) -> list[dict]:
         groups.setdefault(key, []).append(r)
     out = []
     order = {c: i for i, c in enumerate(spec["controllers"])}
-    for key in sorted(groups, key=lambda k: (tuple(str(x) for x in k[:-1]), order.get(k[-1], 99))):
+    def rank(axis, v):   # the spec's order of an axis' values / levels
+        ax = spec["axes"].get(axis, {})
+        vals = [str(x) for x in (ax.get("values") or list(ax.get("levels") or {}))]
+        return vals.index(str(v)) if str(v) in vals else len(vals)
+
+    for key in sorted(groups, key=lambda k: (tuple(rank(a, v) for a, v in zip(by, k[:-1])), order.get(k[-1], 99))):
         g = groups[key]
         n = len(g)
         k = sum(1 for r in g if r.get("crashed"))

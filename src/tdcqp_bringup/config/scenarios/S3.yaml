@@ -21,6 +21,15 @@
 #   - turbulence: air bouncing against the walls of an indoor arena.
 /**/sim_node:
   ros__parameters:
+    # realism (issue 14; sources and the estimates behind them: src/hexa_sim/README.md "Realism")
+    imu.vibration_accel_amplitude: 2.0     # m/s^2 at w_max, rotor imbalance at 1/rev
+    imu.vibration_gyro_amplitude: 0.05     # rad/s at w_max
+    imu.accel_bias: [0.05, -0.04, 0.08]    # m/s^2, turn-on bias (then the random walk)
+    imu.gyro_bias: [0.003, -0.002, 0.004]  # rad/s
+    esc.max_acceleration: 4000.0           # rad/s^2, motor torque / rotor inertia
+    esc.command_delay: 0.002               # s, command transport to the motors
+    esc.battery_sag_per_minute: 0.01       # fraction of w_max per minute of flight
+    aero.rotor_drag_coefficient: 3.0e-4    # N s/(m rad/s), per rotor
     mismatch.mass_scale: 1.01
     mismatch.inertia_scale: [1.15, 1.15, 1.20]
     mismatch.com_offset: [0.004, -0.003, 0.010]
@@ -47,3 +56,6 @@
     trajectory.peak_frequency: 0.40    # f_m, Hz (instantaneous frequency at t_bar/2)
     trajectory.duration: 20.0          # t_bar, s
     trajectory.height: 1.0             # z_bar, m
+/**/inner_node:
+  ros__parameters:
+    horizon_latency: 0.003             # s, NMPC latency d (realism, issue 14): the graph's solve p99 rounded up
