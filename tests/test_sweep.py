@@ -130,3 +130,18 @@ def test_resume_after_the_sweep_process_is_killed(tmp_path):
     assert f"{done_before} already done, {4 - done_before} to fly" in r.stdout
     _check_outputs(out, 4)
     assert "| 1.0 | tdcqp | 2 |" in (out / "summary.md").read_text()
+
+
+@pytest.mark.parametrize("name", ["default", "calibration"])
+def test_shipped_specs_load_and_name_existing_files(name):
+    from pathlib import Path
+    spec = sweep.load_spec(sweep.spec_path(name))
+    fl = sweep.flights(spec)
+    assert len({f["id"] for f in fl}) == len(fl) > 0
+    for f in fl:
+        for node, params in f["params"].items():
+            for k, v in params.items():
+                if k.endswith(("vehicle_file", "vehicle.description")):
+                    assert Path(v).is_file(), v
+    if name == "default":
+        assert len(fl) == 54                                   # the <= 10 min budget of README "Many flights"

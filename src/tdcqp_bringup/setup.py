@@ -22,6 +22,7 @@ setup(
         share('config', '*.xml'),
         share('config/scenarios', '*.yaml'),
         share('config/sweeps', '*.yaml'),
+        share('config/vehicles', '*.yaml'),
         share('launch', '*.py'),
         share('models', '*.xml'),
     ],

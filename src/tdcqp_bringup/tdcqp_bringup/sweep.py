@@ -72,8 +72,20 @@ def _split(key: str) -> tuple[str, str]:
 
 
 def load_spec(path) -> dict:
+    """The spec file, checked; "{spec_dir}" in a string value is the file's directory (so a spec
+    can name files installed beside it, e.g. config/vehicles/*.yaml)."""
     spec = yaml.safe_load(Path(path).read_text()) or {}
-    return check_spec(spec)
+    d = str(Path(path).resolve().parent)
+
+    def subst(x):
+        if isinstance(x, str):
+            return x.replace("{spec_dir}", d)
+        if isinstance(x, dict):
+            return {k: subst(v) for k, v in x.items()}
+        if isinstance(x, list):
+            return [subst(v) for v in x]
+        return x
+    return check_spec(subst(spec))
 
 
 def check_spec(spec: dict) -> dict:
