@@ -114,8 +114,11 @@ def _launcher() -> list[str]:
 
 def run_matrix(scenarios, controllers, out: Path, jobs: int = 2, extra=()) -> dict:
     """Every (scenario, controller) pair, one process each, `jobs` at a time, each on its own
-    ROS domain so that parallel runs do not hear each other."""
+    ROS domain (ROS_DOMAIN_ID + i % 20, else 100 + i % 20) so that parallel runs do not hear each other."""
     pairs = [(s, c) for s in scenarios for c in controllers]
+    # run i on ROS domain base + i % 20: base = ROS_DOMAIN_ID if set (a shared machine gives each
+    # user a range), else 100
+    domain_base = min(int(os.environ.get("ROS_DOMAIN_ID") or 100), 212)
     results: dict = {}
     t0 = time.monotonic()
     done = [0]
@@ -123,7 +126,7 @@ def run_matrix(scenarios, controllers, out: Path, jobs: int = 2, extra=()) -> di
     def one(i_pair):
         i, (s, c) = i_pair
         d = out / f"{s}_{c}"
-        env = dict(os.environ, ROS_DOMAIN_ID=str(100 + i % 100))
+        env = dict(os.environ, ROS_DOMAIN_ID=str(domain_base + i % 20))
         cmd = _launcher() + ["run", "--scenario", s, "--inner", c, "--in-process", "--out", str(d), *extra]
         with open(out / f"{s}_{c}.log", "w") as logf:
             subprocess.run(cmd, stdout=logf, stderr=subprocess.STDOUT, env=env)
