@@ -319,7 +319,8 @@ def test_s1_stall_inside_the_horizon_follows_it_and_one_beyond_holds_hover(s1):
         assert trig["resumed_at_s"] == pytest.approx(end + 0.003, abs=1e-6)    # fresh horizon after the NMPC latency (S1.yaml horizon_latency 3 ms)
     # lockstep: the horizon of tick k reaches the inner loop after its tick k, so tick 16.500 s
     # still uses the last horizon before the stall (t0 = 15.99 s): late on 16.091 .. 16.500 s
-    assert short["hover_hold_ticks"] == 0 and short["late_horizon_ticks"] == 410
+    # (with S1's NMPC latency of 3 ms the fresh horizon stamped 16.500 s applies from 16.503 s: 412)
+    assert short["hover_hold_ticks"] == 0 and short["late_horizon_ticks"] == 412
     assert short["max_position_error_m"] < 0.1     # at the chirp's peak frequency (no stall: 0.032 m)
     # the last horizon (t0 = 4.99 s) covers t <= 5.99 s: the failsafe (from rest: a hold) from 5.991 s
     # to the window's end + 50 ms (the hand-back comes failsafe_handback_wait after the NMPC's return)
