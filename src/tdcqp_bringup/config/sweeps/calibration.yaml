@@ -32,8 +32,8 @@ axes:
       calibrated: {}
       literature_cf:
         sim_node.vehicle_file: "{spec_dir}/../vehicles/tilthex_literature_cf.yaml"
-        nmpc_node.vehicle.description: "{spec_dir}/../vehicles/tilthex_literature_cf.yaml"
-        inner_node.nominal_vehicle_file: "{spec_dir}/../vehicles/tilthex_literature_cf.yaml"
+        nmpc_node.vehicle_file: "{spec_dir}/../vehicles/tilthex_literature_cf.yaml"
+        inner_node.vehicle_file: "{spec_dir}/../vehicles/tilthex_literature_cf.yaml"
       symmetric_spin_down:
         sim_node.vehicle_file: "{spec_dir}/../vehicles/tilthex_symmetric_spin_down.yaml"
   twist:
