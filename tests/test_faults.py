@@ -364,7 +364,7 @@ def test_s1_nmpc_lost_at_the_chirps_fastest_part_brakes_holds_and_hands_back(tmp
             in_process=True)
     assert m["end_state"] == "finished" and not m["crashed"] and m["faults"][0]["survived"], m
     trig = m["faults"][0]["triggered"]
-    assert trig["horizons_in_window"] == 0 and trig["resumed_at_s"] == pytest.approx(17.401, abs=1e-6)
+    assert trig["horizons_in_window"] == 0 and trig["resumed_at_s"] == pytest.approx(17.403, abs=1e-6)  # S1 NMPC latency 3 ms
     # the last horizon (t0 = 15.89 s) is late from 15.991 s and followed to its end, 16.89 s; then the failsafe
     assert trig["late_horizon_ticks"] == 900
     assert trig["hover_hold_ticks"] == 17450 - 16891                              # to the window's end + 50 ms
