@@ -316,10 +316,11 @@ def test_s1_stall_inside_the_horizon_follows_it_and_one_beyond_holds_hover(s1):
     short, long_ = faults["nmpc_stall@16:0.5"]["triggered"], faults["nmpc_stall@5:1.5"]["triggered"]
     for trig, end in ((short, 16.5), (long_, 6.5)):
         assert trig["horizons_in_window"] == 0
-        assert trig["resumed_at_s"] == pytest.approx(end + 0.001, abs=1e-6)    # fresh horizon at once
+        assert trig["resumed_at_s"] == pytest.approx(end + 0.003, abs=1e-6)    # fresh horizon after the NMPC latency (S1.yaml horizon_latency 3 ms)
     # lockstep: the horizon of tick k reaches the inner loop after its tick k, so tick 16.500 s
     # still uses the last horizon before the stall (t0 = 15.99 s): late on 16.091 .. 16.500 s
-    assert short["hover_hold_ticks"] == 0 and short["late_horizon_ticks"] == 410
+    # (with S1's NMPC latency of 3 ms the fresh horizon stamped 16.500 s applies from 16.503 s: 412)
+    assert short["hover_hold_ticks"] == 0 and short["late_horizon_ticks"] == 412
     assert short["max_position_error_m"] < 0.1     # at the chirp's peak frequency (no stall: 0.032 m)
     # the last horizon (t0 = 4.99 s) covers t <= 5.99 s: the failsafe (from rest: a hold) from 5.991 s
     # to the window's end + 50 ms (the hand-back comes failsafe_handback_wait after the NMPC's return)
@@ -363,7 +364,7 @@ def test_s1_nmpc_lost_at_the_chirps_fastest_part_brakes_holds_and_hands_back(tmp
             in_process=True)
     assert m["end_state"] == "finished" and not m["crashed"] and m["faults"][0]["survived"], m
     trig = m["faults"][0]["triggered"]
-    assert trig["horizons_in_window"] == 0 and trig["resumed_at_s"] == pytest.approx(17.401, abs=1e-6)
+    assert trig["horizons_in_window"] == 0 and trig["resumed_at_s"] == pytest.approx(17.403, abs=1e-6)  # S1 NMPC latency 3 ms
     # the last horizon (t0 = 15.89 s) is late from 15.991 s and followed to its end, 16.89 s; then the failsafe
     assert trig["late_horizon_ticks"] == 900
     assert trig["hover_hold_ticks"] == 17450 - 16891                              # to the window's end + 50 ms

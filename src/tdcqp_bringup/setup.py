@@ -21,6 +21,8 @@ setup(
         share('config', '*.yaml'),
         share('config', '*.xml'),
         share('config/scenarios', '*.yaml'),
+        share('config/sweeps', '*.yaml'),
+        share('config/vehicles', '*.yaml'),
         share('launch', '*.py'),
         share('models', '*.xml'),
     ],

@@ -7,6 +7,8 @@
   tdcqp table2 [--out DIR]        Table II: four scenarios x three controllers, figures like Fig. 3-5
   tdcqp report BAG --out DIR      metrics.json and figure from a recorded bag
   tdcqp bench [--out DIR]         every budget of the stack measured -> DIR/bench.json
+  tdcqp sweep SPEC.yaml --out DIR [--jobs N | --scheduler ADDRESS]
+                                  Monte Carlo flights -> crash map, RMS box plots, summary table
 
 Exit status: 0 on a completed run, 1 on a crash, 2 on a failed node or bad arguments, 130 when
 stopped by Ctrl-C or SIGTERM
@@ -112,8 +114,11 @@ def _launcher() -> list[str]:
 
 def run_matrix(scenarios, controllers, out: Path, jobs: int = 2, extra=()) -> dict:
     """Every (scenario, controller) pair, one process each, `jobs` at a time, each on its own
-    ROS domain so that parallel runs do not hear each other."""
+    ROS domain (ROS_DOMAIN_ID + i % 20, else 100 + i % 20) so that parallel runs do not hear each other."""
     pairs = [(s, c) for s in scenarios for c in controllers]
+    # run i on ROS domain base + i % 20: base = ROS_DOMAIN_ID if set (a shared machine gives each
+    # user a range), else 100
+    domain_base = min(int(os.environ.get("ROS_DOMAIN_ID") or 100), 212)
     results: dict = {}
     t0 = time.monotonic()
     done = [0]
@@ -121,7 +126,7 @@ def run_matrix(scenarios, controllers, out: Path, jobs: int = 2, extra=()) -> di
     def one(i_pair):
         i, (s, c) = i_pair
         d = out / f"{s}_{c}"
-        env = dict(os.environ, ROS_DOMAIN_ID=str(100 + i % 100))
+        env = dict(os.environ, ROS_DOMAIN_ID=str(domain_base + i % 20))
         cmd = _launcher() + ["run", "--scenario", s, "--inner", c, "--in-process", "--out", str(d), *extra]
         with open(out / f"{s}_{c}.log", "w") as logf:
             subprocess.run(cmd, stdout=logf, stderr=subprocess.STDOUT, env=env)
@@ -225,6 +230,8 @@ def main(argv=None) -> int:
     dp.add_argument("--peer", action="append", required=True, help="the other host's address (repeatable)")
     dp.add_argument("--out", required=True, help="the profile file to write")
     dp.set_defaults(func=cmd_dds_profile)
+    from tdcqp_bringup import sweep
+    sweep.add_parser(sub)
     argv = sys.argv[1:] if argv is None else list(argv)
     a = ap.parse_args(argv)
     a.argv = argv
