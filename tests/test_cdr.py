@@ -86,6 +86,18 @@ def test_inner_status_encode_and_decode(frame, mode, message):
     assert cdr.decode_inner_status(serialize_message(m)) == fields
 
 
+def test_stamp_ns_reads_the_first_stamp_of_any_stamped_message():
+    c = Clock()
+    c.clock.sec, c.clock.nanosec = 12, 345_678_901
+    imu = Imu()
+    imu.header.stamp.sec, imu.header.stamp.nanosec = 3, 1_000_000
+    imu.header.frame_id = "imu_link"
+    assert cdr.stamp_ns(serialize_message(c)) == 12_345_678_901
+    assert cdr.stamp_ns(serialize_message(imu)) == 3_001_000_000
+    big_endian = b"\x00\x00\x00\x00" + struct.pack(">iI", 7, 5)
+    assert cdr.stamp_ns(big_endian) == 7_000_000_005
+
+
 def test_malformed_input_raises_value_error():
     good = cdr.RotorSpeedsEncoder("base_link", 6).encode(1, 2, [1.0] * 6)
     for bad in (b"", b"\x01\x00\x00\x00" + good[4:], good[:-3], good[:10]):

@@ -432,18 +432,18 @@ def probe_main(out_file: str, poll_period: float = 0.005) -> int:
     hold, raw (no deserialisation), with the message info.  This costs a few % of a core where
     a SingleThreadedExecutor cost 40 % (and rclpy 7.1's EventsExecutor fails on raw callbacks
     that take the message info: "SystemError: null argument to internal routine")."""
-    import struct
     import rclpy
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from rclpy.signals import SignalHandlerOptions
     from sensor_msgs.msg import Imu
     from tdcqp_msgs.msg import MpcHorizon, RotorSpeeds
+    from tdcqp_core import cdr
+    from tdcqp_core.node_util import take_all
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     stop = []
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda s, f: stop.append(s))
     node = rclpy.create_node("tdcqp_bench_probe")
-    le, be = struct.Struct("<iI").unpack_from, struct.Struct(">iI").unpack_from
     data = {name: [] for name in PROBE_TOPICS}
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
     types = {"imu": Imu, "rotor_speed_cmd": RotorSpeeds, "mpc/horizon": MpcHorizon}
@@ -452,15 +452,8 @@ def probe_main(out_file: str, poll_period: float = 0.005) -> int:
 
     def drain() -> None:
         for rec, sub in subs:
-            with sub.handle:
-                take = sub.handle.take_message
-                while True:
-                    r = take(sub.msg_type, True)
-                    if r is None:
-                        break
-                    raw, info = r
-                    sec, nsec = (le if raw[1] == 1 else be)(raw, 4)   # CDR: 4-byte header, then header.stamp
-                    rec((sec * 1_000_000_000 + nsec, info["source_timestamp"], info["received_timestamp"]))
+            for raw, info in take_all(sub):
+                rec((cdr.stamp_ns(raw), info["source_timestamp"], info["received_timestamp"]))
     Path(out_file + ".ready").write_text("ready\n")
     try:
         while not stop:

@@ -14,7 +14,6 @@ bytes and decoded only when the metrics ask for them.
 """
 from __future__ import annotations
 
-import struct
 
 import time
 from pathlib import Path
@@ -31,6 +30,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu
 
 from tdcqp_core import cdr, rosio
+from tdcqp_core.node_util import take_all
 from tdcqp_msgs.msg import InnerLoopStatus, MpcHorizon, RotorSpeeds
 
 #: the graph of DESIGN.md: relative name -> (type, ROS type name)
@@ -50,7 +50,6 @@ GRAPH_TOPICS = {
 CUSTOM_TYPES = ("RotorSpeeds", "MpcHorizon", "InnerLoopStatus")
 
 
-_LE, _BE = struct.Struct("<iI").unpack_from, struct.Struct(">iI").unpack_from
 
 #: publishers each topic has in the graph (every node reports on /diagnostics)
 GRAPH_PUBLISHERS = {name: (3 if name == "/diagnostics" else 1) for name in GRAPH_TOPICS}
@@ -257,13 +256,10 @@ class RunMonitor(Node):
 
     def poll(self) -> None:
         """Take every horizon that has arrived (call it whenever the executor has spun)."""
-        sub = self.subscriptions_by_topic["mpc/horizon"]
         latency, cb = self.data.horizon_latency_ns, self._horizon_cb
-        with sub.handle:
-            while (taken := sub.handle.take_message(MpcHorizon, True)) is not None:
-                raw, info = taken
-                latency.append(info["received_timestamp"] - info["source_timestamp"])
-                cb(raw)
+        for raw, info in take_all(self.subscriptions_by_topic["mpc/horizon"]):
+            latency.append(info["received_timestamp"] - info["source_timestamp"])
+            cb(raw)
 
     def unmatched_topics(self) -> list[str]:
         """Topics whose publishers this monitor has not matched yet; a run starts only when
@@ -284,11 +280,10 @@ class RunMonitor(Node):
         def cb(raw: bytes) -> None:     # noqa: E306
             data.counts[name] += 1
             if stamped:
-                sec, nsec = (_LE if raw[1] == 1 else _BE)(raw, 4)
                 if name == "rotor_speed_cmd":
-                    self.last_cmd_ns = max(self.last_cmd_ns, sec * 1_000_000_000 + nsec)
+                    self.last_cmd_ns = max(self.last_cmd_ns, cdr.stamp_ns(raw))
                 else:
-                    self.sim_time_ns = max(self.sim_time_ns, sec * 1_000_000_000 + nsec)
+                    self.sim_time_ns = max(self.sim_time_ns, cdr.stamp_ns(raw))
             if self.recorder is not None and not self.recorder.closed:
                 self.recorder.write(topic, self.sim_time_ns, raw)
             if wanted:

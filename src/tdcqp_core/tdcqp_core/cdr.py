@@ -24,6 +24,17 @@ _HEAD = len(ENCAPSULATION)
 _MAX_SEQUENCE = 1 << 16                 # far above any message of this graph
 
 
+_STAMP_LE, _STAMP_BE = struct.Struct("<iI").unpack_from, struct.Struct(">iI").unpack_from
+
+
+def stamp_ns(raw: bytes) -> int:
+    """The stamp, in ns, of a serialized message whose first field is a builtin_interfaces/Time
+    (a std_msgs/Header, or rosgraph_msgs/Clock): right after the 4-byte encapsulation header,
+    in the byte order it names (byte 1: 1 little endian, 0 big endian)."""
+    sec, nanosec = (_STAMP_LE if raw[1] == 1 else _STAMP_BE)(raw, _HEAD)
+    return sec * 1_000_000_000 + nanosec
+
+
 def _pad(offset: int, size: int) -> int:
     """Padding before a primitive of `size` bytes at `offset` (relative to the payload)."""
     return (-offset) % size

@@ -360,3 +360,13 @@ def run_node(node_class, name: str, args=None) -> int:
         if rclpy.ok():
             rclpy.shutdown()
     return code
+
+
+def take_all(subscription):
+    """Every message queued on a raw `subscription` of a node no executor spins, as
+    (serialized bytes, message info: source_timestamp, received_timestamp, ... in ns).  The way
+    to get the info: rclpy 7.1's EventsExecutor fails on raw callbacks that take it."""
+    with subscription.handle:
+        take = subscription.handle.take_message
+        while (taken := take(subscription.msg_type, True)) is not None:
+            yield taken
