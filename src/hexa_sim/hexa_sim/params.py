@@ -31,7 +31,7 @@ import functools
 import math
 from typing import Any
 
-from tdcqp_core.param_spec import Field, Spec
+from tdcqp_core.param_spec import Field, Spec, node_parameters
 
 #: keys a ROS node always has that are not simulator parameters
 _ROS_KEYS = {"use_sim_time", "start_type_description_service"}
@@ -397,12 +397,8 @@ def sim_params_from_dict(d: dict, allow_unknown: bool = False) -> SimParams:
 def node_values(d: dict) -> dict:
     """sim_node's own parameters (NODE_NAMES) of sim.yaml < d, checked; time windows as
     ((start, end), ...)."""
-    from tdcqp_core.time_windows import time_windows
-    v = checked_values(d)
-    out = {k: v[k] for k in NODE_NAMES}
-    for name in ("lockstep.horizon_gaps", "fault.imu_nan", "fault.mocap_dropout"):
-        out[name] = time_windows(name, v[name])
-    return out
+    return node_parameters(checked_values(d), NODE_NAMES,
+                           ("lockstep.horizon_gaps", "fault.imu_nan", "fault.mocap_dropout"))
 
 
 def sim_params_to_dict(p: SimParams) -> dict:

@@ -161,6 +161,15 @@ class Spec:
         return self.check({**defaults, **d}, ignore)
 
 
+def node_parameters(values: dict, names: Iterable[str], window_names: Iterable[str] = ()) -> dict:
+    """A node's own parameters `names` out of checked `values`, the time windows among them
+    (`window_names`, [start, end, ...] s) as ((start, end), ...)."""
+    from tdcqp_core.time_windows import time_windows
+    out = {k: values[k] for k in names}
+    out.update((name, time_windows(name, values[name])) for name in window_names)
+    return out
+
+
 def _plain(value: Any) -> str:
     """A value as a user typed it: plain numbers (never np.float64(nan)), lists of them."""
     if hasattr(value, "tolist"):
@@ -174,4 +183,4 @@ def _plain(value: Any) -> str:
 
 plain = _plain
 
-__all__ = ["Field", "Spec", "TYPES", "READ_ONLY_REASON", "plain"]
+__all__ = ["Field", "Spec", "TYPES", "READ_ONLY_REASON", "plain", "node_parameters"]

@@ -16,8 +16,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 
-from tdcqp_core.param_spec import Field, Spec
-from tdcqp_core.time_windows import time_windows
+from tdcqp_core.param_spec import Field, Spec, node_parameters
 
 MODES = ("none", "tdc", "tdcqp", "indi")
 QP_INITIAL_GUESSES = ("cold", "warm")
@@ -251,11 +250,8 @@ def inner_params_from_dict(d: dict) -> InnerParams:
 def node_values(d: dict) -> dict:
     """The node's own parameters (NODE_NAMES) of inner.yaml < d, checked; fault windows as
     ((start, end), ...)."""
-    v = checked_values(d)
-    out = {k: v[k] for k in NODE_NAMES}
-    for name in ("fault.cmd_nan", "fault.qp_fail", "lockstep.horizon_gaps", "metrics.window"):
-        out[name] = time_windows(name, v[name])
-    return out
+    return node_parameters(checked_values(d), NODE_NAMES,
+                           ("fault.cmd_nan", "fault.qp_fail", "lockstep.horizon_gaps", "metrics.window"))
 
 
 def inner_params_to_dict(p: InnerParams) -> dict:

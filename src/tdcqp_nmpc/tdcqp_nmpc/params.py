@@ -17,8 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tdcqp_core.param_spec import Field, Spec
-from tdcqp_core.time_windows import time_windows
+from tdcqp_core.param_spec import Field, Spec, node_parameters
 
 #: trajectory.* parameters the node declares (type only: trajectory_from_dict checks the values)
 TRAJECTORY_FIELDS = (("type", "str"), ("height", "float"), ("origin", "float[]"), ("takeoff_duration", "float"),
@@ -187,9 +186,7 @@ def node_values(d: dict) -> dict:
     """The node's own parameters (NODE_NAMES) of nmpc.yaml < d, checked; fault windows as
     ((start, end), ...); trajectory.* as given (trajectory_from_dict checks them)."""
     v = SPEC.complete(yaml_defaults(), d, ignore=_ROS_KEYS)
-    out = {k: v[k] for k in NODE_NAMES}
-    for name in FAULT_WINDOWS:
-        out[name] = time_windows(name, v[name])
+    out = node_parameters(v, NODE_NAMES, FAULT_WINDOWS)
     out["trajectory"] = {k: v[k] for k in v if k.startswith("trajectory.")}
     return out
 
