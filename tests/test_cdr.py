@@ -1,4 +1,4 @@
-"""tdcqp_core.cdr against rclpy's own serialisation: what we write, rclpy reads back field for
+"""tdcqp_core.ros.cdr against rclpy's own serialisation: what we write, rclpy reads back field for
 field (and it has the same length: the same layout); what rclpy writes, we read.  Bytes are
 not compared whole: rclpy leaves its alignment padding uninitialised."""
 import math
@@ -12,7 +12,7 @@ from rclpy.serialization import deserialize_message, serialize_message  # noqa: 
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import Imu  # noqa: E402
 
-from tdcqp_core import cdr  # noqa: E402
+from tdcqp_core.ros import cdr  # noqa: E402
 from tdcqp_msgs.msg import InnerLoopStatus, RotorSpeeds  # noqa: E402
 
 FRAMES = ["", "a", "imu", "imu_link", "base_link", "a_rather_long_frame_name_x"]   # every alignment
@@ -116,7 +116,7 @@ def test_malformed_input_raises_value_error():
 @pytest.mark.parametrize("frame", FRAMES)
 def test_pose_stamped_encode(frame):
     from geometry_msgs.msg import PoseStamped
-    from tdcqp_core import rosio
+    from tdcqp_core.ros import rosio
     import numpy as np
     m = PoseStamped()
     m.header.stamp.sec, m.header.stamp.nanosec = 5, 7_000_000
@@ -133,7 +133,7 @@ def test_odometry_encode(frame, child):
     """What OdometryEncoder writes is what rosio.fill_odometry builds (REP 105: the twist in the
     body frame), field for field, zero covariances."""
     from nav_msgs.msg import Odometry
-    from tdcqp_core import rosio
+    from tdcqp_core.ros import rosio
     import numpy as np
     p, v, w = np.array([1.0, 2.0, -3.0]), np.array([0.5, -0.25, 2.0]), np.array([0.1, 0.2, -0.3])
     q = np.array([0.8, 0.2, -0.1, 0.4]) / np.linalg.norm([0.8, 0.2, -0.1, 0.4])

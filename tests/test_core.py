@@ -141,7 +141,7 @@ def test_horizon_validation_rejects_bad_data():
 
 
 def test_horizon_message_round_trip_converts_units():
-    rosio = pytest.importorskip("tdcqp_core.rosio")
+    rosio = pytest.importorskip("tdcqp_core.ros.rosio")
     msgs = pytest.importorskip("tdcqp_msgs.msg")
     h = Horizon(1.25, 0.05, np.tile(hover_state((1, 2, 3)), (21, 1)), RNG.uniform(1000, 9000, (20, 6)),
                 status=2, status_message="failed", cost=3.0, solve_time=1e-3, iterations=1)

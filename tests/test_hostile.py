@@ -13,7 +13,7 @@ import pytest
 rclpy = pytest.importorskip("rclpy")
 
 from domains import domain  # noqa: E402
-from tdcqp_core import cdr, rosio  # noqa: E402
+from tdcqp_core.ros import cdr, rosio  # noqa: E402
 from tdcqp_core.horizon import Horizon  # noqa: E402
 from tdcqp_core.vehicle import load_vehicle  # noqa: E402
 
@@ -113,7 +113,7 @@ def test_past_and_backwards_horizon_stamps_are_rejected_and_counted(ctx):
 
 def test_reject_lines_print_plain_numbers():
     """Log lines said `np.float64(nan)`: RejectCounter prints plain numbers."""
-    from tdcqp_core.node_util import RejectCounter
+    from tdcqp_core.ros.node_util import RejectCounter
     lines = []
 
     class Log:
@@ -424,7 +424,7 @@ def test_the_loops_own_tick_counts_are_the_metrics_of_every_tick_status(ctx):
     from types import SimpleNamespace
     from tdcqp_bringup.runner import inner_tick_metrics, saturated_fraction
     from tdcqp_core.metrics import percentiles
-    from tdcqp_core.node_util import flat_summary
+    from tdcqp_core.ros.node_util import flat_summary
     window = (0.004, 0.25)     # idle rotors at u_min before the first horizon, then hover
     node = flying_inner(ctx, 300, **{"metrics.window": list(window)})
     try:

@@ -24,7 +24,7 @@ def _fly(tmp_path, speed: float, extra: list[str]):
     from rclpy.context import Context
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import Imu
-    from tdcqp_core.node_util import make_executor
+    from tdcqp_core.ros.node_util import make_executor
     from tdcqp_msgs.msg import RotorSpeeds
     from tdcqp_bringup.runner import executable
 

@@ -15,7 +15,7 @@ from sensor_msgs.msg import Imu  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
 from hexa_sim.sim_node import SimNode  # noqa: E402
-from tdcqp_core.node_util import make_executor  # noqa: E402
+from tdcqp_core.ros.node_util import make_executor  # noqa: E402
 from tdcqp_msgs.msg import MpcHorizon, RotorSpeeds  # noqa: E402
 from domains import domain
 

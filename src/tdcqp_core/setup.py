@@ -21,7 +21,6 @@ setup(
         share('config', '*.yaml'),
         share('config/scenarios', '*.yaml'),
         share('launch', '*.py'),
-        share('models', '*.xml'),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

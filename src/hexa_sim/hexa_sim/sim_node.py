@@ -39,11 +39,11 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu
 from std_srvs.srv import Trigger
 
-from tdcqp_core import cdr, rosio
+from tdcqp_core.ros import cdr, rosio
 from tdcqp_core.lockstep import SimGate
 from tdcqp_core.rtclock import set_cpu_affinity, set_sched_fifo, wait_until
 from tdcqp_core.time_windows import in_windows
-from tdcqp_core.node_util import (WRITER_DEPTH, flat_summary, LiveParameters, RejectCounter, declare_spec,
+from tdcqp_core.ros.node_util import (WRITER_DEPTH, flat_summary, LiveParameters, RejectCounter, declare_spec,
                                   diagnostic_array, run_node, watch_graph)
 from tdcqp_core.stamp_guard import StampGuard
 from tdcqp_core.vehicle import load_vehicle
@@ -87,7 +87,7 @@ class SimNode(Node):
         self.pub_rotors = self.create_publisher(RotorSpeeds, "rotor_speeds", _qos(WRITER_DEPTH))
         self.pub_truth = self.create_publisher(Odometry, "ground_truth", _qos(WRITER_DEPTH))
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", _qos())
-        # every topic of the tick goes as serialized CDR (tdcqp_core.cdr: rclpy's message objects
+        # every topic of the tick goes as serialized CDR (tdcqp_core.ros.cdr: rclpy's message objects
         # cost more than the physics); the wire format is the same
         self.create_subscription(RotorSpeeds, "rotor_speed_cmd", self._on_cmd, _qos(), raw=True)
         self._imu_encoder = cdr.ImuEncoder(node_p["frame_id.imu"],

@@ -437,8 +437,8 @@ def probe_main(out_file: str, poll_period: float = 0.005) -> int:
     from rclpy.signals import SignalHandlerOptions
     from sensor_msgs.msg import Imu
     from tdcqp_msgs.msg import MpcHorizon, RotorSpeeds
-    from tdcqp_core import cdr
-    from tdcqp_core.node_util import take_all
+    from tdcqp_core.ros import cdr
+    from tdcqp_core.ros.node_util import take_all
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     stop = []
     for sig in (signal.SIGINT, signal.SIGTERM):

@@ -44,7 +44,7 @@ def echo_main() -> int:
     """`python -m tdcqp_bringup.floor --echo`: the other process of the ping-pong."""
     import rclpy
     from rclpy.signals import SignalHandlerOptions
-    from tdcqp_core.node_util import make_executor
+    from tdcqp_core.ros.node_util import make_executor
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     stop = []
     for sig in (signal.SIGINT, signal.SIGTERM):
@@ -63,7 +63,7 @@ def echo_main() -> int:
 class _Pinger:
     def __init__(self, context):
         import rclpy
-        from tdcqp_core import cdr
+        from tdcqp_core.ros import cdr
         from tdcqp_msgs.msg import RotorSpeeds
         self.node = rclpy.create_node("tdcqp_floor_ping", context=context)
         self.pub = self.node.create_publisher(RotorSpeeds, PING, _qos())
@@ -158,7 +158,7 @@ def bench_floor(seconds: float = 3.0, log=print) -> dict:
     """graph.floor: the ping-pong figures (module docstring)."""
     import rclpy
     from rclpy.context import Context
-    from tdcqp_core.node_util import make_executor
+    from tdcqp_core.ros.node_util import make_executor
     from tdcqp_bringup.runner import process_cpu_seconds
     context = Context()
     rclpy.init(context=context)

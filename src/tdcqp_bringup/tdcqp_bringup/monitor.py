@@ -29,8 +29,8 @@ from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu
 
-from tdcqp_core import cdr, rosio
-from tdcqp_core.node_util import take_all
+from tdcqp_core.ros import cdr, rosio
+from tdcqp_core.ros.node_util import take_all
 from tdcqp_msgs.msg import InnerLoopStatus, MpcHorizon, RotorSpeeds
 
 #: the graph of DESIGN.md: relative name -> (type, ROS type name)
@@ -145,7 +145,7 @@ class RunData:
 
     def add(self, name: str, raw: bytes) -> None:
         """One serialized message of topic `name` (a wanted one). The 1 kHz topics are read
-        with tdcqp_core.cdr, the others through rclpy's message types."""
+        with tdcqp_core.ros.cdr, the others through rclpy's message types."""
         if name in self._raw_handlers:
             self._raw_handlers[name](raw)
         else:

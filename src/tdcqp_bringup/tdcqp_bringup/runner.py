@@ -169,7 +169,7 @@ def _drain(executor, context, monitor, quiet: float = 0.3, limit: float = 15.0) 
 def _run_in_process(cfg, overrides, bag, wall_timeout, executor_kind, stop):
     import rclpy
     from rclpy.context import Context
-    from tdcqp_core.node_util import make_executor
+    from tdcqp_core.ros.node_util import make_executor
     from hexa_sim.sim_node import SimNode
     from tdcqp_inner.inner_node import InnerNode
     from tdcqp_nmpc.nmpc_node import NmpcNode
@@ -224,7 +224,7 @@ def executable(package: str, name: str) -> str:
 def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, log, stop):
     import rclpy
     from rclpy.context import Context
-    from tdcqp_core.node_util import make_executor
+    from tdcqp_core.ros.node_util import make_executor
 
     env = dict(os.environ)
     if executor_kind:
@@ -396,7 +396,7 @@ def saturated_fraction(m, trajectory, inner: dict | None = None) -> float:
 
 def make_metrics(cfg: RunConfig, result: dict, bag: Path | None) -> dict:
     data = result["monitor"].data
-    from tdcqp_core.node_util import flat_summary
+    from tdcqp_core.ros.node_util import flat_summary
     inner_summary = result.get("node_summaries", {}).get("inner_node")
     m = metrics_from_data(cfg, data, result["monitor"].wall_start, bag,
                           interrupted=result["interrupted"], failed_nodes=result["failed_nodes"],
@@ -423,7 +423,7 @@ def make_metrics(cfg: RunConfig, result: dict, bag: Path | None) -> dict:
     # publisher-side counts: the nodes' own (in-process), else their last /diagnostics
     m["published"] = published or result["monitor"].data.published_counts() or None
     # which QP path answered how many ticks (issue 14): the inner loop's own counters, else its last /diagnostics
-    from tdcqp_core.node_util import flat_summary
+    from tdcqp_core.ros.node_util import flat_summary
     inner = flat_summary(result.get("node_summaries", {}).get("inner_node") or {}) or \
         result["monitor"].data.node_reports().get("tdcqp_inner", {})
     m["qp_paths"] = {k.split("qp_path_")[1]: int(v) for k, v in inner.items() if "qp_path_" in k} or None

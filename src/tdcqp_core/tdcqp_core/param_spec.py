@@ -7,7 +7,7 @@ From the same Field come
 
 * the validation at start-up and at a runtime `ros2 param set` (`Field.check`: one
   message format, naming the parameter and what is allowed),
-* the node's ParameterDescriptor (tdcqp_core.node_util.descriptor: FloatingPointRange /
+* the node's ParameterDescriptor (tdcqp_core.ros.node_util.descriptor: FloatingPointRange /
   IntegerRange so that rclpy itself refuses an out-of-range scalar, fixed types),
 * what a runtime set may touch (`live`): the rest is refused with
   "read-only while running: restart the node".

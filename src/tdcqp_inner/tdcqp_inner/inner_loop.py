@@ -171,7 +171,7 @@ class InnerLoop:
         self._omega_f_prev = (0.0, 0.0, 0.0)
         self._imu_time = 0.0
         self._pending: list[str] = []
-        self._mocap_lost = False
+        self.mocap_lost = False   # no motion capture for mocap_timeout: IMU-only estimate (reported)
         self._latency = float(params.horizon_latency)   # NMPC latency d, s (issue 14)
         self._delayed: collections.deque = collections.deque()
         #: set by the caller for the ticks of an injected QP failure (fault qp_fail)
@@ -247,13 +247,13 @@ class InnerLoop:
             return self._idle_output(t, msgs, t_start)
         # --- motion capture: the estimate runs on the IMU alone while no sample comes
         if t - est.t_mocap > self.params.mocap_timeout:
-            if not self._mocap_lost:
-                self._mocap_lost = True
+            if not self.mocap_lost:
+                self.mocap_lost = True
                 self.counters["mocap_dropouts"] += 1
             self.counters["mocap_lost_ticks"] += 1
             msgs.append(f"no motion capture for {(t - est.t_mocap) * 1e3:.0f} ms: estimating on the IMU alone")
-        elif self._mocap_lost:
-            self._mocap_lost = False
+        elif self.mocap_lost:
+            self.mocap_lost = False
             msgs.append("motion capture back")
         # --- feedback signals, one low-pass (Sec. IV-D)
         q = est.q

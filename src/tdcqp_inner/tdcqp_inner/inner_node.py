@@ -33,12 +33,13 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu
 
-from tdcqp_core import cdr, rosio, units
+from tdcqp_core import units
+from tdcqp_core.ros import cdr, rosio
 from tdcqp_core.metrics import percentiles
 from tdcqp_core.rtclock import set_cpu_affinity
 from tdcqp_core.lockstep import FusionDelay, InnerGate
 from tdcqp_core.time_windows import in_windows
-from tdcqp_core.node_util import (WRITER_DEPTH, flat_summary, LiveParameters, RejectCounter, declare_spec,
+from tdcqp_core.ros.node_util import (WRITER_DEPTH, flat_summary, LiveParameters, RejectCounter, declare_spec,
                                   diagnostic_array, run_node, watch_graph)
 from tdcqp_core.stamp_guard import JumpGuard, StampGuard
 from tdcqp_core.vehicle import load_vehicle
@@ -78,7 +79,7 @@ class InnerNode(Node):
         self.pub_status = self.create_publisher(InnerLoopStatus, "inner/status", _qos(WRITER_DEPTH))
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", _qos())
         # depth 2: a loop that falls behind works on the newest samples, not on a backlog
-        # the 1 kHz topics go as serialized CDR (tdcqp_core.cdr: rclpy's message objects cost
+        # the 1 kHz topics go as serialized CDR (tdcqp_core.ros.cdr: rclpy's message objects cost
         # more than the law); the wire format is the same
         self.create_subscription(Imu, "imu", self._on_imu, _qos(2), raw=True)
         self.create_subscription(PoseStamped, "mocap/pose", self._on_mocap, _qos(100))
@@ -308,7 +309,7 @@ class InnerNode(Node):
                 "hover_ticks": self.hover_ticks, "cpu_affinity": self.cpu_affinity, "rejected": dict(self.rejects.counts),
                 "graph": dict(self.graph.counts), "parameters": dict(self.live.counts),
                 "loop": dict(self.loop.counters), "estimator": dict(self.loop.estimator.counters),
-                "mocap_lost": self.loop._mocap_lost, "faults_injected": dict(self.faults_injected),
+                "mocap_lost": self.loop.mocap_lost, "faults_injected": dict(self.faults_injected),
                 "lockstep": {**self.gate.counters, "mocap_late": self._fusion.late},
                 "metrics": {**self.tick_metrics, "hover_ticks": self.hover_ticks, "status_every": self.status_every,
                             "window_start": self.p["metrics.window"][0][0] if self.p["metrics.window"] else None,
@@ -324,9 +325,9 @@ class InnerNode(Node):
         flat = flat_summary(s)
         c = self.loop.counters
         level = 1 if (self.rejects.total or self.qp_failures or c["qp_fallbacks"] or c["mocap_dropouts"]
-                      or c["late_horizon_ticks"] or self.loop._mocap_lost) else 0
+                      or c["late_horizon_ticks"] or self.loop.mocap_lost) else 0
         msg = f"{s['mode']}: {s['ticks']} ticks" + ("; IMU-only estimate (no motion capture)"
-                                                    if self.loop._mocap_lost else "")
+                                                    if self.loop.mocap_lost else "")
         self.pub_diag.publish(diagnostic_array(self, self.get_clock().now().to_msg(), "tdcqp_inner", level,
                                                msg, flat))
 
