@@ -108,9 +108,7 @@ def qp_study(n_ticks: int):
     veh = load_vehicle()
     u_range = veh.u_max - veh.u_min
     p = default_inner_params()
-    Gt = laws.tdc_gain_matrix(np.array(p.effective_gbar()), np.eye(3), veh.allocation_matrix())
-    H0, _ = laws.qp_matrices(Gt, np.array(p.q2), np.array(p.u2), np.zeros(6), np.zeros(6))
-    h_scale = float(np.mean(np.diag(H0)))
+    h_scale = laws.qp_scale(p.effective_gbar(), veh.allocation_matrix(), p.q2, p.u2)
     variants = [
         ("unscaled, warm, eps 1e-9 (no polish)", None, dict(initial_guess="warm", reset_proximal=False, polish=False)),
         ("scaled, warm, eps 1e-9 (no polish)", "s", dict(initial_guess="warm", reset_proximal=False, polish=False)),

@@ -115,7 +115,7 @@ def test_braking_reference_is_consistent_limited_and_comes_to_rest(case):
     # x2dot_ref of Sec. IV-D: the nominal model (2) at (q, omega, u) gives [a; omega_dot] exactly
     mi = ModelInverse(VEH)
     for k in range(0, len(t), 11):
-        assert np.allclose(mi.acceleration(quat.to_rotation_matrix(q[k]), w[k], u[k]), np.r_[a[k], wd[k]], atol=1e-9)
+        assert np.allclose(mi.acceleration(q[k], w[k], u[k]), np.r_[a[k], wd[k]], atol=1e-9)
     # limited: jerk per axis of the plan's frame (horizontal: <= J on each of e1, e2), tilt
     jerk = np.diff(a, axis=0) / H
     assert np.max(np.abs(jerk[:, 2])) <= LIM.jerk * 1.001

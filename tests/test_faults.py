@@ -25,6 +25,7 @@ from tdcqp_inner.params import default_inner_params
 from tdcqp_inner.reference import HorizonInterpolator
 from tdcqp_inner.synthetic import Sensors, TruthPlant, chirp_position, feedforward_horizon, fly
 from domains import domain
+import oracles
 
 VEH = load_vehicle()
 P = default_inner_params()
@@ -179,7 +180,7 @@ def test_injected_qp_failure_falls_back_to_clipped_tdc():
     # an infeasible chirp (the error is large anyway): the failure makes it no worse
     assert np.max(e) < np.max(e_ref) + 0.05
     # each fallback equals the pure law (11) recomputed from the tick's estimate, u0, x2dot_0
-    gbar, Gp = np.array(P.effective_gbar()), np.linalg.pinv(VEH.allocation_matrix())
+    gbar, G = np.array(P.effective_gbar()), VEH.allocation_matrix()
     loop = InnerLoop(VEH, P)
     plant = TruthPlant(VEH.perturbed(mismatch))
     sens = Sensors(plant, np.random.default_rng(0))
@@ -189,7 +190,7 @@ def test_injected_qp_failure_falls_back_to_clipped_tdc():
         loop.inject_qp_failure = k + 1 >= 1000     # for the next tick
         if k >= 1000:
             R = quat.to_rotation_matrix(loop.estimate().q)
-            u = laws.law_incremental(out.u0, out.acceleration, out.nu, laws.tdc_gain_pinv(gbar, R, Gp))
+            u = oracles.law_incremental(out.u0, out.acceleration, out.nu, oracles.tdc_gain_matrix(gbar, R, G))
             assert np.allclose(out.u, np.clip(u, VEH.u_min, VEH.u_max), rtol=1e-9, atol=1e-6)
             clipped += bool(np.any((u < VEH.u_min) | (u > VEH.u_max)))
     assert clipped > 20                                   # the bounds did cut the law's answer

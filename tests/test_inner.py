@@ -1,4 +1,7 @@
-"""Unit tests of tdcqp_inner: laws (11), (13), (14)-(18), filters, reference, estimator, loop."""
+"""Unit tests of tdcqp_inner: laws (11), (13), (14)-(18), filters, reference, estimator, loop.
+
+The kernels of src/ are checked against the numpy forms of tests/oracles.py, and those
+against the paper's model (2), the expansion of (14a), scipy and exact solvers."""
 from __future__ import annotations
 
 import dataclasses
@@ -10,7 +13,7 @@ import scipy.optimize
 import scipy.signal
 
 from tdcqp_core import quaternion as quat
-from tdcqp_core.filters import Butterworth2, FirstOrderLag
+from tdcqp_core.filters import FeedbackFilter, butterworth2_coefficients, lag_coefficient
 from tdcqp_core.horizon import Horizon
 from tdcqp_core.model import NominalModel
 from tdcqp_core.vehicle import load_vehicle
@@ -18,9 +21,11 @@ from tdcqp_inner import laws
 from tdcqp_inner.estimator import EstimatorParams, StateEstimator
 from tdcqp_inner.inner_loop import InnerLoop, InnerOutput
 from tdcqp_inner.params import default_inner_params, inner_params_from_dict, inner_params_to_dict
-from tdcqp_inner.reference import (HorizonInterpolator, ModelInverse, attitude_error_body,
-                                   hover_reference, pd_acceleration)
+from tdcqp_inner import reference
+from tdcqp_inner.reference import HorizonInterpolator, ModelInverse
 from tdcqp_inner.synthetic import Sensors, TruthPlant, chirp_position, feedforward_horizon, fly
+
+import oracles
 
 VEH = load_vehicle()
 P = default_inner_params()
@@ -33,9 +38,12 @@ def random_rotation(rng):
 
 
 def make_qp(settings=None):
-    Gt = laws.tdc_gain_matrix(GBAR, np.eye(3), VEH.allocation_matrix())
-    H0, _ = laws.qp_matrices(Gt, np.ones(6), np.full(6, 1e-8), np.zeros(6), np.zeros(6))
-    return laws.BoxQp(6, VEH.u_max - VEH.u_min, float(np.mean(np.diag(H0))), settings or laws.QpSettings())
+    h_scale = laws.qp_scale(GBAR, VEH.allocation_matrix(), np.ones(6), np.full(6, 1e-8))
+    return laws.BoxQp(6, VEH.u_max - VEH.u_min, h_scale, settings or laws.QpSettings())
+
+
+def floats9(R):
+    return tuple(R.ravel().tolist())
 
 
 # --------------------------------------------------------------------------- params
@@ -90,22 +98,31 @@ def test_gbar_same_order_as_cf_over_m():
 
 
 # --------------------------------------------------------------------------- laws
-def test_gain_matrices_and_pinv():
+def test_tdc_and_indi_kernels_equal_11_and_13():
+    """laws.tdc / laws.indi (Ghat^+ Rbar^T W applied to the 6-vector) == u0 + pinv(G~) (nu - x2dot_0)
+    with G~ of (7), G~(x0) of (13) formed and pseudo-inverted (oracles)."""
     rng = np.random.default_rng(1)
     G = VEH.allocation_matrix()
     Gp = np.linalg.pinv(G)
-    for _ in range(5):
+    M, cf = VEH.generalized_inertia(), VEH.thrust_coefficient_u
+    for _ in range(20):
         R = random_rotation(rng)
-        Rbar = np.eye(6)
-        Rbar[:3, :3] = R
-        Gt = laws.tdc_gain_matrix(GBAR, R, G)
-        assert np.allclose(Gt, np.diag(GBAR) @ Rbar @ G, atol=1e-15)
-        assert np.allclose(laws.tdc_gain_pinv(GBAR, R, Gp), np.linalg.pinv(Gt), rtol=1e-9, atol=1e-6)
-        M = VEH.generalized_inertia()
-        cf = VEH.thrust_coefficient_u
-        Gi = laws.indi_gain_matrix(M, cf, R, G)
-        assert np.allclose(Gi, np.linalg.inv(M) @ (cf * Rbar @ G))
-        assert np.allclose(laws.indi_gain_pinv(M, cf, R, Gp), np.linalg.pinv(Gi), rtol=1e-9, atol=1e-6)
+        u0 = rng.uniform(VEH.u_min, VEH.u_max, 6)
+        x0, nu = rng.standard_normal(6) * 3.0, rng.standard_normal(6) * 3.0
+        u = laws.tdc(floats9(R), x0.tolist(), nu.tolist(), u0, Gp, tuple(1.0 / GBAR))
+        ref = oracles.law_incremental(u0, x0, nu, oracles.tdc_gain_matrix(GBAR, R, G))
+        assert np.allclose(u, ref, rtol=1e-12, atol=1e-6)
+        u = laws.indi(floats9(R), x0.tolist(), nu.tolist(), u0, Gp / cf, M)
+        ref = oracles.law_incremental(u0, x0, nu, oracles.indi_gain_matrix(M, cf, R, G))
+        assert np.allclose(u, ref, rtol=1e-12, atol=1e-6)
+        assert np.array_equal(laws.none(u0), u0)
+
+
+def test_qp_scale_is_the_mean_diagonal_of_16_at_level():
+    q2, u2 = np.linspace(0.5, 2.0, 6), np.full(6, 1e-8)
+    H, _ = oracles.qp_matrices(oracles.tdc_gain_matrix(GBAR, np.eye(3), VEH.allocation_matrix()), q2, u2,
+                               np.zeros(6), np.zeros(6))
+    assert math.isclose(laws.qp_scale(GBAR, VEH.allocation_matrix(), q2, u2), np.mean(np.diag(H)), rel_tol=1e-13)
 
 
 def test_indi_gain_is_the_nominal_model_input_gain():
@@ -116,20 +133,18 @@ def test_indi_gain_is_the_nominal_model_input_gain():
     om = np.array([0.3, -0.2, 0.5])
     u = VEH.hover_input()
     du = np.linspace(-300.0, 300.0, 6)
-    Gi = laws.indi_gain_matrix(M, VEH.thrust_coefficient_u, quat.to_rotation_matrix(q), VEH.allocation_matrix())
+    Gi = oracles.indi_gain_matrix(M, VEH.thrust_coefficient_u, quat.to_rotation_matrix(q), VEH.allocation_matrix())
     assert np.allclose(m.acceleration(q, om, u + du) - m.acceleration(q, om, u), Gi @ du, atol=1e-12)
 
 
 def test_qp_matrices_equal_direct_expansion_of_14a():
     rng = np.random.default_rng(2)
     for _ in range(20):
-        Gt = laws.tdc_gain_matrix(GBAR, random_rotation(rng), VEH.allocation_matrix())
+        Gt = oracles.tdc_gain_matrix(GBAR, random_rotation(rng), VEH.allocation_matrix())
         q2 = rng.uniform(0.5, 2.0, 6)
         u2 = rng.uniform(1e-9, 1e-7, 6)
         x0, nu = rng.standard_normal(6), rng.standard_normal(6)
-        H, g = laws.qp_matrices(Gt, q2, u2, x0, nu)
-        assert np.allclose(H, Gt.T @ np.diag(q2) @ Gt + np.diag(u2), rtol=1e-12, atol=0)
-        assert np.allclose(g, 2.0 * Gt.T @ np.diag(q2) @ (x0 - nu), rtol=1e-12, atol=0)
+        H, g = oracles.qp_matrices(Gt, q2, u2, x0, nu)
 
         def cost(du):
             e = x0 + Gt @ du - nu
@@ -141,23 +156,24 @@ def test_qp_matrices_equal_direct_expansion_of_14a():
 
 @pytest.mark.parametrize("skip", [False, True])
 def test_qp_equals_law_11_when_unconstrained(skip):
-    """No bound active and U_2 -> 0: the QP answer is TDC (11), to 1e-6 (Hz^2)."""
+    """No bound active and U_2 -> 0: the TDC-QP tick (14)-(18) gives TDC (11), to 1e-6 (Hz^2)."""
     rng = np.random.default_rng(3)
     G = VEH.allocation_matrix()
     Gp = np.linalg.pinv(G)
-    qp = make_qp(laws.QpSettings(skip_unconstrained=skip))
+    tick = laws.TdcQp(GBAR, G, np.ones(6), np.full(6, 1e-16), VEH.u_min, VEH.u_max,
+                      laws.QpSettings(skip_unconstrained=skip))
     for _ in range(50):
         R = random_rotation(rng)
-        Gt = laws.tdc_gain_matrix(GBAR, R, G)
+        Gt = oracles.tdc_gain_matrix(GBAR, R, G)
         u0 = rng.uniform(0.3, 0.7, 6) * VEH.u_max
         x0 = rng.standard_normal(6)
         nu = x0 + Gt @ rng.uniform(-0.1, 0.1, 6) * VEH.u_max  # reachable increment inside the box
-        u_qp, r = laws.law_tdcqp(qp, Gt, np.ones(6), np.full(6, 1e-16), u0, x0, nu, VEH.u_min, VEH.u_max)
-        u_tdc = laws.law_incremental(u0, x0, nu, laws.tdc_gain_pinv(GBAR, R, Gp))
-        assert r.status == laws.QP_SOLVED
-        assert np.max(np.abs(u_qp - u_tdc)) < 1e-6
+        u_qp, status, it, _, _, method, _ = tick(floats9(R), x0.tolist(), nu.tolist(), u0.tolist())
+        u_tdc = laws.tdc(floats9(R), x0.tolist(), nu.tolist(), u0, Gp, tuple(1.0 / GBAR))
+        assert status == laws.QP_SOLVED
+        assert np.max(np.abs(np.array(u_qp) - u_tdc)) < 1e-6
         if not skip:
-            assert r.iterations > 0 and r.method.startswith("proxqp")
+            assert it > 0 and method.startswith("proxqp")
 
 
 def bvls(H, g, lo, hi):
@@ -176,20 +192,20 @@ def test_qp_property_command_inside_bounds_and_optimal():
     n_active = 0
     for k in range(300):
         R = random_rotation(rng)
-        Gt = laws.tdc_gain_matrix(GBAR, R, G)
+        Gt = oracles.tdc_gain_matrix(GBAR, R, G)
         u0 = rng.uniform(VEH.u_min - 500.0, VEH.u_max + 500.0, 6)     # even outside (windup)
         x0 = rng.standard_normal(6) * 5.0
         nu = rng.standard_normal(6) * (50.0 if k % 2 else 2.0)          # often far out of reach
         for solver in (qp, qp_raw):
-            u, r = laws.law_tdcqp(solver, Gt, np.ones(6), np.full(6, 1e-8), u0, x0, nu, VEH.u_min, VEH.u_max)
+            u, r = oracles.law_tdcqp(solver, Gt, np.ones(6), np.full(6, 1e-8), u0, x0, nu, VEH.u_min, VEH.u_max)
             assert np.all(np.isfinite(u))
             assert np.all(u >= VEH.u_min - 1e-9) and np.all(u <= VEH.u_max + 1e-9)
             cmd = np.sqrt(np.clip(u, VEH.u_min, VEH.u_max)) * 2 * np.pi
             assert np.all(cmd >= VEH.speed_min - 1e-6) and np.all(cmd <= VEH.speed_max + 1e-6)
-        H, g = laws.qp_matrices(Gt, np.ones(6), np.full(6, 1e-8), x0, nu)
-        lo, hi = laws.qp_bounds(u0, VEH.u_min, VEH.u_max)
+        H, g = oracles.qp_matrices(Gt, np.ones(6), np.full(6, 1e-8), x0, nu)
+        lo, hi = oracles.qp_bounds(u0, VEH.u_min, VEH.u_max)
         ref = bvls(H, g, lo, hi)
-        _, r = laws.law_tdcqp(qp, Gt, np.ones(6), np.full(6, 1e-8), u0, x0, nu, VEH.u_min, VEH.u_max)
+        _, r = oracles.law_tdcqp(qp, Gt, np.ones(6), np.full(6, 1e-8), u0, x0, nu, VEH.u_min, VEH.u_max)
         f = lambda d: d @ H @ d + g @ d  # noqa: E731
         assert f(r.du) <= f(ref) + 1e-9 * (1.0 + abs(f(ref)))
         assert np.max(np.abs(r.du - ref)) < 1e-3          # Hz^2, on inputs of ~1e4
@@ -205,30 +221,48 @@ def test_polish_finds_exact_box_qp_minimiser():
         Pm = A.T @ A + 0.1 * np.eye(6)
         q = rng.standard_normal(6) * 5
         lo, hi = -np.ones(6), np.ones(6)
-        z = laws.polish_box_qp(Pm, q, lo, hi, np.zeros(6), max_iter=50)
+        r = laws.polish_box_qp(Pm.tolist(), q.tolist(), lo.tolist(), hi.tolist(), [0.0] * 6, max_iter=50)
         ref = bvls(Pm / 2, q, lo, hi)
-        if z is not None:
-            assert np.max(np.abs(z - ref)) < 1e-8
+        if r is not None:
+            assert np.max(np.abs(np.array(r[0]) - ref)) < 1e-8
 
 
 # --------------------------------------------------------------------------- filters
 def test_butterworth_matches_scipy():
     dt = 1e-3
     b, a = scipy.signal.butter(2, 5.0, fs=1.0 / dt)
-    f = Butterworth2(5.0, dt, 2)
-    assert np.allclose(f.b, b) and np.allclose(f.a, a)
-    x = np.random.default_rng(6).standard_normal((500, 2))
-    y = np.array([f.step(xi) for xi in x])
-    assert np.allclose(y, scipy.signal.lfilter(b, a, x, axis=0), atol=1e-12)
+    bb, aa = butterworth2_coefficients(5.0, dt)
+    assert np.allclose(bb, b, rtol=1e-13, atol=0) and np.allclose(aa, a, rtol=1e-13, atol=0)
     w, h = scipy.signal.freqz(b, a, worN=[5.0], fs=1.0 / dt)
     assert abs(abs(h[0]) - 1 / math.sqrt(2)) < 1e-9          # -3 dB at f
 
 
 def test_actuator_model_first_order():
-    lag = FirstOrderLag(0.02, 1e-3, 1)
-    lag.reset([0.0])
-    y = [lag.step(np.array([1.0]))[0] for _ in range(20)]
-    assert math.isclose(y[-1], 1 - math.exp(-1.0), rel_tol=1e-12)   # 63 % after tau_1
+    al = lag_coefficient(0.02, 1e-3)
+    y = 0.0
+    for _ in range(20):
+        y += al * (1.0 - y)
+    assert math.isclose(y, 1 - math.exp(-1.0), rel_tol=1e-12)   # 63 % after tau_1
+
+
+@pytest.mark.parametrize("n", [6, 8])
+def test_feedback_filter_equals_lag_then_butterworth(n):
+    """FeedbackFilter (one matrix a tick) == A(z) then scipy's Butterworth lfilter (Sec. IV-D) from
+    the first sample's steady state, omega differenced after the filter; and it restarts (ready
+    False) from the steady state of its sample."""
+    rng = np.random.default_rng(13)
+    T = 400
+    a_w, om = rng.standard_normal((T, 3)) * 3.0, rng.standard_normal((T, 3))
+    u = 5000.0 + 2000.0 * rng.standard_normal((T, n))
+    f = FeedbackFilter(5.0, 0.02, 1000.0, n)
+    x2, u0 = zip(*[f.step(a_w[k].tolist(), tuple(om[k]), u[k])[:2] for k in range(T)])
+    x2_ref, u0_ref = oracles.feedback_filter(a_w, om, u, 5.0, 0.02, 1000.0)
+    assert np.allclose(np.array(x2), x2_ref, rtol=1e-9, atol=1e-9)
+    assert np.allclose(np.array(u0), u0_ref, rtol=1e-12, atol=1e-8)
+    f.ready = False
+    x2, u0a, u0l = f.step(a_w[0].tolist(), tuple(om[0]), u[0])
+    assert np.allclose(x2, np.r_[a_w[0], 0.0, 0.0, 0.0], rtol=1e-12, atol=1e-12) and u0a.tolist() == u0l
+    assert np.allclose(u0a, u[0], rtol=1e-12)
 
 
 # --------------------------------------------------------------------------- reference
@@ -249,16 +283,17 @@ def test_interpolation_exact_at_nodes_and_on_the_sphere():
     h = _horizon()
     it = HorizonInterpolator(h)
     for t, k in ((h.t0, 0), (h.t0 + h.dt, 1)):
-        r = it(t)
+        p, q, v, w, u = it.sample(t)
         x = h.states[k]
-        assert np.allclose(r.p, x[0:3], atol=1e-15) and np.allclose(r.v, x[7:10], atol=1e-15)
-        assert np.allclose(r.omega, x[10:13], atol=1e-15) and np.allclose(r.u, h.inputs[k], atol=1e-9)
-        assert np.allclose(r.q, x[3:7], atol=1e-12)
-    r = it(h.t0 + 0.5 * h.dt)
-    assert np.allclose(r.p, 0.5 * (h.states[0, 0:3] + h.states[1, 0:3]))
-    assert np.allclose(r.q, quat.slerp(h.states[0, 3:7], h.states[1, 3:7], 0.5), atol=1e-12)
-    assert math.isclose(np.linalg.norm(r.q), 1.0, rel_tol=1e-12)
-    assert np.allclose(it(h.t0 - 1.0).p, h.states[0, 0:3]) and np.allclose(it(h.t0 + 1.0).p, h.states[1, 0:3])
+        assert np.allclose(p, x[0:3], atol=1e-15) and np.allclose(v, x[7:10], atol=1e-15)
+        assert np.allclose(w, x[10:13], atol=1e-15) and np.allclose(u, h.inputs[k], atol=1e-9)
+        assert np.allclose(q, x[3:7], atol=1e-12)
+    p, q, v, w, u = it.sample(h.t0 + 0.5 * h.dt)
+    assert np.allclose(p, 0.5 * (h.states[0, 0:3] + h.states[1, 0:3]))
+    assert np.allclose(q, quat.slerp(h.states[0, 3:7], h.states[1, 3:7], 0.5), atol=1e-12)
+    assert math.isclose(np.linalg.norm(q), 1.0, rel_tol=1e-12)
+    assert np.allclose(it.sample(h.t0 - 1.0)[0], h.states[0, 0:3])
+    assert np.allclose(it.sample(h.t0 + 1.0)[0], h.states[1, 0:3])
 
 
 def test_reference_acceleration_inverts_model_2():
@@ -267,21 +302,32 @@ def test_reference_acceleration_inverts_model_2():
     q = quat.from_euler_rpy(0.3, 0.1, -0.5)
     om = np.array([0.4, -0.3, 1.0])
     u = np.linspace(3000, 8000, 6)
-    assert np.allclose(inv.acceleration(quat.to_rotation_matrix(q), om, u), m.acceleration(q, om, u), atol=1e-12)
+    assert np.allclose(inv.acceleration(tuple(q), tuple(om), u), m.acceleration(q, om, u), atol=1e-12)
+    assert np.allclose(oracles.model_acceleration(VEH, quat.to_rotation_matrix(q), om, u), m.acceleration(q, om, u),
+                       atol=1e-12)
 
 
 def test_pd_action_12_and_attitude_error_frame():
     q = quat.from_euler_rpy(0.0, 0.0, math.pi / 2)
     q_ref = quat.multiply(q, quat.from_axis_angle([1, 0, 0], 0.1))     # roll about the body x axis
-    e = attitude_error_body(q, q_ref)
+    z3, one = (0.0, 0.0, 0.0), (1.0, 1.0, 1.0)
+    e = reference.nu(z3, tuple(q_ref), z3, z3, (0.0,) * 6, z3, tuple(q), z3, z3, z3, z3, one, z3)[3:]   # K_q q_err
     assert np.allclose(e, [math.sin(0.05), 0.0, 0.0], atol=1e-12)    # body x, vector part as (4)
     assert np.allclose(e, -quat.error_vector(quat.conjugate(q), quat.conjugate(q_ref)), atol=1e-12) or \
         np.allclose(e, quat.error_vector(quat.conjugate(q), quat.conjugate(q_ref)), atol=1e-12)
-    ref = hover_reference([1.0, 2.0, 3.0], q, VEH.hover_input())
-    ref.acceleration = np.arange(6.0)
-    nu = pd_acceleration(ref, np.array([1.0, 2.0, 2.0]), ref.q, np.array([0.0, 0.0, 0.5]), np.zeros(3),
-                         np.full(3, 9.0), np.full(3, 4.242), np.full(3, 9.0), np.full(3, 4.242))
+    assert np.allclose(e, oracles.attitude_error_body(q, q_ref), atol=1e-15)
+    kp, kv = (9.0,) * 3, (4.242,) * 3
+    nu = reference.nu((1.0, 2.0, 3.0), tuple(q), z3, z3, tuple(np.arange(6.0)), (1.0, 2.0, 2.0), tuple(q),
+                      (0.0, 0.0, 0.5), z3, kp, kv, kp, kv)
     assert np.allclose(nu, np.arange(6.0) + np.array([0, 0, 9.0 - 0.5 * 4.242, 0, 0, 0]))
+    rng = np.random.default_rng(8)
+    for _ in range(20):
+        args = [rng.standard_normal(3), quat.normalize(rng.standard_normal(4)), rng.standard_normal(3),
+                rng.standard_normal(3), rng.standard_normal(6), rng.standard_normal(3),
+                quat.normalize(rng.standard_normal(4)), rng.standard_normal(3), rng.standard_normal(3)]
+        gains = [rng.uniform(0.0, 10.0, 3) for _ in range(4)]
+        assert np.allclose(reference.nu(*[tuple(a.tolist()) for a in args + gains]),
+                           oracles.pd_acceleration(*args, *gains), rtol=1e-12, atol=1e-12)
 
 
 # --------------------------------------------------------------------------- estimator
@@ -425,7 +471,8 @@ def test_invalid_horizon_rejected_and_nan_never_reaches_command():
     bad.states[0, 0] = np.nan
     assert not loop.on_horizon(bad)
     # poison the filter state: the loop must fall back to a bounded command and recover
-    loop.lpf._z1[:] = np.nan
+    N = 6 + loop.n
+    loop.filter.state[N:2 * N] = np.nan            # the Butterworth's z1
     loop.on_imu(0.2005, [0.0, 0.0, 9.81], [0.0, 0.0, 0.0])
     out = loop.step(0.2005)
     assert np.all(np.isfinite(out.command_rad_s)) and "non-finite" in out.status_message
@@ -437,20 +484,20 @@ def test_invalid_horizon_rejected_and_nan_never_reaches_command():
 
 # --------------------------------------------------------------------------- the per-tick (fast) path
 def test_tick_qp_equals_law_tdcqp():
-    """laws.TdcQpTick (P from R by one product, scaled q and box) == law_tdcqp, to round-off."""
+    """laws.TdcQp (P from R by one product, scaled q and box) == (15)-(18) posed in Hz^2, to round-off."""
     rng = np.random.default_rng(11)
     G = VEH.allocation_matrix()
     q2, u2 = np.array(P.q2), np.array(P.u2)
-    qp_ref, qp_fast = make_qp(), make_qp()
-    tick = laws.TdcQpTick(qp_fast, GBAR, G, q2, u2, VEH.u_min, VEH.u_max)
+    qp_ref = make_qp()
+    tick = laws.TdcQp(GBAR, G, q2, u2, VEH.u_min, VEH.u_max)
     methods = set()
     for k in range(200):
         R = random_rotation(rng)
         u0 = rng.uniform(VEH.u_min, VEH.u_max, 6)
         x0 = rng.standard_normal(6) * 2.0
         nu = rng.standard_normal(6) * (20.0 if k % 2 else 0.5)
-        u_ref, r = laws.law_tdcqp(qp_ref, laws.tdc_gain_matrix(GBAR, R, G), q2, u2, u0, x0, nu,
-                                  VEH.u_min, VEH.u_max)
+        u_ref, r = oracles.law_tdcqp(qp_ref, oracles.tdc_gain_matrix(GBAR, R, G), q2, u2, u0, x0, nu,
+                                     VEH.u_min, VEH.u_max)
         u, status, it, dual, polished, method, msg = tick(tuple(R.ravel().tolist()), x0.tolist(),
                                                           nu.tolist(), u0.tolist())
         assert np.max(np.abs(np.array(u) - u_ref)) < 1e-6
@@ -462,14 +509,14 @@ def test_tick_qp_equals_law_tdcqp():
 
 def test_unrolled_spd_solvers_equal_loops_and_numpy():
     rng = np.random.default_rng(12)
-    for k in range(1, 9):
+    for k in range(1, 11):                 # 9 and 10: generated on first use
         for _ in range(10):
-            A = rng.standard_normal((9, 9))
-            Pm = A @ A.T + 0.1 * np.eye(9)
-            F = sorted(rng.choice(9, k, replace=False).tolist())
+            A = rng.standard_normal((11, 11))
+            Pm = A @ A.T + 0.1 * np.eye(11)
+            F = sorted(rng.choice(11, k, replace=False).tolist())
             b = rng.standard_normal(k).tolist()
             x = laws._spd_solve(Pm.tolist(), F, b)
-            assert x == laws._spd_solve_loops(Pm.tolist(), F, b)          # same operations, same order
+            assert x == oracles.spd_solve_loops(Pm.tolist(), F, b)          # same operations, same order
             assert np.allclose(x, np.linalg.solve(Pm[np.ix_(F, F)], b), rtol=1e-10, atol=1e-12)
     assert laws._spd_solve([[1.0, 2.0], [2.0, 1.0]], [0, 1], [1.0, 1.0]) is None   # not PD
 
@@ -478,48 +525,24 @@ def test_fast_reference_and_model_inverse_equal_array_forms():
     h = _horizon()
     it = HorizonInterpolator(h)
     inv = ModelInverse(VEH)
-    for t in (h.t0 - 0.1, h.t0, h.t0 + 0.013, h.t0 + 0.5 * h.dt, h.t0 + h.dt, h.t0 + 1.0):
-        r = it(t)
+    for t in (h.t0 - 0.1, h.t0, h.t0 + 0.013, h.t0 + 0.5 * h.dt, h.t0 + h.dt, h.t0 + 0.07, h.t0 + 1.0):
         p, q, v, w, u = it.sample(t)
-        assert np.array_equal(p, r.p) and np.array_equal(v, r.v) and np.array_equal(w, r.omega)
-        assert np.array_equal(q, r.q) and np.array_equal(u, r.u)
-        a = inv.acceleration(quat.to_rotation_matrix(np.array(q)), r.omega, r.u)
-        assert np.allclose(inv.acceleration_q(q, w, u), a, rtol=1e-12, atol=1e-12)
-
-
-def test_fused_filter_equals_butterworth_and_lag():
-    """The loop's one-matrix filter == FirstOrderLag then Butterworth2 (Sec. IV-D), to round-off."""
-    from tdcqp_inner.inner_loop import _fused_filter
-    n = 6
-    lpf, lag = Butterworth2(5.0, 1e-3, 6 + n), FirstOrderLag(0.02, 1e-3, n)
-    V, M = _fused_filter(lpf, lag, n)
-    rng = np.random.default_rng(13)
-    x0 = rng.standard_normal(6 + n)
-    lag.reset(x0[6:])
-    lpf.reset(x0)
-    N = 6 + n
-    V[N:2 * N], V[2 * N:3 * N], V[3 * N:] = lpf._z1, lpf._z2, lag.y
-    for _ in range(300):
-        x = rng.standard_normal(6 + n) * 3.0
-        V[:N] = x
-        Y = M.dot(V)
-        V[N:] = Y[N:]
-        xf = x.copy()
-        xf[6:] = lag.step(x[6:])
-        y = lpf.step(xf)
-        assert np.allclose(Y[:N], y, rtol=1e-12, atol=1e-12)
+        for got, want in zip((p, q, v, w, u), oracles.interpolate(h, t)):
+            assert np.allclose(got, want, rtol=1e-12, atol=1e-12), t
+        a = oracles.model_acceleration(VEH, quat.to_rotation_matrix(np.array(q)), w, u)
+        assert np.allclose(inv.acceleration(q, w, u), a, rtol=1e-12, atol=1e-12)
 
 
 @pytest.mark.parametrize("mode", ["tdc", "tdcqp", "indi"])
 def test_loop_tick_equals_pure_functions(mode):
     """Every tick of a saturated flight: nu = (12) and u = (11) / (13) / (14)-(18) recomputed by the
-    pure functions of reference.py and laws.py from the tick's estimate, u0 and x2dot_0."""
+    numpy forms (oracles) from the tick's estimate, u0 and x2dot_0."""
     params = dataclasses.replace(P, inner_mode=mode)
     loop = InnerLoop(VEH, params)
     plant = TruthPlant(VEH.perturbed({"mass_scale": 1.15}))
     sens = Sensors(plant, np.random.default_rng(5))
     des = lambda t: chirp_position(t, 1.0, 1.2, 4.0)  # noqa: E731
-    G, Gp = VEH.allocation_matrix(), np.linalg.pinv(VEH.allocation_matrix())
+    G = VEH.allocation_matrix()
     gbar = np.array(params.effective_gbar())
     qp = make_qp()
     n_sat = 0
@@ -528,18 +551,19 @@ def test_loop_tick_equals_pure_functions(mode):
             continue
         e = loop.estimate()
         R = quat.to_rotation_matrix(e.q)
-        ref = loop._interp(t)
-        ref.acceleration = loop.model_inv.acceleration(quat.to_rotation_matrix(np.array(ref.q)), ref.omega, ref.u)
-        nu = pd_acceleration(ref, e.p, e.q, e.v, e.omega, loop.k_p, loop.k_v, loop.k_q, loop.k_omega)
+        p_r, q_r, v_r, w_r, u_r = oracles.interpolate(loop._interp.h, t)
+        acc = oracles.model_acceleration(VEH, quat.to_rotation_matrix(q_r), w_r, u_r)
+        nu = oracles.pd_acceleration(p_r, q_r, v_r, w_r, acc, e.p, e.q, e.v, e.omega,
+                                     loop.k_p, loop.k_v, loop.k_q, loop.k_omega)
         assert np.allclose(out.nu, nu, rtol=1e-9, atol=1e-9)
         if mode == "tdc":
-            u = laws.law_incremental(out.u0, out.acceleration, out.nu, laws.tdc_gain_pinv(gbar, R, Gp))
+            u = oracles.law_incremental(out.u0, out.acceleration, out.nu, oracles.tdc_gain_matrix(gbar, R, G))
         elif mode == "indi":
-            u = laws.law_incremental(out.u0, out.acceleration, out.nu,
-                                     laws.indi_gain_pinv(loop.M_hat, loop.cf_hat, R, Gp))
+            u = oracles.law_incremental(out.u0, out.acceleration, out.nu,
+                                        oracles.indi_gain_matrix(loop.M_hat, loop.cf_hat, R, G))
         else:
-            u, _ = laws.law_tdcqp(qp, laws.tdc_gain_matrix(gbar, R, G), loop.q2, loop.u2, out.u0,
-                                  out.acceleration, out.nu, VEH.u_min, VEH.u_max)
+            u, _ = oracles.law_tdcqp(qp, oracles.tdc_gain_matrix(gbar, R, G), loop.q2, loop.u2, out.u0,
+                                     out.acceleration, out.nu, VEH.u_min, VEH.u_max)
         assert np.max(np.abs(out.u - u)) < 1e-6 * VEH.u_max
         assert np.array_equal(out.du, out.u - out.u0)
         assert np.allclose(out.command_rad_s, 2 * np.pi * np.sqrt(np.clip(out.u, VEH.u_min, VEH.u_max)),

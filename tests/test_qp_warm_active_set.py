@@ -10,15 +10,16 @@ from tdcqp_core.vehicle import load_vehicle
 from tdcqp_inner import laws
 from tdcqp_inner.params import default_inner_params
 
+import oracles
+
 VEH = load_vehicle()
 P = default_inner_params()
 GBAR = np.array(P.effective_gbar())
 
 
 def make_qp(settings):
-    Gt = laws.tdc_gain_matrix(GBAR, np.eye(3), VEH.allocation_matrix())
-    H0, _ = laws.qp_matrices(Gt, np.ones(6), np.full(6, 1e-8), np.zeros(6), np.zeros(6))
-    return laws.BoxQp(6, VEH.u_max - VEH.u_min, float(np.mean(np.diag(H0))), settings)
+    h_scale = laws.qp_scale(GBAR, VEH.allocation_matrix(), np.ones(6), np.full(6, 1e-8))
+    return laws.BoxQp(6, VEH.u_max - VEH.u_min, h_scale, settings)
 
 
 def bvls(H, g, lo, hi):
@@ -45,15 +46,15 @@ def test_warm_active_set_equals_proxqp_polish_and_exact():
         u0 = u0 + 20.0 * rng.standard_normal(6)
         x0 = rng.standard_normal(6) * 2.0
         nu = rng.standard_normal(6) * (30.0 if (k // 25) % 2 else 0.5)
-        Gt = laws.tdc_gain_matrix(GBAR, R, G)
-        u_ref, r_ref = laws.law_tdcqp(ref_qp, Gt, np.ones(6), np.full(6, 1e-8), u0, x0, nu, VEH.u_min, VEH.u_max)
-        u_w, r_w = laws.law_tdcqp(warm_qp, Gt, np.ones(6), np.full(6, 1e-8), u0, x0, nu, VEH.u_min, VEH.u_max)
+        Gt = oracles.tdc_gain_matrix(GBAR, R, G)
+        u_ref, r_ref = oracles.law_tdcqp(ref_qp, Gt, np.ones(6), np.full(6, 1e-8), u0, x0, nu, VEH.u_min, VEH.u_max)
+        u_w, r_w = oracles.law_tdcqp(warm_qp, Gt, np.ones(6), np.full(6, 1e-8), u0, x0, nu, VEH.u_min, VEH.u_max)
         methods.add(r_w.method)
         assert r_w.status == laws.QP_SOLVED and r_w.polished
         assert np.all(u_w >= VEH.u_min - 1e-9) and np.all(u_w <= VEH.u_max + 1e-9)
         assert np.max(np.abs(u_w - u_ref)) < 1e-6
-        H, g = laws.qp_matrices(Gt, np.ones(6), np.full(6, 1e-8), x0, nu)
-        lo, hi = laws.qp_bounds(u0, VEH.u_min, VEH.u_max)
+        H, g = oracles.qp_matrices(Gt, np.ones(6), np.full(6, 1e-8), x0, nu)
+        lo, hi = oracles.qp_bounds(u0, VEH.u_min, VEH.u_max)
         assert np.max(np.abs(r_w.du - bvls(H, g, lo, hi))) < 1e-3
         if r_w.method == "active_set":
             assert r_w.iterations == 0

@@ -1,9 +1,14 @@
-"""Discrete filters of Sec. IV-D, vectorised over channels, allocation-free per step.
+"""The feedback filters of Sec. IV-D, as one object that owns its state.
 
-`Butterworth2`: the second-order Butterworth low-pass (cutoff f of Table I)
-applied alike to every feedback signal so that all share one delay.
-`FirstOrderLag`: the actuator model A(z), a first-order lag with time constant
-tau_1 (Table I), used to estimate u_0 from the most recent commands.
+Every feedback signal goes through ONE second-order Butterworth low-pass (cutoff f of
+Table I), so that all share one delay: the linear acceleration a_W, the angular velocity
+omega (differenced after the filter into the angular acceleration) and u_A = A(z) u_prev,
+where A(z) is the actuator model, a first-order lag with time constant tau_1 (Table I)
+applied to the most recently computed input.  The outputs are x2dot_0 = [a_W; omega_dot]
+and u0 of (11), (13) and (14).
+
+The reference forms these are checked against (scipy's butter / lfilter, a plain lag) are
+in tests/oracles.py and tests/test_inner.py.
 """
 from __future__ import annotations
 
@@ -27,47 +32,84 @@ def butterworth2_coefficients(cutoff_hz: float, dt: float) -> tuple[np.ndarray, 
     return b, a
 
 
-class Butterworth2:
-    """Direct-form-II-transposed 2nd-order low-pass over a vector of channels."""
+def lag_coefficient(tau: float, dt: float) -> float:
+    """alpha of A(z): y_k = y_{k-1} + alpha (x_k - y_{k-1}), alpha = 1 - exp(-dt / tau) (exact ZOH)."""
+    if not tau > 0.0:
+        raise ValueError(f"time constant must be > 0, got {tau}")
+    return 1.0 - math.exp(-dt / tau)
 
-    def __init__(self, cutoff_hz: float, dt: float, n: int):
-        self.b, self.a = butterworth2_coefficients(cutoff_hz, dt)
+
+class FeedbackFilter:
+    """A(z) then the Butterworth low-pass on the 6 + n feedback channels [a_W, omega, u], at `rate` Hz.
+
+    The state is the vector `state` = V = [x (6 + n) | z1 (6 + n) | z2 (6 + n) | y_lag (n)]:
+    the tick's inputs, the Butterworth's direct-form-II-transposed states and the lag's
+    output.  One step is ONE linear map Y = M V (M built once), Y = [y | z1' | z2' | y_lag'],
+    with the Butterworth's input x_f = x for a_W and omega and x_f = y_lag' for the inputs:
+        y_lag' = y_lag + alpha (u - y_lag),
+        y = b0 x_f + z1,  z1' = b1 x_f - a1 y + z2,  z2' = b2 x_f - a2 y.
+    One numpy product instead of a dozen (per-call overhead, not flops, is the cost at these sizes).
+
+    `y` is the last output (6 + n); `ready` False makes the next step start from the steady
+    state of its own sample (no start transient), as after a non-finite value.
+    """
+
+    def __init__(self, cutoff_hz: float, tau: float, rate: float, n: int):
+        dt = 1.0 / rate
+        b, a = butterworth2_coefficients(cutoff_hz, dt)
+        self.b, self.a = b, a
+        self.alpha = lag_coefficient(tau, dt)
+        self.rate = rate
         self.n = n
-        self._z1 = np.zeros(n)
-        self._z2 = np.zeros(n)
-        self.y = np.zeros(n)
+        N = self._N = 6 + n
+        m = 3 * N + n
+        b0, b1, b2 = (float(c) for c in b)
+        a1, a2 = float(a[1]), float(a[2])
+        al = self.alpha
+        I = np.eye(m)
+        X, Z1, Z2, LG = I[0:N], I[N:2 * N], I[2 * N:3 * N], I[3 * N:]
+        lag_new = (1.0 - al) * LG + al * X[6:]
+        x_f = np.vstack((X[:6], lag_new))
+        y = b0 * x_f + Z1
+        z1 = b1 * x_f - a1 * y + Z2
+        z2 = b2 * x_f - a2 * y
+        self._M = np.ascontiguousarray(np.vstack((y, z1, z2, lag_new)))
+        self.state = np.zeros(m)
+        self.y = np.zeros(N)
+        self._omega_prev = (0.0, 0.0, 0.0)
+        self.ready = False
 
-    def reset(self, x0) -> None:
-        """Set the state to the steady state for a constant input x0 (no start transient)."""
-        x0 = np.broadcast_to(np.asarray(x0, float), (self.n,))
+    def reset(self, a_world, omega, u) -> None:
+        """The steady state for constant inputs (a_world, omega, u): y = x, omega_dot = 0."""
+        N, V = self._N, self.state
         b0, b1, b2 = self.b
         _, a1, a2 = self.a
-        self.y = x0.copy()
-        self._z2 = (b2 - a2) * x0
-        self._z1 = (b1 - a1) * x0 + self._z2
+        x = np.concatenate((a_world, omega, u))
+        z2 = (b2 - a2) * x
+        V[N:2 * N] = (b1 - a1) * x + z2
+        V[2 * N:3 * N] = z2
+        V[3 * N:] = u
+        self.y = x
+        self._omega_prev = tuple(x[3:6].tolist())
+        self.ready = True
 
-    def step(self, x: np.ndarray) -> np.ndarray:
-        b0, b1, b2 = self.b
-        _, a1, a2 = self.a
-        y = b0 * x + self._z1
-        self._z1 = b1 * x - a1 * y + self._z2
-        self._z2 = b2 * x - a2 * y
-        self.y = y
-        return y
+    def step(self, a_world, omega, u) -> tuple[list, np.ndarray, list]:
+        """One tick: (x2dot_0 (6 floats), u0 (n array), u0 (n floats)) from a_W (3), omega (3), u (n)."""
+        V, N = self.state, self._N
+        if not self.ready:
+            self.reset(a_world, omega, u)
+        V[0:3] = a_world
+        V[3:6] = omega
+        V[6:N] = u
+        Y = self._M.dot(V)
+        V[N:] = Y[N:]
+        yf = self.y = Y[:N]
+        yl = yf.tolist()
+        rate = self.rate
+        of = self._omega_prev
+        self._omega_prev = (yl[3], yl[4], yl[5])
+        return ([yl[0], yl[1], yl[2], (yl[3] - of[0]) * rate, (yl[4] - of[1]) * rate, (yl[5] - of[2]) * rate],
+                yf[6:], yl[6:])
 
 
-class FirstOrderLag:
-    """A(z): y_k = y_{k-1} + alpha (x_k - y_{k-1}), alpha = 1 - exp(-dt / tau) (exact ZOH)."""
-
-    def __init__(self, tau: float, dt: float, n: int):
-        if not tau > 0.0:
-            raise ValueError(f"time constant must be > 0, got {tau}")
-        self.alpha = 1.0 - math.exp(-dt / tau)
-        self.y = np.zeros(n)
-
-    def reset(self, x0) -> None:
-        self.y = np.array(np.broadcast_to(np.asarray(x0, float), self.y.shape))
-
-    def step(self, x: np.ndarray) -> np.ndarray:
-        self.y = self.y + self.alpha * (x - self.y)
-        return self.y
+__all__ = ["butterworth2_coefficients", "lag_coefficient", "FeedbackFilter"]

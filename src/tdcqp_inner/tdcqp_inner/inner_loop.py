@@ -3,13 +3,12 @@
 Per tick (`step(t)`, after `on_imu` for that tick):
 
 1. estimate (StateEstimator: IMU-propagated, mocap-corrected) p, q, v, omega, a_W;
-2. feedback signals through ONE 2nd-order Butterworth (cutoff f), so they share one delay:
-   the linear acceleration a_W = R f_imu - g e_z, the angular velocity (differenced after
-   the filter into the angular acceleration) and u_A = A(z) u_prev, the first-order
-   actuator model (tau_1) applied to the most recently computed input -> u0;
+2. x2dot_0 and u0 from the feedback signals through one low-pass (Sec. IV-D,
+   tdcqp_core.filters.FeedbackFilter);
 3. reference: nodes 0/1 of the latest horizon interpolated at t, x2dot_ref by the nominal
-   model (2); or, with the NMPC lost, the failsafe's braking reference (failsafe.py);
-4. nu of (12); the law of `inner_mode` (laws.py); the command sqrt(u) in rad/s (18).
+   model (2) (reference.py); or, with the NMPC lost, the failsafe's braking reference (failsafe.py);
+4. nu of (12) (reference.nu); the law of `inner_mode` (laws.none, laws.tdc (11), laws.indi
+   (13), laws.TdcQp (14)-(18)); the command sqrt(u) in rad/s (18).
 
 Safety (each case says so in status_message and counts in `counters`):
 * before the first horizon (and before the first mocap sample) the rotors idle at u_min;
@@ -44,10 +43,10 @@ import numpy as np
 
 from tdcqp_core import quaternion as quat
 from tdcqp_core import units
-from tdcqp_core.filters import Butterworth2, FirstOrderLag
+from tdcqp_core.filters import FeedbackFilter
 from tdcqp_core.horizon import STATUS_OK, Horizon
 from tdcqp_core.vehicle import Vehicle
-from tdcqp_inner import failsafe, laws
+from tdcqp_inner import failsafe, laws, reference
 from tdcqp_inner.estimator import EstimatedState, EstimatorParams, StateEstimator
 from tdcqp_inner.params import MODES, InnerParams
 from tdcqp_inner.reference import HorizonInterpolator, ModelInverse
@@ -125,31 +124,25 @@ class InnerLoop:
             gyro_noise=params.estimator_gyro_noise, gyro_bias_walk=params.estimator_gyro_bias_walk,
             accel_walk=params.estimator_accel_walk, position_noise=params.estimator_position_noise,
             attitude_noise=params.estimator_attitude_noise, history=params.estimator_history))
-        self.lpf = Butterworth2(params.lpf_cutoff, self.dt, 6 + n)
-        self.lag = FirstOrderLag(params.actuator_time_constant, self.dt, n)
-        # QP
-        self.qp = None
+        self.filter = FeedbackFilter(params.lpf_cutoff, params.actuator_time_constant, params.rate, n)
+        # the laws' constants (the kernels work on Python floats and a few numpy products)
+        self._kp = tuple(self.k_p.tolist())
+        self._kv = tuple(self.k_v.tolist())
+        self._kq = tuple(self.k_q.tolist())
+        self._kw = tuple(self.k_omega.tolist())
+        self._inv_gbar = tuple((1.0 / self.gbar).tolist())
+        self._Gp = np.ascontiguousarray(self.G_hat_pinv)              # tdc: G~^+ = Ghat^+ Rbar^T Gbar^-1
+        self._Gp_cf = np.ascontiguousarray(self.G_hat_pinv / self.cf_hat)   # indi: Ghat^+ Rbar^T M / c_f
+        self._M = np.ascontiguousarray(self.M_hat, dtype=float)
+        self._tick_qp = self.qp = None          # TDC-QP (14)-(18) and its QP solver (laws.BoxQp)
         if self.mode == "tdcqp":
-            Gt = laws.tdc_gain_matrix(self.gbar, np.eye(3), self.G_hat)
-            H, _ = laws.qp_matrices(Gt, self.q2, self.u2, np.zeros(6), np.zeros(6))
-            self.qp = laws.BoxQp(n, self.u_max - self.u_min, float(np.mean(np.diag(H))), laws.QpSettings(
+            self._tick_qp = laws.TdcQp(self.gbar, self.G_hat, self.q2, self.u2, self.u_min, self.u_max, laws.QpSettings(
                 eps_abs=params.qp_eps_abs, eps_rel=params.qp_eps_rel, max_iter=params.qp_max_iter,
                 initial_guess=params.qp_initial_guess, reset_proximal=params.qp_reset_proximal,
                 check_duality_gap=params.qp_check_duality_gap, polish=params.qp_polish,
                 polish_max_iter=params.qp_polish_max_iter, skip_unconstrained=params.qp_skip_unconstrained,
                 warm_active_set=params.qp_warm_active_set))
-        # per-tick constants (the hot path works on Python floats, see step())
-        self._kp = tuple(self.k_p.tolist())
-        self._kv = tuple(self.k_v.tolist())
-        self._kq = tuple(self.k_q.tolist())
-        self._kw = tuple(self.k_omega.tolist())
-        self._V, self._Mf = _fused_filter(self.lpf, self.lag, n)
-        self._inv_gbar = tuple((1.0 / self.gbar).tolist())
-        self._Gp = np.ascontiguousarray(self.G_hat_pinv)              # tdc: G~^+ = Ghat^+ Rbar^T Gbar^-1
-        self._Gp_cf = np.ascontiguousarray(self.G_hat_pinv / self.cf_hat)   # indi: Ghat^+ Rbar^T M / c_f
-        self._M = np.ascontiguousarray(self.M_hat, dtype=float)
-        self._tick_qp = (laws.TdcQpTick(self.qp, self.gbar, self.G_hat, self.q2, self.u2, self.u_min, self.u_max)
-                         if self.qp is not None else None)
+            self.qp = self._tick_qp.qp
         # failsafe (the NMPC lost): braking limits from the nominal vehicle's force limits
         self.brake_limits = failsafe.brake_limits(
             vehicle_nominal, self.u_min, self.u_max, math.radians(params.failsafe_tilt_max), params.failsafe_accel_z,
@@ -167,8 +160,6 @@ class InnerLoop:
         self._probation_end = -math.inf  # a hand-back is revoked before this time if the NMPC plans too much tilt
         self._u_prev = self.u_min_vec.copy()       # most recently computed input (A(z) input)
         self._last_good_cmd = self.u_min_vec.copy()
-        self._filters_ready = False
-        self._omega_f_prev = (0.0, 0.0, 0.0)
         self._imu_time = 0.0
         self._pending: list[str] = []
         self.mocap_lost = False   # no motion capture for mocap_timeout: IMU-only estimate (reported)
@@ -232,9 +223,9 @@ class InnerLoop:
 
     # ------------------------------------------------------------------ the tick
     def step(self, t: float) -> InnerOutput:
-        """One tick.  The same equations as the pure functions of laws.py / reference.py, on
-        Python floats and a handful of numpy calls (per-call overhead, not flops, is the cost
-        at these sizes); equal to them to round-off (tests/test_inner.py)."""
+        """One tick (module docstring): the filters of Sec. IV-D, the reference, nu (12), the law
+        of `inner_mode` ((11), (13), (14)-(18)) and the command (18), each one call to its kernel
+        (tdcqp_core.filters, reference, laws); the rest is the loop's safety logic."""
         t_start = time.perf_counter()
         while self._delayed and self._delayed[0].t0 + self._latency <= t + 1e-9:   # NMPC latency d
             self._use_horizon(self._delayed.popleft())
@@ -255,37 +246,65 @@ class InnerLoop:
         elif self.mocap_lost:
             self.mocap_lost = False
             msgs.append("motion capture back")
-        # --- feedback signals, one low-pass (Sec. IV-D)
-        q = est.q
-        w, x, y, z = q
-        r00, r01, r02, r10, r11, r12, r20, r21, r22 = quat.rotation_matrix_floats(w, x, y, z)
-        # A(z) (FirstOrderLag) then Butterworth2 on all 6 + n channels, as ONE linear map of
-        # V = [a_W, omega, u_prev | z1 | z2 | y_lag] (see _fused_filter); lpf._z1, lpf._z2 and
-        # lag.y are views into V
-        V = self._V
-        N = 6 + self.n
-        if not self._filters_ready:
-            self._reset_filters(est)
-        V[0:3] = est.a_world
-        V[3:6] = est.omega
-        V[6:N] = self._u_prev
-        Y = self._Mf.dot(V)
-        V[N:] = Y[N:]
-        yf = Y[:N]
-        self.lpf.y = yf
-        yl = yf.tolist()
-        rate = self.rate
-        of = self._omega_f_prev
-        x2dot0 = [yl[0], yl[1], yl[2], (yl[3] - of[0]) * rate, (yl[4] - of[1]) * rate, (yl[5] - of[2]) * rate]
-        self._omega_f_prev = (yl[3], yl[4], yl[5])
-        u0a = yf[6:]
-        u0 = yl[6:]
+        # --- feedback signals, one low-pass (Sec. IV-D): x2dot_0 and u0
+        x2dot0, u0a, u0 = self.filter.step(est.a_world, est.omega, self._u_prev)
         # --- reference
         interp = self._interp
         age = t - interp.t0 if interp is not None else math.nan
         if interp is None and self.params.idle_before_first_horizon:
             msgs.append("no horizon yet: rotors idle")
             return self._idle_output(t, msgs, t_start, u0=u0a, x2dot0=np.array(x2dot0))
+        p_r, q_r, v_r, w_r, u_r, acc, holding = self._reference(t, est, interp, age, x2dot0, msgs)
+        nu = reference.nu(p_r, q_r, v_r, w_r, acc, est.p, est.q, est.v, est.omega,
+                          self._kp, self._kv, self._kq, self._kw)
+        # --- law
+        R = quat.rotation_matrix_floats(*est.q)
+        qp_status, qp_it, dual, polished, method = laws.QP_NOT_USED, 0, 0.0, False, ""
+        mode = self.mode
+        if mode == "tdcqp":
+            ul, qp_status, qp_it, dual, polished, method = self._tdcqp(R, x2dot0, nu, u0a, u0, msgs)
+            u = np.array(ul)
+        else:
+            if mode == "tdc":
+                u = laws.tdc(R, x2dot0, nu, u0a, self._Gp, self._inv_gbar)
+            elif mode == "indi":
+                u = laws.indi(R, x2dot0, nu, u0a, self._Gp_cf, self._M)
+            else:
+                u = laws.none(u_r)
+            ul = u.tolist()
+        # --- safety: never a non-finite command
+        if not math.isfinite(sum(ul) + sum(nu) + sum(x2dot0) + sum(u0)):
+            self.counters["fallbacks"] += 1
+            u = self._fallback(u_r, msgs)
+            ul = u.tolist()
+            self.filter.ready = False             # re-seed the filters from finite values
+            if mode == "tdcqp":
+                qp_status = laws.QP_FAILED
+        umin, umax, tol = self.u_min, self.u_max, self._limit_tol
+        cmd = _clip(ul, umin, umax)
+        sqrt, two_pi = math.sqrt, units.TWO_PI
+        n = self.n
+        buf = np.array(cmd + [two_pi * sqrt(c) for c in cmd] + nu + x2dot0)   # one array, viewed
+        cmd_u = buf[:n]
+        self._last_good_cmd = cmd_u
+        self._u_prev = cmd_u if mode == "tdcqp" else u     # tdc/indi: no anti-windup (Sec. V-C)
+        lo_t, hi_t = umin + tol, umax - tol
+        if holding:
+            self._check_brake_saturation(any(c <= lo_t or c >= hi_t for c in ul), msgs)
+        # InnerOutput(t, mode, command_rad_s, u, u0, du, nu, acceleration, at_limit, qp_status,
+        #   qp_iterations, compute_time, horizon_age, holding_hover, status_message,
+        #   qp_dual_residual, qp_polished, qp_method)  -- positional: the field order
+        out = InnerOutput(
+            t, mode, buf[n:2 * n], u, u0a, u - u0a, buf[2 * n:2 * n + 6], buf[2 * n + 6:],
+            np.array([c <= lo_t or c >= hi_t for c in ul]), int(qp_status), qp_it, 0.0,
+            float(age), holding, "; ".join(msgs) if msgs else "", dual, polished, method)
+        out.compute_time = time.perf_counter() - t_start + self._imu_time
+        return out
+
+    def _reference(self, t: float, est, interp, age: float, x2dot0, msgs: list) -> tuple:
+        """The tick's reference (p, q, v, omega, u, x2dot_ref) and whether the loop holds (the
+        failsafe's braking reference): the latest horizon at t, its later nodes while the NMPC
+        is late, the failsafe while it is lost, the hand-back to a returning NMPC."""
         late = interp is None or t > interp._t1 + self.params.horizon_timeout
         brake = self._brake
         if brake is not None and not late:
@@ -346,7 +365,7 @@ class InnerLoop:
                 self.counters["late_horizon_ticks"] += 1
                 msgs.append(f"no new horizon for {age * 1e3:.0f} ms: following the last one "
                             f"(node {interp.segment} of {interp.n_segments})")
-            acc = self.model_inv.acceleration_q(q_r, w_r, u_r)
+            acc = self.model_inv.acceleration(q_r, w_r, u_r)
             hb = self._handback
             if hb is not None:
                 tau = t - hb[0]
@@ -357,99 +376,32 @@ class InnerLoop:
                     p_r, q_r, v_r, w_r, u_r, acc = failsafe.blend(hb[1], (p_r, q_r, v_r, w_r, u_r, acc), tau, T)
                     msgs.append(f"NMPC back: blending to its horizon ({tau * 1e3:.0f} of {T * 1e3:.0f} ms)")
         self._last_ref = (p_r, q_r, v_r, w_r, u_r, acc)
-        # --- nu (12): [K_p (p_ref - p) + K_v (v_ref - v); K_q q_err + K_w (w_ref - w)] + x2dot_ref
-        p, v, om = est.p, est.v, est.omega
-        kp, kv, kq, kw = self._kp, self._kv, self._kq, self._kw
-        rw_, rx_, ry_, rz_ = q_r                  # attitude_error_body(q, q_ref)
-        ew = w * rw_ + x * rx_ + y * ry_ + z * rz_
-        ex = w * rx_ - x * rw_ - y * rz_ + z * ry_
-        ey = w * ry_ + x * rz_ - y * rw_ - z * rx_
-        ez = w * rz_ - x * ry_ + y * rx_ - z * rw_
-        if ew < 0.0:
-            ex, ey, ez = -ex, -ey, -ez
-        nu = [acc[0] + kp[0] * (p_r[0] - p[0]) + kv[0] * (v_r[0] - v[0]),
-              acc[1] + kp[1] * (p_r[1] - p[1]) + kv[1] * (v_r[1] - v[1]),
-              acc[2] + kp[2] * (p_r[2] - p[2]) + kv[2] * (v_r[2] - v[2]),
-              acc[3] + kq[0] * ex + kw[0] * (w_r[0] - om[0]),
-              acc[4] + kq[1] * ey + kw[1] * (w_r[1] - om[1]),
-              acc[5] + kq[2] * ez + kw[2] * (w_r[2] - om[2])]
-        # --- law
-        qp_status, qp_it, dual, polished, method = laws.QP_NOT_USED, 0, 0.0, False, ""
-        mode = self.mode
-        if mode == "tdcqp":
-            if self.inject_qp_failure:
-                ul, qp_status, qp_it, dual, polished, method, qmsg = (
-                    None, laws.QP_FAILED, 0, 0.0, False, "", "QP failure injected (fault qp_fail)")
-                self.counters["qp_failures_injected"] += 1
-            else:
-                ul, qp_status, qp_it, dual, polished, method, qmsg = self._tick_qp(
-                    (r00, r01, r02, r10, r11, r12, r20, r21, r22), x2dot0, nu, u0)
-            if qp_status != laws.QP_SOLVED:
-                msgs.append(qmsg)
-                self.counters["qp_max_iter" if qp_status == laws.QP_MAX_ITER else "qp_failed"] += 1
-            if not polished and self.params.qp_polish and not self.inject_qp_failure:
-                self.counters["qp_not_polished"] += 1
-            if qp_status != laws.QP_SOLVED and not polished:
-                # no trustworthy QP answer: TDC (11) with the same G~ (7), clipped to the box (17)
-                e = [nu[i] - x2dot0[i] for i in range(6)]
-                ig = self._inv_gbar
-                f0, f1, f2 = e[0] * ig[0], e[1] * ig[1], e[2] * ig[2]
-                wv = np.array((r00 * f0 + r10 * f1 + r20 * f2, r01 * f0 + r11 * f1 + r21 * f2,
-                               r02 * f0 + r12 * f1 + r22 * f2, e[3] * ig[3], e[4] * ig[4], e[5] * ig[5]))
-                umin, umax = self.u_min, self.u_max
-                ul = [umax if c > umax else (umin if c < umin else c) for c in (u0a + self._Gp.dot(wv)).tolist()]
-                method = "fallback_tdc"
-                self.counters["qp_fallbacks"] += 1
-                msgs.append("QP answer not usable: TDC (11) clipped to [u_min, u_max] applied")
-            path = "qp_path_" + (method or "none").replace("+", "_")     # which QP path answered (issue 14)
-            self.counters[path] = self.counters.get(path, 0) + 1
-            u = np.array(ul)
-        elif mode == "none":
-            u = np.array(u_r, dtype=float)
-            ul = u.tolist()
+        return p_r, q_r, v_r, w_r, u_r, acc, holding
+
+    def _tdcqp(self, R, x2dot0, nu, u0a, u0, msgs: list) -> tuple:
+        """TDC-QP (14)-(18), and TDC (11) with the same G~ (7) clipped to the box (17) when the QP
+        answer is not usable (module docstring): (u list, qp_status, iterations, dual residual,
+        polished, method)."""
+        if self.inject_qp_failure:
+            ul, qp_status, qp_it, dual, polished, method, qmsg = (
+                None, laws.QP_FAILED, 0, 0.0, False, "", "QP failure injected (fault qp_fail)")
+            self.counters["qp_failures_injected"] += 1
         else:
-            # (11) / (13): u = u0 + G^+ (nu - x2dot_0), G^+ = Ghat^+ Rbar^T W, W = Gbar^-1 (tdc), M / c_f (indi)
-            e = [nu[i] - x2dot0[i] for i in range(6)]
-            if mode == "tdc":
-                ig = self._inv_gbar
-                f0, f1, f2 = e[0] * ig[0], e[1] * ig[1], e[2] * ig[2]
-                t3, t4, t5 = e[3] * ig[3], e[4] * ig[4], e[5] * ig[5]
-                Gp = self._Gp
-            else:
-                f0, f1, f2, t3, t4, t5 = self._M.dot(e).tolist()
-                Gp = self._Gp_cf
-            wv = np.array((r00 * f0 + r10 * f1 + r20 * f2, r01 * f0 + r11 * f1 + r21 * f2,
-                           r02 * f0 + r12 * f1 + r22 * f2, t3, t4, t5))
-            u = u0a + Gp.dot(wv)
-            ul = u.tolist()
-        # --- safety: never a non-finite command
-        if not math.isfinite(sum(ul) + sum(nu) + sum(yl)):
-            self.counters["fallbacks"] += 1
-            u = self._fallback(u_r, msgs)
-            ul = u.tolist()
-            self._filters_ready = False           # re-seed the filters from finite values
-            if mode == "tdcqp":
-                qp_status = laws.QP_FAILED
-        umin, umax, tol = self.u_min, self.u_max, self._limit_tol
-        cmd = [umax if c > umax else (umin if c < umin else c) for c in ul]   # min(max(u, u_min), u_max)
-        sqrt, two_pi = math.sqrt, units.TWO_PI
-        n = self.n
-        buf = np.array(cmd + [two_pi * sqrt(c) for c in cmd] + nu + x2dot0)   # one array, viewed
-        cmd_u = buf[:n]
-        self._last_good_cmd = cmd_u
-        self._u_prev = cmd_u if mode == "tdcqp" else u     # tdc/indi: no anti-windup (Sec. V-C)
-        lo_t, hi_t = umin + tol, umax - tol
-        if holding:
-            self._check_brake_saturation(any(c <= lo_t or c >= hi_t for c in ul), msgs)
-        # InnerOutput(t, mode, command_rad_s, u, u0, du, nu, acceleration, at_limit, qp_status,
-        #   qp_iterations, compute_time, horizon_age, holding_hover, status_message,
-        #   qp_dual_residual, qp_polished, qp_method)  -- positional: the field order
-        out = InnerOutput(
-            t, mode, buf[n:2 * n], u, u0a, u - u0a, buf[2 * n:2 * n + 6], buf[2 * n + 6:],
-            np.array([c <= lo_t or c >= hi_t for c in ul]), int(qp_status), qp_it, 0.0,
-            float(age), holding, "; ".join(msgs) if msgs else "", dual, polished, method)
-        out.compute_time = time.perf_counter() - t_start + self._imu_time
-        return out
+            ul, qp_status, qp_it, dual, polished, method, qmsg = self._tick_qp(R, x2dot0, nu, u0)
+        if qp_status != laws.QP_SOLVED:
+            msgs.append(qmsg)
+            self.counters["qp_max_iter" if qp_status == laws.QP_MAX_ITER else "qp_failed"] += 1
+        if not polished and self.params.qp_polish and not self.inject_qp_failure:
+            self.counters["qp_not_polished"] += 1
+        if qp_status != laws.QP_SOLVED and not polished:
+            ul = _clip(laws.tdc(R, x2dot0, nu, u0a, self._Gp, self._inv_gbar).tolist(), self.u_min, self.u_max)
+            method = "fallback_tdc"
+            self.counters["qp_fallbacks"] += 1
+            msgs.append("QP answer not usable: TDC (11) clipped to [u_min, u_max] applied")
+        path = "qp_path_" + (method or "none").replace("+", "_")     # which QP path answered (issue 14)
+        self.counters[path] = self.counters.get(path, 0) + 1
+        return ul, qp_status, qp_it, dual, polished, method
+
 
     # ------------------------------------------------------------------ failsafe
     def _start_brake(self, t: float, est, x2dot0, why: str = "") -> failsafe.BrakePlan:
@@ -477,7 +429,7 @@ class InnerLoop:
             self.counters["brake_failures"] += 1
             msgs.append(f"failsafe: braking failed: position error {err:.2f} m > failsafe_max_error "
                         f"{self.params.failsafe_max_error:g} m: re-planned from the current state")
-            self._start_brake(t, est, self.lpf.y[:3].tolist(), why="re-planned")
+            self._start_brake(t, est, self.filter.y[:3].tolist(), why="re-planned")
 
     def _check_brake_saturation(self, at_bound: bool, msgs: list) -> None:
         """The QP at a bound for failsafe_saturation_time while braking: a failure (once per span)."""
@@ -488,20 +440,6 @@ class InnerLoop:
                         f"(failsafe_saturation_time {self.params.failsafe_saturation_time:g} s)")
 
     # ------------------------------------------------------------------ helpers
-    def _reset_filters(self, est) -> None:
-        """Filters to the steady state of the current sample (no start transient)."""
-        lag, lpf, V, n = self.lag, self.lpf, self._V, self.n
-        N = 6 + n
-        lag.reset(self._u_prev)
-        sig = np.concatenate((est.a_world, est.omega, self._u_prev))
-        lpf.reset(sig)
-        V[N:2 * N] = lpf._z1
-        V[2 * N:3 * N] = lpf._z2
-        V[3 * N:] = lag.y
-        lpf._z1, lpf._z2, lag.y = V[N:2 * N], V[2 * N:3 * N], V[3 * N:]
-        self._omega_f_prev = tuple(sig[3:6].tolist())
-        self._filters_ready = True
-
     def _fallback(self, ref_u, msgs: list) -> np.ndarray:
         if np.all(np.isfinite(self._last_good_cmd)):
             msgs.append("non-finite value in the law: last good command held")
@@ -549,31 +487,9 @@ class InnerLoop:
         return fresh
 
 
-def _fused_filter(lpf: Butterworth2, lag: FirstOrderLag, n: int):
-    """The filters of Sec. IV-D on one tick as one matrix: Y = M V.
-
-    V = [x (6 + n): a_W, omega, u_prev | z1 (6 + n) | z2 (6 + n) | y_lag (n)], the inputs of
-    the tick and the states of Butterworth2 (direct form II transposed) and FirstOrderLag;
-    Y = [y (6 + n) | z1' | z2' | y_lag'].  The Butterworth input is x for a_W and omega and
-    y_lag' = (1 - alpha) y_lag + alpha u_prev (A(z)) for the input channels:
-        y = b0 x_f + z1,  z1' = b1 x_f - a1 y + z2,  z2' = b2 x_f - a2 y.
-    The same linear maps as Butterworth2.step / FirstOrderLag.step (equal to round-off,
-    checked in a test), in one numpy call instead of a dozen.
-    """
-    N = 6 + n
-    m = 3 * N + n
-    b0, b1, b2 = (float(c) for c in lpf.b)
-    a1, a2 = float(lpf.a[1]), float(lpf.a[2])
-    al = float(lag.alpha)
-    I = np.eye(m)
-    X, Z1, Z2, LG = I[0:N], I[N:2 * N], I[2 * N:3 * N], I[3 * N:]
-    lag_new = (1.0 - al) * LG + al * X[6:]
-    x_f = np.vstack((X[:6], lag_new))
-    y = b0 * x_f + Z1
-    z1 = b1 * x_f - a1 * y + Z2
-    z2 = b2 * x_f - a2 * y
-    M = np.ascontiguousarray(np.vstack((y, z1, z2, lag_new)))
-    return np.zeros(m), M
+def _clip(u: list, u_min: float, u_max: float) -> list:
+    """min(max(u, u_min), u_max) per entry, on floats."""
+    return [u_max if c > u_max else (u_min if c < u_min else c) for c in u]
 
 
 __all__ = ["InnerLoop", "InnerOutput"]

@@ -1,4 +1,9 @@
-"""The inner-loop laws of Sec. IV as pure functions over explicit arrays.
+"""The inner-loop laws of Sec. IV: one kernel per equation, in the form the 1 kHz tick calls.
+
+`none`, `tdc` (11) and `indi` (13) are pure functions of the tick's values and constant
+matrices; `TdcQp` (14)-(18) is a callable that owns its QP solver (`BoxQp`: ProxQP, the
+exact polish and the active-set shortcuts, whose state is the last active set).  Their
+numpy forms, the oracles they are tested against, are tests/oracles.py.
 
 Notation (paper Sec. IV):
     x2 = [v (world); omega (body)],  x2dot_0 the filtered measured acceleration,
@@ -33,67 +38,54 @@ _dposv = _lapack.dposv          # P x = b for SPD P (Cholesky), no numpy-gufunc 
 QP_NOT_USED, QP_SOLVED, QP_MAX_ITER, QP_FAILED = 0, 1, 2, 3
 
 
-# --------------------------------------------------------------------------- gains
-def tdc_gain_matrix(gbar: np.ndarray, R: np.ndarray, G_hat: np.ndarray) -> np.ndarray:
-    """G~ = Gbar Rbar Ghat of (7) (6 x n); gbar = diag(Gbar) (6)."""
-    Gt = np.empty_like(G_hat)
-    Gt[:3] = gbar[:3, None] * (R @ G_hat[:3])
-    Gt[3:] = gbar[3:, None] * G_hat[3:]
-    return Gt
-
-
-def tdc_gain_pinv(gbar: np.ndarray, R: np.ndarray, G_hat_pinv: np.ndarray) -> np.ndarray:
-    """G~^+ = Ghat^+ Rbar^T Gbar^-1 (n x 6).
-
-    Exact because Gbar Rbar is invertible and Ghat has full row rank (fully actuated).
-    """
-    Minv = np.zeros((6, 6))
-    Minv[:3, :3] = R.T / gbar[None, :3]          # R^T diag(1/gbar_f)
-    Minv[3:, 3:] = np.diag(1.0 / gbar[3:])
-    return G_hat_pinv @ Minv
-
-
-def indi_gain_matrix(M_hat: np.ndarray, cf_hat: float, R: np.ndarray, G_hat: np.ndarray) -> np.ndarray:
-    """G~(x0) = M^-1 c_f Rbar Ghat of (13): the nominal model's own input gain (6 x n)."""
-    Rbar = np.eye(6)
-    Rbar[:3, :3] = R
-    return np.linalg.solve(M_hat, cf_hat * (Rbar @ G_hat))
-
-
-def indi_gain_pinv(M_hat: np.ndarray, cf_hat: float, R: np.ndarray, G_hat_pinv: np.ndarray) -> np.ndarray:
-    """G~(x0)^+ = Ghat^+ Rbar^T M / c_f (n x 6), exact as for `tdc_gain_pinv`."""
-    RbarT_M = M_hat.copy()
-    RbarT_M[:3, :] = R.T @ M_hat[:3, :]
-    return G_hat_pinv @ (RbarT_M / cf_hat)
-
-
 # --------------------------------------------------------------------------- laws
-def law_none(u_ref: np.ndarray) -> np.ndarray:
+# Per tick: R is R(q) of the estimated attitude as 9 floats, row-major
+# (quaternion.rotation_matrix_floats); x2dot0 and nu 6 floats; u0 the estimated applied
+# input (n array, or n floats for TdcQp).  G~^+ = Ghat^+ Rbar^T W is applied as Rbar^T W
+# on the 6-vector, then Ghat^+ (constant): exact because W Rbar is invertible and Ghat has
+# full row rank (fully actuated).  The numpy forms of (7), (11), (13), (15)-(18) these are
+# checked against are tests/oracles.py.
+
+def none(u_ref) -> np.ndarray:
     """The interpolated NMPC input goes straight to the motors (the paper's 'NMPC' column)."""
     return np.array(u_ref, dtype=float)
 
 
-def law_incremental(u0: np.ndarray, x2dot0: np.ndarray, nu: np.ndarray, G_pinv: np.ndarray) -> np.ndarray:
-    """u = u0 + G^+ (nu - x2dot_0): (11) with G^+ = G~^+, (13) with G^+ = G~(x0)^+.
+def tdc(R, x2dot0, nu, u0: np.ndarray, G_hat_pinv: np.ndarray, inv_gbar) -> np.ndarray:
+    """TDC (11): u = u0 + G~^+ (nu - x2dot_0), G~^+ = Ghat^+ Rbar^T Gbar^-1 of (7).
 
-    No bounds, no anti-windup: whatever leaves [u_min, u_max] is cut by the motors.
+    G_hat_pinv: Ghat^+ (n x 6, C-contiguous); inv_gbar: 1 / diag(Gbar), 6 floats.  No bounds,
+    no anti-windup: whatever leaves [u_min, u_max] is cut by the motors.
     """
-    return u0 + G_pinv @ (nu - x2dot0)
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
+    i0, i1, i2, i3, i4, i5 = inv_gbar
+    f0, f1, f2 = (nu[0] - x2dot0[0]) * i0, (nu[1] - x2dot0[1]) * i1, (nu[2] - x2dot0[2]) * i2
+    w = np.array((r00 * f0 + r10 * f1 + r20 * f2, r01 * f0 + r11 * f1 + r21 * f2, r02 * f0 + r12 * f1 + r22 * f2,
+                  (nu[3] - x2dot0[3]) * i3, (nu[4] - x2dot0[4]) * i4, (nu[5] - x2dot0[5]) * i5))
+    return u0 + G_hat_pinv.dot(w)
 
 
-def qp_matrices(G_tilde: np.ndarray, q2: np.ndarray, u2: np.ndarray,
-                x2dot0: np.ndarray, nu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """H and g of (16) for (15): cost du^T H du + g^T du (+ const) == (14a)."""
-    QG = q2[:, None] * G_tilde
-    H = G_tilde.T @ QG
-    H.flat[::H.shape[0] + 1] += u2
-    g = QG.T @ (2.0 * (x2dot0 - nu))
-    return H, g
+def indi(R, x2dot0, nu, u0: np.ndarray, G_hat_pinv_cf: np.ndarray, M_hat: np.ndarray) -> np.ndarray:
+    """INDI (13): u = u0 + G~(x0)^+ (nu - x2dot_0), G~(x0) = M^-1 c_f Rbar Ghat (the nominal
+    model's own input gain), so G~(x0)^+ = Ghat^+ Rbar^T M / c_f.
+
+    G_hat_pinv_cf: Ghat^+ / c_f (n x 6); M_hat: the generalised inertia M (6 x 6), both C-contiguous.
+    """
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
+    f0, f1, f2, t3, t4, t5 = M_hat.dot([nu[i] - x2dot0[i] for i in range(6)]).tolist()
+    w = np.array((r00 * f0 + r10 * f1 + r20 * f2, r01 * f0 + r11 * f1 + r21 * f2, r02 * f0 + r12 * f1 + r22 * f2,
+                  t3, t4, t5))
+    return u0 + G_hat_pinv_cf.dot(w)
 
 
-def qp_bounds(u0: np.ndarray, u_min, u_max) -> tuple[np.ndarray, np.ndarray]:
-    """Box (17) on du: u_min - u0 <= du <= u_max - u0."""
-    return u_min - u0, u_max - u0
+def qp_scale(gbar, G_hat, q2, u2) -> float:
+    """The mean diagonal of H (16) at level attitude (R = I): the constant BoxQp divides the
+    objective by (it does not change the minimiser)."""
+    gbar, G_hat = np.asarray(gbar, float), np.asarray(G_hat, float)
+    Gt = gbar[:, None] * G_hat                       # G~ (7) at R = I
+    H = Gt.T @ (np.asarray(q2, float)[:, None] * Gt)
+    H.flat[::H.shape[0] + 1] += np.asarray(u2, float)
+    return float(np.mean(np.diag(H)))
 
 
 # --------------------------------------------------------------------------- the QP
@@ -274,7 +266,7 @@ class BoxQp:
         ql = q.tolist()
         grad = None
         if st.polish:
-            r = _polish_lists(Pl, ql, lz, uz, z, st.polish_max_iter, P,
+            r = polish_box_qp(Pl, ql, lz, uz, z, st.polish_max_iter, P,
                               max([Pl[i][i] for i in range(self.n)]))   # P = kH H: SPD
             if r is not None:
                 z, grad, self._side = r
@@ -300,58 +292,14 @@ def _projected_gradient_max(grad, z, lz, uz, tol=1e-12) -> float:
     return m
 
 
-def _projected_gradient(grad, z, lz, uz, tol=1e-12):
-    """KKT stationarity residual of a box QP: gradient components not blocked by an active bound."""
-    r = grad.copy()
-    r[((z <= lz + tol) & (grad > 0.0)) | ((z >= uz - tol) & (grad < 0.0))] = 0.0
-    return r
-
-
-def _spd_solve_loops(P, F, b):
-    """x with P[F, F] x = b (P symmetric positive definite: lists; F: indices), by Cholesky.
-
-    None if P[F, F] is not numerically positive definite.  Generic form (any size).
-    """
-    k = len(F)
-    L = []
-    for a in range(k):
-        Pa = P[F[a]]
-        row = []
-        for c in range(a):
-            v = Pa[F[c]]
-            Lc = L[c]
-            for m in range(c):
-                v -= row[m] * Lc[m]
-            row.append(v / Lc[c])
-        d = Pa[F[a]]
-        for m in range(a):
-            d -= row[m] * row[m]
-        if not d > 0.0:
-            return None
-        row.append(math.sqrt(d))
-        L.append(row)
-    y = []
-    for a in range(k):
-        v = b[a]
-        La = L[a]
-        for m in range(a):
-            v -= La[m] * y[m]
-        y.append(v / La[a])
-    x = [0.0] * k
-    for a in range(k - 1, -1, -1):
-        v = y[a]
-        for m in range(a + 1, k):
-            v -= L[m][a] * x[m]
-        x[a] = v / L[a][a]
-    return x
-
-
 def _unrolled_spd_solver(k: int):
-    """`_spd_solve_loops` for systems of size k, written out as straight-line code.
+    """x with P[F, F] x = b for systems of size k (P symmetric positive definite: lists; F: k
+    indices), by Cholesky, written out as straight-line code; None if P[F, F] is not
+    numerically positive definite.
 
-    The same operations in the same order as the loops (bit-identical results); the
-    active-set steps solve systems of size 1..n every tick, and at these sizes Python's
-    loop and indexing overhead is most of the cost.
+    The active-set steps solve systems of size 1..n every tick, and at these sizes Python's
+    loop and indexing overhead is most of the cost.  Checked bit for bit against the
+    Cholesky loops of tests/oracles.py (the same operations in the same order).
     """
     L = lambda i, j: f"l{i}_{j}"  # noqa: E731
     src = [f"def solve{k}(P, F, b):"]
@@ -376,7 +324,7 @@ def _unrolled_spd_solver(k: int):
         src.append(f"    x{a} = ({expr}) / {L(a, a)}")
     src.append("    return [" + ", ".join(f"x{i}" for i in range(k)) + "]")
     ns = {"sqrt": math.sqrt}
-    exec("\n".join(src), ns)        # noqa: S102  (generated from the loops above, no input)
+    exec("\n".join(src), ns)        # noqa: S102  (generated here, no input)
     return ns[f"solve{k}"]
 
 
@@ -389,26 +337,20 @@ def _spd_solve(P, F, b):
     None if P[F, F] is not numerically positive definite.
     """
     f = _SPD_SOLVERS.get(len(F))
-    return f(P, F, b) if f is not None else _spd_solve_loops(P, F, b)
+    if f is None:                               # more than 8 rotors: generated once
+        f = _SPD_SOLVERS[len(F)] = _unrolled_spd_solver(len(F))
+    return f(P, F, b)
 
 
-def polish_box_qp(P, q, lz, uz, z, max_iter: int = 12):
-    """Exact minimiser of 1/2 z^T P z + q^T z on lz <= z <= uz, started from z.
+def polish_box_qp(P, q, lz, uz, z, max_iter: int = 12, Pa=None, pmax=None):
+    """Exact minimiser of 1/2 z^T P z + q^T z on lz <= z <= uz, started from z (lists of floats).
 
     Primal-dual active set iterations (Hintermueller, Ito, Kunisch 2003, c = 1) seeded
     by z and its multiplier estimate.  Each iteration solves the KKT system of the
     current active set (the active components at their bounds, the free ones from the
-    reduced system P_FF z_F = -q_F - P_FA z_A).  Returns the minimiser once the KKT
-    conditions hold to round-off, or None if they do not within max_iter iterations (or
-    the active set cycles).
-    """
-    tl = lambda x: np.asarray(x, float).tolist()  # noqa: E731
-    r = _polish_lists(tl(P), tl(q), tl(lz), tl(uz), tl(z), max_iter)
-    return None if r is None else np.array(r[0])
-
-
-def _polish_lists(P, q, lz, uz, z, max_iter, Pa=None, pmax=None):
-    """`polish_box_qp` on lists of floats; returns (z*, gradient P z* + q, active set) or None.
+    reduced system P_FF z_F = -q_F - P_FA z_A).  Returns (z*, gradient P z* + q, active set)
+    once the KKT conditions hold to round-off, or None if they do not within max_iter
+    iterations (or the active set cycles).
 
     Pa: P as an (n, n) array (the matrix-vector products are numpy's), made if None.
     pmax: max |P_ij| (scale of the multiplier tolerance), computed if None; for a
@@ -491,33 +433,27 @@ def _pdas(P, q, lz, uz, z, lam, side, max_iter, dot, tol):
     return None
 
 
-def law_tdcqp(qp: BoxQp, G_tilde, q2, u2, u0, x2dot0, nu, u_min, u_max) -> tuple[np.ndarray, QpResult]:
-    """TDC-QP: u* = u0 + du* (18), du* from (15)-(17)."""
-    H, g = qp_matrices(G_tilde, q2, u2, x2dot0, nu)
-    lo, hi = qp_bounds(u0, u_min, u_max)
-    r = qp.solve(H, g, lo, hi)
-    return u0 + r.du, r
+class TdcQp:
+    """The TDC-QP law (14)-(18), one tick a call: u* = u0 + du* (18), du* the minimiser of (15)
+    with H, g of (16) and the box (17) (module docstring), for G~ = Gbar Rbar Ghat (7) at the tick's R.
 
-
-class TdcQpTick:
-    """(15)-(18) for the per-tick pipeline, without forming G~, H or g as separate arrays.
-
-    Same equations as `law_tdcqp`, in BoxQp's scaled variables (P = kH H, q = kg g):
+    Solved by `qp` (a BoxQp built here), in its scaled variables (du = s z, P = kH H, q = kg g),
+    without forming G~, H or g as separate arrays:
       P = kH (Ghat^T Rbar^T Gbar Q2 Gbar Rbar Ghat + U2) = C + sum_{a<=b} M_ab B_ab,
           M = R^T diag(kH q2_f gbar_f^2) R (3 x 3 symmetric, 6 entries), B_ab constant
           (Ghat_f[a]^T Ghat_f[b] + transpose), C = kH (Ghat_t^T diag(q2_t gbar_t^2) Ghat_t + U2):
           one 36 x 7 matrix-vector product per tick;
       q = kg 2 G~^T Q2 (x2dot_0 - nu) = Ghat^T [R^T (c_f e_f); c_t e_t], c = 2 kg q2 gbar;
-      box (17) / s.  Equal to `law_tdcqp` to round-off (checked in a test).
+      box (17) / s.  Equal to the numpy form of (15)-(18) (tests/oracles.py) to round-off.
     """
 
-    def __init__(self, qp: BoxQp, gbar, G_hat, q2, u2, u_min, u_max):
+    def __init__(self, gbar, G_hat, q2, u2, u_min, u_max, settings: QpSettings = QpSettings()):
         gbar = np.asarray(gbar, float)
         G_hat = np.asarray(G_hat, float)
         q2 = np.asarray(q2, float)
         u2 = np.asarray(u2, float)
         n = G_hat.shape[1]
-        self.qp = qp
+        self.qp = qp = BoxQp(n, u_max - u_min, qp_scale(gbar, G_hat, q2, u2), settings)
         self.n = n
         kH, kg = qp._kH, qp._kg
         self.s = qp.s
@@ -578,6 +514,5 @@ class TdcQpTick:
         return [c + s * zi for c, zi in zip(u0, z)], status, it, dual, polished, method, msg
 
 
-__all__ = ["QP_NOT_USED", "QP_SOLVED", "QP_MAX_ITER", "QP_FAILED", "tdc_gain_matrix", "tdc_gain_pinv",
-           "indi_gain_matrix", "indi_gain_pinv", "law_none", "law_incremental", "qp_matrices",
-           "qp_bounds", "QpSettings", "QpResult", "BoxQp", "polish_box_qp", "law_tdcqp", "TdcQpTick"]
+__all__ = ["QP_NOT_USED", "QP_SOLVED", "QP_MAX_ITER", "QP_FAILED", "none", "tdc", "indi", "qp_scale",
+           "QpSettings", "QpResult", "BoxQp", "polish_box_qp", "TdcQp"]

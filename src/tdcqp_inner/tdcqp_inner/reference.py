@@ -1,4 +1,4 @@
-"""The inner loop's reference (paper Sec. IV-D) and the PD action (12).
+"""The inner loop's reference (paper Sec. IV-D) and the PD action (12), in per-tick form.
 
 * interpolation: between shooting nodes 0 and 1 of the latest horizon at the current
   time, linear for p, v, omega and u, spherical (slerp) for q; if no newer horizon has
@@ -9,10 +9,11 @@
 * nu (12) = x2dot_ref + [K_p (p_ref - p) + K_v (v_ref - v); K_q q_err + K_w (w_ref - w)],
   q_err = vec(q^-1 (x) q_ref) with a non-negative scalar part: the attitude error (4)
   taken in the body frame, where the angular acceleration lives.
+
+The numpy forms these are tested against are tests/oracles.py.
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
@@ -22,49 +23,23 @@ from tdcqp_core.horizon import Horizon
 from tdcqp_core.vehicle import Vehicle
 
 
-@dataclasses.dataclass
-class Reference:
-    p: np.ndarray
-    q: tuple | np.ndarray  # [w, x, y, z]
-    v: np.ndarray
-    omega: np.ndarray
-    u: np.ndarray          # Hz^2
-    acceleration: np.ndarray = None   # x2dot_ref (6)
-
-
 class ModelInverse:
-    """x2dot = [R c_f G_f u / m - g e_z; J^-1 (c_f G_t u - w x J w)] of (2), precomputed."""
+    """x2dot_ref = [R c_f G_f u / m - g e_z; J^-1 (c_f G_t u - w x J w)]: the nominal model (2)
+    solved for [v_dot; omega_dot], with its constant matrices precomputed."""
 
     def __init__(self, vehicle: Vehicle):
         G = vehicle.allocation_matrix()
         cf = vehicle.thrust_coefficient_u
-        self.cfG_f_m = cf * G[:3] / vehicle.mass
-        self.cfJinvG_t = np.linalg.solve(vehicle.inertia, cf * G[3:])
-        self.J = np.array(vehicle.inertia)
-        self.J_inv = np.linalg.inv(vehicle.inertia)
         self.g = vehicle.gravity
-        # per-tick form (`acceleration_q`): the 6 x n input gain stacked, J and J^-1 as floats
-        self._A = np.ascontiguousarray(np.vstack((self.cfG_f_m, self.cfJinvG_t)))
-        self._Jl = tuple(tuple(r) for r in self.J.tolist())
-        self._Jil = tuple(tuple(r) for r in self.J_inv.tolist())
+        # the 6 x n input gain [c_f G_f / m; J^-1 c_f G_t] stacked, J and J^-1 as floats
+        self._A = np.ascontiguousarray(np.vstack((cf * G[:3] / vehicle.mass,
+                                                  np.linalg.solve(vehicle.inertia, cf * G[3:]))))
+        self._Jl = tuple(tuple(r) for r in np.array(vehicle.inertia).tolist())
+        self._Jil = tuple(tuple(r) for r in np.linalg.inv(vehicle.inertia).tolist())
 
-    def acceleration(self, R: np.ndarray, omega: np.ndarray, u: np.ndarray) -> np.ndarray:
-        out = np.empty(6)
-        out[:3] = R @ (self.cfG_f_m @ u)
-        out[2] -= self.g
-        wx, wy, wz = omega
-        hx, hy, hz = self.J @ omega
-        gyro = np.array([wy * hz - wz * hy, wz * hx - wx * hz, wx * hy - wy * hx])   # w x J w
-        out[3:] = self.cfJinvG_t @ u - self.J_inv @ gyro
-        return out
-
-
-    def acceleration_q(self, q, omega, u: np.ndarray) -> list:
-        """`acceleration(R(q), omega, u)` as a list of 6 floats (q [w,x,y,z] unit, omega 3 floats).
-
-        The per-tick form: one numpy product for the input gain, the rest in Python floats.
-        Equal to `acceleration` to round-off (checked in a test).
-        """
+    def acceleration(self, q, omega, u: np.ndarray) -> list:
+        """x2dot_ref (6 floats) at attitude q ([w, x, y, z] unit, floats), body rates omega (3
+        floats) and input u (n array, Hz^2): one numpy product for the input gain, the rest in floats."""
         f0, f1, f2, t0, t1, t2 = self._A.dot(u).tolist()
         r00, r01, r02, r10, r11, r12, r20, r21, r22 = quat.rotation_matrix_floats(*q)
         wx, wy, wz = omega
@@ -80,12 +55,6 @@ class ModelInverse:
                 t0 - (i00 * cx + i01 * cy + i02 * cz),
                 t1 - (i10 * cx + i11 * cy + i12 * cz),
                 t2 - (i20 * cx + i21 * cy + i22 * cz)]
-
-
-def interpolation_fraction(h: Horizon, t: float) -> float:
-    """s in [0, 1] of t between node 0 (t0) and node 1 (t0 + dt)."""
-    s = (t - h.t0) / h.dt
-    return 0.0 if s < 0.0 else (1.0 if s > 1.0 else s)
 
 
 class HorizonInterpolator:
@@ -113,13 +82,6 @@ class HorizonInterpolator:
         self.max_tilt = float(np.arccos(np.clip(1.0 - 2.0 * np.max(qxy / np.sum(self._X[:, 3:7] ** 2, axis=1)), -1.0, 1.0)))
         self.segment = -1
         self._set_segment(0)
-        # the public node-0/1 view (segment 0), as before
-        self.x0 = self._X[0].copy()
-        self.dx = self._X[1] - self._X[0]
-        self.q0 = np.array(self._q0t)
-        self.q1 = np.array(self._q1t)
-        self.u0 = self._U[0].copy()
-        self.du = (self._U[1] - self._U[0]) if self._U.shape[0] > 1 else np.zeros_like(self._U[0])
 
     def _set_segment(self, k: int) -> None:
         """Constants of the segment between nodes k and k+1 (once per segment, not per tick)."""
@@ -143,20 +105,12 @@ class HorizonInterpolator:
         self._ts = self.t0 + k * self.dt
         self.segment = k
 
-    def t1(self) -> float:
-        return self.t0 + self.dt
-
     def covers(self, t: float) -> bool:
         """Does the horizon reach t (t <= t0 + N dt)?"""
         return t <= self.t_end
 
-    def __call__(self, t: float) -> Reference:
-        """The interpolated reference at t as a Reference of arrays (see `sample`)."""
-        p, q, v, omega, u = self.sample(t)
-        return Reference(p=np.array(p), q=np.array(q), v=np.array(v), omega=np.array(omega), u=u)
-
     def sample(self, t: float):
-        """`self(t)` as floats: (p, q, v, omega) tuples and u (array); the same arithmetic."""
+        """The reference at t: (p, q, v, omega) tuples of floats and u (n array, Hz^2)."""
         s = (t - self.t0) / self.dt
         if s > 1.0:                                   # past node 1: a later segment
             k = min(int(s), self.n_segments - 1)
@@ -183,38 +137,27 @@ class HorizonInterpolator:
                 self._u0 + s * self._du)
 
 
-def interpolate_horizon(h: Horizon, t: float) -> Reference:
-    """Reference at t from h (one-shot form of HorizonInterpolator)."""
-    return HorizonInterpolator(h)(t)
-
-
-def hover_reference(position, q_current, u_hover: np.ndarray) -> Reference:
-    """Hover at `position` with the yaw of q_current, level, at rest, with the hover input."""
-    yaw = quat.to_euler_rpy(np.asarray(q_current, float))[2]
-    return Reference(p=np.array(position, float), q=quat.from_euler_rpy(0.0, 0.0, yaw),
-                     v=np.zeros(3), omega=np.zeros(3), u=np.array(u_hover, float))
-
-
-def attitude_error_body(q: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
-    """vec(q^-1 (x) q_ref), sign fixed by a non-negative scalar part (cf. (4))."""
+def nu(p_r, q_r, v_r, w_r, acc_r, p, q, v, omega, k_p, k_v, k_q, k_omega) -> list:
+    """The PD action (12), 6 floats [world linear; body angular] acceleration:
+        nu = x2dot_ref + [K_p (p_ref - p) + K_v (v_ref - v); K_q q_err + K_w (w_ref - w)],
+    q_err = vec(q^-1 (x) q_ref) with a non-negative scalar part (the attitude error (4) in the
+    body frame).  References (r) and estimate: sequences of floats, q [w, x, y, z]; the gains
+    diag(K) as 3 floats each."""
     w, x, y, z = q
-    rw, rx, ry, rz = q_ref
+    rw, rx, ry, rz = q_r
     ew = w * rw + x * rx + y * ry + z * rz
     ex = w * rx - x * rw - y * rz + z * ry
     ey = w * ry + x * rz - y * rw - z * rx
     ez = w * rz - x * ry + y * rx - z * rw
     if ew < 0.0:
-        return np.array([-ex, -ey, -ez])
-    return np.array([ex, ey, ez])
+        ex, ey, ez = -ex, -ey, -ez
+    kp, kv, kq, kw = k_p, k_v, k_q, k_omega
+    return [acc_r[0] + kp[0] * (p_r[0] - p[0]) + kv[0] * (v_r[0] - v[0]),
+            acc_r[1] + kp[1] * (p_r[1] - p[1]) + kv[1] * (v_r[1] - v[1]),
+            acc_r[2] + kp[2] * (p_r[2] - p[2]) + kv[2] * (v_r[2] - v[2]),
+            acc_r[3] + kq[0] * ex + kw[0] * (w_r[0] - omega[0]),
+            acc_r[4] + kq[1] * ey + kw[1] * (w_r[1] - omega[1]),
+            acc_r[5] + kq[2] * ez + kw[2] * (w_r[2] - omega[2])]
 
 
-def pd_acceleration(ref: Reference, p, q, v, omega, k_p, k_v, k_q, k_omega) -> np.ndarray:
-    """nu of (12) (6): [world linear; body angular] acceleration."""
-    nu = np.empty(6)
-    nu[:3] = ref.acceleration[:3] + k_p * (ref.p - p) + k_v * (ref.v - v)
-    nu[3:] = ref.acceleration[3:] + k_q * attitude_error_body(q, ref.q) + k_omega * (ref.omega - omega)
-    return nu
-
-
-__all__ = ["Reference", "ModelInverse", "HorizonInterpolator", "interpolate_horizon",
-           "interpolation_fraction", "hover_reference", "attitude_error_body", "pd_acceleration"]
+__all__ = ["ModelInverse", "HorizonInterpolator", "nu"]
