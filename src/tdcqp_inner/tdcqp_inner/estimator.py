@@ -145,20 +145,17 @@ class StateEstimator:
         self.f = (fx, fy, fz)
         pr = self.params
         q = self.q
-        if t_prev is None:
-            self.t = t
-            ax, ay, az = _rotate(q, fx, fy, fz)
-            self.a_world = (ax, ay, az - pr.gravity)
-            self._hist.append((t, list(self.p), list(self.v), q))
-            return True
-        dt = t - t_prev
-        self.t = t
         qw, qx, qy, qz = q
         ax = (1 - 2 * (qy * qy + qz * qz)) * fx + 2 * (qx * qy - qw * qz) * fy + 2 * (qx * qz + qw * qy) * fz
         ay = 2 * (qx * qy + qw * qz) * fx + (1 - 2 * (qx * qx + qz * qz)) * fy + 2 * (qy * qz - qw * qx) * fz
         az = 2 * (qx * qz - qw * qy) * fx + 2 * (qy * qz + qw * qx) * fy + (1 - 2 * (qx * qx + qy * qy)) * fz
         az -= pr.gravity
-        self.a_world = (ax, ay, az)
+        self.a_world = (ax, ay, az)           # a_W = R f_imu - g e_z
+        self.t = t
+        if t_prev is None:
+            self._hist.append((t, list(self.p), list(self.v), q))
+            return True
+        dt = t - t_prev
         p, v = self.p, self.v
         h = 0.5 * dt * dt
         p[0] += v[0] * dt + ax * h
