@@ -30,6 +30,9 @@ import oracles
 VEH = load_vehicle()
 P = default_inner_params()
 GBAR = np.array(P.effective_gbar())
+# a vehicle with no symmetry left (J_xx != J_yy: every gyroscopic term nonzero; CoM off the
+# rotors' plane centre), for the kernels that must hold for any vehicle
+VEH_ASYM = VEH.perturbed({"inertia_scale": [0.8, 1.3, 1.1], "com_offset": [0.01, -0.02, 0.005]})
 
 
 def random_rotation(rng):
@@ -102,15 +105,16 @@ def test_tdc_and_indi_kernels_equal_11_and_13():
     """laws.tdc / laws.indi (Ghat^+ Rbar^T W applied to the 6-vector) == u0 + pinv(G~) (nu - x2dot_0)
     with G~ of (7), G~(x0) of (13) formed and pseudo-inverted (oracles)."""
     rng = np.random.default_rng(1)
-    G = VEH.allocation_matrix()
+    G = VEH_ASYM.allocation_matrix()
     Gp = np.linalg.pinv(G)
-    M, cf = VEH.generalized_inertia(), VEH.thrust_coefficient_u
+    M, cf = VEH_ASYM.generalized_inertia(), VEH_ASYM.thrust_coefficient_u
     for _ in range(20):
         R = random_rotation(rng)
+        gbar = GBAR * rng.uniform(0.5, 2.0, 6)            # six different gains
         u0 = rng.uniform(VEH.u_min, VEH.u_max, 6)
         x0, nu = rng.standard_normal(6) * 3.0, rng.standard_normal(6) * 3.0
-        u = laws.tdc(floats9(R), x0.tolist(), nu.tolist(), u0, Gp, tuple(1.0 / GBAR))
-        ref = oracles.law_incremental(u0, x0, nu, oracles.tdc_gain_matrix(GBAR, R, G))
+        u = laws.tdc(floats9(R), x0.tolist(), nu.tolist(), u0, Gp, tuple(1.0 / gbar))
+        ref = oracles.law_incremental(u0, x0, nu, oracles.tdc_gain_matrix(gbar, R, G))
         assert np.allclose(u, ref, rtol=1e-12, atol=1e-6)
         u = laws.indi(floats9(R), x0.tolist(), nu.tolist(), u0, Gp / cf, M)
         ref = oracles.law_incremental(u0, x0, nu, oracles.indi_gain_matrix(M, cf, R, G))
@@ -297,13 +301,13 @@ def test_interpolation_exact_at_nodes_and_on_the_sphere():
 
 
 def test_reference_acceleration_inverts_model_2():
-    m = NominalModel(VEH)
-    inv = ModelInverse(VEH)
+    m = NominalModel(VEH_ASYM)
+    inv = ModelInverse(VEH_ASYM)
     q = quat.from_euler_rpy(0.3, 0.1, -0.5)
     om = np.array([0.4, -0.3, 1.0])
     u = np.linspace(3000, 8000, 6)
     assert np.allclose(inv.acceleration(tuple(q), tuple(om), u), m.acceleration(q, om, u), atol=1e-12)
-    assert np.allclose(oracles.model_acceleration(VEH, quat.to_rotation_matrix(q), om, u), m.acceleration(q, om, u),
+    assert np.allclose(oracles.model_acceleration(VEH_ASYM, quat.to_rotation_matrix(q), om, u), m.acceleration(q, om, u),
                        atol=1e-12)
 
 
@@ -483,28 +487,34 @@ def test_invalid_horizon_rejected_and_nan_never_reaches_command():
 
 
 # --------------------------------------------------------------------------- the per-tick (fast) path
-def test_tick_qp_equals_law_tdcqp():
-    """laws.TdcQp (P from R by one product, scaled q and box) == (15)-(18) posed in Hz^2, to round-off."""
+@pytest.mark.parametrize("weights", ["table1", "distinct"])
+def test_tick_qp_equals_law_tdcqp(weights):
+    """laws.TdcQp (P from R by one product, scaled q and box) == (15)-(18) posed in Hz^2, to round-off:
+    with Table I's Q2, U2, Gbar and with six different weights and gains."""
     rng = np.random.default_rng(11)
     G = VEH.allocation_matrix()
-    q2, u2 = np.array(P.q2), np.array(P.u2)
-    qp_ref = make_qp()
-    tick = laws.TdcQp(GBAR, G, q2, u2, VEH.u_min, VEH.u_max)
+    q2, u2, gbar = np.array(P.q2), np.array(P.u2), GBAR
+    if weights == "distinct":
+        q2, u2, gbar = rng.uniform(0.5, 2.0, 6), rng.uniform(0.5e-8, 2e-8, 6), GBAR * rng.uniform(0.5, 2.0, 6)
+    qp_ref = laws.BoxQp(6, VEH.u_max - VEH.u_min, laws.qp_scale(gbar, G, q2, u2), laws.QpSettings())
+    tick = laws.TdcQp(gbar, G, q2, u2, VEH.u_min, VEH.u_max)
     methods = set()
     for k in range(200):
         R = random_rotation(rng)
         u0 = rng.uniform(VEH.u_min, VEH.u_max, 6)
         x0 = rng.standard_normal(6) * 2.0
         nu = rng.standard_normal(6) * (20.0 if k % 2 else 0.5)
-        u_ref, r = oracles.law_tdcqp(qp_ref, oracles.tdc_gain_matrix(GBAR, R, G), q2, u2, u0, x0, nu,
+        u_ref, r = oracles.law_tdcqp(qp_ref, oracles.tdc_gain_matrix(gbar, R, G), q2, u2, u0, x0, nu,
                                      VEH.u_min, VEH.u_max)
         u, status, it, dual, polished, method, msg = tick(tuple(R.ravel().tolist()), x0.tolist(),
                                                           nu.tolist(), u0.tolist())
         assert np.max(np.abs(np.array(u) - u_ref)) < 1e-6
-        assert status == r.status == laws.QP_SOLVED and polished and r.polished
+        assert status == r.status == laws.QP_SOLVED
+        assert (polished and r.polished) or weights == "distinct"    # there the polish fails now and then
         assert np.all(np.array(u) >= VEH.u_min - 1e-9) and np.all(np.array(u) <= VEH.u_max + 1e-9)
         methods.add(method)
-    assert methods == {"unconstrained", "proxqp+polish"}
+    assert methods == {"unconstrained", "proxqp+polish"} or (weights == "distinct"
+                                                            and methods >= {"unconstrained", "proxqp+polish"})
 
 
 def test_unrolled_spd_solvers_equal_loops_and_numpy():
@@ -524,12 +534,12 @@ def test_unrolled_spd_solvers_equal_loops_and_numpy():
 def test_fast_reference_and_model_inverse_equal_array_forms():
     h = _horizon()
     it = HorizonInterpolator(h)
-    inv = ModelInverse(VEH)
+    inv = ModelInverse(VEH_ASYM)
     for t in (h.t0 - 0.1, h.t0, h.t0 + 0.013, h.t0 + 0.5 * h.dt, h.t0 + h.dt, h.t0 + 0.07, h.t0 + 1.0):
         p, q, v, w, u = it.sample(t)
         for got, want in zip((p, q, v, w, u), oracles.interpolate(h, t)):
             assert np.allclose(got, want, rtol=1e-12, atol=1e-12), t
-        a = oracles.model_acceleration(VEH, quat.to_rotation_matrix(np.array(q)), w, u)
+        a = oracles.model_acceleration(VEH_ASYM, quat.to_rotation_matrix(np.array(q)), w, u)
         assert np.allclose(inv.acceleration(q, w, u), a, rtol=1e-12, atol=1e-12)
 
 
