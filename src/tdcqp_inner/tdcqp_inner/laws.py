@@ -72,7 +72,8 @@ def indi(R, x2dot0, nu, u0: np.ndarray, G_hat_pinv_cf: np.ndarray, M_hat: np.nda
     G_hat_pinv_cf: Ghat^+ / c_f (n x 6); M_hat: the generalised inertia M (6 x 6), both C-contiguous.
     """
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
-    f0, f1, f2, t3, t4, t5 = M_hat.dot([nu[i] - x2dot0[i] for i in range(6)]).tolist()
+    f0, f1, f2, t3, t4, t5 = M_hat.dot((nu[0] - x2dot0[0], nu[1] - x2dot0[1], nu[2] - x2dot0[2],
+                                        nu[3] - x2dot0[3], nu[4] - x2dot0[4], nu[5] - x2dot0[5])).tolist()
     w = np.array((r00 * f0 + r10 * f1 + r20 * f2, r01 * f0 + r11 * f1 + r21 * f2, r02 * f0 + r12 * f1 + r22 * f2,
                   t3, t4, t5))
     return u0 + G_hat_pinv_cf.dot(w)
