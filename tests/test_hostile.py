@@ -424,13 +424,14 @@ def test_the_loops_own_tick_counts_are_the_metrics_of_every_tick_status(ctx):
     from types import SimpleNamespace
     from tdcqp_bringup.runner import inner_tick_metrics, saturated_fraction
     from tdcqp_core.metrics import percentiles
-    from tdcqp_core.ros.node_util import flat_summary
+    from tdcqp_core.ros import diagnostics
     window = (0.004, 0.25)     # idle rotors at u_min before the first horizon, then hover
     node = flying_inner(ctx, 300, **{"metrics.window": list(window)})
     try:
         ts = [(k + 1) * DT for k in range(300)]
         stream = SimpleNamespace(status_t=ts, status_at_limit=[bool(np.any(o.at_limit)) for o in node.outs])
-        report = {k: str(v) for k, v in flat_summary(node.summary()).items()}   # as on /diagnostics
+        report = diagnostics.parse_values((k, str(v)) for k, v in diagnostics.flat_summary(node.summary()).items())
+        assert report == diagnostics.report(node.summary())     # as on /diagnostics, read back: the same values
         inner = inner_tick_metrics(report)
         traj = SimpleNamespace(tracking_interval=window)
         frac = saturated_fraction(stream, traj)

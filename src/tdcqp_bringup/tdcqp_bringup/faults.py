@@ -31,6 +31,8 @@ import re
 
 import numpy as np
 
+from tdcqp_core.ros.diagnostics import INNER, NMPC, SIM, count as _count
+
 #: name -> (node, parameter, default duration [s] or None for a point in time, what it does)
 FAULTS = {
     "nmpc_stall": ("nmpc_node", "fault.stall", 0.01, "the NMPC publishes no horizon"),
@@ -135,16 +137,6 @@ def node_overrides(faults, sim_duration: float) -> dict:
 
 
 # --- what each fault triggered -------------------------------------------------------
-def _count(values, key) -> int | None:
-    """An integer count from a node report (in-process summary or /diagnostics strings)."""
-    if values is None or key not in values:
-        return None
-    try:
-        return int(float(values[key]))
-    except (TypeError, ValueError):
-        return None
-
-
 def _in(t: np.ndarray, a: float, b: float) -> np.ndarray:
     return (t >= a - 1e-6) & (t < b - 1e-6)
 
@@ -163,10 +155,10 @@ def summarize(faults, data, reports: dict, failed_nodes=(), crashed: bool = Fals
     """One entry per fault for metrics.json: the fault, what the run's data show it triggered,
     and whether the vehicle survived it.
 
-    data: monitor.RunData; reports: {"hexa_sim" | "tdcqp_inner" | "tdcqp_nmpc": flat key/values}
-    (the nodes' final reports).  Keys ending in _in_run are the nodes' counters, totals over the
+    data: monitor.RunData; reports: {diagnostics.SIM | INNER | NMPC: {key: value}} (the nodes'
+    final reports, tdcqp_core.ros.diagnostics).  Keys ending in _in_run are the nodes' counters, totals over the
     run for that kind of fault; the others are measured in the fault's window from the topics."""
-    sim, inner, nmpc = (reports.get(k) or {} for k in ("hexa_sim", "tdcqp_inner", "tdcqp_nmpc"))
+    sim, inner, nmpc = (reports.get(k) or {} for k in (SIM, INNER, NMPC))
     st_t = np.asarray(data.status_t, float)
     holding = np.asarray(data.status_holding, bool)
     age = np.asarray(data.status_age, float)

@@ -29,7 +29,7 @@ from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu
 
-from tdcqp_core.ros import cdr, rosio
+from tdcqp_core.ros import cdr, diagnostics, rosio
 from tdcqp_core.ros.node_util import take_all
 from tdcqp_msgs.msg import InnerLoopStatus, MpcHorizon, RotorSpeeds
 
@@ -200,26 +200,26 @@ class RunData:
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for st in msg.status:
-            values = {kv.key: kv.value for kv in st.values}
-            if st.name == "hexa_sim":
+            values = diagnostics.parse_status(st)
+            if st.name == diagnostics.SIM:
                 self.sim_status = values
-                if values.get("state") in ("finished", "crashed", "failed"):
+                if values.get("state") in diagnostics.END_STATES:
                     self.end_state = values["state"]
             else:
                 self.node_status[st.name] = values
 
     def node_reports(self) -> dict:
-        """{status name (hexa_sim, tdcqp_inner, tdcqp_nmpc): {key: value}}, as last on /diagnostics."""
+        """{status name (diagnostics.SIM, INNER, NMPC): {key: value}}, as last on /diagnostics."""
         reports = dict(self.node_status)
         if self.sim_status:
-            reports["hexa_sim"] = self.sim_status
+            reports[diagnostics.SIM] = self.sim_status
         return reports
 
     def published_counts(self) -> dict:
         """{topic: messages published}, as the nodes last reported on /diagnostics."""
         counts = {}
         for values in (self.sim_status, *self.node_status.values()):
-            counts.update({k[len("published."):]: int(v) for k, v in values.items() if k.startswith("published.")})
+            counts.update(diagnostics.section(values, diagnostics.PUBLISHED))
         return counts
 
     def save(self, path: Path) -> None:

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from tdcqp_core.metrics import percentiles, tracking_errors
+from tdcqp_core.ros import diagnostics
 from tdcqp_core.vehicle import load_vehicle
 from tdcqp_bringup.faults import check_faults, summarize
 from tdcqp_bringup.scenario import RunConfig
@@ -366,16 +367,11 @@ def realtime_line(m: dict) -> str:
 
 
 def inner_tick_metrics(report: dict | None) -> dict | None:
-    """The inner loop's own per-tick counts (inner_node summary, keys `metrics.*`: in-process
-    values or /diagnostics strings) as numbers, or None if the report has none."""
-    if not report or "metrics.window_ticks" not in report:
+    """The inner loop's own per-tick counts (its report's keys `metrics.*`, diagnostics.METRICS)
+    as floats, or None if the report has none."""
+    if not report or diagnostics.METRICS + "window_ticks" not in report:
         return None
-    out = {}
-    for key, value in report.items():
-        if key.startswith("metrics."):
-            v = None if value in (None, "None") else float(value)
-            out[key[len("metrics."):]] = v
-    return out
+    return {k: None if v is None else float(v) for k, v in diagnostics.section(report, diagnostics.METRICS).items()}
 
 
 def saturated_fraction(m, trajectory, inner: dict | None = None) -> float:
@@ -396,26 +392,22 @@ def saturated_fraction(m, trajectory, inner: dict | None = None) -> float:
 
 def make_metrics(cfg: RunConfig, result: dict, bag: Path | None) -> dict:
     data = result["monitor"].data
-    from tdcqp_core.ros.node_util import flat_summary
     inner_summary = result.get("node_summaries", {}).get("inner_node")
     m = metrics_from_data(cfg, data, result["monitor"].wall_start, bag,
                           interrupted=result["interrupted"], failed_nodes=result["failed_nodes"],
-                          inner_report=flat_summary(inner_summary) if inner_summary else None)
+                          inner_report=diagnostics.report(inner_summary) or None)
     published = {}
     for summary in [result.get("sim") or {}, *result.get("node_summaries", {}).values()]:
         published.update(summary.get("published", {}))
     # cpu_affinity of each node (README "Time"): its own summary in-process, else its last /diagnostics
     reports = data.node_reports()
-    summaries = {"hexa_sim": result.get("sim"), "tdcqp_inner": inner_summary,
-                 "tdcqp_nmpc": result.get("node_summaries", {}).get("nmpc_node")}
+    summaries = {diagnostics.SIM: result.get("sim"), diagnostics.INNER: inner_summary,
+                 diagnostics.NMPC: result.get("node_summaries", {}).get("nmpc_node")}
     m["cpu_affinity"] = {node: (summaries[key] or reports.get(key) or {}).get("cpu_affinity")
-                         for key, node in (("hexa_sim", "sim_node"), ("tdcqp_inner", "inner_node"),
-                                           ("tdcqp_nmpc", "nmpc_node"))}
+                         for key, node in diagnostics.NODE_OF.items()}
     if cfg.faults:
-        names = {"sim": "hexa_sim", "inner_node": "tdcqp_inner", "nmpc_node": "tdcqp_nmpc"}
-        in_proc = {"sim": result.get("sim"), **result.get("node_summaries", {})}
         # the nodes' own summaries (in-process), else what they last said on /diagnostics
-        reports = {names[k]: flat_summary(v) for k, v in in_proc.items() if v} or data.node_reports()
+        reports = {k: diagnostics.report(v) for k, v in summaries.items() if v} or data.node_reports()
         m["faults"] = summarize(cfg.faults, data, reports, failed_nodes=m["failed_nodes"], crashed=m["crashed"],
                                 crash_time=m["crash_time_s"], trajectory=cfg.trajectory())
     else:
@@ -423,9 +415,7 @@ def make_metrics(cfg: RunConfig, result: dict, bag: Path | None) -> dict:
     # publisher-side counts: the nodes' own (in-process), else their last /diagnostics
     m["published"] = published or result["monitor"].data.published_counts() or None
     # which QP path answered how many ticks (issue 14): the inner loop's own counters, else its last /diagnostics
-    from tdcqp_core.ros.node_util import flat_summary
-    inner = flat_summary(result.get("node_summaries", {}).get("inner_node") or {}) or \
-        result["monitor"].data.node_reports().get("tdcqp_inner", {})
+    inner = diagnostics.report(inner_summary) or result["monitor"].data.node_reports().get(diagnostics.INNER, {})
     m["qp_paths"] = {k.split("qp_path_")[1]: int(v) for k, v in inner.items() if "qp_path_" in k} or None
     cpu = result.get("cpu_s") or {"process": time.process_time() - result.get("cpu_start", 0.0)}
     m["cpu_s"] = cpu
@@ -443,8 +433,8 @@ def metrics_from_data(cfg: RunConfig, m, wall_start: float | None, bag: Path | N
     every tick, else from the loop's own counts (inner_report, default: its last /diagnostics),
     which apply the same tests to every tick (inner_node._count_tick)."""
     sim_status = m.sim_status
-    crashed = sim_status.get("crashed") == "True"
-    crash_time = float(sim_status["crash_time"]) if crashed and sim_status.get("crash_time") not in (None, "None") else None
+    crashed = sim_status.get("crashed") is True
+    crash_time = sim_status.get("crash_time") if crashed else None
     traj = cfg.trajectory()
     err = tracking_errors(m.truth_t, m.truth_p, m.truth_q, traj) if m.truth_t else {
         "rms_position_m": None, "rms_attitude_deg": None}
@@ -454,7 +444,7 @@ def metrics_from_data(cfg: RunConfig, m, wall_start: float | None, bag: Path | N
     cmd_violations = int(np.sum(np.any((cmds < vehicle.speed_min - tol) | (cmds > vehicle.speed_max + tol), axis=1)))
     # the law's own input u = u0 + du against [u_min, u_max] (squared speeds, 1e-6 relative slack)
     if inner_report is None and hasattr(m, "node_reports"):
-        inner_report = m.node_reports().get("tdcqp_inner")
+        inner_report = m.node_reports().get(diagnostics.INNER)
     inner = inner_tick_metrics(inner_report)
     if inner is not None and inner.get("status_every", 1.0) <= 1.0 and m.status_t:
         inner = None        # inner/status at every tick: the stream itself (as recorded)

@@ -1,6 +1,6 @@
 """Small helpers shared by the nodes (rclpy): parameters declared from a
 tdcqp_core.param_spec.Spec with descriptors and an on-set callback, throttled
-rejection counters, diagnostics.
+rejection counters (the /diagnostics status: tdcqp_core.ros.diagnostics).
 
 Imported by nodes only; algorithms never import rclpy.
 """
@@ -257,21 +257,6 @@ def watch_graph(node, topics) -> GraphWatch:
     return GraphWatch(node, topics)
 
 
-def diagnostic_array(node, stamp, name: str, level: int, message: str, values: dict):
-    """A diagnostic_msgs/DiagnosticArray with one status."""
-    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-    arr = DiagnosticArray()
-    arr.header.stamp = stamp
-    st = DiagnosticStatus()
-    st.level = bytes([level]) if isinstance(DiagnosticStatus().level, bytes) else level
-    st.name = name
-    st.message = message
-    st.hardware_id = node.get_fully_qualified_name()
-    st.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
-    arr.status = [st]
-    return arr
-
-
 def make_executor(kind: str | None = None, context=None):
     """The executor for tdcqp's nodes: 'events' (rclpy.experimental.EventsExecutor),
     'single' (SingleThreadedExecutor) or 'multi' (MultiThreadedExecutor, for comparison);
@@ -304,17 +289,6 @@ def spin_node(node, executor=None, until=lambda: False) -> None:
     finally:
         executor.remove_node(node)
         executor.shutdown()
-
-
-def flat_summary(summary: dict) -> dict:
-    """A node's summary as diagnostic key/values: nested dicts become `outer.inner` keys."""
-    flat = {}
-    for key, value in summary.items():
-        if isinstance(value, dict):
-            flat.update({f"{key}.{k}": v for k, v in value.items()})
-        else:
-            flat[key] = value
-    return flat
 
 
 def run_node(node_class, name: str, args=None) -> int:
