@@ -39,12 +39,12 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu
 from std_srvs.srv import Trigger
 
-from tdcqp_core.ros import cdr, rosio
+from tdcqp_core.ros import cdr, diagnostics, rosio
 from tdcqp_core.lockstep import SimGate
 from tdcqp_core.rtclock import set_cpu_affinity, set_sched_fifo, wait_until
 from tdcqp_core.time_windows import in_windows
-from tdcqp_core.ros.node_util import (WRITER_DEPTH, flat_summary, LiveParameters, RejectCounter, declare_spec,
-                                  diagnostic_array, run_node, watch_graph)
+from tdcqp_core.ros.node_util import (WRITER_DEPTH, LiveParameters, RejectCounter, declare_spec,
+                                  run_node, watch_graph)
 from tdcqp_core.stamp_guard import StampGuard
 from tdcqp_core.vehicle import load_vehicle
 from tdcqp_msgs.msg import MpcHorizon, RotorSpeeds
@@ -398,8 +398,8 @@ class SimNode(Node):
         s = self.summary()
         level = {STATE_CRASHED: 2, STATE_FAILED: 2}.get(self.state, 0)
         msg = f"{self.state} at t={s['sim_time']:.3f} s" + (f": CRASH {s['crash_reason']}" if s["crashed"] else "")
-        flat = flat_summary(s)
-        self.pub_diag.publish(diagnostic_array(self, rosio.sec_to_stamp(s["sim_time"]), "hexa_sim", level, msg, flat))
+        self.pub_diag.publish(diagnostics.diagnostic_array(self, rosio.sec_to_stamp(s["sim_time"]), diagnostics.SIM,
+                                                           level, msg, s))
 
 
 def latency_summary(latency_s) -> dict:

@@ -34,13 +34,13 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu
 
 from tdcqp_core import units
-from tdcqp_core.ros import cdr, rosio
+from tdcqp_core.ros import cdr, diagnostics, rosio
 from tdcqp_core.metrics import percentiles
 from tdcqp_core.rtclock import set_cpu_affinity
 from tdcqp_core.lockstep import FusionDelay, InnerGate
 from tdcqp_core.time_windows import in_windows
-from tdcqp_core.ros.node_util import (WRITER_DEPTH, flat_summary, LiveParameters, RejectCounter, declare_spec,
-                                  diagnostic_array, run_node, watch_graph)
+from tdcqp_core.ros.node_util import (WRITER_DEPTH, LiveParameters, RejectCounter, declare_spec,
+                                  run_node, watch_graph)
 from tdcqp_core.stamp_guard import JumpGuard, StampGuard
 from tdcqp_core.vehicle import load_vehicle
 from tdcqp_msgs.msg import InnerLoopStatus, MpcHorizon, RotorSpeeds
@@ -322,14 +322,13 @@ class InnerNode(Node):
     def publish_diagnostics(self) -> None:
         self.graph.check()
         s = self.summary()
-        flat = flat_summary(s)
         c = self.loop.counters
         level = 1 if (self.rejects.total or self.qp_failures or c["qp_fallbacks"] or c["mocap_dropouts"]
                       or c["late_horizon_ticks"] or self.loop.mocap_lost) else 0
         msg = f"{s['mode']}: {s['ticks']} ticks" + ("; IMU-only estimate (no motion capture)"
                                                     if self.loop.mocap_lost else "")
-        self.pub_diag.publish(diagnostic_array(self, self.get_clock().now().to_msg(), "tdcqp_inner", level,
-                                               msg, flat))
+        self.pub_diag.publish(diagnostics.diagnostic_array(self, self.get_clock().now().to_msg(), diagnostics.INNER,
+                                                           level, msg, s))
 
 
 def main(args=None) -> int:

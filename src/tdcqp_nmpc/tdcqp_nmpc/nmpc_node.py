@@ -34,11 +34,11 @@ from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from tdcqp_core.ros import rosio
+from tdcqp_core.ros import diagnostics, rosio
 from tdcqp_core.horizon import STATUS_OK
 from tdcqp_core.time_windows import in_windows
-from tdcqp_core.ros.node_util import (WRITER_DEPTH, flat_summary, LiveParameters, RejectCounter, declare_spec,
-                                  diagnostic_array, run_node, watch_graph)
+from tdcqp_core.ros.node_util import (WRITER_DEPTH, LiveParameters, RejectCounter, declare_spec,
+                                  run_node, watch_graph)
 from tdcqp_core.rtclock import set_cpu_affinity
 from tdcqp_core.stamp_guard import StampGuard
 from tdcqp_core.trajectories import trajectory_from_dict
@@ -191,9 +191,8 @@ class NmpcNode(Node):
     def publish_diagnostics(self) -> None:
         self.graph.check()
         s = self.summary()
-        flat = flat_summary(s)
-        self.pub_diag.publish(diagnostic_array(self, self.get_clock().now().to_msg(), "tdcqp_nmpc",
-                                               1 if self.failed else 0, f"{self.solves} solves", flat))
+        self.pub_diag.publish(diagnostics.diagnostic_array(self, self.get_clock().now().to_msg(), diagnostics.NMPC,
+                                                           1 if self.failed else 0, f"{self.solves} solves", s))
 
 
 def main(args=None) -> int:
