@@ -1,45 +1,34 @@
 #!/usr/bin/env python3
-"""Benchmark of the inner loop (tdcqp_inner): compute time per tick and the QP study.
+"""The QP study of the inner loop (tdcqp_inner): the settings in config/inner.yaml and why.
 
-    python bench/bench_inner.py [--seconds 6] [--qp-ticks 20000] [--skip-study]
+    tools/run python bench/bench_inner.py [--qp-ticks 20000]      (the installed packages)
 
-1. Closed loop (tdcqp_inner.synthetic: rigid body, rotor lag, noisy IMU/mocap, a
-   feed-forward horizon every 10 ticks) for tdc, tdcqp and indi (and none), in
-   unsaturated flight (hover + gentle chirp, nominal model) and heavily saturated flight
-   (fast chirp, +15 % mass).  Prints, per mode: median / p99 of step() alone and of
-   on_imu + step (estimation + law, what InnerOutput.compute_time reports), the share of
-   ticks with a rotor at a bound, and for tdcqp the ProxQP iterations per tick.
-2. QP study: the QPs (15)-(17) of a saturated flight are recorded and re-solved by
-   ProxQP with several settings over qp-ticks ticks; prints iterations (first / last
-   10 % of the run), max error against the exact solution (active-set, verified KKT)
-   and solve time.  This is the evidence for the settings in config/inner.yaml.
+The QPs (15)-(17) of a saturated flight (tdcqp bench's, tdcqp_bringup.bench.INNER_FLIGHTS)
+are recorded and re-solved by ProxQP with several settings; prints iterations (first / last
+10 % of the run), max error against the exact solution (active-set, verified KKT) and solve
+time.  The compute time per tick of each mode, unsaturated and saturated, with and without
+the warm active set, is `tdcqp bench --sections inner` (this script's timing part before).
 """
 from __future__ import annotations
 
 import argparse
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
+from proxsuite import proxqp
 
-ROOT = Path(__file__).resolve().parents[1]
-for pkg in ("tdcqp_core", "tdcqp_inner", "tdcqp_bringup"):
-    sys.path.insert(0, str(ROOT / "src" / pkg))
-
-from proxsuite import proxqp  # noqa: E402
-
-from tdcqp_core.vehicle import load_vehicle  # noqa: E402
-from tdcqp_inner import laws  # noqa: E402
-from tdcqp_inner.params import default_inner_params  # noqa: E402
-from tdcqp_bringup.bench import INNER_FLIGHTS as SCENARIOS, fly_inner_raw  # noqa: E402  (tdcqp bench's flights)
+from tdcqp_bringup.bench import fly_inner_raw
+from tdcqp_core.vehicle import load_vehicle
+from tdcqp_inner import laws
+from tdcqp_inner.params import default_inner_params
 
 
-def fly(mode: str, scenario: str, seconds: float, seed: int = 0, record_qp: bool = False, **overrides):
-    """tdcqp_bringup.bench.fly_inner_raw (times in us here), optionally recording every QP posed."""
+def record_qps(seconds: float, **overrides):
+    """tdcqp bench's saturated flight (tdcqp_bringup.bench.fly_inner_raw), recording (H, g, lo, hi)
+    of every QP the loop poses (it poses the scaled form); and whether the flight crashed."""
     problems = []
 
-    def spy_on(loop):   # capture (H, g, lo, hi) of every QP the loop poses (it poses the scaled form)
+    def spy_on(loop):
         bq = loop.qp
         orig = bq.solve_scaled
 
@@ -47,43 +36,8 @@ def fly(mode: str, scenario: str, seconds: float, seed: int = 0, record_qp: bool
             problems.append((P / bq._kH, q / bq._kg, np.array(lz) * bq.s, np.array(uz) * bq.s))
             return orig(P, q, lz, uz)
         bq.solve_scaled = spy
-    r = fly_inner_raw(mode, scenario, seconds, seed, loop_hook=spy_on if record_qp else None, **overrides)
-    return dict(step=r["step"] * 1e6, total=r["total"] * 1e6, its=r["its"], sat=r["sat"].mean(),
-                methods=r["methods"], problems=problems, crashed=r["crashed"], loop=r["loop"])
-
-
-def _fmt(x):
-    return f"{np.median(x):6.1f} / {np.percentile(x, 99):6.1f}"
-
-
-def timing(seconds: float, repeat: int = 1, modes=("none", "tdc", "tdcqp", "indi")):
-    print("== compute time per tick [us], median / p99 (this machine, CPython + numpy) ==")
-    if repeat > 1:
-        print(f"(each flight flown {repeat} times: the run with the lowest median is shown; the "
-              f"range of the medians and p99s over the runs follows in [])")
-    print(f"{'mode':6s} {'flight':12s} {'step()':>17s} {'on_imu+step':>17s} {'at bound':>9s}  ProxQP it/tick (mean, max); QP method counts")
-    for scen in SCENARIOS:
-        for mode in modes:
-            runs = [fly(mode, scen, seconds) for _ in range(repeat)]
-            r = min(runs, key=lambda x: np.median(x["total"]))
-            extra = ""
-            if mode == "tdcqp":
-                extra = f"{r['its'].mean():.2f}, {r['its'].max()}; {r['methods']}"
-                n_prox = sum(v for k, v in r["methods"].items() if k.startswith("proxqp"))
-                if n_prox:
-                    sel = r["its"][r["its"] > 0]
-                    extra += f"; on ProxQP ticks mean {sel.mean():.2f}" if sel.size else ""
-            crash = " CRASH" if r["crashed"] else ""
-            if repeat > 1:
-                med = [np.median(x["total"]) for x in runs]
-                p99 = [np.percentile(x["total"], 99) for x in runs]
-                extra += f"  [on_imu+step median {min(med):.1f}-{max(med):.1f}, p99 {min(p99):.1f}-{max(p99):.1f}]"
-            print(f"{mode:6s} {scen:12s} {_fmt(r['step']):>17s} {_fmt(r['total']):>17s} {r['sat']:9.2f}  {extra}{crash}")
-    # forced ProxQP on every tick (no unconstrained shortcut), for the record
-    for scen in SCENARIOS if "tdcqp" in modes else ():
-        r = fly("tdcqp", scen, seconds, qp_skip_unconstrained=False)
-        print(f"tdcqp  {scen:12s} {_fmt(r['step']):>17s} {_fmt(r['total']):>17s} {r['sat']:9.2f}  "
-              f"{r['its'].mean():.2f}, {r['its'].max()}; {r['methods']}  (qp_skip_unconstrained: false)")
+    r = fly_inner_raw("tdcqp", "saturated", seconds, loop_hook=spy_on, **overrides)
+    return problems, r["crashed"]
 
 
 def exact_solution(H, g, lo, hi):
@@ -97,14 +51,14 @@ def exact_solution(H, g, lo, hi):
 def qp_study(n_ticks: int):
     print(f"\n== QP study: {n_ticks} recorded QPs of a saturated flight, re-solved with ProxQP ==")
     seconds = max(1.0, n_ticks / 1000.0)
-    r = fly("tdcqp", "saturated", seconds, record_qp=True, qp_skip_unconstrained=False)
-    probs = r["problems"][:n_ticks]
+    problems, crashed = record_qps(seconds, qp_skip_unconstrained=False)
+    probs = problems[:n_ticks]
     exact = [exact_solution(*p) for p in probs]
     ok = [i for i, e in enumerate(exact) if e is not None]
     n_act = np.mean([np.sum((np.abs(exact[i] - probs[i][2]) < 1e-9) | (np.abs(exact[i] - probs[i][3]) < 1e-9))
                      for i in ok])
     print(f"{len(probs)} QPs, BVLS reference for {len(ok)}; mean active bounds {n_act:.2f}; "
-          f"flight crashed: {r['crashed']}")
+          f"flight crashed: {crashed}")
     veh = load_vehicle()
     u_range = veh.u_max - veh.u_min
     p = default_inner_params()
@@ -182,17 +136,8 @@ class _UnscaledQp:
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--seconds", type=float, default=6.0, help="flight length per mode and scenario")
     ap.add_argument("--qp-ticks", type=int, default=20000, help="QPs in the QP study")
-    ap.add_argument("--skip-study", action="store_true")
-    ap.add_argument("--skip-timing", action="store_true")
-    ap.add_argument("--repeat", type=int, default=1, help="fly each timing flight this many times (shared machine)")
-    ap.add_argument("--modes", default="none,tdc,tdcqp,indi", help="comma-separated modes to time")
-    a = ap.parse_args()
-    if not a.skip_timing:
-        timing(a.seconds, a.repeat, tuple(a.modes.split(",")))
-    if not a.skip_study:
-        qp_study(a.qp_ticks)
+    qp_study(ap.parse_args().qp_ticks)
 
 
 if __name__ == "__main__":

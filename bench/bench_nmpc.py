@@ -7,26 +7,23 @@ p99 and max of Horizon.solve_time (the whole solve() call: reference sampling, w
 start, QP data, QP, packing) for RTI and converged mode, RTI by N (dt = 1 s / N), the
 QP solver variants, and cold / warm construction time.
 
-    python bench/bench_nmpc.py [--seconds 20] [--quick]
+    tools/run python bench/bench_nmpc.py [--seconds 20] [--quick]      (the installed packages)
+
+RTI and converged by N (10, 20, 40) are also in `tdcqp bench --sections nmpc`; the solver
+variants and the construction times are here only.
 """
 import argparse
-import sys
 import tempfile
 import time
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-for pkg in ("tdcqp_core", "tdcqp_nmpc", "tdcqp_bringup"):
-    sys.path.insert(0, str(ROOT / "src" / pkg))
+import numpy as np
 
-import numpy as np  # noqa: E402
-
-from tdcqp_bringup.bench import nmpc_closed_loop  # noqa: E402
-from tdcqp_core.model import NominalModel  # noqa: E402
-from tdcqp_core.trajectories import chirp_trajectory  # noqa: E402
-from tdcqp_core.vehicle import load_vehicle  # noqa: E402
-from tdcqp_nmpc.params import default_nmpc_params  # noqa: E402
-from tdcqp_nmpc.solver import Nmpc  # noqa: E402
+from tdcqp_bringup.bench import nmpc_closed_loop
+from tdcqp_core.model import NominalModel
+from tdcqp_core.trajectories import chirp_trajectory
+from tdcqp_core.vehicle import load_vehicle
+from tdcqp_nmpc.params import default_nmpc_params
+from tdcqp_nmpc.solver import Nmpc
 
 
 def run(nmpc, seconds, model, traj):

@@ -2,28 +2,23 @@
 """Benchmark of HexaSim: wall time of one 1 ms tick (motor model + mj_step + sensors +
 crash check), i.e. what `HexaSim.step` costs, median and p99, for a few configurations.
 
-    python bench/bench_sim.py [--ticks 20000]
+    tools/run python bench/bench_sim.py [--ticks 20000]      (the installed packages)
 
-Prints figures; it is not a test (target: median under 30 us on the dev machine).
+Prints figures; it is not a test (target: median under 30 us on the dev machine).  The
+default configuration alone is `tdcqp bench --sections sim`; the others are here only.
 """
 from __future__ import annotations
 
 import argparse
 import dataclasses
 import platform
-import sys
-from pathlib import Path
 
-SRC = Path(__file__).resolve().parents[1] / "src"
-for pkg in ("tdcqp_core", "hexa_sim", "tdcqp_bringup"):
-    sys.path.insert(0, str(SRC / pkg))
+import mujoco
+import numpy as np
 
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-
-from tdcqp_bringup.bench import sim_step_times  # noqa: E402
-from tdcqp_core.vehicle import load_vehicle  # noqa: E402
-from hexa_sim.params import Payload, default_sim_params  # noqa: E402
+from hexa_sim.params import Payload, default_sim_params
+from tdcqp_bringup.bench import sim_step_times
+from tdcqp_core.vehicle import load_vehicle
 
 
 def bench(name: str, vehicle, params, ticks: int) -> None:

@@ -127,3 +127,40 @@ def test_probe_analysis_ignores_what_a_late_match_missed():
     a = bench.analyse_probe({"imu": imu, "rotor_speed_cmd": cmd, "mpc/horizon": hor})
     assert a["late_fraction_1khz_probe"] == 0.0
     assert a["nmpc_periods"] == 6 and a["deadline_miss_fraction_100hz"] == 0.0
+
+
+# --------------------------------------------------------------------------- the inner-loop flights
+@pytest.mark.parametrize("flight", sorted(bench.INNER_FLIGHTS))
+def test_the_inner_flights_are_the_chirp_19_repeated_smoothly(flight):
+    """tdcqp bench flies the chirp (19) of tdcqp_core.trajectories (frequency 0 -> f_m -> 0);
+    each makes a whole number of cycles, so repeated it starts again at rest on the axis."""
+    import math
+    from tdcqp_core.trajectories import ChirpMotion
+    from tdcqp_inner.synthetic import Chirp
+    amp, f_m, dur, _ = bench.INNER_FLIGHTS[flight]
+    assert f_m * dur / 2 == pytest.approx(round(f_m * dur / 2))
+    des = Chirp(amp, f_m, dur, repeat=True)
+    motion = ChirpMotion([0.0, 0.0, 1.0], amp, f_m, dur)
+    ts = np.linspace(0.0, dur, 801)
+    P, V, A = des.sample_array(ts[:-1])
+    P19, V19, A19 = motion.evaluate(ts[:-1])
+    assert np.array_equal(P, P19) and np.array_equal(V, V19) and np.array_equal(A, A19)
+    assert motion.frequency(dur / 2) == pytest.approx(f_m)
+    for t in (dur, 2 * dur):                 # the restarts: position and velocity continuous
+        before, after = des(t - 1e-6), des(t + 1e-6)
+        assert np.allclose(before[0], after[0], atol=1e-6) and np.allclose(before[1], after[1], atol=1e-4)
+    # the first half: the literal reading of (19) with half the peak (the bench's chirp before)
+    t = ts[ts < dur / 2]
+    literal = amp * np.sin(2 * math.pi * (f_m / 2) / (dur / 2) * t * t)
+    assert np.allclose(des.sample_array(t)[0][:, 1], literal, atol=1e-9)
+
+
+def test_the_bench_times_the_step_of_the_one_flight_loop():
+    """fly_inner_raw is synthetic.fly with its per-tick hook: one step time per tick, and the
+    flights are what they are named (no rotor at a bound / most ticks at one)."""
+    un = bench.fly_inner_raw("tdcqp", "unsaturated", 1.0)
+    sat = bench.fly_inner_raw("tdcqp", "saturated", 3.0)
+    for r in (un, sat):
+        assert not r["crashed"] and np.all(r["step"] > 0) and np.all(r["total"] > 0)
+        assert r["step"].size == r["total"].size == r["sat"].size == r["its"].size
+    assert not un["sat"].any() and sat["sat"].mean() > 0.5

@@ -23,7 +23,7 @@ from tdcqp_inner.inner_loop import InnerLoop
 from tdcqp_core.time_windows import in_windows, time_windows as fault_windows
 from tdcqp_inner.params import default_inner_params
 from tdcqp_inner.reference import HorizonInterpolator
-from tdcqp_inner.synthetic import Sensors, TruthPlant, chirp_position, feedforward_horizon, fly
+from tdcqp_inner.synthetic import Chirp, Sensors, TruthPlant, feedforward_horizon, fly
 from domains import domain
 
 VEH = load_vehicle()
@@ -74,7 +74,7 @@ def test_faults_become_node_parameters_and_impossible_runs_are_refused():
 
 # =========================================================================== the inner loop (ROS-free)
 def test_interpolation_follows_the_later_nodes_of_the_horizon():
-    des = lambda t: chirp_position(t, 1.0, 0.4, 10.0)  # noqa: E731
+    des = Chirp(1.0, 0.8, 10.0)
     h = feedforward_horizon(VEH, 2.0, des)
     it = HorizonInterpolator(h)
     assert it.n_segments == 20 and it.t_end == pytest.approx(3.0)
@@ -94,14 +94,14 @@ def test_interpolation_follows_the_later_nodes_of_the_horizon():
     assert np.allclose(p0, 0.6 * h.states[0, 0:3] + 0.4 * h.states[1, 0:3], atol=1e-12)
 
 
-def _fly(seconds, horizon_off=(), mocap_off=(), qp_fail=(), mode="tdcqp", amp=0.0, fmax=0.3, dur=10.0,
+def _fly(seconds, horizon_off=(), mocap_off=(), qp_fail=(), mode="tdcqp", amp=0.0, f_m=0.6, dur=10.0,
          mismatch=None, seed=0, **over):
     """The synthetic closed loop (tdcqp_inner.synthetic) with horizons / mocap withheld and QP
     failures injected in windows [(start, end)]; every command checked finite and bounded."""
     loop = InnerLoop(VEH, dataclasses.replace(P, inner_mode=mode, **over))
     plant = TruthPlant(VEH.perturbed(mismatch))
     sens = Sensors(plant, np.random.default_rng(seed))
-    des = lambda t: chirp_position(t, amp, fmax, dur)  # noqa: E731
+    des = Chirp(amp, f_m, dur)
     outs, errs, est_err = [], [], []
     for k in range(int(round(seconds * 1000))):
         t = k * 1e-3
@@ -126,7 +126,7 @@ def test_stall_covered_by_the_horizon_keeps_tracking_it():
     """A 0.5 s stall during a chirp: the last horizon (1 s) covers it, so the loop follows its
     later nodes (said and counted; failsafe_follow_time = 1 s: the whole horizon), never brakes,
     and tracks as well as without the stall."""
-    kw = dict(amp=0.2, fmax=0.2, dur=4.0, mismatch={"mass_scale": 1.05})
+    kw = dict(amp=0.2, f_m=0.4, dur=4.0, mismatch={"mass_scale": 1.05})
     _, _, e_ref, _ = _fly(3.0, **kw)
     loop, outs, e, _ = _fly(3.0, horizon_off=((1.0, 1.5),), **kw)
     late = [o for o in outs[1000:1500] if "following the last one" in o.status_message]
@@ -169,8 +169,8 @@ def test_injected_qp_failure_falls_back_to_clipped_tdc():
     with the TDC-QP gains (7), on every failed tick (counted); a saturating flight, so it clips."""
     from tdcqp_core import quaternion as quat
     mismatch = {"mass_scale": 1.15}
-    _, _, e_ref, _ = _fly(2.0, amp=1.0, fmax=1.2, dur=4.0, mismatch=mismatch)
-    loop, outs, e, _ = _fly(2.0, qp_fail=((1.0, 1.2),), amp=1.0, fmax=1.2, dur=4.0, mismatch=mismatch)
+    _, _, e_ref, _ = _fly(2.0, amp=1.0, f_m=2.4, dur=4.0, mismatch=mismatch)
+    loop, outs, e, _ = _fly(2.0, qp_fail=((1.0, 1.2),), amp=1.0, f_m=2.4, dur=4.0, mismatch=mismatch)
     failed = outs[1000:1200]
     assert all(o.qp_status == laws.QP_FAILED and o.qp_method == "fallback_tdc" for o in failed)
     assert all("TDC (11) clipped" in o.status_message for o in failed)
@@ -183,7 +183,7 @@ def test_injected_qp_failure_falls_back_to_clipped_tdc():
     loop = InnerLoop(VEH, P)
     plant = TruthPlant(VEH.perturbed(mismatch))
     sens = Sensors(plant, np.random.default_rng(0))
-    des = lambda t: chirp_position(t, 1.0, 1.2, 4.0)  # noqa: E731
+    des = Chirp(1.0, 2.4, 4.0)
     clipped = 0
     for k, t, out in fly(loop, VEH, plant, sens, des, 1200):
         loop.inject_qp_failure = k + 1 >= 1000     # for the next tick
@@ -197,7 +197,7 @@ def test_injected_qp_failure_falls_back_to_clipped_tdc():
 
 def test_qp_out_of_iterations_falls_back_and_is_counted():
     """A real ProxQP that runs out of iterations (max_iter 1, no polish, no shortcuts)."""
-    kw = dict(amp=1.0, fmax=1.2, dur=4.0, mismatch={"mass_scale": 1.15})
+    kw = dict(amp=1.0, f_m=2.4, dur=4.0, mismatch={"mass_scale": 1.15})
     _, _, e_ref, _ = _fly(1.5, **kw)
     loop, outs, e, _ = _fly(1.5, qp_max_iter=1, qp_polish=False, qp_skip_unconstrained=False,
                           qp_warm_active_set=False, **kw)

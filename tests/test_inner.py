@@ -20,7 +20,7 @@ from tdcqp_inner.inner_loop import InnerLoop, InnerOutput
 from tdcqp_inner.params import default_inner_params, inner_params_from_dict, inner_params_to_dict
 from tdcqp_inner.reference import (HorizonInterpolator, ModelInverse, attitude_error_body,
                                    hover_reference, pd_acceleration)
-from tdcqp_inner.synthetic import Sensors, TruthPlant, chirp_position, feedforward_horizon, fly
+from tdcqp_inner.synthetic import Chirp, Sensors, TruthPlant, feedforward_horizon, fly
 
 VEH = load_vehicle()
 P = default_inner_params()
@@ -336,12 +336,12 @@ def test_estimator_rejects_non_finite_and_initialises_on_mocap():
 
 
 # --------------------------------------------------------------------------- the loop
-def _closed_loop(mode, seconds, amp=0.0, fmax=0.3, dur=10.0, mismatch=None, horizon=True, seed=0, **over):
+def _closed_loop(mode, seconds, amp=0.0, f_m=0.6, dur=10.0, mismatch=None, horizon=True, seed=0, **over):
     params = dataclasses.replace(P, inner_mode=mode, **over)
     loop = InnerLoop(VEH, params)
     plant = TruthPlant(VEH.perturbed(mismatch))
     sens = Sensors(plant, np.random.default_rng(seed))
-    des = lambda t: chirp_position(t, amp, fmax, dur)  # noqa: E731
+    des = Chirp(amp, f_m, dur)
     outs, errs = [], []
     for k in range(int(seconds * 1000)):
         t = k * 1e-3
@@ -381,11 +381,11 @@ def test_tdcqp_compensates_mass_mismatch_better_than_none():
 
 
 def test_saturated_flight_tdcqp_inside_bounds_tdc_leaves_them():
-    _, outs, _, _ = _closed_loop("tdcqp", 2.0, amp=1.0, fmax=1.2, dur=4.0, mismatch={"mass_scale": 1.15})
+    _, outs, _, _ = _closed_loop("tdcqp", 2.0, amp=1.0, f_m=2.4, dur=4.0, mismatch={"mass_scale": 1.15})
     assert sum(o.at_limit.any() for o in outs) > 300
     for o in outs:
         assert np.all(o.u >= VEH.u_min - 1e-9) and np.all(o.u <= VEH.u_max + 1e-9)
-    _, outs_tdc, _, _ = _closed_loop("tdc", 2.0, amp=1.0, fmax=1.2, dur=4.0, mismatch={"mass_scale": 1.15})
+    _, outs_tdc, _, _ = _closed_loop("tdc", 2.0, amp=1.0, f_m=2.4, dur=4.0, mismatch={"mass_scale": 1.15})
     assert any(np.any(o.u > VEH.u_max + 1.0) or np.any(o.u < VEH.u_min - 1.0) for o in outs_tdc)
 
 
@@ -402,7 +402,7 @@ def test_idle_before_first_horizon_then_hover_hold_when_stale():
         out = loop.step(t)
         assert out.holding_hover and np.allclose(out.command_rad_s, VEH.speed_min, rtol=1e-6)
         assert out.status_message
-    des = lambda t: chirp_position(t, 0.0, 0.3, 10.0)  # noqa: E731
+    des = Chirp(0.0, 0.6, 10.0)
     loop.on_horizon(feedforward_horizon(VEH, 0.03, des))
     t = 0.031
     loop.on_imu(t, *sens.imu())
@@ -421,7 +421,7 @@ def test_idle_before_first_horizon_then_hover_hold_when_stale():
 
 def test_invalid_horizon_rejected_and_nan_never_reaches_command():
     loop, outs, _, _ = _closed_loop("tdcqp", 0.2)
-    bad = feedforward_horizon(VEH, 0.2, lambda t: chirp_position(t, 0.0, 0.3, 10.0))
+    bad = feedforward_horizon(VEH, 0.2, Chirp(0.0, 0.6, 10.0))
     bad.states[0, 0] = np.nan
     assert not loop.on_horizon(bad)
     # poison the filter state: the loop must fall back to a bounded command and recover
@@ -518,7 +518,7 @@ def test_loop_tick_equals_pure_functions(mode):
     loop = InnerLoop(VEH, params)
     plant = TruthPlant(VEH.perturbed({"mass_scale": 1.15}))
     sens = Sensors(plant, np.random.default_rng(5))
-    des = lambda t: chirp_position(t, 1.0, 1.2, 4.0)  # noqa: E731
+    des = Chirp(1.0, 2.4, 4.0)
     G, Gp = VEH.allocation_matrix(), np.linalg.pinv(VEH.allocation_matrix())
     gbar = np.array(params.effective_gbar())
     qp = make_qp()

@@ -238,59 +238,46 @@ def bench_nmpc(sizes: Sizes, log=print) -> dict:
 
 # ============================================================================ inner loop
 INNER_FLIGHTS = {
-    # name: (chirp amplitude m, f_max Hz, chirp duration s, mismatch), the chirp repeated.
-    # synthetic.chirp_position's velocity jumps at duration / 2 (the phase of its second half has
-    # slope 0 there, the first half's xi * duration) and the rotors saturate on that kick: the
-    # unsaturated flight's chirp is 20 s long so that flights up to 10 s never reach it (with
-    # 12 s, as before, a rotor sat at a bound on 15-20 % of the ticks of a 6 s flight).
-    "unsaturated": (0.2, 0.3, 20.0, None),
-    "saturated": (1.0, 0.9, 8.0, {"mass_scale": 1.15}),
+    # name: (the chirp (19): amplitude m, peak frequency Hz, duration s; mismatch), the chirp
+    # repeated (a whole number of cycles: smooth where it starts again).  The flights of
+    # tdcqp bench (6 s) stay in the first chirp: unsaturated, 0.06 Hz/s up to 0.36 Hz at 6 s
+    # and no rotor at a bound; saturated, 0.44 Hz/s up to 1.75 Hz at 4 s, a rotor at a bound
+    # on most ticks.
+    "unsaturated": (0.2, 0.6, 20.0, None),
+    "saturated": (1.0, 1.75, 8.0, {"mass_scale": 1.15}),
 }
 
 
 def fly_inner_raw(mode: str, flight: str, seconds: float, seed: int = 0, loop_hook=None, **overrides) -> dict:
-    """InnerLoop of `mode` in closed loop with tdcqp_inner.synthetic (rigid body, rotor lag, noisy
-    IMU / mocap, a feed-forward horizon every 10 ticks), `seconds` at 1 kHz.  Per tick (the
+    """InnerLoop of `mode` in tdcqp_inner.synthetic's closed loop (`fly`: rigid body, rotor lag,
+    noisy IMU / mocap, a feed-forward horizon every 10 ticks), `seconds` at 1 kHz.  Per tick (the
     first 0.1 s dropped: idle until the first horizon, filter start): `total` on_imu + step
     (InnerOutput.compute_time) and `step` alone [s], `its` ProxQP iterations, `sat` a rotor at a
     bound; `methods` the QP methods' counts.  loop_hook(loop) runs once before the flight."""
     from tdcqp_core.vehicle import load_vehicle
     from tdcqp_inner.inner_loop import InnerLoop
     from tdcqp_inner.params import default_inner_params
-    from tdcqp_inner.synthetic import Sensors, TruthPlant, chirp_position, feedforward_horizon
+    from tdcqp_inner.synthetic import Chirp, Sensors, TruthPlant, fly
     veh = load_vehicle()
-    amp, fmax, dur, mismatch = INNER_FLIGHTS[flight]
-    params = dataclasses.replace(default_inner_params(), inner_mode=mode, **overrides)
-    loop = InnerLoop(veh, params)
+    amp, f_m, dur, mismatch = INNER_FLIGHTS[flight]
+    loop = InnerLoop(veh, dataclasses.replace(default_inner_params(), inner_mode=mode, **overrides))
     if loop_hook is not None:
         loop_hook(loop)
     plant = TruthPlant(veh.perturbed(mismatch))
-    sens = Sensors(plant, np.random.default_rng(seed))
-    des = lambda t: chirp_position(t % dur, amp, fmax, dur)  # noqa: E731  (repeated chirp)
     n = max(200, int(seconds * 1000))
     t_step, t_total = np.zeros(n), np.zeros(n)
     its = np.zeros(n, int)
     sat = np.zeros(n, bool)
     methods: dict = {}
-    crashed = False
-    clock = time.perf_counter
-    for k in range(n):
-        t = k * 1e-3
-        f, g = sens.imu()
-        loop.on_imu(t, f, g)
-        for m in sens.mocap(t):
-            loop.on_mocap(*m)
-        if k % 10 == 0:
-            loop.on_horizon(feedforward_horizon(veh, t, des))
-        t0 = clock()
-        out = loop.step(t)
-        t_step[k] = clock() - t0
-        t_total[k] = out.compute_time
-        its[k] = out.qp_iterations
-        sat[k] = out.at_limit.any()
+
+    def tick(k, t, out, step_s):
+        t_step[k], t_total[k] = step_s, out.compute_time
+        its[k], sat[k] = out.qp_iterations, out.at_limit.any()
         if out.qp_method:
             methods[out.qp_method] = methods.get(out.qp_method, 0) + 1
-        plant.step(out.command_rad_s)
+    crashed = False
+    for k, _, _ in fly(loop, veh, plant, Sensors(plant, np.random.default_rng(seed)), Chirp(amp, f_m, dur, repeat=True),
+                       n, on_tick=tick):
         if not np.all(np.isfinite(plant.x)) or abs(plant.x[2]) > 50:
             crashed, n = True, k + 1
             break

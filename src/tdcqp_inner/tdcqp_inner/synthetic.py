@@ -2,13 +2,16 @@
 
 `TruthPlant`: the rigid body (1) of a (perturbed) vehicle, RK4 at 1 kHz, first-order
 rotor-speed lag with speed limits; `Sensors`: IMU (specific force, gyro) and mocap
-(200 Hz, latency) with white noise; `feedforward_horizon`: a stand-in for the NMPC's
-horizon (nodes on a desired trajectory, inputs by inverting the nominal model and
-clipping to the bounds).  Not the project's simulator (hexa_sim) nor its NMPC.
+(200 Hz, latency) with white noise; `Chirp`: the desired motion, the chirp (19) of
+tdcqp_core.trajectories; `feedforward_horizon`: a stand-in for the NMPC's horizon (nodes on
+a desired trajectory, inputs by inverting the nominal model and clipping to the bounds);
+`fly`: the closed loop, tick by tick (the tests' and `tdcqp bench`'s).  Not the project's
+simulator (hexa_sim) nor its NMPC.
 """
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 
@@ -16,6 +19,7 @@ from tdcqp_core import quaternion as quat
 from tdcqp_core import units
 from tdcqp_core.horizon import Horizon
 from tdcqp_core.model import NominalModel, hover_state
+from tdcqp_core.trajectories import chirp_trajectory
 from tdcqp_core.vehicle import Vehicle
 
 
@@ -78,28 +82,37 @@ class Sensors:
         return out
 
 
-def chirp_position(t: float, amplitude: float, f_max: float, duration: float, z: float = 1.0):
-    """p_d, v_d, a_d of a double symmetric chirp along y (19), by finite differences."""
-    def py(tt):
-        tt = min(max(tt, 0.0), duration)
-        xi = f_max / (0.5 * duration)
-        freq = xi * tt if tt <= 0.5 * duration else xi * (duration - tt)
-        return amplitude * math.sin(2.0 * math.pi * freq * tt)
-    h = 1e-3
-    y0, yp, ym = py(t), py(t + h), py(t - h)
-    return (np.array([0.0, y0, z]), np.array([0.0, (yp - ym) / (2 * h), 0.0]),
-            np.array([0.0, (yp - 2 * y0 + ym) / (h * h), 0.0]))
+class Chirp:
+    """desired(t) -> (p_d, v_d, a_d): the double symmetric chirp (19) along y at height z
+    (tdcqp_core.trajectories.chirp_trajectory: frequency 0 -> peak_frequency -> 0 Hz over
+    `duration`, at rest at both ends), started again every `duration` s if `repeat` (smooth
+    where the chirp makes a whole number of cycles, peak_frequency * duration / 2)."""
+
+    def __init__(self, amplitude: float, peak_frequency: float, duration: float, z: float = 1.0,
+                 repeat: bool = False):
+        self.trajectory = chirp_trajectory(amplitude, peak_frequency, duration, height=z)
+        self.duration, self.repeat = float(duration), bool(repeat)
+
+    def sample_array(self, ts) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        ts = np.asarray(ts, float)
+        return self.trajectory.sample_array(np.mod(ts, self.duration) if self.repeat else ts)
+
+    def __call__(self, t: float):
+        P, V, A = self.sample_array([t])
+        return P[0], V[0], A[0]
 
 
 def feedforward_horizon(vehicle: Vehicle, t0: float, desired, dt: float = 0.05, n_nodes: int = 20) -> Horizon:
-    """Horizon whose nodes follow `desired(t) -> (p, v, a)` level, inputs by inverting (2), clipped."""
+    """Horizon whose nodes follow `desired(t) -> (p, v, a)` level (or `desired.sample_array(ts)
+    -> (P, V, A)`, all nodes at once), inputs by inverting (2), clipped."""
     G = vehicle.allocation_matrix()
     Gp = np.linalg.pinv(G)
     cf = vehicle.thrust_coefficient_u
     states = np.zeros((n_nodes + 1, 13))
     inputs = np.zeros((n_nodes, vehicle.n_rotors))
-    for k in range(n_nodes + 1):
-        p, v, a = desired(t0 + k * dt)
+    ts = t0 + dt * np.arange(n_nodes + 1)
+    nodes = zip(*desired.sample_array(ts)) if hasattr(desired, "sample_array") else map(desired, ts)
+    for k, (p, v, a) in enumerate(nodes):
         states[k, 0:3], states[k, 3], states[k, 7:10] = p, 1.0, v
         if k < n_nodes:
             f = vehicle.mass * (a + np.array([0.0, 0.0, vehicle.gravity]))
@@ -108,10 +121,12 @@ def feedforward_horizon(vehicle: Vehicle, t0: float, desired, dt: float = 0.05, 
 
 
 def fly(loop, vehicle: Vehicle, plant: "TruthPlant", sensors: "Sensors", desired, ticks: int,
-        dt: float = 1e-3, nmpc_every: int = 10):
+        dt: float = 1e-3, nmpc_every: int = 10, on_tick=None, clock=time.perf_counter):
     """The closed loop, tick by tick: IMU and due mocap samples into `loop` (an InnerLoop), a
     feed-forward horizon every `nmpc_every` ticks, the loop's step, the plant's step.
-    Yields (k, t, out) after each tick; set loop attributes before the next one as needed."""
+    Yields (k, t, out) after each tick; set loop attributes before the next one as needed.
+    on_tick(k, t, out, step_s), if given, is called first, with the wall time of the loop's
+    step alone (`clock`) [s]: the hook `tdcqp bench` takes its timings from."""
     for k in range(ticks):
         t = k * dt
         loop.on_imu(t, *sensors.imu())
@@ -119,9 +134,13 @@ def fly(loop, vehicle: Vehicle, plant: "TruthPlant", sensors: "Sensors", desired
             loop.on_mocap(*m)
         if k % nmpc_every == 0:
             loop.on_horizon(feedforward_horizon(vehicle, t, desired))
+        t0 = clock()
         out = loop.step(t)
+        step_s = clock() - t0
         plant.step(out.command_rad_s)
+        if on_tick is not None:
+            on_tick(k, t, out, step_s)
         yield k, t, out
 
 
-__all__ = ["TruthPlant", "Sensors", "chirp_position", "feedforward_horizon", "fly"]
+__all__ = ["TruthPlant", "Sensors", "Chirp", "feedforward_horizon", "fly"]
