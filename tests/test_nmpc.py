@@ -144,7 +144,7 @@ def test_rti_and_converged_give_the_same_closed_loop_on_a_chirp(rti, converged):
 
 def test_converged_solution_satisfies_the_dynamics(converged):
     converged.reset()
-    converged.set_trajectory(chirp_trajectory(peak_frequency=0.5, duration=8.0))
+    converged.set_trajectory(chirp_trajectory(1.0, 0.5, 8.0))
     x0 = hover_state((0.1, -0.3, 0.9))
     x0[3:7] = quat.from_euler_rpy(0.1, 0.05, -0.2)
     h = converged.solve(1.3, x0)
@@ -165,7 +165,7 @@ def test_converged_solution_satisfies_the_dynamics(converged):
 
 def test_fatrop_matches_ipopt(params, converged):
     fat = Nmpc(VEHICLE, params.replace(mode="converged", converged_solver="fatrop"))
-    traj = chirp_trajectory(peak_frequency=0.5, duration=8.0)
+    traj = chirp_trajectory(1.0, 0.5, 8.0)
     x0 = hover_state((0.0, 0.2, 1.0))
     for n in (fat, converged):
         n.reset()
@@ -230,7 +230,7 @@ def test_invalid_state_gives_bounded_fallback(rti):
 
 
 def test_reference_at_and_solve_time(rti):
-    traj = chirp_trajectory()
+    traj = chirp_trajectory(1.0, 0.4, 20.0)
     rti.reset()
     rti.set_trajectory(traj)
     assert np.allclose(rti.reference_at(3.0).p, traj.sample(3.0).p)

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from tdcqp_core.trajectories import (ChirpMotion, DesiredState, chirp_trajectory, hover_trajectory,
+from tdcqp_core.trajectories import (ChirpMotion, DesiredState, chirp_trajectory, defaults, hover_trajectory,
                                      trajectory_from_dict)
 
 CHIRP1 = {"trajectory.type": "chirp", "trajectory.amplitude": 1.0, "trajectory.peak_frequency": 0.4,
@@ -61,7 +61,8 @@ def test_full_flight_phases_and_continuous_velocity(d):
     assert traj.phase(t1 - 1e-6) == "tracking" and traj.phase(t0 - 1e-6) == "takeoff"
     ts = np.arange(0.0, traj.duration + 1.0, 1e-3)
     P, V, A = traj.sample_array(ts)
-    assert P[0, 2] == pytest.approx(0.0) and P[-1, 2] == pytest.approx(0.0)   # ground to ground
+    ground = defaults()["ground_height"]                                    # config/nmpc.yaml's
+    assert P[0, 2] == pytest.approx(ground) and P[-1, 2] == pytest.approx(ground)   # ground to ground
     assert traj.sample(t0).p[2] == pytest.approx(1.0)
     assert np.abs(V[0]).max() == 0.0 and np.abs(V[-1]).max() < 1e-12
     # continuous velocity: no jump between 1 ms samples anywhere (joins included)
@@ -98,7 +99,7 @@ def test_step_jumps_by_the_offset():
 
 
 def test_helpers_without_takeoff_hold_end_point():
-    traj = chirp_trajectory(duration=20.0)
+    traj = chirp_trajectory(1.0, 0.4, 20.0)
     assert traj.phase(0.0) == "tracking" and traj.tracking_interval == (0.0, 20.0)
     assert np.allclose(traj.sample(25.0).p, traj.sample(20.0).p)
     h = hover_trajectory((1.0, 2.0, 3.0))
@@ -125,3 +126,14 @@ def test_from_dict_ignores_other_keys_and_requires_type():
     assert traj.motion.peak_frequency == 0.4
     with pytest.raises(ValueError, match="type"):
         trajectory_from_dict({"trajectory.amplitude": 1.0})
+
+
+def test_the_defaults_are_the_nmpc_nodes_parameters():
+    """One source of defaults: a name missing from the dict is config/nmpc.yaml's, the value
+    nmpc_node declares (there is no second table in tdcqp_core)."""
+    from tdcqp_nmpc.params import yaml_defaults
+    node = {k[len("trajectory."):]: v for k, v in yaml_defaults().items() if k.startswith("trajectory.")}
+    assert defaults() == node
+    traj = trajectory_from_dict({"trajectory.type": "chirp"})
+    assert traj.ground_height == node["ground_height"] == 0.2          # body origin standing on its gear
+    assert traj.takeoff_duration == node["takeoff_duration"] and traj.motion.peak_frequency == node["peak_frequency"]

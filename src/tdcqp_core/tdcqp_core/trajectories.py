@@ -42,11 +42,14 @@ scenario 2) where the slope of xi flips sign; position and velocity are smooth.
 
 API: `traj.sample(t) -> DesiredState(p, v, a)`, `traj.sample_array(ts) -> (P, V, A)`,
 `traj.duration`, `traj.phase(t)`, `traj.tracking_interval`, and
-`trajectory_from_dict(d)` from a flat config dict (`trajectory.type: chirp`, ...).
+`trajectory_from_dict(d)` from a flat config dict (`trajectory.type: chirp`, ...), whose
+defaults are tdcqp_nmpc's config/nmpc.yaml (the NMPC node's parameters), the only place that
+holds them.
 """
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -248,8 +251,8 @@ def _quintic(tau: np.ndarray, T: float):
 class Trajectory:
     """A flight: take-off, a tracking motion, landing (see the module docstring)."""
 
-    def __init__(self, motion: Motion, takeoff_duration: float = 5.0, takeoff_hold: float = 2.0,
-                 landing_hold: float = 1.0, landing_duration: float = 5.0, ground_height: float = 0.0):
+    def __init__(self, motion: Motion, takeoff_duration: float, takeoff_hold: float,
+                 landing_hold: float, landing_duration: float, ground_height: float):
         for name, val in (("takeoff_duration", takeoff_duration), ("takeoff_hold", takeoff_hold),
                           ("landing_hold", landing_hold), ("landing_duration", landing_duration)):
             if not (math.isfinite(val) and val >= 0.0):
@@ -340,13 +343,19 @@ _BY_TYPE = {
     "chirp": {"duration", "amplitude", "peak_frequency", "axis"},
     "figure_eight": {"radius_x", "radius_y", "period", "laps", "ramp_duration"},
 }
-_DEFAULTS = {
-    "height": 1.0, "origin": [0.0, 0.0], "takeoff_duration": 5.0, "takeoff_hold": 2.0,
-    "landing_hold": 1.0, "landing_duration": 5.0, "ground_height": 0.0,
-    "duration": 20.0, "step_time": 1.0, "step_offset": [0.0, 1.0, 0.0],
-    "amplitude": 1.0, "peak_frequency": 0.4, "axis": "y",
-    "radius_x": 1.0, "radius_y": 1.0, "period": 8.0, "laps": 2.0, "ramp_duration": 2.0,
-}
+
+
+@functools.lru_cache(maxsize=1)
+def _yaml_defaults() -> tuple:
+    """(name, value) of every trajectory.* parameter in tdcqp_nmpc's config/nmpc.yaml."""
+    from tdcqp_core.config import ros_parameters, share_file
+    params = ros_parameters(share_file("tdcqp_nmpc", "config/nmpc.yaml"), "nmpc_node")
+    return tuple((k[len("trajectory."):], v) for k, v in params.items() if k.startswith("trajectory."))
+
+
+def defaults() -> dict:
+    """{name: default} of the trajectory parameters (without the prefix), from config/nmpc.yaml."""
+    return dict(_yaml_defaults())
 
 
 def _num(d: dict, key: str, lo: float | None = None, hi: float | None = None, lo_open=False,
@@ -375,27 +384,21 @@ def _vec(d: dict, key: str, n: int, prefix="trajectory.") -> np.ndarray:
     return a
 
 
-def parameter_defaults(prefix: str = "trajectory.", kind: str = "hover") -> dict:
-    """Every trajectory parameter with its default (for a node to declare them all)."""
-    return {prefix + "type": kind, **{prefix + k: v for k, v in _DEFAULTS.items()}}
-
-
 def trajectory_from_dict(d: dict, prefix: str = "trajectory.", strict: bool = True) -> Trajectory:
     """Build a Trajectory from a flat dict, e.g. ROS parameters.
 
     Keys are `<prefix><name>`; keys without the prefix are ignored (so a node's whole
-    parameter dict can be passed).  Names (SI units; defaults in brackets):
+    parameter dict can be passed).  Names (SI units), a missing one taken from
+    config/nmpc.yaml (`defaults()`):
       type: hover | step | chirp | figure_eight  (required)
-      height [1.0] (z_bar, m), origin [[0, 0]] (x, y of the motion centre, m),
-      takeoff_duration [5.0], takeoff_hold [2.0], landing_hold [1.0],
-      landing_duration [5.0] (s, >= 0), ground_height [0.0] (m);
-      hover: duration [20];  step: duration [20], step_time [1.0] (s into tracking),
-      step_offset [[0, 1, 0]] (m);  chirp: duration (t_bar) [20], amplitude (A) [1.0],
-      peak_frequency (f_m, Hz) [0.4], axis (x|y|z) [y];  figure_eight: radius_x [1.0],
-      radius_y [1.0] (m), period [8.0] (s per lap), laps [2], ramp_duration [2.0] (s).
+      height (z_bar, m), origin (x, y of the motion centre, m), takeoff_duration,
+      takeoff_hold, landing_hold, landing_duration (s, >= 0), ground_height (m);
+      hover: duration;  step: duration, step_time (s into tracking), step_offset (m);
+      chirp: duration (t_bar), amplitude (A), peak_frequency (f_m, Hz), axis (x|y|z);
+      figure_eight: radius_x, radius_y (m), period (s per lap), laps, ramp_duration (s).
     Raises ValueError naming the parameter and its allowed range.  With
     strict=False, names that belong to other trajectory types are ignored (a
-    node declares them all, see `parameter_defaults`).
+    node declares them all).
     """
     sub = {k[len(prefix):]: v for k, v in d.items() if k.startswith(prefix)}
     if "type" not in sub:
@@ -412,7 +415,8 @@ def trajectory_from_dict(d: dict, prefix: str = "trajectory.", strict: bool = Tr
     if unknown:
         raise ValueError(f"{prefix}{sorted(unknown)[0]} is not a parameter of a {kind} trajectory; "
                          f"allowed: {sorted(prefix + a for a in allowed)}")
-    p = {k: sub.get(k, _DEFAULTS[k]) for k in allowed if k != "type"}
+    dflt = defaults()
+    p = {k: sub[k] if k in sub else dflt[k] for k in allowed if k != "type"}
     num = lambda k, *a, **kw: _num(p, k, *a, prefix=prefix, **kw)  # noqa: E731
     height = num("height", 0.0, 100.0, lo_open=True)
     ground = num("ground_height", -100.0, 100.0)
@@ -455,14 +459,11 @@ def hover_trajectory(position=(0.0, 0.0, 1.0), duration: float = 1e9) -> Traject
                       ground_height=float(position[2]) - 1.0)
 
 
-def chirp_trajectory(amplitude: float = 1.0, peak_frequency: float = 0.4, duration: float = 20.0,
-                     height: float = 1.0, takeoff: bool = False) -> Trajectory:
-    """The chirp (19) along y at height z_bar; take-off/landing phases only if `takeoff`."""
+def chirp_trajectory(amplitude: float, peak_frequency: float, duration: float, height: float = 1.0) -> Trajectory:
+    """The chirp (19) along y at height z_bar, no take-off or landing (tests, benchmarks)."""
     motion = ChirpMotion([0.0, 0.0, height], amplitude, peak_frequency, duration, 1)
-    if takeoff:
-        return Trajectory(motion)
     return Trajectory(motion, 0.0, 0.0, 0.0, 0.0, ground_height=height - 1.0)
 
 
 __all__ = ["DesiredState", "Trajectory", "Motion", "HoverMotion", "StepMotion", "ChirpMotion",
-           "FigureEightMotion", "trajectory_from_dict", "hover_trajectory", "chirp_trajectory", "PHASES"]
+           "FigureEightMotion", "trajectory_from_dict", "defaults", "hover_trajectory", "chirp_trajectory", "PHASES"]
