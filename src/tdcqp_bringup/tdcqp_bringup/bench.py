@@ -19,9 +19,10 @@ Prints a table (each target met / missed with the figure) and writes DIR/bench.j
                                 NMPC's generated-code cache empty / filled
   machine, date                 and the load other processes put on the machine meanwhile
 
-ROS-free parts call the core objects directly (tdcqp_nmpc.solver.Nmpc, tdcqp_inner.inner_loop
-.InnerLoop on tdcqp_inner.synthetic's plant, hexa_sim.sim.HexaSim); graph runs go through
-tdcqp_bringup.runner.run.  The realtime run and the cold starts add a probe process that
+ROS-free parts call the core objects directly (tdcqp_nmpc.solver.Nmpc; tdcqp_inner.inner_loop
+.InnerLoop in tdcqp_inner.synthetic.fly, the one flight loop, whose per-tick hook gives the
+timings, on the synthetic plant and, for the simulator section, on hexa_sim.sim.HexaSim);
+graph runs go through tdcqp_bringup.runner.run.  The realtime run and the cold starts add a probe process that
 listens (best effort, no deserialisation) to imu, rotor_speed_cmd and mpc/horizon and keeps
 each message's header stamp and its DDS source timestamp (the publisher's wall clock): the
 imu -> rotor_speed_cmd latency is cmd source time - imu source time of the same stamp.
@@ -338,56 +339,60 @@ def bench_inner(sizes: Sizes, log=print) -> tuple[dict, dict, dict]:
 
 
 # ============================================================================ simulator
-class _HoverPD:
-    """A PD hover controller on the true state (outside the timed region), so the vehicle flies
-    (and the payloads swing) through the whole simulator benchmark."""
+class _SimPlant:
+    """HexaSim as tdcqp_inner.synthetic.fly's plant and sensors (the inner loop flies it, as in
+    the graph), keeping the wall time of each HexaSim.step."""
 
-    def __init__(self, sim, target=(0.0, 0.0, 2.0)):
-        vt = sim.vehicle_true
-        self.G_pinv = np.linalg.pinv(vt.thrust_coefficient * vt.allocation_matrix())
-        self.m = vt.mass + sum(pl.mass for pl in sim.params.payloads)
-        self.J, self.g = vt.inertia, sim.gravity
-        self.target = np.asarray(target, float)
-        self.lo, self.hi = vt.speed_min, vt.speed_max
-        w_h = sim.hover_rotor_speeds()
-        self.tau_ff = (vt.thrust_coefficient * vt.allocation_matrix() @ (w_h * w_h))[3:]
+    def __init__(self, sim, ticks: int, position=(0.0, 0.0, 2.0)):
+        self.sim = sim
+        self.step_s = np.zeros(ticks)
+        self.k = 0
+        self._imu = (np.array([0.0, 0.0, sim.gravity]), np.zeros(3))     # at rest, before the first sample
+        self._mocap = []
+        self._take(sim.reset(position=position, rotor_speeds=sim.hover_rotor_speeds()))
 
-    def __call__(self, state, t: float) -> np.ndarray:
-        from tdcqp_core import quaternion as quat
-        p, q, v, omega = state
-        R = quat.to_rotation_matrix(q)
-        p_d = self.target + np.array([0.0, 0.3 * np.sin(2.0 * t), 0.0])
-        a = 4.0 * (p_d - p) - 4.0 * v + np.array([0.0, 0.0, self.g])
-        e = quat.error_vector(q, quat.IDENTITY)
-        alpha = -60.0 * e - 15.0 * omega
-        wrench = np.concatenate((R.T @ (self.m * a), self.J @ alpha + self.tau_ff))
-        return np.sqrt(np.clip(self.G_pinv @ wrench, self.lo ** 2, self.hi ** 2))
+    def _take(self, out) -> None:
+        if out.imu is not None:
+            self._imu = out.imu[1:]
+        if out.mocap is not None:
+            self._mocap.append(out.mocap)
+
+    def step(self, command_rad_s) -> None:
+        t0 = time.perf_counter()
+        out = self.sim.step(command_rad_s)
+        self.step_s[self.k] = time.perf_counter() - t0
+        self.k += 1
+        self._take(out)
+
+    def imu(self):
+        return self._imu
+
+    def mocap(self, t: float):
+        due, self._mocap = self._mocap, []
+        return due
 
 
-def sim_step_times(vehicle, params, ticks: int) -> tuple[np.ndarray, float, bool]:
-    """Wall time of HexaSim.step per 1 ms tick (us), the bare mj_step (us), crashed."""
+def sim_step_times(vehicle, params, ticks: int, warmup: int = 500) -> tuple[np.ndarray, float, bool]:
+    """Wall time of HexaSim.step per 1 ms tick (us) while the inner loop (TDC, synthetic.fly's
+    feed-forward horizons of a 0.2 m chirp to 0.3 Hz at 2 m) flies it, the first `warmup` ticks dropped;
+    the bare mj_step (us); crashed."""
     import mujoco
     from hexa_sim.sim import HexaSim
+    from tdcqp_inner.inner_loop import InnerLoop
+    from tdcqp_inner.params import default_inner_params
+    from tdcqp_inner.synthetic import Chirp, fly
     sim = HexaSim(vehicle, params, seed=0)
-    w = sim.hover_rotor_speeds()
-    ctrl = _HoverPD(sim)
-    sim.reset(position=(0.0, 0.0, 2.0), rotor_speeds=w)
-    for _ in range(500):                                     # warm up
-        sim.step(ctrl(sim.state(), sim.time))
-    sim.reset(position=(0.0, 0.0, 2.0), rotor_speeds=w)
-    dt = np.empty(ticks)
-    clock = time.perf_counter
-    for k in range(ticks):
-        cmd = ctrl(sim.state(), sim.time)
-        t0 = clock()
-        sim.step(cmd)
-        dt[k] = clock() - t0
-    sim.reset(position=(0.0, 0.0, 2.0), rotor_speeds=w)
+    plant = _SimPlant(sim, warmup + ticks)
+    loop = InnerLoop(vehicle, dataclasses.replace(default_inner_params(), inner_mode="tdc"))
+    for _ in fly(loop, vehicle, plant, plant, Chirp(0.2, 0.3, 20.0, z=2.0, repeat=True), warmup + ticks):
+        pass
+    crashed = sim.crashed
+    sim.reset(position=(0.0, 0.0, 2.0), rotor_speeds=sim.hover_rotor_speeds())
     m, d = sim.model, sim.data
-    t0 = clock()
+    t0 = time.perf_counter()
     for _ in range(2000):
         mujoco.mj_step(m, d)
-    return dt * 1e6, (clock() - t0) / 2000 * 1e6, sim.crashed
+    return plant.step_s[warmup:] * 1e6, (time.perf_counter() - t0) / 2000 * 1e6, crashed
 
 
 def bench_sim(sizes: Sizes, log=print) -> dict:
@@ -399,7 +404,8 @@ def bench_sim(sizes: Sizes, log=print) -> dict:
         runs.append(dict(pct(us), bare=bare, crashed=crashed))
     best = best_of(runs)
     r = {"step_us": {k: best[k] for k in ("p50", "p99", "max", "n")}, "bare_mj_step_us": round(best["bare"], 2),
-         "crashed": best["crashed"], "setup": "default sim.yaml (Euler 1 ms, every sensor, noise on), PD hover, no ROS"}
+         "crashed": best["crashed"], "setup": "default sim.yaml (Euler 1 ms, every sensor, noise on), flown by the "
+         "inner loop (TDC) in tdcqp_inner.synthetic.fly, no ROS"}
     if "repeats" in best:
         r["step_us"]["repeats"] = best["repeats"]
     log(f"  sim step + sensors  median {r['step_us']['p50']:6.1f}  p99 {r['step_us']['p99']:6.1f}  "
