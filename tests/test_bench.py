@@ -166,23 +166,29 @@ def test_the_bench_times_the_step_of_the_one_flight_loop():
     assert not un["sat"].any() and sat["sat"].mean() > 0.5
 
 
-def test_the_simulator_is_timed_while_the_inner_loop_flies_it():
-    """The sim section flies HexaSim with the inner loop in synthetic.fly (no controller of its
-    own): one step time per tick after the warm-up, and the vehicle on its chirp, not crashed."""
+def test_the_simulator_is_timed_on_the_flight_the_inner_loop_flew():
+    """The sim section has no controller of its own: the inner loop flies HexaSim in
+    synthetic.fly (on its chirp, not crashed), and the timed replay of its commands on the
+    simulator reset to the same seed is the same flight, to the bit."""
     from hexa_sim.params import default_sim_params
     from hexa_sim.sim import HexaSim
     from tdcqp_core.vehicle import load_vehicle
     from tdcqp_inner.inner_loop import InnerLoop
     from tdcqp_inner.params import default_inner_params
     from tdcqp_inner.synthetic import Chirp, fly
-    us, bare, crashed = bench.sim_step_times(load_vehicle(), default_sim_params(), 300, warmup=100)
+    us, bare, crashed = bench.sim_step_times(load_vehicle(), default_sim_params(), 300)
     assert us.shape == (300,) and np.all(us > 0) and bare > 0 and not crashed
     veh = load_vehicle()
     sim = HexaSim(veh, default_sim_params(), seed=0)
-    plant = bench._SimPlant(sim, 3000)
+    plant = bench._SimPlant(sim)
     loop = InnerLoop(veh, dataclasses.replace(default_inner_params(), inner_mode="tdc"))
     des = Chirp(0.2, 0.3, 20.0, z=2.0)
     err = [np.linalg.norm(sim.state()[0] - des(t + 1e-3)[0]) for _, t, _ in fly(loop, veh, plant, plant, des, 3000)]
-    assert plant.k == 3000 and not sim.crashed
+    assert len(plant.commands) == 3000 and not sim.crashed
     err = np.asarray(err[500:])                 # it follows the chirp (cm: noisy sensors, mocap latency, the
     assert err.max() < 0.1 and np.sqrt(np.mean(err ** 2)) < 0.03    # true vehicle's mismatch); 7 / 1.4 cm here
+    flown = [a.copy() for a in sim.state()]
+    sim.reset(position=plant.START, rotor_speeds=sim.hover_rotor_speeds(), seed=0)
+    for cmd in plant.commands:
+        sim.step(cmd)
+    assert all(np.array_equal(a, b) for a, b in zip(sim.state(), flown))

@@ -341,15 +341,16 @@ def bench_inner(sizes: Sizes, log=print) -> tuple[dict, dict, dict]:
 # ============================================================================ simulator
 class _SimPlant:
     """HexaSim as tdcqp_inner.synthetic.fly's plant and sensors (the inner loop flies it, as in
-    the graph), keeping the wall time of each HexaSim.step."""
+    the graph), keeping the commands it was given."""
 
-    def __init__(self, sim, ticks: int, position=(0.0, 0.0, 2.0)):
+    START = (0.0, 0.0, 2.0)
+
+    def __init__(self, sim):
         self.sim = sim
-        self.step_s = np.zeros(ticks)
-        self.k = 0
+        self.commands = []
         self._imu = (np.array([0.0, 0.0, sim.gravity]), np.zeros(3))     # at rest, before the first sample
         self._mocap = []
-        self._take(sim.reset(position=position, rotor_speeds=sim.hover_rotor_speeds()))
+        self._take(sim.reset(position=self.START, rotor_speeds=sim.hover_rotor_speeds()))
 
     def _take(self, out) -> None:
         if out.imu is not None:
@@ -358,11 +359,8 @@ class _SimPlant:
             self._mocap.append(out.mocap)
 
     def step(self, command_rad_s) -> None:
-        t0 = time.perf_counter()
-        out = self.sim.step(command_rad_s)
-        self.step_s[self.k] = time.perf_counter() - t0
-        self.k += 1
-        self._take(out)
+        self.commands.append(np.array(command_rad_s, float))
+        self._take(self.sim.step(command_rad_s))
 
     def imu(self):
         return self._imu
@@ -372,27 +370,35 @@ class _SimPlant:
         return due
 
 
-def sim_step_times(vehicle, params, ticks: int, warmup: int = 500) -> tuple[np.ndarray, float, bool]:
-    """Wall time of HexaSim.step per 1 ms tick (us) while the inner loop (TDC, synthetic.fly's
-    feed-forward horizons of a 0.2 m chirp to 0.3 Hz at 2 m) flies it, the first `warmup` ticks dropped;
-    the bare mj_step (us); crashed."""
+def sim_step_times(vehicle, params, ticks: int) -> tuple[np.ndarray, float, bool]:
+    """Wall time of HexaSim.step per 1 ms tick (us), the bare mj_step (us), crashed.  The inner
+    loop (TDC, synthetic.fly's feed-forward horizons of a 0.2 m chirp to 0.3 Hz at 2 m) flies the
+    simulator `ticks` ticks; then the same flight again (the simulator reset to the same seed,
+    the same commands), HexaSim.step alone timed: no controller's work between the steps."""
     import mujoco
     from hexa_sim.sim import HexaSim
     from tdcqp_inner.inner_loop import InnerLoop
     from tdcqp_inner.params import default_inner_params
     from tdcqp_inner.synthetic import Chirp, fly
     sim = HexaSim(vehicle, params, seed=0)
-    plant = _SimPlant(sim, warmup + ticks)
+    plant = _SimPlant(sim)
     loop = InnerLoop(vehicle, dataclasses.replace(default_inner_params(), inner_mode="tdc"))
-    for _ in fly(loop, vehicle, plant, plant, Chirp(0.2, 0.3, 20.0, z=2.0, repeat=True), warmup + ticks):
+    for _ in fly(loop, vehicle, plant, plant, Chirp(0.2, 0.3, 20.0, z=plant.START[2], repeat=True), ticks):
         pass
     crashed = sim.crashed
-    sim.reset(position=(0.0, 0.0, 2.0), rotor_speeds=sim.hover_rotor_speeds())
+    sim.reset(position=plant.START, rotor_speeds=sim.hover_rotor_speeds(), seed=0)
+    dt = np.empty(ticks)
+    clock = time.perf_counter
+    for k, cmd in enumerate(plant.commands):
+        t0 = clock()
+        sim.step(cmd)
+        dt[k] = clock() - t0
+    sim.reset(position=plant.START, rotor_speeds=sim.hover_rotor_speeds())
     m, d = sim.model, sim.data
-    t0 = time.perf_counter()
+    t0 = clock()
     for _ in range(2000):
         mujoco.mj_step(m, d)
-    return plant.step_s[warmup:] * 1e6, (time.perf_counter() - t0) / 2000 * 1e6, crashed
+    return dt * 1e6, (clock() - t0) / 2000 * 1e6, crashed
 
 
 def bench_sim(sizes: Sizes, log=print) -> dict:
