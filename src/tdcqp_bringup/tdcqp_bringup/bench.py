@@ -410,8 +410,8 @@ def bench_sim(sizes: Sizes, log=print) -> dict:
         runs.append(dict(pct(us), bare=bare, crashed=crashed))
     best = best_of(runs)
     r = {"step_us": {k: best[k] for k in ("p50", "p99", "max", "n")}, "bare_mj_step_us": round(best["bare"], 2),
-         "crashed": best["crashed"], "setup": "default sim.yaml (Euler 1 ms, every sensor, noise on), flown by the "
-         "inner loop (TDC) in tdcqp_inner.synthetic.fly, no ROS"}
+         "crashed": best["crashed"], "setup": "default sim.yaml (Euler 1 ms, every sensor, noise on), the inner loop's "
+         "(TDC) flight in tdcqp_inner.synthetic.fly replayed (same seed and commands), no ROS"}
     if "repeats" in best:
         r["step_us"]["repeats"] = best["repeats"]
     log(f"  sim step + sensors  median {r['step_us']['p50']:6.1f}  p99 {r['step_us']['p99']:6.1f}  "
