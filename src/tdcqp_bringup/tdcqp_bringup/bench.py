@@ -22,8 +22,8 @@ Prints a table (each target met / missed with the figure) and writes DIR/bench.j
 ROS-free parts call the core objects directly (tdcqp_nmpc.solver.Nmpc; tdcqp_inner.inner_loop
 .InnerLoop in tdcqp_inner.synthetic.fly, the one flight loop, whose per-tick hook gives the
 timings, on the synthetic plant and, for the simulator section, on hexa_sim.sim.HexaSim);
-graph runs go through tdcqp_bringup.runner.run.  The realtime run and the cold starts add a probe process that
-listens (best effort, no deserialisation) to imu, rotor_speed_cmd and mpc/horizon and keeps
+graph runs go through tdcqp_bringup.runner.run.  The realtime run and the cold starts add a
+probe process that listens (best effort, no deserialisation) to imu, rotor_speed_cmd and mpc/horizon and keeps
 each message's header stamp and its DDS source timestamp (the publisher's wall clock): the
 imu -> rotor_speed_cmd latency is cmd source time - imu source time of the same stamp.
 """
@@ -243,7 +243,7 @@ INNER_FLIGHTS = {
     # repeated (a whole number of cycles: smooth where it starts again).  The flights of
     # tdcqp bench (6 s) stay in the first chirp: unsaturated, 0.06 Hz/s up to 0.36 Hz at 6 s
     # and no rotor at a bound; saturated, 0.44 Hz/s up to 1.75 Hz at 4 s, a rotor at a bound
-    # on most ticks.
+    # on 94 % of the ticks.
     "unsaturated": (0.2, 0.6, 20.0, None),
     "saturated": (1.0, 1.75, 8.0, {"mass_scale": 1.15}),
 }
@@ -277,8 +277,8 @@ def fly_inner_raw(mode: str, flight: str, seconds: float, seed: int = 0, loop_ho
         if out.qp_method:
             methods[out.qp_method] = methods.get(out.qp_method, 0) + 1
     crashed = False
-    for k, _, _ in fly(loop, veh, plant, Sensors(plant, np.random.default_rng(seed)), Chirp(amp, f_m, dur, repeat=True),
-                       n, on_tick=tick):
+    sensors, desired = Sensors(plant, np.random.default_rng(seed)), Chirp(amp, f_m, dur, repeat=True)
+    for k, _, _ in fly(loop, veh, plant, sensors, desired, n, on_tick=tick):
         if not np.all(np.isfinite(plant.x)) or abs(plant.x[2]) > 50:
             crashed, n = True, k + 1
             break
