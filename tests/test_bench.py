@@ -127,3 +127,68 @@ def test_probe_analysis_ignores_what_a_late_match_missed():
     a = bench.analyse_probe({"imu": imu, "rotor_speed_cmd": cmd, "mpc/horizon": hor})
     assert a["late_fraction_1khz_probe"] == 0.0
     assert a["nmpc_periods"] == 6 and a["deadline_miss_fraction_100hz"] == 0.0
+
+
+# --------------------------------------------------------------------------- the inner-loop flights
+@pytest.mark.parametrize("flight", sorted(bench.INNER_FLIGHTS))
+def test_the_inner_flights_are_the_chirp_19_repeated_smoothly(flight):
+    """tdcqp bench flies the chirp (19) of tdcqp_core.trajectories (frequency 0 -> f_m -> 0);
+    each makes a whole number of cycles, so repeated it starts again at rest on the axis."""
+    import math
+    from tdcqp_core.trajectories import ChirpMotion
+    from tdcqp_inner.synthetic import Chirp
+    amp, f_m, dur, _ = bench.INNER_FLIGHTS[flight]
+    assert f_m * dur / 2 == pytest.approx(round(f_m * dur / 2))
+    des = Chirp(amp, f_m, dur, repeat=True)
+    motion = ChirpMotion([0.0, 0.0, 1.0], amp, f_m, dur)
+    ts = np.linspace(0.0, dur, 801)
+    P, V, A = des.sample_array(ts[:-1])
+    P19, V19, A19 = motion.evaluate(ts[:-1])
+    assert np.array_equal(P, P19) and np.array_equal(V, V19) and np.array_equal(A, A19)
+    assert motion.frequency(dur / 2) == pytest.approx(f_m)
+    for t in (dur, 2 * dur):                 # the restarts: position and velocity continuous
+        before, after = des(t - 1e-6), des(t + 1e-6)
+        assert np.allclose(before[0], after[0], atol=1e-6) and np.allclose(before[1], after[1], atol=1e-4)
+    # the first half: the literal reading of (19) with half the peak (the bench's chirp before)
+    t = ts[ts < dur / 2]
+    literal = amp * np.sin(2 * math.pi * (f_m / 2) / (dur / 2) * t * t)
+    assert np.allclose(des.sample_array(t)[0][:, 1], literal, atol=1e-9)
+
+
+def test_the_bench_times_the_step_of_the_one_flight_loop():
+    """fly_inner_raw is synthetic.fly with its per-tick hook: one step time per tick, and the
+    flights are what they are named (no rotor at a bound / most ticks at one)."""
+    un = bench.fly_inner_raw("tdcqp", "unsaturated", 1.0)
+    sat = bench.fly_inner_raw("tdcqp", "saturated", 3.0)
+    for r in (un, sat):
+        assert not r["crashed"] and np.all(r["step"] > 0) and np.all(r["total"] > 0)
+        assert r["step"].size == r["total"].size == r["sat"].size == r["its"].size
+    assert not un["sat"].any() and sat["sat"].mean() > 0.5
+
+
+def test_the_simulator_is_timed_on_the_flight_the_inner_loop_flew():
+    """The sim section has no controller of its own: the inner loop flies HexaSim in
+    synthetic.fly (on its chirp, not crashed), and the timed replay of its commands on the
+    simulator reset to the same seed is the same flight, to the bit."""
+    from hexa_sim.params import default_sim_params
+    from hexa_sim.sim import HexaSim
+    from tdcqp_core.vehicle import load_vehicle
+    from tdcqp_inner.inner_loop import InnerLoop
+    from tdcqp_inner.params import default_inner_params
+    from tdcqp_inner.synthetic import Chirp, fly
+    us, bare, crashed = bench.sim_step_times(load_vehicle(), default_sim_params(), 300)
+    assert us.shape == (300,) and np.all(us > 0) and bare > 0 and not crashed
+    veh = load_vehicle()
+    sim = HexaSim(veh, default_sim_params(), seed=0)
+    plant = bench._SimPlant(sim)
+    loop = InnerLoop(veh, dataclasses.replace(default_inner_params(), inner_mode="tdc"))
+    des = Chirp(0.2, 0.3, 20.0, z=2.0)
+    err = [np.linalg.norm(sim.state()[0] - des(t + 1e-3)[0]) for _, t, _ in fly(loop, veh, plant, plant, des, 3000)]
+    assert len(plant.commands) == 3000 and not sim.crashed
+    err = np.asarray(err[500:])                 # it follows the chirp (cm: noisy sensors, mocap latency, the
+    assert err.max() < 0.1 and np.sqrt(np.mean(err ** 2)) < 0.03    # true vehicle's mismatch); 7 / 1.4 cm here
+    flown = [a.copy() for a in sim.state()]
+    sim.reset(position=plant.START, rotor_speeds=sim.hover_rotor_speeds(), seed=0)
+    for cmd in plant.commands:
+        sim.step(cmd)
+    assert all(np.array_equal(a, b) for a, b in zip(sim.state(), flown))

@@ -19,10 +19,11 @@ Prints a table (each target met / missed with the figure) and writes DIR/bench.j
                                 NMPC's generated-code cache empty / filled
   machine, date                 and the load other processes put on the machine meanwhile
 
-ROS-free parts call the core objects directly (tdcqp_nmpc.solver.Nmpc, tdcqp_inner.inner_loop
-.InnerLoop on tdcqp_inner.synthetic's plant, hexa_sim.sim.HexaSim); graph runs go through
-tdcqp_bringup.runner.run.  The realtime run and the cold starts add a probe process that
-listens (best effort, no deserialisation) to imu, rotor_speed_cmd and mpc/horizon and keeps
+ROS-free parts call the core objects directly (tdcqp_nmpc.solver.Nmpc; tdcqp_inner.inner_loop
+.InnerLoop in tdcqp_inner.synthetic.fly, the one flight loop, whose per-tick hook gives the
+timings, on the synthetic plant and, for the simulator section, on hexa_sim.sim.HexaSim);
+graph runs go through tdcqp_bringup.runner.run.  The realtime run and the cold starts add a
+probe process that listens (best effort, no deserialisation) to imu, rotor_speed_cmd and mpc/horizon and keeps
 each message's header stamp and its DDS source timestamp (the publisher's wall clock): the
 imu -> rotor_speed_cmd latency is cmd source time - imu source time of the same stamp.
 """
@@ -238,59 +239,46 @@ def bench_nmpc(sizes: Sizes, log=print) -> dict:
 
 # ============================================================================ inner loop
 INNER_FLIGHTS = {
-    # name: (chirp amplitude m, f_max Hz, chirp duration s, mismatch), the chirp repeated.
-    # synthetic.chirp_position's velocity jumps at duration / 2 (the phase of its second half has
-    # slope 0 there, the first half's xi * duration) and the rotors saturate on that kick: the
-    # unsaturated flight's chirp is 20 s long so that flights up to 10 s never reach it (with
-    # 12 s, as before, a rotor sat at a bound on 15-20 % of the ticks of a 6 s flight).
-    "unsaturated": (0.2, 0.3, 20.0, None),
-    "saturated": (1.0, 0.9, 8.0, {"mass_scale": 1.15}),
+    # name: (the chirp (19): amplitude m, peak frequency Hz, duration s; mismatch), the chirp
+    # repeated (a whole number of cycles: smooth where it starts again).  The flights of
+    # tdcqp bench (6 s) stay in the first chirp: unsaturated, 0.06 Hz/s up to 0.36 Hz at 6 s
+    # and no rotor at a bound; saturated, 0.44 Hz/s up to 1.75 Hz at 4 s, a rotor at a bound
+    # on 94 % of the ticks.
+    "unsaturated": (0.2, 0.6, 20.0, None),
+    "saturated": (1.0, 1.75, 8.0, {"mass_scale": 1.15}),
 }
 
 
 def fly_inner_raw(mode: str, flight: str, seconds: float, seed: int = 0, loop_hook=None, **overrides) -> dict:
-    """InnerLoop of `mode` in closed loop with tdcqp_inner.synthetic (rigid body, rotor lag, noisy
-    IMU / mocap, a feed-forward horizon every 10 ticks), `seconds` at 1 kHz.  Per tick (the
+    """InnerLoop of `mode` in tdcqp_inner.synthetic's closed loop (`fly`: rigid body, rotor lag,
+    noisy IMU / mocap, a feed-forward horizon every 10 ticks), `seconds` at 1 kHz.  Per tick (the
     first 0.1 s dropped: idle until the first horizon, filter start): `total` on_imu + step
     (InnerOutput.compute_time) and `step` alone [s], `its` ProxQP iterations, `sat` a rotor at a
     bound; `methods` the QP methods' counts.  loop_hook(loop) runs once before the flight."""
     from tdcqp_core.vehicle import load_vehicle
     from tdcqp_inner.inner_loop import InnerLoop
     from tdcqp_inner.params import default_inner_params
-    from tdcqp_inner.synthetic import Sensors, TruthPlant, chirp_position, feedforward_horizon
+    from tdcqp_inner.synthetic import Chirp, Sensors, TruthPlant, fly
     veh = load_vehicle()
-    amp, fmax, dur, mismatch = INNER_FLIGHTS[flight]
-    params = dataclasses.replace(default_inner_params(), inner_mode=mode, **overrides)
-    loop = InnerLoop(veh, params)
+    amp, f_m, dur, mismatch = INNER_FLIGHTS[flight]
+    loop = InnerLoop(veh, dataclasses.replace(default_inner_params(), inner_mode=mode, **overrides))
     if loop_hook is not None:
         loop_hook(loop)
     plant = TruthPlant(veh.perturbed(mismatch))
-    sens = Sensors(plant, np.random.default_rng(seed))
-    des = lambda t: chirp_position(t % dur, amp, fmax, dur)  # noqa: E731  (repeated chirp)
     n = max(200, int(seconds * 1000))
     t_step, t_total = np.zeros(n), np.zeros(n)
     its = np.zeros(n, int)
     sat = np.zeros(n, bool)
     methods: dict = {}
-    crashed = False
-    clock = time.perf_counter
-    for k in range(n):
-        t = k * 1e-3
-        f, g = sens.imu()
-        loop.on_imu(t, f, g)
-        for m in sens.mocap(t):
-            loop.on_mocap(*m)
-        if k % 10 == 0:
-            loop.on_horizon(feedforward_horizon(veh, t, des))
-        t0 = clock()
-        out = loop.step(t)
-        t_step[k] = clock() - t0
-        t_total[k] = out.compute_time
-        its[k] = out.qp_iterations
-        sat[k] = out.at_limit.any()
+
+    def tick(k, t, out, step_s):
+        t_step[k], t_total[k] = step_s, out.compute_time
+        its[k], sat[k] = out.qp_iterations, out.at_limit.any()
         if out.qp_method:
             methods[out.qp_method] = methods.get(out.qp_method, 0) + 1
-        plant.step(out.command_rad_s)
+    crashed = False
+    sensors, desired = Sensors(plant, np.random.default_rng(seed)), Chirp(amp, f_m, dur, repeat=True)
+    for k, _, _ in fly(loop, veh, plant, sensors, desired, n, on_tick=tick):
         if not np.all(np.isfinite(plant.x)) or abs(plant.x[2]) > 50:
             crashed, n = True, k + 1
             break
@@ -351,56 +339,66 @@ def bench_inner(sizes: Sizes, log=print) -> tuple[dict, dict, dict]:
 
 
 # ============================================================================ simulator
-class _HoverPD:
-    """A PD hover controller on the true state (outside the timed region), so the vehicle flies
-    (and the payloads swing) through the whole simulator benchmark."""
+class _SimPlant:
+    """HexaSim as tdcqp_inner.synthetic.fly's plant and sensors (the inner loop flies it, as in
+    the graph), keeping the commands it was given."""
 
-    def __init__(self, sim, target=(0.0, 0.0, 2.0)):
-        vt = sim.vehicle_true
-        self.G_pinv = np.linalg.pinv(vt.thrust_coefficient * vt.allocation_matrix())
-        self.m = vt.mass + sum(pl.mass for pl in sim.params.payloads)
-        self.J, self.g = vt.inertia, sim.gravity
-        self.target = np.asarray(target, float)
-        self.lo, self.hi = vt.speed_min, vt.speed_max
-        w_h = sim.hover_rotor_speeds()
-        self.tau_ff = (vt.thrust_coefficient * vt.allocation_matrix() @ (w_h * w_h))[3:]
+    START = (0.0, 0.0, 2.0)
 
-    def __call__(self, state, t: float) -> np.ndarray:
-        from tdcqp_core import quaternion as quat
-        p, q, v, omega = state
-        R = quat.to_rotation_matrix(q)
-        p_d = self.target + np.array([0.0, 0.3 * np.sin(2.0 * t), 0.0])
-        a = 4.0 * (p_d - p) - 4.0 * v + np.array([0.0, 0.0, self.g])
-        e = quat.error_vector(q, quat.IDENTITY)
-        alpha = -60.0 * e - 15.0 * omega
-        wrench = np.concatenate((R.T @ (self.m * a), self.J @ alpha + self.tau_ff))
-        return np.sqrt(np.clip(self.G_pinv @ wrench, self.lo ** 2, self.hi ** 2))
+    def __init__(self, sim):
+        self.sim = sim
+        self.commands = []
+        self._imu = (np.array([0.0, 0.0, sim.gravity]), np.zeros(3))     # at rest, before the first sample
+        self._mocap = []
+        self._take(sim.reset(position=self.START, rotor_speeds=sim.hover_rotor_speeds()))
+
+    def _take(self, out) -> None:
+        if out.imu is not None:
+            self._imu = out.imu[1:]
+        if out.mocap is not None:
+            self._mocap.append(out.mocap)
+
+    def step(self, command_rad_s) -> None:
+        self.commands.append(np.array(command_rad_s, float))
+        self._take(self.sim.step(command_rad_s))
+
+    def imu(self):
+        return self._imu
+
+    def mocap(self, t: float):
+        due, self._mocap = self._mocap, []
+        return due
 
 
 def sim_step_times(vehicle, params, ticks: int) -> tuple[np.ndarray, float, bool]:
-    """Wall time of HexaSim.step per 1 ms tick (us), the bare mj_step (us), crashed."""
+    """Wall time of HexaSim.step per 1 ms tick (us), the bare mj_step (us), crashed.  The inner
+    loop (TDC, synthetic.fly's feed-forward horizons of a 0.2 m chirp to 0.3 Hz at 2 m) flies the
+    simulator `ticks` ticks; then the same flight again (the simulator reset to the same seed,
+    the same commands), HexaSim.step alone timed: no controller's work between the steps."""
     import mujoco
     from hexa_sim.sim import HexaSim
+    from tdcqp_inner.inner_loop import InnerLoop
+    from tdcqp_inner.params import default_inner_params
+    from tdcqp_inner.synthetic import Chirp, fly
     sim = HexaSim(vehicle, params, seed=0)
-    w = sim.hover_rotor_speeds()
-    ctrl = _HoverPD(sim)
-    sim.reset(position=(0.0, 0.0, 2.0), rotor_speeds=w)
-    for _ in range(500):                                     # warm up
-        sim.step(ctrl(sim.state(), sim.time))
-    sim.reset(position=(0.0, 0.0, 2.0), rotor_speeds=w)
+    plant = _SimPlant(sim)
+    loop = InnerLoop(vehicle, dataclasses.replace(default_inner_params(), inner_mode="tdc"))
+    for _ in fly(loop, vehicle, plant, plant, Chirp(0.2, 0.3, 20.0, z=plant.START[2], repeat=True), ticks):
+        pass
+    crashed = sim.crashed
+    sim.reset(position=plant.START, rotor_speeds=sim.hover_rotor_speeds(), seed=0)
     dt = np.empty(ticks)
     clock = time.perf_counter
-    for k in range(ticks):
-        cmd = ctrl(sim.state(), sim.time)
+    for k, cmd in enumerate(plant.commands):
         t0 = clock()
         sim.step(cmd)
         dt[k] = clock() - t0
-    sim.reset(position=(0.0, 0.0, 2.0), rotor_speeds=w)
+    sim.reset(position=plant.START, rotor_speeds=sim.hover_rotor_speeds())
     m, d = sim.model, sim.data
     t0 = clock()
     for _ in range(2000):
         mujoco.mj_step(m, d)
-    return dt * 1e6, (clock() - t0) / 2000 * 1e6, sim.crashed
+    return dt * 1e6, (clock() - t0) / 2000 * 1e6, crashed
 
 
 def bench_sim(sizes: Sizes, log=print) -> dict:
@@ -412,7 +410,8 @@ def bench_sim(sizes: Sizes, log=print) -> dict:
         runs.append(dict(pct(us), bare=bare, crashed=crashed))
     best = best_of(runs)
     r = {"step_us": {k: best[k] for k in ("p50", "p99", "max", "n")}, "bare_mj_step_us": round(best["bare"], 2),
-         "crashed": best["crashed"], "setup": "default sim.yaml (Euler 1 ms, every sensor, noise on), PD hover, no ROS"}
+         "crashed": best["crashed"], "setup": "default sim.yaml (Euler 1 ms, every sensor, noise on), the inner loop's "
+         "(TDC) flight in tdcqp_inner.synthetic.fly replayed (same seed and commands), no ROS"}
     if "repeats" in best:
         r["step_us"]["repeats"] = best["repeats"]
     log(f"  sim step + sensors  median {r['step_us']['p50']:6.1f}  p99 {r['step_us']['p99']:6.1f}  "
