@@ -281,8 +281,9 @@ NODE_FIELDS = (
           "node takes each /clock message, the 1 kHz topics carry their own stamps", "Hz", 0.0, 1e5, lo_open=True),
     Field("cpu_affinity", "int", "pin every thread of this process to this CPU (os.sched_setaffinity; "
           "README \"Time\"; in one process the node built last decides; -1 = off)", "", -1, 1023),
-    Field("realtime.sched_fifo_priority", "int", "realtime: run the clock thread under SCHED_FIFO at this "
-          "priority (1-99; needs CAP_SYS_NICE or root; 0 = off, normal scheduling)", "", 0, 99),
+    Field("realtime.sched_fifo_priority", "int", "realtime: run the clock thread and Fast DDS's "
+          "shared-memory receive threads under SCHED_FIFO at this priority (1-99; needs CAP_SYS_NICE or root; "
+          "0 = off, normal scheduling)", "", 0, 99),
     Field("frame_id.world", "str", "frame of mocap/pose and ground_truth"),
     Field("frame_id.body", "str", "frame of the body"),
     Field("frame_id.imu", "str", "frame of the IMU"),

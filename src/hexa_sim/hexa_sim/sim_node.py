@@ -9,8 +9,10 @@ clock_mode:
             a command stamped t_j (and, if t_j is on the NMPC grid, by a horizon
             stamped t_j): results do not depend on the machine's speed.  Event
             driven, so the whole graph can spin in one executor.
-  realtime  the physics follows the wall clock; commands are applied as they
-            come; a tick whose command has not arrived is a counted deadline miss.
+  realtime  the physics follows the wall clock from a thread of its own, which also
+            takes the commands, just before each step (a subscription on a node no
+            executor spins): the 1 kHz path never crosses threads; a tick whose command
+            has not arrived by then is a counted deadline miss.
 
 lockstep.horizon_gaps [start, end, ...] (s of sim time): windows in which lockstep does
 not wait for horizons, because the NMPC is known to be silent there (an injected stall,
@@ -28,6 +30,8 @@ import sys
 import threading
 import time
 
+import rclpy
+
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
@@ -41,10 +45,10 @@ from std_srvs.srv import Trigger
 
 from tdcqp_core.ros import cdr, diagnostics, rosio
 from tdcqp_core.lockstep import SimGate
-from tdcqp_core.rtclock import set_cpu_affinity, set_sched_fifo, wait_until
+from tdcqp_core.rtclock import set_cpu_affinity, set_sched_fifo, set_sched_fifo_threads, set_timer_slack, wait_until
 from tdcqp_core.time_windows import in_windows
 from tdcqp_core.ros.node_util import (WRITER_DEPTH, LiveParameters, RejectCounter, declare_spec,
-                                  run_node, watch_graph)
+                                  run_node, take_all, watch_graph)
 from tdcqp_core.stamp_guard import StampGuard
 from tdcqp_core.vehicle import load_vehicle
 from tdcqp_msgs.msg import MpcHorizon, RotorSpeeds
@@ -89,7 +93,16 @@ class SimNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", _qos())
         # every topic of the tick goes as serialized CDR (tdcqp_core.ros.cdr: rclpy's message objects
         # cost more than the physics); the wire format is the same
-        self.create_subscription(RotorSpeeds, "rotor_speed_cmd", self._on_cmd, _qos(), raw=True)
+        if self.lockstep:
+            self.create_subscription(RotorSpeeds, "rotor_speed_cmd", self._on_cmd, _qos(), raw=True)
+        else:
+            # realtime: the clock thread takes the commands itself, just before each step
+            # (rclpy's executor thread would have to win the GIL from it every tick, and
+            # CPython hands the GIL over only when its holder blocks, or after 5 ms)
+            self._cmd_node = rclpy.create_node("sim_node_clock", namespace=self.get_namespace(),
+                                               context=self.context, start_parameter_services=False)
+            self._cmd_sub = self._cmd_node.create_subscription(RotorSpeeds, "rotor_speed_cmd", lambda raw: None,
+                                                               _qos(), raw=True)
         self._imu_encoder = cdr.ImuEncoder(node_p["frame_id.imu"],
                                            orientation_covariance=[-1.0] + [0.0] * 8)  # no orientation (REP 145)
         self._pose_encoder = cdr.PoseStampedEncoder(node_p["frame_id.world"])
@@ -125,9 +138,11 @@ class SimNode(Node):
         self._last_outputs = None
         self._present_since = None
         self._step_wall = []
-        self._imu_sent_wall = {}                     # tick -> wall time its IMU sample went out (realtime)
-        self._latency = []                           # s, IMU sample out -> its command in (realtime)
+        self._imu_sent_ns = {}                       # tick -> time.time_ns() its IMU sample went out (realtime)
+        self._latency = []                           # s, IMU sample out -> its command received by DDS (realtime)
+        self._wake_late = []                         # s, how late the clock thread woke for each tick (realtime)
         self.sched_fifo = "off"
+        self.timer_slack_ns = None
         self._last_imu_msg = None                    # the IMU message last sent, serialized (re-sent by the watchdog)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._diag_timer = self.create_timer(1.0, self.publish_diagnostics, clock=steady)
@@ -135,8 +150,8 @@ class SimNode(Node):
             self._watchdog = self.create_timer(0.05, self._lockstep_watchdog, clock=steady)
         else:
             # the clock runs in a thread of its own with a precise wait (an rclpy timer jitters
-            # and catches up in bursts); the executor thread only takes the commands
-            self._lock = threading.Lock()
+            # and catches up in bursts) and takes the commands; the executor thread keeps what
+            # can wait (the start service, diagnostics)
             self._clock_stop = False
             self._rt_thread = threading.Thread(target=self._realtime_loop, name="sim_clock", daemon=True)
             self._rt_start = self.create_timer(0.02, self._realtime_start, clock=steady)
@@ -145,7 +160,7 @@ class SimNode(Node):
             f"true mass {self.sim.vehicle_true.mass:.3f} kg ({len(self.params.payloads)} payloads)")
 
     # --- inputs -------------------------------------------------------------
-    def _on_cmd(self, raw: bytes) -> None:
+    def _on_cmd(self, raw: bytes, received_ns: int | None = None) -> None:
         try:
             sec, nanosec, speeds = cdr.decode_rotor_speeds(raw)
         except ValueError as e:
@@ -160,11 +175,10 @@ class SimNode(Node):
             return
         tick = rosio.tick_of(stamp, self.dt)
         if not self.lockstep:
-            with self._lock:
-                sent = self._imu_sent_wall.pop(tick, None)
-                if sent is not None:
-                    self._latency.append(time.perf_counter() - sent)
-                self._apply_cmd(tick, speeds)
+            sent = self._imu_sent_ns.pop(tick, None)
+            if sent is not None and received_ns:
+                self._latency.append((received_ns - sent) * 1e-9)
+            self._apply_cmd(tick, speeds)
             return
         self._apply_cmd(tick, speeds)
         self._lockstep_advance()
@@ -257,23 +271,29 @@ class SimNode(Node):
             self._rt_thread.start()
 
     def _realtime_loop(self) -> None:
-        """Tick k at wall time start + k dt: sleep to ~0.3 ms before it, then yield until
-        it is due; a tick whose command has not come by then is a deadline miss.  Late ticks
-        are stepped at once (sim time keeps up with the wall clock)."""
+        """Tick k at wall time start + k dt: sleep to it (never spin: tdcqp_core.rtclock), take
+        the commands that came, step.  A tick whose command has not come by then is a deadline
+        miss.  Late ticks are stepped at once (sim time keeps up with the wall clock)."""
         prio = int(self.p["realtime.sched_fifo_priority"])
+        self.timer_slack_ns = set_timer_slack(1000)
         if prio > 0:
             self.sched_fifo = set_sched_fifo(prio)
-            self.get_logger().info(f"realtime clock thread: SCHED_FIFO {self.sched_fifo}")
+            dds = set_sched_fifo_threads(prio)      # the threads that hand the commands to the reader
+            self.get_logger().info(f"realtime clock thread: SCHED_FIFO {self.sched_fifo}; also {', '.join(dds) or 'no DDS thread'}")
         t_next = self._wall_start = time.monotonic()
-        with self._lock:
-            self._step_and_publish()
+        self._step_and_publish()
         while self.state == STATE_RUNNING and not self._clock_stop and self.context.ok():
             t_next += self.dt
-            wait_until(t_next)
-            with self._lock:
-                if self.gate.awaited is not None and self.gate.cmd_tick < self.gate.awaited:
-                    self.deadline_misses += 1
-                self._step_and_publish()
+            self._wake_late.append(wait_until(t_next))
+            self._take_commands()
+            if self.gate.awaited is not None and self.gate.cmd_tick < self.gate.awaited:
+                self.deadline_misses += 1
+            self._step_and_publish()
+
+    def _take_commands(self) -> None:
+        """Every command queued since the last tick, in arrival order (the last one wins)."""
+        for raw, info in take_all(self._cmd_sub):
+            self._on_cmd(raw, info.get("received_timestamp"))
 
     # --- stepping -----------------------------------------------------------
     def _step_and_publish(self) -> None:
@@ -329,9 +349,10 @@ class SimNode(Node):
             ts, f, w = out.imu
             self.gate.sent(rosio.tick_of(ts, self.dt))
             if not self.lockstep:
-                self._imu_sent_wall[self.gate.awaited] = time.perf_counter()
-                if len(self._imu_sent_wall) > 1000:     # unanswered samples: keep the newest
-                    self._imu_sent_wall.pop(next(iter(self._imu_sent_wall)))
+                # the clock of DDS's received timestamps (CLOCK_REALTIME), just before the publish
+                self._imu_sent_ns[self.gate.awaited] = time.time_ns()
+                if len(self._imu_sent_ns) > 1000:       # unanswered samples: keep the newest
+                    self._imu_sent_ns.pop(next(iter(self._imu_sent_ns)))
             if self.fault_imu_nan and in_windows(t, self.fault_imu_nan):
                 f = w = (math.nan,) * 3                # injected: a broken driver's sample, same stamp
                 self.faults_injected["imu_nan"] += 1
@@ -351,6 +372,8 @@ class SimNode(Node):
         if not self.lockstep and self._rt_thread.is_alive():
             self._clock_stop = True
             self._rt_thread.join(timeout=1.0)
+        if not self.lockstep:
+            self._cmd_node.destroy_node()
         super().destroy_node()
 
     @property
@@ -375,7 +398,10 @@ class SimNode(Node):
             self._cpu_end = time.process_time()
         cpu = ((self._cpu_end or time.process_time()) - self._cpu_start) if self._cpu_start is not None else 0.0
         t = self.k * self.dt
-        steps = np.asarray(self._step_wall[-20000:]) * 1e6
+        # while running, the recent samples only: this runs in the executor thread and holds
+        # the GIL the clock thread needs (100 000 samples into numpy: ~5 ms)
+        n = 2000 if self.state == STATE_RUNNING else 100000
+        steps = np.asarray(self._step_wall[-min(n, 20000):]) * 1e6
         return {
             "state": self.state, "sim_time": t, "wall_time": wall,
             "realtime_factor": t / wall if wall > 0 else 0.0,
@@ -389,7 +415,8 @@ class SimNode(Node):
             "faults_injected": dict(self.faults_injected),
             "step_us_p50": float(np.percentile(steps, 50)) if steps.size else 0.0,
             "sched_fifo": self.sched_fifo, "cpu_affinity": self.cpu_affinity, "cpu_s": cpu,
-            **({} if self.lockstep else latency_summary(self._latency[-100000:])),
+            **({} if self.lockstep else {**latency_summary(self._latency[-n:]),
+                                         **wake_summary(self._wake_late[-n:]), "timer_slack_ns": self.timer_slack_ns}),
             "published": dict(self.published),
         }
 
@@ -407,6 +434,13 @@ def latency_summary(latency_s) -> dict:
     return {"latency_us_p50": float(np.percentile(lat, 50)) if lat.size else float("nan"),
             "latency_us_p99": float(np.percentile(lat, 99)) if lat.size else float("nan"),
             "latency_samples": int(lat.size)}
+
+
+def wake_summary(late_s) -> dict:
+    """How late the realtime clock thread woke for its ticks (rtclock.wait_until), µs."""
+    late = np.asarray(late_s) * 1e6
+    return {"wake_late_us_p50": float(np.percentile(late, 50)) if late.size else float("nan"),
+            "wake_late_us_p99": float(np.percentile(late, 99)) if late.size else float("nan")}
 
 
 def main(args=None) -> int:

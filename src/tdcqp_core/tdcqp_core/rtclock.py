@@ -1,22 +1,49 @@
 """A realtime clock for Python threads: a precise wait and optional SCHED_FIFO (ROS-free).
 
-Measured on this 2-core machine kind (issue 12): an rclpy timer at 1 kHz left ~15 % of the
-ticks late (jitter and catch-up bursts); a thread that sleeps to ~0.3 ms before the tick and
-then yields until it is due, ~0.4 %.
+The wait sleeps to the deadline and never spins (issue 12): a thread that polls with
+`time.sleep(0)` keeps the GIL (CPython hands it over only when its holder blocks, or after
+the 5 ms switch interval), so the process's other threads starve, and under SCHED_FIFO it
+would starve the whole machine.  `time.sleep` is clock_nanosleep on CLOCK_MONOTONIC, whose
+wake-up the kernel may defer by the thread's timer slack (50 µs by default): `set_timer_slack`
+lowers it (SCHED_FIFO threads have none).  Measured on this 2-core VM, loaded by other jobs
+(load average ~4), wake-up after 1 ms sleeps, p50 / p99: default slack 97 / 952 µs, slack 1 µs
+45 / 192 µs, SCHED_FIFO 50 / 183 µs (the VM's timer floor, not the slack).
 """
 from __future__ import annotations
 
+import ctypes
 import os
 import time
 
+_PR_SET_TIMERSLACK, _PR_GET_TIMERSLACK = 29, 30
+_libc = None
 
-def wait_until(deadline: float, spin: float = 3e-4) -> None:
-    """Sleep until `spin` s before `deadline` (time.monotonic), then yield the GIL until it."""
+
+def _prctl(option: int, arg: int = 0) -> int:
+    global _libc
+    if _libc is None:
+        _libc = ctypes.CDLL(None, use_errno=True)
+    return _libc.prctl(option, ctypes.c_ulong(arg), ctypes.c_ulong(0), ctypes.c_ulong(0), ctypes.c_ulong(0))
+
+
+def set_timer_slack(ns: int = 1000) -> int:
+    """The calling thread's timer slack (prctl PR_SET_TIMERSLACK), ns; returns the slack in
+    effect afterwards (-1 where prctl is not available)."""
+    try:
+        _prctl(_PR_SET_TIMERSLACK, max(1, int(ns)))
+        return _prctl(_PR_GET_TIMERSLACK)
+    except (OSError, AttributeError):
+        return -1
+
+
+def wait_until(deadline: float) -> float:
+    """Sleep until `deadline` (time.monotonic), never spinning; returns how late it woke (s,
+    >= 0).  Call `set_timer_slack` once in the thread for a wake-up within a few µs of the
+    kernel's timer."""
     rest = deadline - time.monotonic()
-    if rest > spin:
-        time.sleep(rest - spin)
-    while time.monotonic() < deadline:
-        time.sleep(0)
+    if rest > 0.0:
+        time.sleep(rest)
+    return max(0.0, time.monotonic() - deadline)
 
 
 def set_cpu_affinity(cpu: int) -> str:
@@ -39,10 +66,34 @@ def set_cpu_affinity(cpu: int) -> str:
         return f"refused ({e})"
 
 
-def set_sched_fifo(priority: int) -> str:
-    """The calling thread under SCHED_FIFO at `priority`; what happened, for the metrics."""
+def set_sched_fifo(priority: int, tid: int = 0) -> str:
+    """Thread `tid` (0: the calling thread) under SCHED_FIFO at `priority`; what happened,
+    for the metrics.  Only for threads that block between their bursts of work: a SCHED_FIFO
+    thread that spins takes its core from everything else."""
     try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
         return f"priority {priority}"
     except (OSError, AttributeError) as e:
         return f"refused ({e})"
+
+
+def set_sched_fifo_threads(priority: int, prefixes=("dds.shm.",)) -> list[str]:
+    """Every thread of this process named one of `prefixes` and a number under
+    SCHED_FIFO at `priority` (Fast DDS's shared-memory receive threads, `dds.shm.PORT`,
+    which hand an arriving message to the reader: on a loaded machine they are the hop
+    the 1 kHz path waits for); the names of the threads moved."""
+    moved = []
+    try:
+        tids = os.listdir("/proc/self/task")
+    except OSError:
+        return moved
+    for tid in tids:
+        try:
+            with open(f"/proc/self/task/{tid}/comm") as f:
+                name = f.read().strip()
+        except OSError:
+            continue
+        port = next((name[len(p):] for p in prefixes if name.startswith(p)), "")
+        if port.isdigit() and set_sched_fifo(priority, int(tid)).startswith("priority"):
+            moved.append(name)
+    return moved

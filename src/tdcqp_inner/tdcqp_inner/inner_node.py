@@ -3,7 +3,8 @@
 Subscribes imu, mocap/pose, mpc/horizon; publishes rotor_speed_cmd, odometry
 (the estimate the NMPC starts from), inner/status (at status_rate) and /diagnostics.
 One tick per IMU sample (1 kHz, stamped by the simulator's clock): the law
-runs in the IMU callback, the command carries the IMU's stamp.
+runs in the IMU callback, the command carries the IMU's stamp and goes out first; what can
+wait (odometry, inner/status, the per-tick metrics, bookkeeping) comes after it (issue 12).
 
 The run's per-tick metrics (saturated ticks in metrics.window, input-bound violations,
 hover hold, horizon age and compute time percentiles) are counted here on every tick and
@@ -36,7 +37,7 @@ from sensor_msgs.msg import Imu
 from tdcqp_core import units
 from tdcqp_core.ros import cdr, diagnostics, rosio
 from tdcqp_core.metrics import percentiles
-from tdcqp_core.rtclock import set_cpu_affinity
+from tdcqp_core.rtclock import set_cpu_affinity, set_sched_fifo, set_sched_fifo_threads
 from tdcqp_core.lockstep import FusionDelay, InnerGate
 from tdcqp_core.time_windows import in_windows
 from tdcqp_core.ros.node_util import (WRITER_DEPTH, LiveParameters, RejectCounter, declare_spec,
@@ -60,6 +61,13 @@ class InnerNode(Node):
         self.p = node_p = node_values(values)
         self.fault_cmd_nan, self.fault_qp_fail = node_p["fault.cmd_nan"], node_p["fault.qp_fail"]
         self.cpu_affinity = set_cpu_affinity(node_p["cpu_affinity"])
+        self.sched_fifo = "off"
+        if node_p["realtime.sched_fifo_priority"] > 0:
+            # the thread building the node is the one that spins it (run_node) and runs the ticks
+            prio = node_p["realtime.sched_fifo_priority"]
+            self.sched_fifo = set_sched_fifo(prio)
+            dds = set_sched_fifo_threads(prio)
+            self.get_logger().info(f"ticks' thread: SCHED_FIFO {self.sched_fifo}; also {', '.join(dds) or 'no DDS thread'}")
         self.params = inner_params_from_dict(values)
         self.vehicle = load_vehicle(self.params.vehicle_file or None)
         self.loop = InnerLoop(self.vehicle, self.params)
@@ -212,12 +220,13 @@ class InnerNode(Node):
             if why is not None:
                 self.rejects.reject("imu", why)
                 return
-        f, w = np.array(f), np.array(w)
-        if not rosio.finite(f, w):
+        if not all(map(math.isfinite, f + w)):     # tuples of floats: cheaper than numpy at 1 kHz
             self.rejects.reject("imu", "non-finite sample f={}, w={}", f, w)
             if self._last_imu is None:
                 return
             f, w = self._last_imu  # hold the last good sample for this tick: the loop must still answer
+        else:
+            f, w = np.array(f), np.array(w)
         self._last_imu = (f, w)
         self._run(self.gate.admit(tick, (t, f, w), time.monotonic()))
 
@@ -233,13 +242,7 @@ class InnerNode(Node):
             self.loop.inject_qp_failure = inject = in_windows(t, self.fault_qp_fail)
             self.faults_injected["qp_fail"] += inject
         out = self.loop.step(t)
-        self._compute.append(time.perf_counter() - w0)
-        self._last_tick = tick
-        self.ticks += 1
-        self.qp_failures += out.qp_status == 3
-        self.hover_ticks += bool(out.holding_hover)
-        self._count_tick(t, out)
-
+        w1 = time.perf_counter()
         sec, nanosec = rosio.sec_nanosec(t)
         speeds = out.command_rad_s.tolist()
         if self.fault_cmd_nan and in_windows(t, self.fault_cmd_nan):
@@ -247,6 +250,13 @@ class InnerNode(Node):
             self.faults_injected["cmd_nan"] += 1
         self._cmd_msg = self._cmd_encoder.encode(sec, nanosec, speeds)
         self._publish(self.pub_cmd, "rotor_speed_cmd", self._cmd_msg)
+        # the command is out: what follows can wait
+        self._compute.append(w1 - w0)
+        self._last_tick = tick
+        self.ticks += 1
+        self.qp_failures += out.qp_status == 3
+        self.hover_ticks += bool(out.holding_hover)
+        self._count_tick(t, out)
         if self._odom_tick is None or tick // self.odom_every != self._odom_tick // self.odom_every:
             self._odom_tick = tick  # first tick of each odometry period
             e = self.loop.estimate()
@@ -306,7 +316,7 @@ class InnerNode(Node):
         c = np.asarray(self._compute[-20000:]) * 1e6
         return {"mode": self.params.inner_mode, "ticks": self.ticks, "qp_failures": self.qp_failures,
                 "published": dict(self.published),
-                "hover_ticks": self.hover_ticks, "cpu_affinity": self.cpu_affinity, "rejected": dict(self.rejects.counts),
+                "hover_ticks": self.hover_ticks, "cpu_affinity": self.cpu_affinity, "sched_fifo": self.sched_fifo, "rejected": dict(self.rejects.counts),
                 "graph": dict(self.graph.counts), "parameters": dict(self.live.counts),
                 "loop": dict(self.loop.counters), "estimator": dict(self.loop.estimator.counters),
                 "mocap_lost": self.loop.mocap_lost, "faults_injected": dict(self.faults_injected),

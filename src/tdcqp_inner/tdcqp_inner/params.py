@@ -124,6 +124,9 @@ SPEC = Spec([
           0.0, 1e3, lo_open=True),
     Field("cpu_affinity", "int", "pin every thread of this process to this CPU (os.sched_setaffinity; "
           "README \"Time\"; in one process the node built last decides; -1 = off)", "", -1, 1023),
+    Field("realtime.sched_fifo_priority", "int", "run the thread that runs the ticks (the executor's) and Fast "
+          "DDS's shared-memory receive threads under SCHED_FIFO at this priority (1-99; needs CAP_SYS_NICE or "
+          "root; in one process every node's callbacks share that thread; 0 = off, normal scheduling)", "", 0, 99),
     Field("publish_status", "bool", "inner/status at status_rate", live=True),
     Field("status_rate", "float", "rate of inner/status (the tick rate divided by a whole number; the run's "
           "per-tick metrics come from the loop's own counters, README \"Time\")", "Hz", 0.0, 1e5, lo_open=True),
@@ -140,7 +143,7 @@ SPEC = Spec([
 #: parameters of the node itself (not of InnerParams)
 NODE_NAMES = ("mocap_fusion_delay", "lockstep", "lockstep.horizon_gaps", "lockstep.nmpc_period",
               "lockstep.horizon_timeout", "horizon_max_lead", "horizon_max_age", "horizon_max_offset", "mocap_max_lead", "imu_max_jump",
-              "publish_status", "status_rate", "cpu_affinity", "metrics.window", "frame_id.world",
+              "publish_status", "status_rate", "cpu_affinity", "realtime.sched_fifo_priority", "metrics.window", "frame_id.world",
               "frame_id.body", "fault.cmd_nan", "fault.qp_fail")
 PARAMETER_NAMES = tuple(n for n in SPEC.names() if n not in NODE_NAMES)
 
