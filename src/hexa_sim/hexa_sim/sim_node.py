@@ -63,6 +63,10 @@ STATE_WAITING, STATE_RUNNING, STATE_FINISHED, STATE_CRASHED, STATE_FAILED = (
 EXIT_CODES = {STATE_FINISHED: 0, STATE_CRASHED: 1, STATE_FAILED: 3}
 
 
+#: s, sys.setswitchinterval of a realtime sim_node (tick 1 ms)
+SWITCH_INTERVAL = 2e-4
+
+
 def _qos(depth=10):
     return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 
@@ -141,6 +145,8 @@ class SimNode(Node):
         self._imu_sent_ns = {}                       # tick -> time.time_ns() its IMU sample went out (realtime)
         self._latency = []                           # s, IMU sample out -> its command received by DDS (realtime)
         self._wake_late = []                         # s, how late the clock thread woke for each tick (realtime)
+        self._imu_out = []                           # s, each tick's due time -> its IMU sample published (realtime)
+        self._tick_due = 0.0                         # time.monotonic() the current tick was due (realtime)
         self.sched_fifo = "off"
         self.timer_slack_ns = None
         self._last_imu_msg = None                    # the IMU message last sent, serialized (re-sent by the watchdog)
@@ -153,6 +159,10 @@ class SimNode(Node):
             # and catches up in bursts) and takes the commands; the executor thread keeps what
             # can wait (the start service, diagnostics)
             self._clock_stop = False
+            # a thread that wants the GIL waits this long before it asks the holder to drop it
+            # (CPython's default 5 ms): the clock thread must not wait 5 ms behind the executor's
+            # diagnostics
+            sys.setswitchinterval(SWITCH_INTERVAL)
             self._rt_thread = threading.Thread(target=self._realtime_loop, name="sim_clock", daemon=True)
             self._rt_start = self.create_timer(0.02, self._realtime_start, clock=steady)
         self.get_logger().info(
@@ -267,6 +277,12 @@ class SimNode(Node):
     def _realtime_start(self) -> None:
         if self.state == STATE_WAITING and self._may_start(time.monotonic()):
             self._rt_start.cancel()
+            prio = int(self.p["realtime.sched_fifo_priority"])
+            if prio > 0:
+                # this executor thread (it only blocks between short callbacks) one step below the
+                # clock thread: under normal scheduling, preempted while it holds the GIL, it would
+                # hold up the clock thread behind every other process on the machine
+                self.get_logger().info(f"executor thread: SCHED_FIFO {set_sched_fifo(max(1, prio - 1))}")
             self.state = STATE_RUNNING
             self._rt_thread.start()
 
@@ -280,11 +296,12 @@ class SimNode(Node):
             self.sched_fifo = set_sched_fifo(prio)
             dds = set_sched_fifo_threads(prio)      # the threads that hand the commands to the reader
             self.get_logger().info(f"realtime clock thread: SCHED_FIFO {self.sched_fifo}; also {', '.join(dds) or 'no DDS thread'}")
-        t_next = self._wall_start = time.monotonic()
+        t_next = self._wall_start = self._tick_due = time.monotonic()
         self._step_and_publish()
         while self.state == STATE_RUNNING and not self._clock_stop and self.context.ok():
             t_next += self.dt
             self._wake_late.append(wait_until(t_next))
+            self._tick_due = t_next
             self._take_commands()
             if self.gate.awaited is not None and self.gate.cmd_tick < self.gate.awaited:
                 self.deadline_misses += 1
@@ -319,7 +336,6 @@ class SimNode(Node):
 
     def _publish_outputs(self, out, imu_only: bool = False) -> None:
         self._last_outputs = out
-        t = self.k * self.dt
         if out is None:
             return
         if imu_only:
@@ -327,6 +343,17 @@ class SimNode(Node):
                 self.pub_imu.publish(self._last_imu_msg)
                 self.published["imu"] += 1
             return
+        self.gate.sent(None)
+        if self.lockstep:
+            self._publish_others(out)
+            self._publish_imu(out)    # last: the inner loop steps on it, the others are there by then
+        else:
+            self._publish_imu(out)    # first: the tick's deadline runs from here; the others can wait
+            self._imu_out.append(time.monotonic() - self._tick_due)
+            self._publish_others(out)
+
+    def _publish_others(self, out) -> None:
+        t = self.k * self.dt
         if self.k % self.clock_every == 0 or self.k == 1:   # tick 1: the start is seen at once
             self.pub_clock.publish(cdr.encode_clock(*rosio.sec_nanosec(t)))
             self.published["/clock"] += 1
@@ -344,22 +371,25 @@ class SimNode(Node):
             ts, p, q = out.mocap
             self.pub_mocap.publish(self._pose_encoder.encode(*rosio.sec_nanosec(ts), *rosio.pose_fields(p, q)))
             self.published["mocap/pose"] += 1
-        self.gate.sent(None)
-        if out.imu is not None:  # last: the inner loop steps on it
-            ts, f, w = out.imu
-            self.gate.sent(rosio.tick_of(ts, self.dt))
-            if not self.lockstep:
-                # the clock of DDS's received timestamps (CLOCK_REALTIME), just before the publish
-                self._imu_sent_ns[self.gate.awaited] = time.time_ns()
-                if len(self._imu_sent_ns) > 1000:       # unanswered samples: keep the newest
-                    self._imu_sent_ns.pop(next(iter(self._imu_sent_ns)))
-            if self.fault_imu_nan and in_windows(t, self.fault_imu_nan):
-                f = w = (math.nan,) * 3                # injected: a broken driver's sample, same stamp
-                self.faults_injected["imu_nan"] += 1
-            sec, nanosec = rosio.sec_nanosec(ts)
-            self._last_imu_msg = self._imu_encoder.encode(sec, nanosec, (0.0, 0.0, 0.0, 1.0), w, f)
-            self.pub_imu.publish(self._last_imu_msg)
-            self.published["imu"] += 1
+
+    def _publish_imu(self, out) -> None:
+        if out.imu is None:
+            return
+        t = self.k * self.dt
+        ts, f, w = out.imu
+        self.gate.sent(rosio.tick_of(ts, self.dt))
+        if self.fault_imu_nan and in_windows(t, self.fault_imu_nan):
+            f = w = (math.nan,) * 3                # injected: a broken driver's sample, same stamp
+            self.faults_injected["imu_nan"] += 1
+        sec, nanosec = rosio.sec_nanosec(ts)
+        self._last_imu_msg = self._imu_encoder.encode(sec, nanosec, (0.0, 0.0, 0.0, 1.0), w, f)
+        if not self.lockstep:
+            # the clock of DDS's received timestamps (CLOCK_REALTIME), just before the publish
+            self._imu_sent_ns[self.gate.awaited] = time.time_ns()
+            if len(self._imu_sent_ns) > 1000:       # unanswered samples: keep the newest
+                self._imu_sent_ns.pop(next(iter(self._imu_sent_ns)))
+        self.pub_imu.publish(self._last_imu_msg)
+        self.published["imu"] += 1
 
     def _fail(self, why: str) -> None:
         self.state = STATE_FAILED
@@ -388,7 +418,9 @@ class SimNode(Node):
         line = (f"{s['state']} at t={s['sim_time']:.3f} s: {s['ticks']} ticks in {s['wall_time']:.1f} s wall "
                 f"({s['realtime_factor']:.2f}x real time), {s['deadline_misses']} deadline misses, "
                 + ("" if self.lockstep else f"latency imu->cmd p50 {s['latency_us_p50']:.0f} / p99 "
-                                            f"{s['latency_us_p99']:.0f} us, ") +
+                                            f"{s['latency_us_p99']:.0f} us, woke after the tick's due time p50 "
+                                            f"{s['wake_late_us_p50']:.0f} / p99 {s['wake_late_us_p99']:.0f} us, "
+                                            f"IMU out p50 {s['imu_out_us_p50']:.0f} / p99 {s['imu_out_us_p99']:.0f} us, ") +
                 f"rejected {sum(s['rejected'].values())}, published {s['published']}")
         return line + (f"; CRASH {s['crash_reason']}" if s["crashed"] else "")
 
@@ -416,7 +448,8 @@ class SimNode(Node):
             "step_us_p50": float(np.percentile(steps, 50)) if steps.size else 0.0,
             "sched_fifo": self.sched_fifo, "cpu_affinity": self.cpu_affinity, "cpu_s": cpu,
             **({} if self.lockstep else {**latency_summary(self._latency[-n:]),
-                                         **wake_summary(self._wake_late[-n:]), "timer_slack_ns": self.timer_slack_ns}),
+                                         **wake_summary(self._wake_late[-n:], self._imu_out[-n:]),
+                                         "timer_slack_ns": self.timer_slack_ns}),
             "published": dict(self.published),
         }
 
@@ -436,11 +469,15 @@ def latency_summary(latency_s) -> dict:
             "latency_samples": int(lat.size)}
 
 
-def wake_summary(late_s) -> dict:
-    """How late the realtime clock thread woke for its ticks (rtclock.wait_until), µs."""
-    late = np.asarray(late_s) * 1e6
-    return {"wake_late_us_p50": float(np.percentile(late, 50)) if late.size else float("nan"),
-            "wake_late_us_p99": float(np.percentile(late, 99)) if late.size else float("nan")}
+def wake_summary(late_s, imu_out_s) -> dict:
+    """How late the realtime clock thread woke for its ticks (rtclock.wait_until) and when
+    the tick's IMU sample went out, from the tick's due time, µs."""
+    out = {}
+    for key, x in (("wake_late_us", late_s), ("imu_out_us", imu_out_s)):
+        x = np.asarray(x) * 1e6
+        out.update({f"{key}_p50": float(np.percentile(x, 50)) if x.size else float("nan"),
+                    f"{key}_p99": float(np.percentile(x, 99)) if x.size else float("nan")})
+    return out
 
 
 def main(args=None) -> int:

@@ -9,7 +9,10 @@ no deserialisation) through rmw_fastrtps, with the executor the nodes use:
   needs at least: the IMU sample out, the command back);
 - realtime: the pinger ticks at 1 kHz from its own thread (tdcqp_core.rtclock, as sim_node's
   realtime clock); a tick is late when its pong has not come by the next tick; latency
-  ping -> pong, CPU of both processes.
+  ping -> pong, CPU of both processes.  With SCHED_FIFO, as the graph runs with
+  `realtime.sched_fifo_priority` on sim_node and inner_node: the pinger's clock thread, its
+  executor thread (one below), the echo's thread and both processes' Fast DDS shared-memory
+  receive threads.
 """
 from __future__ import annotations
 
@@ -111,9 +114,9 @@ def _lockstep(ex, pinger, seconds: float) -> float:
     return rate
 
 
-def _realtime(ex, pinger, seconds: float, sched_fifo: int = 0) -> dict:
+def _realtime(ex, pinger, seconds: float, sched_fifo: int = 0, echo_pid: int | None = None) -> dict:
     """Ticks at 1 kHz from a thread; late = pong of tick k not in by tick k + 1."""
-    from tdcqp_core.rtclock import set_sched_fifo, wait_until
+    from tdcqp_core.rtclock import set_sched_fifo, set_sched_fifo_threads, set_timer_slack, wait_until
     pinger.lockstep = False
     pinger.sent, pinger.answered = {}, {}
     n = int(seconds * 1000)
@@ -122,6 +125,7 @@ def _realtime(ex, pinger, seconds: float, sched_fifo: int = 0) -> dict:
     status = {}
 
     def clock():
+        set_timer_slack(1000)
         if sched_fifo:
             status["sched_fifo"] = set_sched_fifo(sched_fifo)
         t = time.monotonic() + 0.01
@@ -133,12 +137,20 @@ def _realtime(ex, pinger, seconds: float, sched_fifo: int = 0) -> dict:
             t += 1e-3
         done.set()
 
+    if sched_fifo:
+        set_sched_fifo(max(1, sched_fifo - 1))      # this (executor) thread: it takes the pongs
+        set_sched_fifo_threads(sched_fifo)
+        if echo_pid is not None:                    # the echo's thread and its DDS receive threads
+            status["echo_sched_fifo"] = set_sched_fifo(sched_fifo, echo_pid)
+            set_sched_fifo_threads(sched_fifo, pid=echo_pid)
     th = threading.Thread(target=clock, daemon=True)
     th.start()
     while not done.is_set():
         ex.spin_once(timeout_sec=0.05)
     _spin_until(ex, lambda: False, 0.2)
     th.join()
+    if sched_fifo:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     late = 0
     lat = []
     for k in range(1, n):
@@ -185,7 +197,7 @@ def bench_floor(seconds: float = 3.0, log=print) -> dict:
             out["lockstep_processes_round_trips_per_s"] = _lockstep(ex, pinger, seconds)
             for key, prio in (("realtime_processes", 0), ("realtime_processes_sched_fifo", 50)):
                 c0, w0, own0 = process_cpu_seconds(proc.pid), time.monotonic(), time.process_time()
-                r = _realtime(ex, pinger, seconds, prio)
+                r = _realtime(ex, pinger, seconds, prio, proc.pid)
                 wall = time.monotonic() - w0
                 c1 = process_cpu_seconds(proc.pid)
                 if c0 is not None and c1 is not None:

@@ -77,19 +77,19 @@ def set_sched_fifo(priority: int, tid: int = 0) -> str:
         return f"refused ({e})"
 
 
-def set_sched_fifo_threads(priority: int, prefixes=("dds.shm.",)) -> list[str]:
-    """Every thread of this process named one of `prefixes` and a number under
+def set_sched_fifo_threads(priority: int, prefixes=("dds.shm.",), pid: int | str = "self") -> list[str]:
+    """Every thread of process `pid` (this one by default) named one of `prefixes` and a number under
     SCHED_FIFO at `priority` (Fast DDS's shared-memory receive threads, `dds.shm.PORT`,
     which hand an arriving message to the reader: on a loaded machine they are the hop
     the 1 kHz path waits for); the names of the threads moved."""
     moved = []
     try:
-        tids = os.listdir("/proc/self/task")
+        tids = os.listdir(f"/proc/{pid}/task")
     except OSError:
         return moved
     for tid in tids:
         try:
-            with open(f"/proc/self/task/{tid}/comm") as f:
+            with open(f"/proc/{pid}/task/{tid}/comm") as f:
                 name = f.read().strip()
         except OSError:
             continue
