@@ -115,8 +115,13 @@ def test_a_realtime_run_ends_with_one_line_of_late_ticks_latency_and_cpu():
 
 def test_sim_node_realtime_clock_thread_runs_the_ticks_and_exits(tmp_path):
     """clock_mode realtime: the clock thread steps 300 ticks at 1 kHz of wall time (the count
-    is what is checked, never the timing), the executor thread takes the commands."""
+    is what is checked, never the timing) and takes the commands itself, from a subscription
+    no executor spins: their latency (the DDS received timestamp against the IMU sample's
+    publish) is measured, so they got there."""
     code, lines, answered = _fly(tmp_path, 0.0, ["clock_mode:=realtime"])
     assert code == 0, lines
     assert "finished at t=0.300 s: 300 ticks" in lines[-1] and "latency imu->cmd p50" in lines[-1], lines[-1]
     assert len(answered) > 0         # realtime does not wait for them: how many got here depends on the load
+    latency = lines[-1].split("latency imu->cmd p50 ")[1].split(" us")[0]
+    assert "nan" not in latency, lines[-1]
+    assert "woke after the tick's due time p50" in lines[-1] and "IMU out p50" in lines[-1], lines[-1]

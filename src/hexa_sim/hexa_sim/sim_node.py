@@ -176,7 +176,6 @@ class SimNode(Node):
         except ValueError as e:
             self.rejects.reject("rotor_speed_cmd", f"malformed message: {e}")
             return
-        speeds = np.asarray(speeds, dtype=float)
         stamp = sec + nanosec * 1e-9
         why = self._cmd_guard.check(stamp, self.k * self.dt)
         if why is not None:
@@ -193,12 +192,13 @@ class SimNode(Node):
         self._apply_cmd(tick, speeds)
         self._lockstep_advance()
 
-    def _apply_cmd(self, tick: int, speeds: np.ndarray) -> None:
-        if speeds.shape != (self.n_rotors,) or not np.all(np.isfinite(speeds)) or np.any(speeds < 0.0):
+    def _apply_cmd(self, tick: int, speeds: tuple) -> None:
+        # plain floats: numpy's checks cost more than the whole test on six numbers (NaN fails 0 <= s)
+        if len(speeds) != self.n_rotors or not all(0.0 <= s < math.inf for s in speeds):
             # the motors keep their last valid command; in lockstep the tick still counts as answered
             self.rejects.reject("rotor_speed_cmd", "need {} finite non-negative speeds, got {}", self.n_rotors, speeds)
         else:
-            self.cmd = speeds
+            self.cmd = np.array(speeds, dtype=float)
         self.gate.on_command(tick)
 
     def _on_horizon(self, msg: MpcHorizon) -> None:

@@ -1,0 +1,70 @@
+"""tdcqp_core.rtclock: the realtime clock's wait (issue 12).  Nothing here checks a timing
+against a budget (the machine may be loaded): what is checked is that the wait sleeps, never
+spins, and what the scheduling helpers report."""
+import os
+import threading
+import time
+
+from tdcqp_core.rtclock import set_sched_fifo, set_sched_fifo_threads, set_timer_slack, wait_until
+
+
+def test_wait_until_sleeps_once_to_the_deadline_and_never_polls(monkeypatch):
+    """One sleep per wait, for the whole rest (a wait that slept to 0.3 ms before the deadline
+    and then polled with sleep(0) kept the GIL from the process's other threads, and under
+    SCHED_FIFO would keep a core from every other process); never early."""
+    import tdcqp_core.rtclock as rtclock
+    calls = []
+    real_sleep = time.sleep
+
+    def sleep(s):
+        calls.append(s)
+        real_sleep(s)
+
+    monkeypatch.setattr(rtclock.time, "sleep", sleep)
+    set_timer_slack(1000)
+    t = time.monotonic()
+    for i in range(20):
+        t += 2e-3
+        n = len(calls)
+        late = wait_until(t)
+        assert time.monotonic() >= t and late >= 0.0
+        assert len(calls) - n <= 1, calls[n:]
+        assert all(s > 0.0 for s in calls[n:]), calls[n:]
+
+
+def test_wait_until_a_past_deadline_returns_at_once_with_its_lateness():
+    late = wait_until(time.monotonic() - 0.01)
+    assert 0.01 <= late < 1.0
+
+
+def test_timer_slack_is_set_for_the_calling_thread():
+    got = {}
+
+    def worker():
+        got["slack"] = set_timer_slack(1000)
+
+    th = threading.Thread(target=worker)
+    th.start()
+    th.join()
+    assert got["slack"] in (1000, -1)     # -1: no prctl on this system
+
+
+def test_sched_fifo_refused_or_granted_is_reported():
+    """SCHED_FIFO needs CAP_SYS_NICE: either way the helper says what happened; a thread it
+    moved is put back to normal scheduling (never leave a test process under SCHED_FIFO)."""
+    out = {}
+
+    def worker():
+        out["fifo"] = set_sched_fifo(1)
+        out["policy"] = os.sched_getscheduler(0)
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+
+    th = threading.Thread(target=worker)
+    th.start()
+    th.join()
+    assert out["fifo"] == "priority 1" and out["policy"] == os.SCHED_FIFO or out["fifo"].startswith("refused")
+
+
+def test_sched_fifo_threads_moves_only_the_named_threads():
+    assert set_sched_fifo_threads(1, prefixes=("no-such-thread.",)) == []
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER
