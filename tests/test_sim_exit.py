@@ -72,7 +72,8 @@ def test_sim_node_exits_0_when_the_run_finished(tmp_path):
     assert code == 0, lines
     assert "finished at t=0.300 s" in lines[-1], lines[-1]
     assert "300 ticks" in lines[-1], lines[-1]
-    assert len(answered) == 300
+    # every tick answered once (a loaded machine may make the watchdog re-send a tick: answered again)
+    assert len(set(answered)) == 300, len(answered)
 
 
 def test_sim_node_exits_1_when_the_vehicle_crashed(tmp_path):
