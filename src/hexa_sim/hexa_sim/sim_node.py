@@ -30,9 +30,8 @@ import sys
 import threading
 import time
 
-import rclpy
-
 import numpy as np
+import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
@@ -103,10 +102,13 @@ class SimNode(Node):
             # realtime: the clock thread takes the commands itself, just before each step
             # (rclpy's executor thread would have to win the GIL from it every tick, and
             # CPython hands the GIL over only when its holder blocks, or after 5 ms)
+            # (no global arguments: a launch file's `-r __node:=sim_node` would give it this node's
+            # name; the topic is this node's, namespace and remapping resolved)
             self._cmd_node = rclpy.create_node("sim_node_clock", namespace=self.get_namespace(),
-                                               context=self.context, start_parameter_services=False)
-            self._cmd_sub = self._cmd_node.create_subscription(RotorSpeeds, "rotor_speed_cmd", lambda raw: None,
-                                                               _qos(), raw=True)
+                                               context=self.context, start_parameter_services=False,
+                                               use_global_arguments=False)
+            self._cmd_sub = self._cmd_node.create_subscription(
+                RotorSpeeds, self.resolve_topic_name("rotor_speed_cmd"), lambda raw: None, _qos(), raw=True)
         self._imu_encoder = cdr.ImuEncoder(node_p["frame_id.imu"],
                                            orientation_covariance=[-1.0] + [0.0] * 8)  # no orientation (REP 145)
         self._pose_encoder = cdr.PoseStampedEncoder(node_p["frame_id.world"])
