@@ -57,12 +57,14 @@ def test_sched_fifo_refused_or_granted_is_reported():
     def worker():
         out["fifo"] = set_sched_fifo(1)
         out["policy"] = os.sched_getscheduler(0)
-        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        out["off"] = set_sched_fifo(0)
+        out["policy_after"] = os.sched_getscheduler(0)
 
     th = threading.Thread(target=worker)
     th.start()
     th.join()
     assert out["fifo"] == "priority 1" and out["policy"] == os.SCHED_FIFO or out["fifo"].startswith("refused")
+    assert out["off"] == "off" and out["policy_after"] == os.SCHED_OTHER
 
 
 def test_sched_fifo_threads_moves_only_the_named_threads():

@@ -149,8 +149,9 @@ def _realtime(ex, pinger, seconds: float, sched_fifo: int = 0, echo_pid: int | N
         ex.spin_once(timeout_sec=0.05)
     _spin_until(ex, lambda: False, 0.2)
     th.join()
-    if sched_fifo:
-        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    if sched_fifo:                                  # this process's threads back to normal scheduling
+        set_sched_fifo(0)
+        set_sched_fifo_threads(0)
     late = 0
     lat = []
     for k in range(1, n):

@@ -67,10 +67,13 @@ def set_cpu_affinity(cpu: int) -> str:
 
 
 def set_sched_fifo(priority: int, tid: int = 0) -> str:
-    """Thread `tid` (0: the calling thread) under SCHED_FIFO at `priority`; what happened,
-    for the metrics.  Only for threads that block between their bursts of work: a SCHED_FIFO
-    thread that spins takes its core from everything else."""
+    """Thread `tid` (0: the calling thread) under SCHED_FIFO at `priority` (0: back to normal
+    scheduling, "off"); what happened, for the metrics.  Only for threads that block between
+    their bursts of work: a SCHED_FIFO thread that spins takes its core from everything else."""
     try:
+        if priority <= 0:
+            os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+            return "off"
         os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
         return f"priority {priority}"
     except (OSError, AttributeError) as e:
@@ -94,6 +97,6 @@ def set_sched_fifo_threads(priority: int, prefixes=("dds.shm.",), pid: int | str
         except OSError:
             continue
         port = next((name[len(p):] for p in prefixes if name.startswith(p)), "")
-        if port.isdigit() and set_sched_fifo(priority, int(tid)).startswith("priority"):
+        if port.isdigit() and not set_sched_fifo(priority, int(tid)).startswith("refused"):
             moved.append(name)
     return moved
