@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 
+from tdcqp_core import quaternion as quat
 from tdcqp_core.vehicle import load_vehicle
 from hexa_sim.params import default_sim_params
 from hexa_sim.sim import HexaSim
@@ -61,7 +62,7 @@ def test_rotor_drag_opposes_the_air_velocity_and_is_linear_in_it(direction):
     for speed in (0.5, 1.0, 2.0):
         sim._qvel[:3] = speed * d
         F, tau = sim.rotor_drag_body()
-        forces.append(F.sum(axis=0))
+        forces.append(F)
     f1 = forces[1]
     assert f1 @ d < 0.0                                              # opposes the motion
     h = f1 - (f1 @ d) * d
@@ -76,13 +77,36 @@ def test_rotor_drag_on_the_air_velocity_and_from_rotation():
     k = 3e-4
     sim = _hovering(_params(aero={"rotor_drag_coefficient": k}, wind={"velocity": (1.0, 0.0, 0.0)}))
     F, _ = sim.rotor_drag_body()
-    assert F.sum(axis=0)[0] > 0.0                    # still vehicle in a wind: pushed downwind
+    assert F[0] > 0.0                    # still vehicle in a wind: pushed downwind
     sim = _hovering(_params(aero={"rotor_drag_coefficient": k}))
     sim._qvel[5] = 2.0                               # yaw rate: every hub moves sideways
     F, tau = sim.rotor_drag_body()
-    assert np.linalg.norm(F.sum(axis=0)) < 1e-9      # symmetric: no net force
+    assert np.linalg.norm(F) < 1e-9      # symmetric: no net force
     assert tau[2] < 0.0                              # but a torque against the rotation
 
+
+
+def test_rotor_drag_wrench_equals_the_sum_over_rotors():
+    """The one-product form in HexaSim against the per-rotor sum it stands for:
+    F_i = -k w_i P_i v_i, v_i = R^T (v - v_wind) + omega x h_i, tau = sum_i c_i x F_i."""
+    k = 3e-4
+    sim = _hovering(_params(aero={"rotor_drag_coefficient": k}, wind={"velocity": (0.4, -0.2, 0.1)}))
+    rng = np.random.default_rng(3)
+    vt = sim.vehicle_true
+    hubs_com, axes = vt.rotor_positions(), vt.thrust_axes()
+    hubs = hubs_com + vt.com_offset
+    for _ in range(5):
+        sim._qvel[:] = rng.normal(size=6)
+        q = rng.normal(size=4)
+        sim._qpos[3:] = q / np.linalg.norm(q)
+        sim.w[:] = rng.uniform(300.0, 900.0, size=sim.n_rotors)
+        R = quat.to_rotation_matrix(sim._qpos[3:])
+        v_i = (R.T @ (sim._qvel[:3] - sim.wind.wind_velocity()))[None, :] + np.cross(sim._qvel[3:], hubs)
+        v_i -= np.sum(v_i * axes, axis=1)[:, None] * axes
+        F_i = -k * sim.w[:, None] * v_i
+        F, tau = sim.rotor_drag_body()
+        assert F == pytest.approx(F_i.sum(axis=0), rel=1e-12, abs=1e-15)
+        assert tau == pytest.approx(np.cross(hubs_com, F_i).sum(axis=0), rel=1e-12, abs=1e-15)
 
 def test_rotor_drag_slows_a_drifting_vehicle():
     p = _params(aero={"rotor_drag_coefficient": 3e-4})

@@ -77,6 +77,20 @@ class SimOutputs:
         return f"SimOutputs(time={self.time:.3f}, has={have}, crashed={self.crashed})"
 
 
+
+def _rotor_drag_maps(hubs: np.ndarray, hubs_about_com: np.ndarray, axes: np.ndarray) -> np.ndarray:
+    """Per rotor i the 6 x 6 map of [u; omega] (u = R^T v_air, body frame) to its drag wrench
+    over -k w_i: the in-plane air velocity P_i (u - [h_i]x omega), P_i = I - z_i z_i^T, and its
+    torque arm [c_i]x; flattened to (n, 36) so that sum_i w_i T_i is one product per tick
+    (np.cross on the (n, 3) hubs cost ~2/3 of a realistic step: issue 12)."""
+    maps = []
+    for h, c, z in zip(hubs, hubs_about_com, axes):
+        P = np.eye(3) - np.outer(z, z)
+        PH = -P @ quat.skew(h)
+        C = quat.skew(c)
+        maps.append(np.block([[P, PH], [C @ P, C @ PH]]).reshape(36))
+    return np.array(maps)
+
 class HexaSim:
     """MuJoCo hexarotor with motors, sensors, payloads, wind and crash detection (no ROS)."""
 
@@ -141,9 +155,8 @@ class HexaSim:
         self._sag_per_s = esc.battery_sag_per_minute / 60.0
         self._w_max_now = self.speed_max
         self._rotor_drag = self.params.aero.rotor_drag_coefficient
-        self._hub = vt.rotor_positions() + vt.com_offset      # hubs, geometric frame (origin = qvel point)
-        self._hub_com = vt.rotor_positions()                  # hubs about the CoM (torque arm)
-        self._axes = vt.thrust_axes()
+        self._drag_maps = _rotor_drag_maps(vt.rotor_positions() + vt.com_offset, vt.rotor_positions(),
+                                           vt.thrust_axes())
         self.reset()
 
     # ------------------------------------------------------------------ setup
@@ -299,24 +312,24 @@ class HexaSim:
             out.crashed = True
         return out
 
-    def rotor_drag_body(self) -> tuple[np.ndarray, np.ndarray]:
-        """Rotor drag now: per-rotor forces (n, 3) at the hubs and the total torque about the CoM,
-        body frame.  F_i = -k w_i (v_i - (v_i . z_i) z_i), v_i = R^T (v - v_wind) + omega x p_i."""
-        q = self._qpos[3:]
-        R = quat.to_rotation_matrix(q)
+    def rotor_drag_body(self, R: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Rotor drag now: total force and torque about the CoM, body frame, of the per-rotor
+        F_i = -k w_i (v_i - (v_i . z_i) z_i), v_i = R^T (v - v_wind) + omega x p_i, as one
+        linear map of [R^T v_air; omega] weighted by the rotor speeds (`_rotor_drag_maps`)."""
+        if R is None:
+            R = quat.to_rotation_matrix(self._qpos[3:])
         v_air = self._qvel[:3] - self.wind.wind_velocity()
-        v_i = (R.T @ v_air)[None, :] + np.cross(self._qvel[3:], self._hub)
-        v_i -= np.sum(v_i * self._axes, axis=1)[:, None] * self._axes
-        F = -self._rotor_drag * self.w[:, None] * v_i
-        return F, np.cross(self._hub_com, F).sum(axis=0)
+        K = (self.w @ self._drag_maps).reshape(6, 6)
+        wrench = -self._rotor_drag * (K[:, :3] @ (R.T @ v_air) + K[:, 3:] @ self._qvel[3:])
+        return wrench[:3], wrench[3:]
 
     def _apply_rotor_drag(self) -> None:
         """Adds the rotor drag (world frame) to the body's applied force (after the wind wrote it)."""
         if not self.wind.active:
             self._xfrc[:] = 0.0
-        F, tau = self.rotor_drag_body()
         R = quat.to_rotation_matrix(self._qpos[3:])
-        self._xfrc[:3] += R @ F.sum(axis=0)
+        F, tau = self.rotor_drag_body(R)
+        self._xfrc[:3] += R @ F
         self._xfrc[3:] += R @ tau
 
     def _sample_state(self, k1: int, out: SimOutputs) -> SimOutputs:
