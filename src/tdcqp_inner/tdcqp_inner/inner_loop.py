@@ -262,7 +262,15 @@ class InnerLoop:
         qp_status, qp_it, dual, polished, method = laws.QP_NOT_USED, 0, 0.0, False, ""
         mode = self.mode
         if mode == "tdcqp":
-            ul, qp_status, qp_it, dual, polished, method = self._tdcqp(R, x2dot0, nu, u0a, u0, msgs)
+            if self.inject_qp_failure:
+                r = self._qp_failure_injected()
+            else:
+                r = self._tick_qp(R, x2dot0, nu, u0)
+            ul, qp_status, qp_it, dual, polished, method, qmsg = r
+            if qp_status != laws.QP_SOLVED or not polished:
+                ul, method = self._qp_not_solved(R, x2dot0, nu, u0a, r, msgs)
+            path = "qp_path_" + (method or "none").replace("+", "_")     # which QP path answered (issue 14)
+            self.counters[path] = self.counters.get(path, 0) + 1
             u = np.array(ul)
         else:
             if mode == "tdc":
@@ -378,16 +386,16 @@ class InnerLoop:
         self._last_ref = (p_r, q_r, v_r, w_r, u_r, acc)
         return p_r, q_r, v_r, w_r, u_r, acc, holding
 
-    def _tdcqp(self, R, x2dot0, nu, u0a, u0, msgs: list) -> tuple:
-        """TDC-QP (14)-(18), and TDC (11) with the same G~ (7) clipped to the box (17) when the QP
-        answer is not usable (module docstring): (u list, qp_status, iterations, dual residual,
-        polished, method)."""
-        if self.inject_qp_failure:
-            ul, qp_status, qp_it, dual, polished, method, qmsg = (
-                None, laws.QP_FAILED, 0, 0.0, False, "", "QP failure injected (fault qp_fail)")
-            self.counters["qp_failures_injected"] += 1
-        else:
-            ul, qp_status, qp_it, dual, polished, method, qmsg = self._tick_qp(R, x2dot0, nu, u0)
+    def _qp_failure_injected(self) -> tuple:
+        """The TDC-QP tick's answer when the qp_fail fault injects a failure (counted)."""
+        self.counters["qp_failures_injected"] += 1
+        return None, laws.QP_FAILED, 0, 0.0, False, "", "QP failure injected (fault qp_fail)"
+
+    def _qp_not_solved(self, R, x2dot0, nu, u0a, r: tuple, msgs: list) -> tuple:
+        """A TDC-QP (14)-(18) answer r that is not solved or not polished: counted and said; if
+        neither, TDC (11) with the same G~ (7) clipped to the box (17) instead (module
+        docstring).  Returns (u list, method)."""
+        ul, qp_status, _, _, polished, method, qmsg = r
         if qp_status != laws.QP_SOLVED:
             msgs.append(qmsg)
             self.counters["qp_max_iter" if qp_status == laws.QP_MAX_ITER else "qp_failed"] += 1
@@ -398,10 +406,7 @@ class InnerLoop:
             method = "fallback_tdc"
             self.counters["qp_fallbacks"] += 1
             msgs.append("QP answer not usable: TDC (11) clipped to [u_min, u_max] applied")
-        path = "qp_path_" + (method or "none").replace("+", "_")     # which QP path answered (issue 14)
-        self.counters[path] = self.counters.get(path, 0) + 1
-        return ul, qp_status, qp_it, dual, polished, method
-
+        return ul, method
 
     # ------------------------------------------------------------------ failsafe
     def _start_brake(self, t: float, est, x2dot0, why: str = "") -> failsafe.BrakePlan:
