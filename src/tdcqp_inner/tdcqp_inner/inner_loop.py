@@ -269,7 +269,9 @@ class InnerLoop:
             ul, qp_status, qp_it, dual, polished, method, qmsg = r
             if qp_status != laws.QP_SOLVED or not polished:
                 ul, method = self._qp_not_solved(R, x2dot0, nu, u0a, r, msgs)
-            path = "qp_path_" + (method or "none").replace("+", "_")     # which QP path answered (issue 14)
+            path = _QP_PATHS.get(method)            # which QP path answered (issue 14)
+            if path is None:
+                path = _QP_PATHS[method] = "qp_path_" + (method or "none").replace("+", "_")
             self.counters[path] = self.counters.get(path, 0) + 1
             u = np.array(ul)
         else:
@@ -490,6 +492,10 @@ class InnerLoop:
             for name in self._LIVE_ATTRS:
                 setattr(self, name, getattr(fresh, name))
         return fresh
+
+
+#: counter name of each QP method ('' none, 'proxqp+polish' -> qp_path_proxqp_polish), made once
+_QP_PATHS: dict = {}
 
 
 def _clip(u: list, u_min: float, u_max: float) -> list:
