@@ -27,6 +27,11 @@ nmpc_node:
     solver.converged_max_iter: 200
     solver.converged_tol: 1.0e-8
     solver.max_failures: 5                         # consecutive failures before the warm start is reset to hover
+    # --- rejoin: far from the reference (after the inner loop's failsafe), a reference back onto it
+    rejoin.distance: 0.5                           # m; the estimate further than this from the reference starts one (0: off)
+    rejoin.accel: 2.5                              # m/s^2, bound of the acceleration it adds to the trajectory's
+    rejoin.time_min: 2.0                           # s, shortest rejoin
+    rejoin.time_max: 10.0                          # s, longest
     # --- generated code -------------------------------------------------------
     codegen.enabled: true                          # compile the QP-data function to C (else casadi's VM)
     codegen.cache_dir: ""                          # "" = $TDCQP_CACHE_DIR or ~/.cache/tdcqp/nmpc

@@ -157,7 +157,12 @@ class NmpcNode(Node):
         if self._stalled:
             self._stalled = False
             self.get_logger().warning(f"fault.stall over: solving again at t = {t:.3f} s")
+        rejoins = self.nmpc.rejoins
         h = self.nmpc.solve(t, x)
+        if self.nmpc.rejoins != rejoins:
+            r = self.nmpc.rejoin
+            self.get_logger().warning(f"rejoin: the estimate is {r.offset:.2f} m from the reference at t = {t:.3f} s: "
+                                      f"a reference back onto it in {r.T:.2f} s (adds <= {r.max_added_accel:.2f} m/s^2)")
         self._last_solved_tick = tick
         self.solves += 1
         self.solve_times.append(h.solve_time)
@@ -181,7 +186,7 @@ class NmpcNode(Node):
 
     def summary(self) -> dict:
         s = np.asarray(self.solve_times[-20000:]) * 1e3
-        return {"solves": self.solves, "failed": self.failed, "rejected": dict(self.rejects.counts),
+        return {"solves": self.solves, "failed": self.failed, "rejoins": self.nmpc.rejoins, "rejected": dict(self.rejects.counts),
                 "graph": dict(self.graph.counts), "parameters": dict(self.live.counts),
                 "published": dict(self.published), "faults_injected": dict(self.faults_injected),
                 "cpu_affinity": self.cpu_affinity,

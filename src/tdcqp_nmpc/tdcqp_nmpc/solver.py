@@ -42,6 +42,7 @@ from tdcqp_core.trajectories import DesiredState, hover_trajectory
 from tdcqp_core.vehicle import Vehicle
 from tdcqp_nmpc.ocp import NR, Ocp
 from tdcqp_nmpc.params import NmpcParams
+from tdcqp_nmpc.rejoin import Rejoin, RejoinLimits
 
 CODE_VERSION = "tdcqp_nmpc-qp-1"
 
@@ -309,6 +310,10 @@ class Nmpc:
             self._nlp, self._wx, self._wu, self._lbw, self._ubw = build_nlp(ocp, params)
             self._lam_g = None
         self.trajectory = None
+        self.rejoin_limits = RejoinLimits(params.rejoin_distance, params.rejoin_accel, params.rejoin_time_min,
+                                          params.rejoin_time_max)
+        self.rejoin: Rejoin | None = None    # the reference back onto the trajectory, while one runs
+        self.rejoins = 0
         self.reset()
         self.construction_time = time.perf_counter() - t_start
         self.stats: dict = {}
@@ -317,6 +322,7 @@ class Nmpc:
     def set_trajectory(self, traj) -> None:
         """Track `traj` (anything with sample_array(ts) -> (P, V, A) and sample(t))."""
         self.trajectory = traj
+        self.rejoin = None
 
     def reference_at(self, t: float) -> DesiredState:
         """The desired state the NMPC tracks at time t."""
@@ -371,6 +377,7 @@ class Nmpc:
                 x0[3:7] = -x0[3:7]  # same attitude, keep the warm start's hemisphere
             iterations = 1
         X[0] = x0
+        self._check_rejoin(t, x0)
         Xd = self._reference(t)
         if self.mode == "rti":
             ok, status, msg, X, S, cost, it = self._rti(X, S, Xd, iterations)
@@ -405,9 +412,23 @@ class Nmpc:
             return f"x0 quaternion norm {qn:.3g} is not ~1"
         return ""
 
+    def _check_rejoin(self, t: float, x0: np.ndarray) -> None:
+        """Start (or re-plan) a rejoin when the estimate is more than rejoin_distance from the
+        reference tracked now; end it once it has merged into the trajectory (rejoin.py)."""
+        if self.rejoin is not None and self.rejoin.done(t):
+            self.rejoin = None
+        lim = self.rejoin_limits
+        if lim.distance <= 0.0:
+            return
+        ref = self.rejoin if self.rejoin is not None else self.trajectory
+        P, _, _ = ref.sample_array(np.array([t]))
+        if float(np.linalg.norm(x0[0:3] - P[0])) > lim.distance:
+            self.rejoin = Rejoin(self.trajectory, t, x0[0:3], x0[7:10], lim)
+            self.rejoins += 1
+
     def _reference(self, t: float) -> np.ndarray:
         ts = t + self.dt * np.arange(self.N + 1)
-        P, V, _ = self.trajectory.sample_array(ts)
+        P, V, _ = (self.rejoin if self.rejoin is not None else self.trajectory).sample_array(ts)
         Xd = np.zeros((self.N + 1, self.nx))
         Xd[:, 0:3] = P
         Xd[:, 3] = 1.0          # desired attitude: identity

@@ -1,0 +1,101 @@
+"""Rejoin: a reference from where the vehicle is back onto the mission's p_d(t) (ROS-free).
+
+The NMPC's cost (3a) weighs p - p_d with Q_p = 250: started from a state far from the
+reference (after the inner loop's failsafe braked to a stop and held while p_d(t) ran on, or
+any other large error), RTI plans the steepest catch-up its input bounds allow (measured on
+the nominal model, at rest 1 m behind S1's chirp at 17.4 s: 57 deg of tilt in the plan),
+which the inner loop's hand-back gate refuses for good (README "The NMPC lost at speed").
+So when the estimate is more than `distance` from the reference, the NMPC tracks instead
+the blend
+
+    r(t) = h(tau) + beta(tau) (p_d(t) - h(tau)),   tau = t - t_s,  beta = s(tau / T),
+    s(x) = 10 x^3 - 15 x^4 + 6 x^5 (1 beyond x = 1),
+    h(tau) = p_0 + v_0 (tau - tau^2 / T + tau^3 / (3 T^2))  (tau <= T; h(T) after),
+
+from the estimate (p_0, v_0) at t_s: h runs from the vehicle's own position and velocity to
+rest in T, and beta moves the reference from h onto p_d.  So r(t_s) = p_0, r'(t_s) = v_0
+(beta, beta' are 0 there: no step for the NMPC to chase) and r = p_d from t_s + T on;
+|r - p_d| = (1 - beta) |h - p_d| shrinks to 0 (a quintic offset added to p_d instead would
+carry the initial velocity difference -v_d for seconds: measured 5.5 m off the chirp).  With
+d = p_d - h,
+
+    r'' = beta a_d + [(1 - beta) h'' + 2 beta' (v_d - h') + beta'' d],
+
+the mission's own acceleration, weighed by beta, plus the bracket: the acceleration the
+rejoin adds.  T is the shortest time in [t_min, t_max] for which the bracket stays within
+`accel` (sampled on [0, T]; bisection), t_max if none is.  The tilt the NMPC plans is then
+roughly that of the mission plus that of `accel`.
+
+A rejoin is re-planned from the state whenever the estimate is again more than `distance`
+from r(t) (the vehicle was held longer, or lost the NMPC again).
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+
+@dataclasses.dataclass(frozen=True)
+class RejoinLimits:
+    distance: float   # m: |p - r(t)| beyond this starts (or re-plans) a rejoin; 0 = off
+    accel: float      # m/s^2: bound of the acceleration the rejoin adds
+    t_min: float      # s: shortest rejoin
+    t_max: float      # s: longest rejoin (the bound `accel` is given up beyond it)
+
+
+class Rejoin:
+    """r(t) of the module docstring from the state (p0, v0) at t_s onto `base`.
+
+    `sample_array(ts)` -> (P, V, A) like tdcqp_core.trajectories.Trajectory; `done(t)`."""
+
+    def __init__(self, base, t_s: float, p0, v0, limits: RejoinLimits, samples: int = 200):
+        self.base = base
+        self.t_s = float(t_s)
+        self.p0 = np.asarray(p0, float).reshape(3).copy()
+        self.v0 = np.asarray(v0, float).reshape(3).copy()
+        self.offset = float(np.linalg.norm(self.p0 - base.sample_array(np.array([self.t_s]))[0][0]))
+        lo, hi = limits.t_min, limits.t_max
+        if self._added(lo, samples) > limits.accel:
+            if self._added(hi, samples) > limits.accel:
+                lo = hi
+            else:
+                for _ in range(25):
+                    mid = 0.5 * (lo + hi)
+                    lo, hi = (lo, mid) if self._added(mid, samples) <= limits.accel else (mid, hi)
+                lo = hi
+        self.T = lo
+        self.max_added_accel = self._added(self.T, samples)
+
+    def done(self, t: float) -> bool:
+        return t - self.t_s >= self.T
+
+    def _parts(self, ts, T):
+        """beta, beta', beta'' (K, 1) and h, h', h'' (K, 3) at ts for rejoin time T."""
+        tau = np.clip(np.atleast_1d(np.asarray(ts, float)) - self.t_s, 0.0, T)[:, None]
+        x = tau / T
+        b = x ** 3 * (10.0 - 15.0 * x + 6.0 * x * x)
+        bd = 30.0 * x * x * (1.0 - x) ** 2 / T
+        bdd = 60.0 * x * (1.0 - x) * (1.0 - 2.0 * x) / (T * T)
+        v0 = self.v0
+        h = self.p0 + v0 * (tau - tau * tau / T + tau ** 3 / (3.0 * T * T))
+        hd = v0 * (1.0 - tau / T) ** 2
+        hdd = v0 * (2.0 * tau / (T * T) - 2.0 / T)
+        return b, bd, bdd, h, hd, hdd
+
+    def _added(self, T: float, samples: int) -> float:
+        """max over [0, T] of |(1 - beta) h'' + 2 beta' (v_d - h') + beta'' (p_d - h)|."""
+        ts = self.t_s + np.linspace(0.0, T, samples)
+        P, V, _ = self.base.sample_array(ts)
+        b, bd, bdd, h, hd, hdd = self._parts(ts, T)
+        a = (1.0 - b) * hdd + 2.0 * bd * (V - hd) + bdd * (P - h)
+        return float(np.max(np.linalg.norm(a, axis=1)))
+
+    def sample_array(self, ts):
+        P, V, A = self.base.sample_array(ts)
+        b, bd, bdd, h, hd, hdd = self._parts(ts, self.T)
+        d, dv = P - h, V - hd
+        return h + b * d, hd + b * dv + bd * d, hdd + b * (A - hdd) + 2.0 * bd * dv + bdd * d
+
+
+__all__ = ["Rejoin", "RejoinLimits"]
