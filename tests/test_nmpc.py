@@ -248,3 +248,104 @@ def test_quaternion_sign_flip_of_the_measurement_is_harmless(rti):
     h2 = rti.solve(0.01, x2)
     assert h2.status == STATUS_OK
     assert np.abs(h2.inputs - h1.inputs).max() < 1.0
+
+
+# --------------------------------------------------------------------------- rejoin (rejoin.py)
+S1_CHIRP = dict(amplitude=1.0, peak_frequency=0.4, duration=20.0)   # S1's chirp, tracking from 0 s
+
+
+def _tilt_deg(X):
+    """The largest tilt of a horizon's planned attitudes: cos(tilt) = 1 - 2 (q_x^2 + q_y^2)."""
+    return float(np.degrees(np.arccos(np.clip(1.0 - 2.0 * np.max(X[:, 4] ** 2 + X[:, 5] ** 2), -1.0, 1.0))))
+
+
+@pytest.mark.parametrize("v0", [(0.0, 0.0, 0.0), (0.0, -1.5, 0.3)])
+def test_rejoin_reference_starts_at_the_state_is_consistent_bounded_and_ends_on_the_trajectory(v0):
+    """r(t_s) = p_0, r'(t_s) = v_0; V = dP/dt and A = dV/dt (central differences); the added
+    acceleration r'' - beta a_d stays within rejoin.accel; r = p_d from t_s + T on, and
+    |r - p_d| = (1 - beta) |h - p_d| <= (1 - beta) (|p_0 - p_d| + the stop distance of h)."""
+    from tdcqp_nmpc.rejoin import Rejoin, RejoinLimits
+    traj = chirp_trajectory(**S1_CHIRP)
+    t_s, p0 = 10.4, np.array([0.1, 1.2, 0.9])
+    lim = RejoinLimits(distance=0.5, speed=1.0, accel=2.5, t_min=2.0, t_max=10.0)
+    r = Rejoin(traj, t_s, p0, v0, lim)
+    assert 2.0 <= r.T < 10.0 and r.max_added_accel <= 2.5 + 1e-9
+    h = 1e-4
+    ts = t_s + np.linspace(0.0, r.T + 1.0, 2001)
+    P, V, A = r.sample_array(ts)
+    assert np.allclose(P[0], p0) and np.allclose(V[0], v0)
+    Pp, Vp, _ = r.sample_array(ts + h)
+    Pm, Vm, _ = r.sample_array(ts - h)
+    inner = slice(1, None)
+    assert np.abs((Pp - Pm)[inner] / (2 * h) - V[inner]).max() < 1e-5
+    assert np.abs((Vp - Vm)[inner] / (2 * h) - A[inner]).max() < 1e-3
+    Pd, Vd, Ad = traj.sample_array(ts)
+    after = ts >= t_s + r.T
+    assert np.abs(P[after] - Pd[after]).max() < 1e-12 and np.abs(V[after] - Vd[after]).max() < 1e-12
+    x = np.clip((ts - t_s) / r.T, 0.0, 1.0)[:, None]
+    beta = x ** 3 * (10 - 15 * x + 6 * x * x)
+    assert np.linalg.norm(A - beta * Ad, axis=1).max() <= 2.5 * 1.001      # T chosen on 200 samples
+    stop = np.linalg.norm(v0) * 2 * np.linalg.norm(v0) / 2.5 / 3      # |h - p_0| <= |v_0| T_h / 3, T_h = 2 |v_0| / accel
+    bound = (1.0 - beta[:, 0]) * (np.linalg.norm(p0 - Pd, axis=1) + stop)
+    assert np.all(np.linalg.norm(P - Pd, axis=1) <= bound + 1e-9)
+
+
+def _from_rest_behind_the_chirp(params, seconds):
+    """The vehicle at rest where S1's chirp was 0.4 s ago (where the failsafe stops it), the
+    chirp at its fastest (2.5 m/s): NMPC + nominal plant from there; (plan tilts, |p - p_d|)."""
+    nmpc = Nmpc(VEHICLE, params)
+    traj = chirp_trajectory(**S1_CHIRP)
+    t0 = 10.4
+    x0 = hover_state(tuple(traj.sample(t0 - 0.4).p))
+    tilts, errs = [], []
+    ts, xs, hs = closed_loop(nmpc, _Shifted(traj, t0), seconds, x0=x0,
+                             every=lambda t, x, h: tilts.append(_tilt_deg(h.states)))
+    P, _, _ = traj.sample_array(t0 + ts)
+    return nmpc, np.array(tilts), np.linalg.norm(xs[:, 0:3] - P, axis=1)
+
+
+class _Shifted:
+    """traj(t + t0): closed_loop starts at t = 0."""
+
+    def __init__(self, traj, t0):
+        self.traj, self.t0 = traj, t0
+
+    def sample_array(self, ts):
+        return self.traj.sample_array(np.asarray(ts) + self.t0)
+
+    def sample(self, t):
+        return self.traj.sample(t + self.t0)
+
+
+def test_from_rest_behind_a_fast_chirp_the_rejoin_plans_gently_and_ends_on_it(params):
+    """Without a rejoin the NMPC plans the steepest catch-up (measured 57 deg: the hand-back gate
+    of 30 deg never opens); with it the plans stay within 20 deg and the vehicle is on the
+    chirp (< 2 cm) once the rejoin has ended."""
+    _, tilt_off, _ = _from_rest_behind_the_chirp(params.replace(rejoin_distance=0.0), 0.5)
+    assert tilt_off.max() > 45.0
+    nmpc, tilt, err = _from_rest_behind_the_chirp(params, 5.0)
+    assert nmpc.rejoins == 1
+    assert tilt.max() < 20.0
+    T = nmpc.rejoin.T if nmpc.rejoin is not None else None
+    assert T is None or T < 4.0
+    assert err[-100:].max() < 0.02
+
+
+def test_on_the_trajectory_no_rejoin_starts_and_the_horizons_are_unchanged(params):
+    """Tracking a chirp from on it: no rejoin, and every horizon equal bit for bit to the
+    solver's with the rejoin off (the reference is the trajectory's own samples)."""
+    traj = chirp_trajectory(amplitude=1.0, peak_frequency=0.5, duration=8.0)
+    a, b = Nmpc(VEHICLE, params), Nmpc(VEHICLE, params.replace(rejoin_distance=0.0))
+    _, xa, ha = closed_loop(a, traj, 3.0)
+    _, xb, hb = closed_loop(b, traj, 3.0)
+    assert a.rejoins == 0
+    assert all(np.array_equal(p.states, q.states) and np.array_equal(p.inputs, q.inputs) for p, q in zip(ha, hb))
+
+
+def test_rejoin_parameters_are_in_nmpc_yaml_and_checked():
+    p = default_nmpc_params()
+    assert (p.rejoin_distance, p.rejoin_speed, p.rejoin_accel, p.rejoin_time_min, p.rejoin_time_max) == \
+        (0.5, 1.0, 2.5, 2.0, 10.0)
+    for key, value in (("rejoin.accel", 0.0), ("rejoin.distance", -1.0), ("rejoin.time_min", 0.0)):
+        with pytest.raises(ValueError, match=key.replace(".", r"\.")):
+            nmpc_params_from_dict({key: value})

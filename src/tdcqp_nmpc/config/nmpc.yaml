@@ -29,6 +29,7 @@ nmpc_node:
     solver.max_failures: 5                         # consecutive failures before the warm start is reset to hover
     # --- rejoin: far from the reference (after the inner loop's failsafe), a reference back onto it
     rejoin.distance: 0.5                           # m; the estimate further than this from the reference starts one (0: off)
+    rejoin.speed: 1.0                              # m/s; so does its velocity further than this from the reference's
     rejoin.accel: 2.5                              # m/s^2, bound of the acceleration it adds to the trajectory's
     rejoin.time_min: 2.0                           # s, shortest rejoin
     rejoin.time_max: 10.0                          # s, longest

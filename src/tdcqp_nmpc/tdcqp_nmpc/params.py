@@ -57,6 +57,7 @@ class NmpcParams:
     converged_tol: float
     max_failures: int
     rejoin_distance: float
+    rejoin_speed: float
     rejoin_accel: float
     rejoin_time_min: float
     rejoin_time_max: float
@@ -121,6 +122,8 @@ SPEC = Spec([
     Field("solver.max_failures", "int", "consecutive failures before the warm start is reset to hover", "", 1, 1000),
     Field("rejoin.distance", "float", "an estimate further than this from the reference starts a rejoin "
           "(rejoin.py: a reference from the state back onto the trajectory); 0 = off", "m", 0.0, 1e3),
+    Field("rejoin.speed", "float", "so does an estimated velocity further than this from the reference's", "m/s",
+          0.0, 1e3, lo_open=True),
     Field("rejoin.accel", "float", "bound of the acceleration a rejoin adds to the trajectory's", "m/s^2", 0.0, 100.0,
           lo_open=True),
     Field("rejoin.time_min", "float", "shortest rejoin", "s", 0.0, 100.0, lo_open=True),
@@ -160,8 +163,9 @@ _FIELDS = {
     "solver.hpipm_mode": "hpipm_mode", "solver.qp_max_iter": "qp_max_iter", "solver.qp_tol": "qp_tol",
     "solver.initial_iterations": "initial_iterations", "solver.converged_solver": "converged_solver",
     "solver.converged_max_iter": "converged_max_iter", "solver.converged_tol": "converged_tol",
-    "solver.max_failures": "max_failures", "rejoin.distance": "rejoin_distance", "rejoin.accel": "rejoin_accel",
-    "rejoin.time_min": "rejoin_time_min", "rejoin.time_max": "rejoin_time_max", "codegen.enabled": "codegen", "codegen.cache_dir": "cache_dir",
+    "solver.max_failures": "max_failures", "rejoin.distance": "rejoin_distance", "rejoin.speed": "rejoin_speed",
+    "rejoin.accel": "rejoin_accel", "rejoin.time_min": "rejoin_time_min", "rejoin.time_max": "rejoin_time_max",
+    "codegen.enabled": "codegen", "codegen.cache_dir": "cache_dir",
     "codegen.compiler": "compiler", "codegen.flags": "compiler_flags", "vehicle_file": "vehicle_file",
 }
 PARAMETER_NAMES = tuple(_FIELDS)

@@ -5,15 +5,20 @@ reference (after the inner loop's failsafe braked to a stop and held while p_d(t
 any other large error), RTI plans the steepest catch-up its input bounds allow (measured on
 the nominal model, at rest 1 m behind S1's chirp at 17.4 s: 57 deg of tilt in the plan),
 which the inner loop's hand-back gate refuses for good (README "The NMPC lost at speed").
-So when the estimate is more than `distance` from the reference, the NMPC tracks instead
-the blend
+So when the estimate is more than `distance` from the reference, or its velocity more than
+`speed` from the reference's (a vehicle braked to rest while the chirp runs at 2.5 m/s: the
+NMPC, back 0.1 m from p_d, planned 43-77 deg), the NMPC tracks instead the blend
 
     r(t) = h(tau) + beta(tau) (p_d(t) - h(tau)),   tau = t - t_s,  beta = s(tau / T),
     s(x) = 10 x^3 - 15 x^4 + 6 x^5 (1 beyond x = 1),
-    h(tau) = p_0 + v_0 (tau - tau^2 / T + tau^3 / (3 T^2))  (tau <= T; h(T) after),
+    h(tau) = p_0 + v_0 (tau - tau^2 / T_h + tau^3 / (3 T_h^2))  (tau <= T_h; h(T_h) after),
+    T_h = min(T, 2 |v_0| / accel),
 
 from the estimate (p_0, v_0) at t_s: h runs from the vehicle's own position and velocity to
-rest in T, and beta moves the reference from h onto p_d.  So r(t_s) = p_0, r'(t_s) = v_0
+rest in T_h, decelerating at first by `accel` (h'' = -2 v_0 / T_h at tau = 0), as a vehicle
+braked by the inner loop's failsafe does (with h coasting over the whole T instead, the
+reference ran ahead of the braking vehicle and the NMPC planned 31-32 deg, above the hand-back
+gate's 30), and beta moves the reference from h onto p_d.  So r(t_s) = p_0, r'(t_s) = v_0
 (beta, beta' are 0 there: no step for the NMPC to chase) and r = p_d from t_s + T on;
 |r - p_d| = (1 - beta) |h - p_d| shrinks to 0 (a quintic offset added to p_d instead would
 carry the initial velocity difference -v_d for seconds: measured 5.5 m off the chirp).  With
@@ -27,7 +32,7 @@ rejoin adds.  T is the shortest time in [t_min, t_max] for which the bracket sta
 roughly that of the mission plus that of `accel`.
 
 A rejoin is re-planned from the state whenever the estimate is again more than `distance`
-from r(t) (the vehicle was held longer, or lost the NMPC again).
+from r(t), or `speed` from r'(t) (the vehicle was held longer, or lost the NMPC again).
 """
 from __future__ import annotations
 
@@ -39,6 +44,7 @@ import numpy as np
 @dataclasses.dataclass(frozen=True)
 class RejoinLimits:
     distance: float   # m: |p - r(t)| beyond this starts (or re-plans) a rejoin; 0 = off
+    speed: float      # m/s: so does |v - r'(t)| beyond this
     accel: float      # m/s^2: bound of the acceleration the rejoin adds
     t_min: float      # s: shortest rejoin
     t_max: float      # s: longest rejoin (the bound `accel` is given up beyond it)
@@ -55,6 +61,7 @@ class Rejoin:
         self.p0 = np.asarray(p0, float).reshape(3).copy()
         self.v0 = np.asarray(v0, float).reshape(3).copy()
         self.offset = float(np.linalg.norm(self.p0 - base.sample_array(np.array([self.t_s]))[0][0]))
+        self._t_stop = 2.0 * float(np.linalg.norm(self.v0)) / limits.accel
         lo, hi = limits.t_min, limits.t_max
         if self._added(lo, samples) > limits.accel:
             if self._added(hi, samples) > limits.accel:
@@ -77,10 +84,11 @@ class Rejoin:
         b = x ** 3 * (10.0 - 15.0 * x + 6.0 * x * x)
         bd = 30.0 * x * x * (1.0 - x) ** 2 / T
         bdd = 60.0 * x * (1.0 - x) * (1.0 - 2.0 * x) / (T * T)
-        v0 = self.v0
-        h = self.p0 + v0 * (tau - tau * tau / T + tau ** 3 / (3.0 * T * T))
-        hd = v0 * (1.0 - tau / T) ** 2
-        hdd = v0 * (2.0 * tau / (T * T) - 2.0 / T)
+        v0, Th = self.v0, max(1e-6, min(T, self._t_stop))
+        th = np.minimum(tau, Th)
+        h = self.p0 + v0 * (th - th * th / Th + th ** 3 / (3.0 * Th * Th))
+        hd = v0 * (1.0 - th / Th) ** 2
+        hdd = v0 * (2.0 * th / (Th * Th) - 2.0 / Th) * (tau < Th)
         return b, bd, bdd, h, hd, hdd
 
     def _added(self, T: float, samples: int) -> float:

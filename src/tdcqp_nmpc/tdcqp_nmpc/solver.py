@@ -310,8 +310,8 @@ class Nmpc:
             self._nlp, self._wx, self._wu, self._lbw, self._ubw = build_nlp(ocp, params)
             self._lam_g = None
         self.trajectory = None
-        self.rejoin_limits = RejoinLimits(params.rejoin_distance, params.rejoin_accel, params.rejoin_time_min,
-                                          params.rejoin_time_max)
+        self.rejoin_limits = RejoinLimits(params.rejoin_distance, params.rejoin_speed, params.rejoin_accel,
+                                          params.rejoin_time_min, params.rejoin_time_max)
         self.rejoin: Rejoin | None = None    # the reference back onto the trajectory, while one runs
         self.rejoins = 0
         self.reset()
@@ -414,15 +414,17 @@ class Nmpc:
 
     def _check_rejoin(self, t: float, x0: np.ndarray) -> None:
         """Start (or re-plan) a rejoin when the estimate is more than rejoin_distance from the
-        reference tracked now; end it once it has merged into the trajectory (rejoin.py)."""
+        reference tracked now, or its velocity more than rejoin_speed from the reference's; end
+        it once it has merged into the trajectory (rejoin.py)."""
         if self.rejoin is not None and self.rejoin.done(t):
             self.rejoin = None
         lim = self.rejoin_limits
         if lim.distance <= 0.0:
             return
         ref = self.rejoin if self.rejoin is not None else self.trajectory
-        P, _, _ = ref.sample_array(np.array([t]))
-        if float(np.linalg.norm(x0[0:3] - P[0])) > lim.distance:
+        P, V, _ = ref.sample_array(np.array([t]))
+        if (float(np.linalg.norm(x0[0:3] - P[0])) > lim.distance
+                or float(np.linalg.norm(x0[7:10] - V[0])) > lim.speed):
             self.rejoin = Rejoin(self.trajectory, t, x0[0:3], x0[7:10], lim)
             self.rejoins += 1
 
