@@ -158,6 +158,7 @@ class InnerLoop:
         self._refused_t0 = None        # t0 of the last horizon refused for the hand-back
         self._gentle_since = None      # t0 of the first of the returning horizons within the tilt limit
         self._probation_end = -math.inf  # a hand-back is revoked before this time if the NMPC plans too much tilt
+        self._gap_tilt = None          # in a gap in the horizons: the planned tilt of the one followed
         self._u_prev = self.u_min_vec.copy()       # most recently computed input (A(z) input)
         self._last_good_cmd = self.u_min_vec.copy()
         self._imu_time = 0.0
@@ -171,7 +172,7 @@ class InnerLoop:
                          "qp_max_iter": 0, "qp_failed": 0, "qp_not_polished": 0, "qp_fallbacks": 0,
                          "qp_failures_injected": 0, "hover_ticks": 0, "late_horizon_ticks": 0,
                          "brakes": 0, "brake_ticks": 0, "brake_failures": 0, "handbacks": 0,
-                         "handbacks_refused": 0, "handbacks_revoked": 0,
+                         "handbacks_refused": 0, "handbacks_revoked": 0, "gap_handbacks_refused": 0,
                          "mocap_dropouts": 0, "mocap_lost_ticks": 0}
 
     # ------------------------------------------------------------------ inputs
@@ -317,6 +318,9 @@ class InnerLoop:
         is late, the failsafe while it is lost, the hand-back to a returning NMPC."""
         late = interp is None or t > interp._t1 + self.params.horizon_timeout
         brake = self._brake
+        if self._gap_tilt is not None and not late and brake is None:   # horizons back after a gap
+            brake = self._after_gap(t, est, x2dot0, interp, self._gap_tilt)
+        self._gap_tilt = interp.max_tilt if late and interp is not None else None
         if brake is not None and not late:
             # the NMPC is back (a horizon solved after the braking began): hand back to it once
             # its horizons have planned no more tilt than failsafe_handback_tilt for
@@ -426,6 +430,18 @@ class InnerLoop:
                              f"{plan.stop_duration:.2f} s at ({plan.p_stop[0]:.2f}, {plan.p_stop[1]:.2f}, "
                              f"{plan.p_stop[2]:.2f})")
         return plan
+
+    def _after_gap(self, t: float, est, x2dot0, interp, gap_tilt: float) -> failsafe.BrakePlan | None:
+        """Fresh horizons after a gap shorter than failsafe_follow_time (no braking yet): one that
+        plans more tilt than failsafe_handback_tilt and than the horizon followed through the gap
+        brakes, and the hand-back gate decides from there (`gap_handbacks_refused`)."""
+        limit = max(self._handback_tilt, gap_tilt)
+        if interp.max_tilt <= limit:
+            return None
+        self._refused_t0 = interp.t0
+        self.counters["gap_handbacks_refused"] += 1
+        return self._start_brake(t, est, x2dot0, why=f"horizons back after a gap, but tilting "
+                                 f"{math.degrees(interp.max_tilt):.0f} deg > {math.degrees(limit):.0f} deg")
 
     def _check_brake(self, t: float, est, p_r, msgs: list) -> None:
         """A braking reference the vehicle no longer follows (position error beyond
