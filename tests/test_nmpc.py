@@ -267,7 +267,7 @@ def test_rejoin_reference_starts_at_the_state_is_consistent_bounded_and_ends_on_
     from tdcqp_nmpc.rejoin import Rejoin, RejoinLimits
     traj = chirp_trajectory(**S1_CHIRP)
     t_s, p0 = 10.4, np.array([0.1, 1.2, 0.9])
-    lim = RejoinLimits(distance=0.5, speed=1.0, accel=2.5, t_min=2.0, t_max=10.0)
+    lim = RejoinLimits(gap=0.1, window=3.0, distance=0.5, speed=1.0, accel=2.5, t_min=2.0, t_max=10.0)
     r = Rejoin(traj, t_s, p0, v0, lim)
     assert 2.0 <= r.T < 10.0 and r.max_added_accel <= 2.5 + 1e-9
     h = 1e-4
@@ -342,10 +342,35 @@ def test_on_the_trajectory_no_rejoin_starts_and_the_horizons_are_unchanged(param
     assert all(np.array_equal(p.states, q.states) and np.array_equal(p.inputs, q.inputs) for p, q in zip(ha, hb))
 
 
+def test_a_rejoin_starts_only_after_a_gap_in_the_solves(params):
+    """1 m off the chirp without a gap in the solves: no rejoin (the NMPC corrects its own
+    error); after 0.5 s without a solve (more than rejoin.gap), within rejoin.window: a rejoin."""
+    traj = chirp_trajectory(**S1_CHIRP)
+    nmpc = Nmpc(VEHICLE, params)
+    nmpc.set_trajectory(traj)
+    def on(t):
+        d = traj.sample(t)
+        return np.r_[d.p, 1.0, 0.0, 0.0, 0.0, d.v, 0.0, 0.0, 0.0]
+    for k in range(320):                                   # the start is a gap: past its window
+        nmpc.solve(10.0 + 0.01 * k, on(10.0 + 0.01 * k))
+    x = on(13.2)
+    x_off = x.copy()
+    x_off[1] += 1.0
+    nmpc.solve(13.2, x_off)
+    assert nmpc.rejoins == 0 and nmpc.rejoin is None
+    for k in range(150):                                   # back after a gap, on the reference: none
+        nmpc.solve(13.7 + 0.01 * k, on(13.7 + 0.01 * k))
+    assert nmpc.rejoins == 0
+    x_off = on(15.2)
+    x_off[1] += 1.0
+    nmpc.solve(15.2, x_off)                                # 1 m off, 1.5 s after the gap: one
+    assert nmpc.rejoins == 1 and nmpc.rejoin.offset == pytest.approx(1.0)
+
+
 def test_rejoin_parameters_are_in_nmpc_yaml_and_checked():
     p = default_nmpc_params()
-    assert (p.rejoin_distance, p.rejoin_speed, p.rejoin_accel, p.rejoin_time_min, p.rejoin_time_max) == \
-        (0.5, 1.0, 2.5, 2.0, 10.0)
+    assert (p.rejoin_gap, p.rejoin_window, p.rejoin_distance, p.rejoin_speed, p.rejoin_accel, p.rejoin_time_min,
+            p.rejoin_time_max) == (0.1, 3.0, 0.5, 1.0, 2.5, 2.0, 10.0)
     for key, value in (("rejoin.accel", 0.0), ("rejoin.distance", -1.0), ("rejoin.time_min", 0.0)):
         with pytest.raises(ValueError, match=key.replace(".", r"\.")):
             nmpc_params_from_dict({key: value})

@@ -27,7 +27,9 @@ nmpc_node:
     solver.converged_max_iter: 200
     solver.converged_tol: 1.0e-8
     solver.max_failures: 5                         # consecutive failures before the warm start is reset to hover
-    # --- rejoin: far from the reference (after the inner loop's failsafe), a reference back onto it
+    # --- rejoin: back after a gap, far from the reference (the inner loop's failsafe), a reference back onto it
+    rejoin.gap: 0.1                                # s; only after no solve for longer than this (or during a rejoin)
+    rejoin.window: 3.0                             # s; ... and within this time of the first solve after it
     rejoin.distance: 0.5                           # m; the estimate further than this from the reference starts one (0: off)
     rejoin.speed: 1.0                              # m/s; so does its velocity further than this from the reference's
     rejoin.accel: 2.5                              # m/s^2, bound of the acceleration it adds to the trajectory's
@@ -46,6 +48,8 @@ nmpc_node:
     max_odometry_age: 0.05                         # s; an older estimate is not solved from (timer trigger)
     odometry_max_lead: 0.1                         # s; an estimate stamped further ahead of /clock is rejected
     frame_id.world: world
+    horizon.nodes_sent: 0                          # nodes 0..K-1 of the horizon published (0: all N + 1; README "Two machines")
+    horizon.writer_depth: 0                        # KEEP_LAST depth of the mpc/horizon writer (0: node_util.WRITER_DEPTH)
     fault.stall: []                                # [start, end, ...] s: no solve, no horizon (fault injection)
     fault.kill_at: -1.0                            # s: the process kills itself at this sim time (< 0: off)
     fault.horizon_nan: []                          # [start, end, ...] s: publish horizons with NaN states

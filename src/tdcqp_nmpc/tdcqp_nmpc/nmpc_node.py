@@ -10,6 +10,8 @@ trigger:
             run is repeatable);
   timer     a 100 Hz timer on sim time solves from the latest estimate (realtime).
 A failed solve still publishes a bounded horizon with its status set, and is counted.
+On a thin link (README "Two machines"): horizon.nodes_sent publishes nodes 0..K-1 only,
+horizon.writer_depth bounds the writer's queue (stale horizons dropped, not queued).
 
 Fault injection (README "Faults and bad input"; default off; windows [start, end, ...] in
 s of sim time, tested against the stamp of the state solved from):
@@ -23,6 +25,7 @@ kill (sim_node lockstep.horizon_gaps): `tdcqp run --fault` sets both.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import signal
@@ -67,7 +70,9 @@ class NmpcNode(Node):
         self.nmpc = Nmpc(self.vehicle, self.params)
         self.nmpc.set_trajectory(self.trajectory)
 
-        self.pub_horizon = self.create_publisher(MpcHorizon, "mpc/horizon", _qos(WRITER_DEPTH))
+        self.pub_horizon = self.create_publisher(MpcHorizon, "mpc/horizon",
+                                                 _qos(node_p["horizon.writer_depth"] or WRITER_DEPTH))
+        self._nodes_sent = node_p["horizon.nodes_sent"]
         self.pub_reference = self.create_publisher(Odometry, "reference", _qos(WRITER_DEPTH))
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", _qos())
         self.create_subscription(Odometry, "odometry", self._on_odometry, _qos())
@@ -169,6 +174,9 @@ class NmpcNode(Node):
         if h.status != STATUS_OK:
             self.failed += 1
             self.rejects.reject("solve", f"status {h.status}: {h.status_message}")
+        k = max(2, self._nodes_sent) if self._nodes_sent else 0
+        if 2 <= k < h.states.shape[0]:      # a thin link: nodes 0..k-1 only
+            h = dataclasses.replace(h, states=h.states[:k], inputs=h.inputs[:k - 1])
         msg = rosio.horizon_to_msg(h, self._horizon_msg, self.p["frame_id.world"])
         if self.faults["horizon_nan"] and in_windows(t, self.faults["horizon_nan"]):
             msg.states = [float("nan")] + list(msg.states[1:])        # injected: corrupted on the wire

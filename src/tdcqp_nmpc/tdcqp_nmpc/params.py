@@ -56,6 +56,8 @@ class NmpcParams:
     converged_max_iter: int
     converged_tol: float
     max_failures: int
+    rejoin_gap: float
+    rejoin_window: float
     rejoin_distance: float
     rejoin_speed: float
     rejoin_accel: float
@@ -120,8 +122,10 @@ SPEC = Spec([
     Field("solver.converged_max_iter", "int", "converged mode iterations", "", 1, 10000),
     Field("solver.converged_tol", "float", "converged mode tolerance", "", 1e-12, 1e-2),
     Field("solver.max_failures", "int", "consecutive failures before the warm start is reset to hover", "", 1, 1000),
-    Field("rejoin.distance", "float", "an estimate further than this from the reference starts a rejoin "
-          "(rejoin.py: a reference from the state back onto the trajectory); 0 = off", "m", 0.0, 1e3),
+    Field("rejoin.gap", "float", "a rejoin may start only after no solve for longer than this", "s", 0.0, 1e3),
+    Field("rejoin.window", "float", "... and within this time of the first solve after such a gap", "s", 0.0, 1e3),
+    Field("rejoin.distance", "float", "after such a gap, an estimate further than this from the reference starts a "
+          "rejoin (rejoin.py: a reference from the state back onto the trajectory); 0 = off", "m", 0.0, 1e3),
     Field("rejoin.speed", "float", "so does an estimated velocity further than this from the reference's", "m/s",
           0.0, 1e3, lo_open=True),
     Field("rejoin.accel", "float", "bound of the acceleration a rejoin adds to the trajectory's", "m/s^2", 0.0, 100.0,
@@ -144,6 +148,10 @@ SPEC = Spec([
     Field("odometry_max_lead", "float", "an estimate stamped more than this ahead of /clock is rejected (use_sim_time)",
           "s", 0.0, 1e3, live=True),
     Field("frame_id.world", "str", "frame of the horizon and the reference"),
+    Field("horizon.nodes_sent", "int", "nodes 0..K-1 of the horizon published (a thin link: the inner loop uses "
+          "nodes 0-1, its failsafe follows the rest while they cover t); 0 = all N + 1, else at least 2", "", 0, 1000),
+    Field("horizon.writer_depth", "int", "KEEP_LAST depth of the mpc/horizon writer (a thin link: a small depth "
+          "drops stale horizons instead of queueing them); 0 = node_util.WRITER_DEPTH", "", 0, 100000),
     Field("fault.stall", "float[]", "fault injection: [start, end, ...] s of sim time without solve or horizon "
           "([] = off)", "s"),
     Field("fault.kill_at", "float", "fault injection: s of sim time at which the process kills itself with "
@@ -163,13 +171,16 @@ _FIELDS = {
     "solver.hpipm_mode": "hpipm_mode", "solver.qp_max_iter": "qp_max_iter", "solver.qp_tol": "qp_tol",
     "solver.initial_iterations": "initial_iterations", "solver.converged_solver": "converged_solver",
     "solver.converged_max_iter": "converged_max_iter", "solver.converged_tol": "converged_tol",
-    "solver.max_failures": "max_failures", "rejoin.distance": "rejoin_distance", "rejoin.speed": "rejoin_speed",
-    "rejoin.accel": "rejoin_accel", "rejoin.time_min": "rejoin_time_min", "rejoin.time_max": "rejoin_time_max",
+    "solver.max_failures": "max_failures", "rejoin.gap": "rejoin_gap", "rejoin.window": "rejoin_window",
+    "rejoin.distance": "rejoin_distance",
+    "rejoin.speed": "rejoin_speed", "rejoin.accel": "rejoin_accel", "rejoin.time_min": "rejoin_time_min",
+    "rejoin.time_max": "rejoin_time_max",
     "codegen.enabled": "codegen", "codegen.cache_dir": "cache_dir",
     "codegen.compiler": "compiler", "codegen.flags": "compiler_flags", "vehicle_file": "vehicle_file",
 }
 PARAMETER_NAMES = tuple(_FIELDS)
-NODE_NAMES = ("cpu_affinity", "trigger", "max_odometry_age", "odometry_max_lead", "frame_id.world", "fault.stall", "fault.kill_at",
+NODE_NAMES = ("cpu_affinity", "trigger", "max_odometry_age", "odometry_max_lead", "frame_id.world",
+              "horizon.nodes_sent", "horizon.writer_depth", "fault.stall", "fault.kill_at",
               "fault.horizon_nan", "fault.horizon_bad_size")
 FAULT_WINDOWS = ("fault.stall", "fault.horizon_nan", "fault.horizon_bad_size")
 _ROS_KEYS = {"use_sim_time", "start_type_description_service"}

@@ -5,8 +5,10 @@ reference (after the inner loop's failsafe braked to a stop and held while p_d(t
 any other large error), RTI plans the steepest catch-up its input bounds allow (measured on
 the nominal model, at rest 1 m behind S1's chirp at 17.4 s: 57 deg of tilt in the plan),
 which the inner loop's hand-back gate refuses for good (README "The NMPC lost at speed").
-So when the estimate is more than `distance` from the reference, or its velocity more than
-`speed` from the reference's (a vehicle braked to rest while the chirp runs at 2.5 m/s: the
+So when, within `window` of a gap in the solves longer than `gap` (the NMPC stalled, was
+restarted or cut off by the link; the failsafe may still be braking when it returns), the
+estimate is more than `distance` from the reference, or its
+velocity more than `speed` from the reference's (a vehicle braked to rest while the chirp runs at 2.5 m/s: the
 NMPC, back 0.1 m from p_d, planned 43-77 deg), the NMPC tracks instead the blend
 
     r(t) = h(tau) + beta(tau) (p_d(t) - h(tau)),   tau = t - t_s,  beta = s(tau / T),
@@ -33,6 +35,9 @@ roughly that of the mission plus that of `accel`.
 
 A rejoin is re-planned from the state whenever the estimate is again more than `distance`
 from r(t), or `speed` from r'(t) (the vehicle was held longer, or lost the NMPC again).
+Without a gap none starts: an error that grows while the NMPC runs (an inner law losing the
+vehicle: S2 with TDC diverged by 0.2-0.9 m over its last 0.5 s) is the NMPC's own to correct,
+and a rejoin there changed that crash (21.5 s instead of 22.0 s).
 """
 from __future__ import annotations
 
@@ -43,6 +48,8 @@ import numpy as np
 
 @dataclasses.dataclass(frozen=True)
 class RejoinLimits:
+    gap: float        # s: a rejoin may start only after no solve for longer than this (or during one)
+    window: float     # s: ... and within this time of the first solve after that gap
     distance: float   # m: |p - r(t)| beyond this starts (or re-plans) a rejoin; 0 = off
     speed: float      # m/s: so does |v - r'(t)| beyond this
     accel: float      # m/s^2: bound of the acceleration the rejoin adds

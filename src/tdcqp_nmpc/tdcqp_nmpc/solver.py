@@ -310,9 +310,11 @@ class Nmpc:
             self._nlp, self._wx, self._wu, self._lbw, self._ubw = build_nlp(ocp, params)
             self._lam_g = None
         self.trajectory = None
-        self.rejoin_limits = RejoinLimits(params.rejoin_distance, params.rejoin_speed, params.rejoin_accel,
-                                          params.rejoin_time_min, params.rejoin_time_max)
+        self.rejoin_limits = RejoinLimits(params.rejoin_gap, params.rejoin_window, params.rejoin_distance,
+                                          params.rejoin_speed, params.rejoin_accel, params.rejoin_time_min,
+                                          params.rejoin_time_max)
         self.rejoin: Rejoin | None = None    # the reference back onto the trajectory, while one runs
+        self._gap_end = -math.inf            # the first solve after the last gap in the solves
         self.rejoins = 0
         self.reset()
         self.construction_time = time.perf_counter() - t_start
@@ -377,7 +379,9 @@ class Nmpc:
                 x0[3:7] = -x0[3:7]  # same attitude, keep the warm start's hemisphere
             iterations = 1
         X[0] = x0
-        self._check_rejoin(t, x0)
+        if self._t is None or t - self._t > self.rejoin_limits.gap:
+            self._gap_end = t                        # back after a gap in the solves
+        self._check_rejoin(t, x0, t - self._gap_end <= self.rejoin_limits.window)
         Xd = self._reference(t)
         if self.mode == "rti":
             ok, status, msg, X, S, cost, it = self._rti(X, S, Xd, iterations)
@@ -412,14 +416,17 @@ class Nmpc:
             return f"x0 quaternion norm {qn:.3g} is not ~1"
         return ""
 
-    def _check_rejoin(self, t: float, x0: np.ndarray) -> None:
-        """Start (or re-plan) a rejoin when the estimate is more than rejoin_distance from the
-        reference tracked now, or its velocity more than rejoin_speed from the reference's; end
-        it once it has merged into the trajectory (rejoin.py)."""
+    def _check_rejoin(self, t: float, x0: np.ndarray, after_gap: bool) -> None:
+        """Within rejoin_window of a gap in the solves (none for more than rejoin_gap: the NMPC
+        was lost, the inner loop's failsafe may be braking) or during a rejoin: start (or re-plan) one when the
+        estimate is more than rejoin_distance from the reference tracked now, or its velocity
+        more than rejoin_speed from the reference's; end it once it has merged into the
+        trajectory (rejoin.py).  Tracking without a gap never starts one: an error grown under
+        a running NMPC (an inner law losing the vehicle) is the NMPC's own to correct."""
         if self.rejoin is not None and self.rejoin.done(t):
             self.rejoin = None
         lim = self.rejoin_limits
-        if lim.distance <= 0.0:
+        if lim.distance <= 0.0 or not (after_gap or self.rejoin is not None):
             return
         ref = self.rejoin if self.rejoin is not None else self.trajectory
         P, V, _ = ref.sample_array(np.array([t]))
