@@ -232,12 +232,15 @@ def test_nmpc_back_after_the_stop_is_handed_back_and_tracked():
     assert np.max(tilt) < 45.0
 
 
+def tilted(h):
+    """The horizon h planning 50 deg of roll from node 5 on."""
+    X = h.states.copy()
+    X[5:, 3:7] = quat.from_euler_rpy(math.radians(50.0), 0.0, 0.0)
+    return Horizon(h.t0, h.dt, X, h.inputs)
+
+
 def test_a_returning_horizon_that_tilts_too_far_is_not_taken_and_counted():
     """A returning NMPC whose plan tilts beyond failsafe_handback_tilt: the loop keeps holding."""
-    def tilted(h):
-        X = h.states.copy()
-        X[5:, 3:7] = quat.from_euler_rpy(math.radians(50.0), 0.0, 0.0)
-        return Horizon(h.t0, h.dt, X, h.inputs)
     loop, rows = fly_lost(6.0, 3.0, t_back=5.5, horizon=lambda h: tilted(h) if h.t0 >= 5.5 else h)
     assert loop.counters["handbacks"] == 0 and loop.counters["handbacks_refused"] == 50
     assert all(r[9] for r in rows if r[0] >= 5.5)
@@ -249,10 +252,6 @@ def test_horizons_back_after_a_short_gap_pass_the_hand_back_gate():
     50 deg (more than failsafe_handback_tilt and than the horizon followed through the gap) are
     not taken: the loop brakes and holds (counted in gap_handbacks_refused); level ones are
     taken at once.  Before, any fresh horizon was taken on its first tick."""
-    def tilted(h):
-        X = h.states.copy()
-        X[5:, 3:7] = quat.from_euler_rpy(math.radians(50.0), 0.0, 0.0)
-        return Horizon(h.t0, h.dt, X, h.inputs)
     loop, rows = fly_lost(4.5, 3.0, t_back=3.5, horizon=lambda h: tilted(h) if h.t0 >= 3.5 else h)
     assert loop.counters["gap_handbacks_refused"] == 1 and loop.counters["brakes"] == 1
     assert loop.counters["handbacks"] == 0
