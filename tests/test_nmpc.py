@@ -374,3 +374,25 @@ def test_rejoin_parameters_are_in_nmpc_yaml_and_checked():
     for key, value in (("rejoin.accel", 0.0), ("rejoin.distance", -1.0), ("rejoin.time_min", 0.0)):
         with pytest.raises(ValueError, match=key.replace(".", r"\.")):
             nmpc_params_from_dict({key: value})
+
+
+def test_a_horizon_cut_to_its_first_nodes_crosses_the_wire_and_is_followed_while_it_covers_t(rti):
+    """horizon.nodes_sent = 6 (a thin link): nodes 0..5 of the solve, the message 3.4x smaller,
+    read back as a valid horizon that the inner loop interpolates over its 0.25 s."""
+    from tdcqp_core.ros import rosio
+    from tdcqp_inner.reference import HorizonInterpolator
+    from tdcqp_msgs.msg import MpcHorizon
+    from tdcqp_nmpc.solver import first_nodes
+    rti.reset()
+    rti.set_trajectory(hover_trajectory(np.array([0.0, 0.0, 1.0])))
+    h = rti.solve(0.0, hover_state((0.0, 0.0, 1.0)))
+    assert first_nodes(h, 0) is h and first_nodes(h, 21) is h and first_nodes(h, 1).states.shape[0] == 2
+    cut = first_nodes(h, 6)
+    assert cut.states.shape == (6, 13) and cut.inputs.shape == (5, VEHICLE.n_rotors)
+    assert np.array_equal(cut.states, h.states[:6]) and np.array_equal(cut.inputs, h.inputs[:5])
+    full = rosio.horizon_to_msg(h, MpcHorizon())
+    msg = rosio.horizon_to_msg(cut, MpcHorizon())
+    assert (len(full.states) + len(full.inputs)) / (len(msg.states) + len(msg.inputs)) > 3.4
+    back = rosio.horizon_from_msg(msg, VEHICLE.n_rotors)
+    interp = HorizonInterpolator(back)
+    assert interp.t_end == pytest.approx(0.25)

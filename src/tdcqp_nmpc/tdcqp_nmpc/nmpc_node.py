@@ -25,7 +25,6 @@ kill (sim_node lockstep.horizon_gaps): `tdcqp run --fault` sets both.
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 import os
 import signal
@@ -49,7 +48,7 @@ from tdcqp_core.vehicle import load_vehicle
 from tdcqp_msgs.msg import MpcHorizon
 
 from tdcqp_nmpc.params import FAULT_WINDOWS, SPEC, nmpc_params_from_dict, node_values, yaml_defaults
-from tdcqp_nmpc.solver import Nmpc
+from tdcqp_nmpc.solver import Nmpc, first_nodes
 
 def _qos(depth=10):
     return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
@@ -174,10 +173,7 @@ class NmpcNode(Node):
         if h.status != STATUS_OK:
             self.failed += 1
             self.rejects.reject("solve", f"status {h.status}: {h.status_message}")
-        k = max(2, self._nodes_sent) if self._nodes_sent else 0
-        if 2 <= k < h.states.shape[0]:      # a thin link: nodes 0..k-1 only
-            h = dataclasses.replace(h, states=h.states[:k], inputs=h.inputs[:k - 1])
-        msg = rosio.horizon_to_msg(h, self._horizon_msg, self.p["frame_id.world"])
+        msg = rosio.horizon_to_msg(first_nodes(h, self._nodes_sent), self._horizon_msg, self.p["frame_id.world"])
         if self.faults["horizon_nan"] and in_windows(t, self.faults["horizon_nan"]):
             msg.states = [float("nan")] + list(msg.states[1:])        # injected: corrupted on the wire
             self.faults_injected["horizon_nan"] += 1

@@ -25,6 +25,7 @@ recorded in `stats['bound_violation']`).  On failure the horizon is a bounded fa
 """
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import math
 import os
@@ -576,4 +577,13 @@ class Nmpc:
                        cost=float("nan"), solve_time=time.perf_counter() - tic, iterations=0)
 
 
-__all__ = ["Nmpc", "CodeCache", "build_qp_data", "build_nlp", "qp_layout"]
+def first_nodes(h: Horizon, k: int) -> Horizon:
+    """h with nodes 0..k-1 only (k >= 2; 0 or k > N: h itself): what nmpc_node publishes with
+    horizon.nodes_sent on a thin link (README "Two machines")."""
+    if not k or k >= h.states.shape[0]:
+        return h
+    k = max(2, int(k))
+    return dataclasses.replace(h, states=h.states[:k], inputs=h.inputs[:k - 1])
+
+
+__all__ = ["Nmpc", "CodeCache", "build_qp_data", "build_nlp", "qp_layout", "first_nodes"]
