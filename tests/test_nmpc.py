@@ -323,11 +323,9 @@ def test_from_rest_behind_a_fast_chirp_the_rejoin_plans_gently_and_ends_on_it(pa
     chirp (< 2 cm) once the rejoin has ended."""
     _, tilt_off, _ = _from_rest_behind_the_chirp(params.replace(rejoin_distance=0.0), 0.5)
     assert tilt_off.max() > 45.0
-    nmpc, tilt, err = _from_rest_behind_the_chirp(params, 5.0)
-    assert nmpc.rejoins == 1
+    nmpc, tilt, err = _from_rest_behind_the_chirp(params, 6.0)
+    assert nmpc.rejoins == 1 and nmpc.rejoin is None           # merged into the chirp within 6 s
     assert tilt.max() < 20.0
-    T = nmpc.rejoin.T if nmpc.rejoin is not None else None
-    assert T is None or T < 4.0
     assert err[-100:].max() < 0.02
 
 
@@ -370,7 +368,7 @@ def test_a_rejoin_starts_only_after_a_gap_in_the_solves(params):
 def test_rejoin_parameters_are_in_nmpc_yaml_and_checked():
     p = default_nmpc_params()
     assert (p.rejoin_gap, p.rejoin_window, p.rejoin_distance, p.rejoin_speed, p.rejoin_accel, p.rejoin_time_min,
-            p.rejoin_time_max) == (0.1, 3.0, 0.5, 1.0, 2.5, 2.0, 10.0)
+            p.rejoin_time_max) == (0.1, 3.0, 0.5, 1.0, 1.5, 2.0, 10.0)
     for key, value in (("rejoin.accel", 0.0), ("rejoin.distance", -1.0), ("rejoin.time_min", 0.0)):
         with pytest.raises(ValueError, match=key.replace(".", r"\.")):
             nmpc_params_from_dict({key: value})

@@ -32,7 +32,7 @@ nmpc_node:
     rejoin.window: 3.0                             # s; ... and within this time of the first solve after it
     rejoin.distance: 0.5                           # m; the estimate further than this from the reference starts one (0: off)
     rejoin.speed: 1.0                              # m/s; so does its velocity further than this from the reference's
-    rejoin.accel: 2.5                              # m/s^2, bound of the acceleration it adds to the trajectory's
+    rejoin.accel: 1.5                              # m/s^2, bound of the acceleration it adds to the trajectory's
     rejoin.time_min: 2.0                           # s, shortest rejoin
     rejoin.time_max: 10.0                          # s, longest
     # --- generated code -------------------------------------------------------
