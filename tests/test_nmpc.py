@@ -291,30 +291,24 @@ def test_rejoin_reference_starts_at_the_state_is_consistent_bounded_and_ends_on_
 
 
 def _from_rest_behind_the_chirp(params, seconds):
-    """The vehicle at rest where S1's chirp was 0.4 s ago (where the failsafe stops it), the
-    chirp at its fastest (2.5 m/s): NMPC + nominal plant from there; (plan tilts, |p - p_d|)."""
+    """An NMPC (re)started at 10.4 s with the vehicle at rest where S1's chirp was 0.4 s before
+    (where the failsafe stops it), the chirp at its fastest (2.5 m/s): NMPC + nominal plant
+    from there; (nmpc, plan tilts, |p - p_d|)."""
     nmpc = Nmpc(VEHICLE, params)
     traj = chirp_trajectory(**S1_CHIRP)
+    nmpc.set_trajectory(traj)
     t0 = 10.4
-    x0 = hover_state(tuple(traj.sample(t0 - 0.4).p))
+    x = hover_state(tuple(traj.sample(t0 - 0.4).p))
     tilts, errs = [], []
-    ts, xs, hs = closed_loop(nmpc, _Shifted(traj, t0), seconds, x0=x0,
-                             every=lambda t, x, h: tilts.append(_tilt_deg(h.states)))
-    P, _, _ = traj.sample_array(t0 + ts)
-    return nmpc, np.array(tilts), np.linalg.norm(xs[:, 0:3] - P, axis=1)
-
-
-class _Shifted:
-    """traj(t + t0): closed_loop starts at t = 0."""
-
-    def __init__(self, traj, t0):
-        self.traj, self.t0 = traj, t0
-
-    def sample_array(self, ts):
-        return self.traj.sample_array(np.asarray(ts) + self.t0)
-
-    def sample(self, t):
-        return self.traj.sample(t + self.t0)
+    for i in range(int(round(seconds / 0.01))):
+        t = t0 + 0.01 * i
+        h = nmpc.solve(t, x)
+        check_bounds(h)
+        tilts.append(_tilt_deg(h.states))
+        for _ in range(2):
+            x = MODEL.rk4_step(x, h.inputs[0], 0.005)
+        errs.append(float(np.linalg.norm(x[0:3] - traj.sample(t + 0.01).p)))
+    return nmpc, np.array(tilts), np.array(errs)
 
 
 def test_from_rest_behind_a_fast_chirp_the_rejoin_plans_gently_and_ends_on_it(params):

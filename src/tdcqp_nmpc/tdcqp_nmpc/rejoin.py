@@ -5,9 +5,10 @@ reference (after the inner loop's failsafe braked to a stop and held while p_d(t
 any other large error), RTI plans the steepest catch-up its input bounds allow (measured on
 the nominal model, at rest 1 m behind S1's chirp at 17.4 s: 57 deg of tilt in the plan),
 which the inner loop's hand-back gate refuses for good (README "The NMPC lost at speed").
-So when, within `window` of a gap in the solves longer than `gap` (the NMPC stalled, was
-restarted or cut off by the link; the failsafe may still be braking when it returns), the
-estimate is more than `distance` from the reference, or its
+So when, within `window` of a gap in the solves longer than `gap` (the NMPC stalled or was
+cut off by the link; the failsafe may still be braking when it returns) or of a first solve
+later than `window` into the flight (an NMPC restarted in flight; not one started with the
+flight, whose first estimate may lie anywhere), the estimate is more than `distance` from the reference, or its
 velocity more than `speed` from the reference's (a vehicle braked to rest while the chirp runs at 2.5 m/s: the
 NMPC, back 0.1 m from p_d, planned 43-77 deg), the NMPC tracks instead the blend
 

@@ -380,9 +380,10 @@ class Nmpc:
                 x0[3:7] = -x0[3:7]  # same attitude, keep the warm start's hemisphere
             iterations = 1
         X[0] = x0
-        if self._t is None or t - self._t > self.rejoin_limits.gap:
-            self._gap_end = t                        # back after a gap in the solves
-        self._check_rejoin(t, x0, t - self._gap_end <= self.rejoin_limits.window)
+        lim = self.rejoin_limits
+        if (t - self._t > lim.gap) if self._t is not None else (t > lim.window):
+            self._gap_end = t      # back after a gap in the solves, or started (again) in flight
+        self._check_rejoin(t, x0, t - self._gap_end <= lim.window)
         Xd = self._reference(t)
         if self.mode == "rti":
             ok, status, msg, X, S, cost, it = self._rti(X, S, Xd, iterations)
@@ -419,7 +420,9 @@ class Nmpc:
 
     def _check_rejoin(self, t: float, x0: np.ndarray, after_gap: bool) -> None:
         """Within rejoin_window of a gap in the solves (none for more than rejoin_gap: the NMPC
-        was lost, the inner loop's failsafe may be braking) or during a rejoin: start (or re-plan) one when the
+        was lost, the inner loop's failsafe may be braking; or a first solve, after reset() or a
+        restart, later than rejoin_window into the flight) or during a rejoin: start (or
+        re-plan) one when the
         estimate is more than rejoin_distance from the reference tracked now, or its velocity
         more than rejoin_speed from the reference's; end it once it has merged into the
         trajectory (rejoin.py).  Tracking without a gap never starts one: an error grown under
