@@ -190,7 +190,8 @@ class NmpcNode(Node):
 
     def summary(self) -> dict:
         s = np.asarray(self.solve_times[-20000:]) * 1e3
-        return {"solves": self.solves, "failed": self.failed, "rejoins": self.nmpc.rejoins, "rejected": dict(self.rejects.counts),
+        return {"solves": self.solves, "failed": self.failed, "rejoins": self.nmpc.rejoins,
+                "rejected": dict(self.rejects.counts),
                 "graph": dict(self.graph.counts), "parameters": dict(self.live.counts),
                 "published": dict(self.published), "faults_injected": dict(self.faults_injected),
                 "cpu_affinity": self.cpu_affinity,
