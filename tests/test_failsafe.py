@@ -249,14 +249,15 @@ def test_a_returning_horizon_that_tilts_too_far_is_not_taken_and_counted():
 
 def test_horizons_back_after_a_short_gap_pass_the_hand_back_gate():
     """A gap of 0.5 s (shorter than failsafe_follow_time: no braking): fresh horizons that tilt
-    50 deg (more than failsafe_handback_tilt and than the horizon followed through the gap) are
+    50 deg (more than failsafe_handback_tilt and than the horizon followed through the gap, by
+    failsafe.GAP_TILT_MARGIN) are
     not taken: the loop brakes and holds (counted in gap_handbacks_refused); level ones are
     taken at once.  Before, any fresh horizon was taken on its first tick."""
     loop, rows = fly_lost(4.5, 3.0, t_back=3.5, horizon=lambda h: tilted(h) if h.t0 >= 3.5 else h)
     assert loop.counters["gap_handbacks_refused"] == 1 and loop.counters["brakes"] == 1
     assert loop.counters["handbacks"] == 0
     assert not any(r[9] for r in rows if 1.0 <= r[0] < 3.5) and all(r[9] for r in rows if r[0] >= 3.501)
-    assert any("horizons back after a gap, but tilting 50 deg > 30 deg" in r[11] for r in rows)
+    assert any("horizons back after a gap, but tilting 50 deg > 45 deg" in r[11] for r in rows)
     loop, rows = fly_lost(4.5, 3.0, t_back=3.5)
     assert loop.counters["gap_handbacks_refused"] == 0 and loop.counters["brakes"] == 0
     assert not any(r[9] for r in rows if r[0] >= 1.0)

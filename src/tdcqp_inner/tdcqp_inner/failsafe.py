@@ -395,6 +395,13 @@ class BrakePlan:
 
 
 # --------------------------------------------------------------------------- hand-back
+#: rad: after a gap shorter than failsafe_follow_time, a fresh horizon up to this much steeper than
+#: failsafe_handback_tilt and than the horizon followed through the gap is taken at once (S4 after
+#: a 0.5 s stall at 15.9 s returns planning 36 deg and flies it, 0.14 m off; braking for it cost
+#: 1.26 m); the 60-80 deg plans of an NMPC catching up from far (README) are refused
+GAP_TILT_MARGIN = math.radians(15.0)
+
+
 def blend(ref_a, ref_b, tau: float, T: float):
     """The reference from ref_a (the failsafe's at the NMPC's return) to ref_b (the horizon's
     now) by beta(tau) = s(tau / T) (the quintic ramp), with its derivatives, so that the result
@@ -420,4 +427,4 @@ def blend(ref_a, ref_b, tau: float, T: float):
     return tuple(p), tuple((q / np.linalg.norm(q)).tolist()), tuple(v), tuple(float(x) for x in om), u, acc
 
 
-__all__ = ["BrakeLimits", "BrakePlan", "blend", "StopProfile", "brake_limits", "level_lateral_acceleration"]
+__all__ = ["BrakeLimits", "BrakePlan", "GAP_TILT_MARGIN", "blend", "StopProfile", "brake_limits", "level_lateral_acceleration"]

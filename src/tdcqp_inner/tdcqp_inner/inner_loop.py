@@ -433,9 +433,10 @@ class InnerLoop:
 
     def _after_gap(self, t: float, est, x2dot0, interp, gap_tilt: float) -> failsafe.BrakePlan | None:
         """Fresh horizons after a gap shorter than failsafe_follow_time (no braking yet): one that
-        plans more tilt than failsafe_handback_tilt and than the horizon followed through the gap
-        brakes, and the hand-back gate decides from there (`gap_handbacks_refused`)."""
-        limit = max(self._handback_tilt, gap_tilt)
+        plans more tilt than failsafe_handback_tilt and than the horizon followed through the gap,
+        by failsafe.GAP_TILT_MARGIN, brakes, and the hand-back gate decides from there
+        (`gap_handbacks_refused`)."""
+        limit = max(self._handback_tilt, gap_tilt) + failsafe.GAP_TILT_MARGIN
         if interp.max_tilt <= limit:
             return None
         self._refused_t0 = interp.t0
