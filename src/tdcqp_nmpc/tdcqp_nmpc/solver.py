@@ -18,6 +18,9 @@ without compiling.
 Converged (solver.mode: converged): the same NLP solved to tolerance by ipopt (exact
 Hessian, MUMPS) or fatrop, warm started the same way: the reference for tests.
 
+Rejoin (rejoin.py): back after a gap in the solves with the estimate far from the reference,
+the reference tracked is one from the estimate back onto the trajectory (Nmpc._check_rejoin).
+
 Inputs reported are in Hz^2 and always inside [u_min, u_max]: the QP's bounds hold to
 its tolerance, and the reported inputs are clipped on top of it (the clip amount is
 recorded in `stats['bound_violation']`).  On failure the horizon is a bounded fallback
@@ -279,6 +282,7 @@ class Nmpc:
     nmpc.set_trajectory(traj)                # a tdcqp_core.trajectories trajectory
     h = nmpc.solve(t, x0)                    # Horizon; inputs in Hz^2, always in bounds
     nmpc.reference_at(t) -> DesiredState
+    nmpc.rejoin, nmpc.rejoins                # the rejoin reference running (rejoin.py), how many
     """
 
     def __init__(self, vehicle_nominal: Vehicle, params: NmpcParams):
@@ -422,11 +426,10 @@ class Nmpc:
         """Within rejoin_window of a gap in the solves (none for more than rejoin_gap: the NMPC
         was lost, the inner loop's failsafe may be braking; or a first solve, after reset() or a
         restart, later than rejoin_window into the flight) or during a rejoin: start (or
-        re-plan) one when the
-        estimate is more than rejoin_distance from the reference tracked now, or its velocity
-        more than rejoin_speed from the reference's; end it once it has merged into the
-        trajectory (rejoin.py).  Tracking without a gap never starts one: an error grown under
-        a running NMPC (an inner law losing the vehicle) is the NMPC's own to correct."""
+        re-plan) one when the estimate is more than rejoin_distance from the reference tracked
+        now, or its velocity more than rejoin_speed from the reference's; end it once it has
+        merged into the trajectory (rejoin.py).  Tracking without a gap never starts one: an
+        error grown under a running NMPC (an inner law losing the vehicle) is its own to correct."""
         if self.rejoin is not None and self.rejoin.done(t):
             self.rejoin = None
         lim = self.rejoin_limits
