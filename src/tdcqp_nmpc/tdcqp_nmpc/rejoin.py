@@ -1,16 +1,16 @@
 """Rejoin: a reference from where the vehicle is back onto the mission's p_d(t) (ROS-free).
 
 The NMPC's cost (3a) weighs p - p_d with Q_p = 250: started from a state far from the
-reference (after the inner loop's failsafe braked to a stop and held while p_d(t) ran on, or
-any other large error), RTI plans the steepest catch-up its input bounds allow (measured on
-the nominal model, at rest 1 m behind S1's chirp at 17.4 s: 57 deg of tilt in the plan),
-which the inner loop's hand-back gate refuses for good (README "The NMPC lost at speed").
-So when, within `window` of a gap in the solves longer than `gap` (the NMPC stalled or was
-cut off by the link; the failsafe may still be braking when it returns) or of a first solve
-later than `window` into the flight (an NMPC restarted in flight; not one started with the
-flight, whose first estimate may lie anywhere), the estimate is more than `distance` from the reference, or its
-velocity more than `speed` from the reference's (a vehicle braked to rest while the chirp runs at 2.5 m/s: the
-NMPC, back 0.1 m from p_d, planned 43-77 deg), the NMPC tracks instead the blend
+reference (after the inner loop's failsafe braked to a stop and held while p_d(t) ran on),
+RTI plans the steepest catch-up its input bounds allow (on the nominal model, at rest 0.4 s
+of chirp behind S1's at its fastest: 57 deg of tilt in the plan; in the S1 flight after a
+1.5 s stall, 43-77 deg), which the inner loop's hand-back gate refuses for good (README "The
+NMPC lost at speed").  So when, within `window` of a gap in the solves longer than `gap` (the
+NMPC stalled or was cut off by the link; the failsafe may still be braking when it returns)
+or of a first solve later than `window` into the flight (an NMPC restarted in flight; not one
+started with the flight, whose first estimate may lie anywhere), the estimate is more than
+`distance` from the reference, or its velocity more than `speed` from the reference's, the
+NMPC tracks instead the blend
 
     r(t) = h(tau) + beta(tau) (p_d(t) - h(tau)),   tau = t - t_s,  beta = s(tau / T),
     s(x) = 10 x^3 - 15 x^4 + 6 x^5 (1 beyond x = 1),
@@ -32,7 +32,8 @@ d = p_d - h,
 the mission's own acceleration, weighed by beta, plus the bracket: the acceleration the
 rejoin adds.  T is the shortest time in [t_min, t_max] for which the bracket stays within
 `accel` (sampled on [0, T]; bisection), t_max if none is.  The tilt the NMPC plans is then
-roughly that of the mission plus that of `accel`.
+roughly that of the mission plus that of `accel` (1.5 m/s^2: with 2.5 a rejoin's plan reached
+31 deg just after a hand-back, the hand-back was revoked and that braking lost the vehicle).
 
 A rejoin is re-planned from the state whenever the estimate is again more than `distance`
 from r(t), or `speed` from r'(t) (the vehicle was held longer, or lost the NMPC again).
