@@ -46,10 +46,14 @@ def check_schema(b: dict, sections) -> None:
         for key in ("in_process_lockstep", "in_process_lockstep_record", "processes_lockstep"):
             _keys(b["graph"][key], {"wall_s", "realtime_factor"})
             assert b["graph"][key]["realtime_factor"] > 0
-        rt = b["graph"]["realtime"]
-        _keys(rt, {"deadline_miss_fraction_1khz", "deadline_miss_fraction_100hz", "cpu_percent_total", "latency_us"})
-        _keys(rt["latency_us"], {"p50", "p99"})
-        assert 0.0 <= rt["deadline_miss_fraction_1khz"] <= 1.0
+        for key in ("realtime", "realtime_sched_fifo"):
+            rt = b["graph"][key]
+            _keys(rt, {"deadline_miss_fraction_1khz", "deadline_miss_fraction_100hz", "cpu_percent_total",
+                       "latency_us", "sched_fifo"})
+            _keys(rt["latency_us"], {"p50", "p99"})
+            assert 0.0 <= rt["deadline_miss_fraction_1khz"] <= 1.0
+        assert b["graph"]["realtime"]["sched_fifo"] == "off"
+        assert b["graph"]["realtime_sched_fifo"]["sched_fifo"] != "off"   # asked for: done or refused, said
     if "cold" in sections:
         _keys(b["cold_start_s"], {"cold", "warm"})
 

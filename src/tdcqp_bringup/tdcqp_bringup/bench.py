@@ -15,6 +15,8 @@ Prints a table (each target met / missed with the figure) and writes DIR/bench.j
   graph.processes_lockstep      likewise, one process per node
   graph.realtime                {deadline_miss_fraction_1khz, deadline_miss_fraction_100hz,
                                 cpu_percent_total, latency_us {p50, p99}, cpu_s per node, ...}
+  graph.realtime_sched_fifo     likewise, the sim's clock thread and the inner loop under
+                                SCHED_FIFO (SCHED_FIFO_PRIORITY; `sched_fifo` says what the OS allowed)
   cold_start_s                  {cold, warm}: `tdcqp run` launch -> first mpc/horizon, with the
                                 NMPC's generated-code cache empty / filled
   machine, date                 and the load other processes put on the machine meanwhile
@@ -48,6 +50,8 @@ import numpy as np
 SECTIONS = ("nmpc", "inner", "sim", "graph", "cold")
 INNER_MODES = ("tdc", "tdcqp", "indi")
 NMPC_NS = (10, 20, 40)
+#: the second realtime run: the sim's clock thread and the inner loop under SCHED_FIFO (tdcqp run --sched-fifo)
+SCHED_FIFO_PRIORITY = 40
 
 #: (json path, field, op, limit, label): the targets of issue 8 (2-core machine)
 TARGETS = {
@@ -612,11 +616,22 @@ def bench_graph(sizes: Sizes, out: Path, log=print) -> dict:
         res[key] = r
         log(f"  graph {key:20s} {r['duration_s']:.1f} s sim in {r['wall_s']:.1f} s wall: realtime factor "
             f"{r['realtime_factor'] or 0:.2f}, {r['cpu_percent_total'] or 0:.0f} % of a core, {r['end_state']}")
-    # realtime, separate processes, with the probe listening
-    cfg = _probed(RunConfig("S1", inner="tdcqp", clock="realtime", duration=sizes.graph_duration))
+    # realtime, separate processes, with the probe listening: normal scheduling, then the 1 kHz
+    # path's two threads under SCHED_FIFO (tdcqp run --sched-fifo)
+    for key, prio in (("realtime", 0), ("realtime_sched_fifo", SCHED_FIFO_PRIORITY)):
+        res[key] = _bench_realtime(RunConfig("S1", inner="tdcqp", clock="realtime", duration=sizes.graph_duration,
+                                             sched_fifo=prio), out / key, log)
+    return res
+
+
+def _bench_realtime(cfg, out: Path, log=print) -> dict:
+    """One realtime run of `cfg` (separate processes, recording) with the probe listening."""
+    from tdcqp_bringup.runner import run
+    quiet = lambda *a, **k: None  # noqa: E731
+    cfg = _probed(cfg)
     meter = LoadMeter().start()
-    with Probe(out / "realtime_probe.npz", log) as probe:
-        m = run(cfg, out / "realtime", in_process=False, record=True, log=quiet)
+    with Probe(out.parent / f"{out.name}_probe.npz", log) as probe:
+        m = run(cfg, out, in_process=False, record=True, log=quiet)
     r = _graph_summary(m)
     cpu = m.get("cpu_s") or {}
     node_cpu = sum(v for k, v in cpu.items() if v and k != "monitor")
@@ -637,16 +652,16 @@ def bench_graph(sizes: Sizes, out: Path, log=print) -> dict:
     else:
         r["latency_us"] = {"p50": None, "p99": None, "max": None}
         r["deadline_miss_fraction_100hz"] = None
-    res["realtime"] = r
     lat = r["latency_us"]
-    log(f"  graph realtime (processes)  {r['duration_s']:.1f} s: missed 1 kHz deadlines "
+    log(f"  graph {out.name} (processes)  {r['duration_s']:.1f} s: missed 1 kHz deadlines "
         f"{100 * r['deadline_miss_fraction_1khz']:.1f} %, 100 Hz "
         + (f"{100 * r['deadline_miss_fraction_100hz']:.1f} %" if r["deadline_miss_fraction_100hz"] is not None
            else "n/a")
         + f", CPU {r['cpu_percent_total'] or 0:.0f} % of a core, latency imu->cmd "
         + (f"p50 {lat['p50']:.0f} / p99 {lat['p99']:.0f} us" if lat.get("p50") is not None else "n/a")
         + f", {r['end_state']}" + (f" at {r['crash_time_s']:.1f} s" if r.get("crashed") else ""))
-    return res
+    r["sched_fifo"] = m.get("sched_fifo")
+    return r
 
 
 def _ready_time(log_file: Path, t_launch_ns: int):
@@ -810,24 +825,27 @@ def table_rows(b: dict) -> list[tuple[str, str, str, str]]:
                          f"{_f(r.get('cpu_s_per_sim_s'), '{:.2f}')} CPU-s per sim-s)",
                          f">= {target:g}x real time", _verdict(None if r["realtime_factor"] is None
                                                               else r["realtime_factor"] >= target)))
-        r = g["realtime"]
-        per = ", ".join(f"{k} {_f(v, '{:.0f}')}" for k, v in (r.get("cpu_percent_per_node") or {}).items())
-        lat = r.get("latency_us") or {}
-        crash = f"; vehicle lost at {r['crash_time_s']:.1f} s" if r.get("crashed") and r.get("crash_time_s") else ""
-        fl_late = (fl.get("realtime_processes") or {}).get("late_fraction")
-        rows.append(("graph, realtime, separate processes, recording: missed 1 kHz deadlines",
-                     f"{_f(100 * r['deadline_miss_fraction_1khz'], '{:.1f}')} % of {r['ticks']} ticks{crash}"
-                     + (f" (floor {100 * fl_late:.2f} %)" if fl_late is not None else ""),
-                     "< 1 %", _verdict(r["deadline_miss_fraction_1khz"] < TARGETS["miss_1khz"])))
-        m100 = r.get("deadline_miss_fraction_100hz")
-        rows.append(("... missed 100 Hz (NMPC) deadlines", f"{_f(None if m100 is None else 100 * m100, '{:.1f}')} %",
-                     "reference", ""))
-        rows.append(("... CPU in total (per node, % of a core)",
-                     f"{_f(r['cpu_percent_total'], '{:.0f}')} % ({per})", "< 100 % of one core",
-                     _verdict(None if r["cpu_percent_total"] is None
-                              else r["cpu_percent_total"] < TARGETS["cpu_total"])))
-        rows.append(("... latency imu -> rotor_speed_cmd",
-                     f"p50 {_f(lat.get('p50'), '{:.0f}')} / p99 {_f(lat.get('p99'), '{:.0f}')} us", "reference", ""))
+        for key, how in (("realtime", ""), ("realtime_sched_fifo", f", SCHED_FIFO {SCHED_FIFO_PRIORITY}")):
+            r = g.get(key)
+            if not r:
+                continue
+            per = ", ".join(f"{k} {_f(v, '{:.0f}')}" for k, v in (r.get("cpu_percent_per_node") or {}).items())
+            lat = r.get("latency_us") or {}
+            crash = f"; vehicle lost at {r['crash_time_s']:.1f} s" if r.get("crashed") and r.get("crash_time_s") else ""
+            fl_late = (fl.get("realtime_processes") or {}).get("late_fraction")
+            rows.append((f"graph, realtime, separate processes, recording{how}: missed 1 kHz deadlines",
+                         f"{_f(100 * r['deadline_miss_fraction_1khz'], '{:.1f}')} % of {r['ticks']} ticks{crash}"
+                         + (f" (floor {100 * fl_late:.2f} %)" if fl_late is not None else ""),
+                         "< 1 %", _verdict(r["deadline_miss_fraction_1khz"] < TARGETS["miss_1khz"])))
+            m100 = r.get("deadline_miss_fraction_100hz")
+            rows.append(("... missed 100 Hz (NMPC) deadlines", f"{_f(None if m100 is None else 100 * m100, '{:.1f}')} %",
+                         "reference", ""))
+            rows.append(("... CPU in total (per node, % of a core)",
+                         f"{_f(r['cpu_percent_total'], '{:.0f}')} % ({per})", "< 100 % of one core",
+                         _verdict(None if r["cpu_percent_total"] is None
+                                  else r["cpu_percent_total"] < TARGETS["cpu_total"])))
+            rows.append(("... latency imu -> rotor_speed_cmd",
+                         f"p50 {_f(lat.get('p50'), '{:.0f}')} / p99 {_f(lat.get('p99'), '{:.0f}')} us", "reference", ""))
     c = b.get("cold_start_s")
     if c:
         rows.append(("cold start, launch -> first horizon",

@@ -54,6 +54,7 @@ class RunConfig:
     duration: float | None = None       # None: the trajectory's own duration
     namespace: str = ""
     faults: tuple = ()                  # Fault or 'NAME@T[:DURATION]' (tdcqp_bringup.faults)
+    sched_fifo: int = 0                 # SCHED_FIFO priority of the sim's clock thread and the inner loop (0: off)
 
     def __post_init__(self):
         self.faults = tuple(f if isinstance(f, Fault) else parse_fault(f) for f in self.faults)
@@ -65,6 +66,8 @@ class RunConfig:
             raise ValueError(f"duration {self.duration}; allowed: > 0")
         if not 0 <= self.seed < 2**31:
             raise ValueError(f"seed {self.seed}; allowed: 0 .. 2^31-1")
+        if not 0 <= self.sched_fifo <= 99:
+            raise ValueError(f"sched_fifo {self.sched_fifo}; allowed: 0 (off) .. 99")
         self.scenario_file = scenario_path(self.scenario)
 
     def base_parameters(self, node: str) -> dict:
@@ -112,6 +115,9 @@ class RunConfig:
                 # the loop counts its saturated ticks where the metrics do (runner.saturated_fraction)
                 "metrics.window": [float(x) for x in self.trajectory().tracking_interval]}},
         }
+        if self.sched_fifo:   # the 1 kHz path's two threads (README "Time"); the NMPC stays at normal priority
+            for node in ("sim_node", "inner_node"):
+                out[f"/**/{node}"]["ros__parameters"]["realtime.sched_fifo_priority"] = int(self.sched_fifo)
         for node, params in node_overrides(self.faults, self.sim_duration()).items():
             out[f"/**/{node}"]["ros__parameters"].update(params)
         return out
@@ -120,7 +126,7 @@ class RunConfig:
         """custom_data of a recorded bag: enough to rebuild this RunConfig (tdcqp report)."""
         return {"tdcqp.run": json.dumps({"scenario": self.scenario, "inner": self.inner, "seed": self.seed,
                                          "clock": self.clock, "duration": self.duration,
-                                         "namespace": self.namespace,
+                                         "namespace": self.namespace, "sched_fifo": self.sched_fifo,
                                          "faults": [f.spec for f in self.faults]}),
                 "tdcqp.scenario_yaml": self.scenario_file.read_text()}
 
