@@ -31,7 +31,7 @@ import functools
 import math
 from typing import Any
 
-from tdcqp_core.param_spec import Field, Spec, node_parameters
+from tdcqp_core.param_spec import CPU_AFFINITY, Field, Spec, node_parameters
 
 #: keys a ROS node always has that are not simulator parameters
 _ROS_KEYS = {"use_sim_time", "start_type_description_service"}
@@ -279,8 +279,7 @@ NODE_FIELDS = (
           "time is rejected, counted and logged", "s", 0.0, 1e3),
     Field("clock_rate", "float", "rate of /clock (the physics rate divided by a whole number); every use_sim_time "
           "node takes each /clock message, the 1 kHz topics carry their own stamps", "Hz", 0.0, 1e5, lo_open=True),
-    Field("cpu_affinity", "int", "pin every thread of this process to this CPU (os.sched_setaffinity; "
-          "README \"Time\"; in one process the node built last decides; -1 = off)", "", -1, 1023),
+    CPU_AFFINITY,
     Field("realtime.sched_fifo_priority", "int", "realtime: run the clock thread and Fast DDS's "
           "shared-memory receive threads under SCHED_FIFO at this priority (1-99; needs CAP_SYS_NICE or root; "
           "0 = off, normal scheduling)", "", 0, 99),

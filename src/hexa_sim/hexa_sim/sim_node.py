@@ -37,7 +37,6 @@ from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu
 from std_srvs.srv import Trigger
@@ -46,7 +45,7 @@ from tdcqp_core.ros import cdr, diagnostics, rosio
 from tdcqp_core.lockstep import SimGate
 from tdcqp_core.rtclock import set_cpu_affinity, set_sched_fifo, set_sched_fifo_threads, set_timer_slack, wait_until
 from tdcqp_core.time_windows import in_windows
-from tdcqp_core.ros.node_util import (WRITER_DEPTH, LiveParameters, RejectCounter, declare_spec,
+from tdcqp_core.ros.node_util import (WRITER_DEPTH, reliable_qos, LiveParameters, RejectCounter, declare_spec,
                                   run_node, take_all, watch_graph)
 from tdcqp_core.stamp_guard import StampGuard
 from tdcqp_core.vehicle import load_vehicle
@@ -64,10 +63,6 @@ EXIT_CODES = {STATE_FINISHED: 0, STATE_CRASHED: 1, STATE_FAILED: 3}
 
 #: s, sys.setswitchinterval of a realtime sim_node (tick 1 ms)
 SWITCH_INTERVAL = 2e-4
-
-
-def _qos(depth=10):
-    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 
 
 class SimNode(Node):
@@ -88,16 +83,16 @@ class SimNode(Node):
         self.lockstep = node_p["clock_mode"] == "lockstep"
         self.cpu_affinity = set_cpu_affinity(node_p["cpu_affinity"])   # the clock thread inherits it
 
-        self.pub_clock = self.create_publisher(ClockMsg, "/clock", _qos(WRITER_DEPTH))
-        self.pub_imu = self.create_publisher(Imu, "imu", _qos(WRITER_DEPTH))
-        self.pub_mocap = self.create_publisher(PoseStamped, "mocap/pose", _qos(WRITER_DEPTH))
-        self.pub_rotors = self.create_publisher(RotorSpeeds, "rotor_speeds", _qos(WRITER_DEPTH))
-        self.pub_truth = self.create_publisher(Odometry, "ground_truth", _qos(WRITER_DEPTH))
-        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", _qos())
+        self.pub_clock = self.create_publisher(ClockMsg, "/clock", reliable_qos(WRITER_DEPTH))
+        self.pub_imu = self.create_publisher(Imu, "imu", reliable_qos(WRITER_DEPTH))
+        self.pub_mocap = self.create_publisher(PoseStamped, "mocap/pose", reliable_qos(WRITER_DEPTH))
+        self.pub_rotors = self.create_publisher(RotorSpeeds, "rotor_speeds", reliable_qos(WRITER_DEPTH))
+        self.pub_truth = self.create_publisher(Odometry, "ground_truth", reliable_qos(WRITER_DEPTH))
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", reliable_qos())
         # every topic of the tick goes as serialized CDR (tdcqp_core.ros.cdr: rclpy's message objects
         # cost more than the physics); the wire format is the same
         if self.lockstep:
-            self.create_subscription(RotorSpeeds, "rotor_speed_cmd", self._on_cmd, _qos(), raw=True)
+            self.create_subscription(RotorSpeeds, "rotor_speed_cmd", self._on_cmd, reliable_qos(), raw=True)
         else:
             # realtime: the clock thread takes the commands itself, just before each step
             # (rclpy's executor thread would have to win the GIL from it every tick, and
@@ -108,7 +103,7 @@ class SimNode(Node):
                                                context=self.context, start_parameter_services=False,
                                                use_global_arguments=False)
             self._cmd_sub = self._cmd_node.create_subscription(
-                RotorSpeeds, self.resolve_topic_name("rotor_speed_cmd"), lambda raw: None, _qos(), raw=True)
+                RotorSpeeds, self.resolve_topic_name("rotor_speed_cmd"), lambda raw: None, reliable_qos(), raw=True)
         self._imu_encoder = cdr.ImuEncoder(node_p["frame_id.imu"],
                                            orientation_covariance=[-1.0] + [0.0] * 8)  # no orientation (REP 145)
         self._pose_encoder = cdr.PoseStampedEncoder(node_p["frame_id.world"])
@@ -116,7 +111,7 @@ class SimNode(Node):
         self._truth_encoder = cdr.OdometryEncoder(node_p["frame_id.world"], node_p["frame_id.body"])
         if self.lockstep:   # only lockstep waits for horizons: in realtime the
             # subscription would only cost a copy of every horizon (across a link: README "Two machines")
-            self.create_subscription(MpcHorizon, "mpc/horizon", self._on_horizon, _qos())
+            self.create_subscription(MpcHorizon, "mpc/horizon", self._on_horizon, reliable_qos())
         self._start_requested = False
         self.create_service(Trigger, "~/start", self._on_start)
 

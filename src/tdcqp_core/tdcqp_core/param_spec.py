@@ -120,6 +120,11 @@ class Field:
         return x
 
 
+#: the parameter every node has: its process's threads on one CPU (tdcqp_core.rtclock.set_cpu_affinity)
+CPU_AFFINITY = Field("cpu_affinity", "int", "pin every thread of this process to this CPU (os.sched_setaffinity; "
+                     "README \"Time\"; in one process the node built last decides; -1 = off)", "", -1, 1023)
+
+
 class Spec:
     """The parameters of one node, in order; `check` validates a flat dict."""
 

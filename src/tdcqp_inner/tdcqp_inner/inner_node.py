@@ -31,7 +31,6 @@ from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu
 
 from tdcqp_core import units
@@ -40,7 +39,7 @@ from tdcqp_core.metrics import percentiles
 from tdcqp_core.rtclock import set_cpu_affinity, set_sched_fifo, set_sched_fifo_threads
 from tdcqp_core.lockstep import FusionDelay, InnerGate
 from tdcqp_core.time_windows import in_windows
-from tdcqp_core.ros.node_util import (WRITER_DEPTH, LiveParameters, RejectCounter, declare_spec,
+from tdcqp_core.ros.node_util import (WRITER_DEPTH, reliable_qos, LiveParameters, RejectCounter, declare_spec,
                                   run_node, watch_graph)
 from tdcqp_core.stamp_guard import JumpGuard, StampGuard
 from tdcqp_core.vehicle import load_vehicle
@@ -48,10 +47,6 @@ from tdcqp_msgs.msg import InnerLoopStatus, MpcHorizon, RotorSpeeds
 
 from tdcqp_inner.inner_loop import InnerLoop
 from tdcqp_inner.params import SPEC, inner_params_from_dict, node_values, yaml_defaults
-
-
-def _qos(depth=10):
-    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 
 
 class InnerNode(Node):
@@ -82,16 +77,16 @@ class InnerNode(Node):
         self.tick_metrics = {"window_ticks": 0, "saturated_ticks": 0, "input_bound_violations": 0}
         self._ages, self._qp_compute = [], []   # horizon age [s] (when used), QP compute time [s], per tick
 
-        self.pub_cmd = self.create_publisher(RotorSpeeds, "rotor_speed_cmd", _qos(WRITER_DEPTH))
-        self.pub_odom = self.create_publisher(Odometry, "odometry", _qos(WRITER_DEPTH))
-        self.pub_status = self.create_publisher(InnerLoopStatus, "inner/status", _qos(WRITER_DEPTH))
-        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", _qos())
+        self.pub_cmd = self.create_publisher(RotorSpeeds, "rotor_speed_cmd", reliable_qos(WRITER_DEPTH))
+        self.pub_odom = self.create_publisher(Odometry, "odometry", reliable_qos(WRITER_DEPTH))
+        self.pub_status = self.create_publisher(InnerLoopStatus, "inner/status", reliable_qos(WRITER_DEPTH))
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", reliable_qos())
         # depth 2: a loop that falls behind works on the newest samples, not on a backlog
         # the 1 kHz topics go as serialized CDR (tdcqp_core.ros.cdr: rclpy's message objects cost
         # more than the law); the wire format is the same
-        self.create_subscription(Imu, "imu", self._on_imu, _qos(2), raw=True)
-        self.create_subscription(PoseStamped, "mocap/pose", self._on_mocap, _qos(100))
-        self.create_subscription(MpcHorizon, "mpc/horizon", self._on_horizon, _qos())
+        self.create_subscription(Imu, "imu", self._on_imu, reliable_qos(2), raw=True)
+        self.create_subscription(PoseStamped, "mocap/pose", self._on_mocap, reliable_qos(100))
+        self.create_subscription(MpcHorizon, "mpc/horizon", self._on_horizon, reliable_qos())
 
         self.rejects = RejectCounter(self.get_logger())
         self._fusion = FusionDelay(node_p["mocap_fusion_delay"])

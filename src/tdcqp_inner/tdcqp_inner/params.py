@@ -16,7 +16,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 
-from tdcqp_core.param_spec import Field, Spec, node_parameters
+from tdcqp_core.param_spec import CPU_AFFINITY, Field, Spec, node_parameters
 
 MODES = ("none", "tdc", "tdcqp", "indi")
 QP_INITIAL_GUESSES = ("cold", "warm")
@@ -122,8 +122,7 @@ SPEC = Spec([
     Field("imu_max_jump", "float", "an IMU sample more than this after the last tick is rejected until "
           "10 consistent samples confirm the jump (one far-future stamp would lock the loop out)", "s",
           0.0, 1e3, lo_open=True),
-    Field("cpu_affinity", "int", "pin every thread of this process to this CPU (os.sched_setaffinity; "
-          "README \"Time\"; in one process the node built last decides; -1 = off)", "", -1, 1023),
+    CPU_AFFINITY,
     Field("realtime.sched_fifo_priority", "int", "run the thread that runs the ticks (the executor's) and Fast "
           "DDS's shared-memory receive threads under SCHED_FIFO at this priority (1-99; needs CAP_SYS_NICE or "
           "root; in one process every node's callbacks share that thread; 0 = off, normal scheduling)", "", 0, 99),

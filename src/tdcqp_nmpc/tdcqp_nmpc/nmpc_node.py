@@ -34,12 +34,11 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from tdcqp_core.ros import diagnostics, rosio
 from tdcqp_core.horizon import STATUS_OK
 from tdcqp_core.time_windows import in_windows
-from tdcqp_core.ros.node_util import (WRITER_DEPTH, LiveParameters, RejectCounter, declare_spec,
+from tdcqp_core.ros.node_util import (WRITER_DEPTH, reliable_qos, LiveParameters, RejectCounter, declare_spec,
                                   run_node, watch_graph)
 from tdcqp_core.rtclock import set_cpu_affinity
 from tdcqp_core.stamp_guard import StampGuard
@@ -49,9 +48,6 @@ from tdcqp_msgs.msg import MpcHorizon
 
 from tdcqp_nmpc.params import FAULT_WINDOWS, SPEC, nmpc_params_from_dict, node_values, yaml_defaults
 from tdcqp_nmpc.solver import Nmpc, first_nodes
-
-def _qos(depth=10):
-    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 
 
 class NmpcNode(Node):
@@ -70,11 +66,11 @@ class NmpcNode(Node):
         self.nmpc.set_trajectory(self.trajectory)
 
         self.pub_horizon = self.create_publisher(MpcHorizon, "mpc/horizon",
-                                                 _qos(node_p["horizon.writer_depth"] or WRITER_DEPTH))
+                                                 reliable_qos(node_p["horizon.writer_depth"] or WRITER_DEPTH))
         self._nodes_sent = node_p["horizon.nodes_sent"]
-        self.pub_reference = self.create_publisher(Odometry, "reference", _qos(WRITER_DEPTH))
-        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", _qos())
-        self.create_subscription(Odometry, "odometry", self._on_odometry, _qos())
+        self.pub_reference = self.create_publisher(Odometry, "reference", reliable_qos(WRITER_DEPTH))
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", reliable_qos())
+        self.create_subscription(Odometry, "odometry", self._on_odometry, reliable_qos())
         self.rejects = RejectCounter(self.get_logger())
         # ros2 param set: the weights (and max_odometry_age) live, checked by the start-up rules
         self.live = LiveParameters(self, SPEC, values, self._build_live)

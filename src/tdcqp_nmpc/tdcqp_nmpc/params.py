@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tdcqp_core.param_spec import Field, Spec, node_parameters
+from tdcqp_core.param_spec import CPU_AFFINITY, Field, Spec, node_parameters
 
 #: trajectory.* parameters the node declares (type only: trajectory_from_dict checks the values)
 TRAJECTORY_FIELDS = (("type", "str"), ("height", "float"), ("origin", "float[]"), ("takeoff_duration", "float"),
@@ -139,8 +139,7 @@ SPEC = Spec([
     Field("codegen.flags", "str[]", "compiler flags"),
     Field("vehicle_file", "str", "nominal vehicle description YAML ('' = tdcqp_core config/tilthex.yaml)"),
     # --- the node ------------------------------------------------------------------
-    Field("cpu_affinity", "int", "pin every thread of this process to this CPU (os.sched_setaffinity; "
-          "README \"Time\"; in one process the node built last decides; -1 = off)", "", -1, 1023),
+    CPU_AFFINITY,
     Field("trigger", "str", "odometry: solve on each estimate on the NMPC grid (lockstep); timer: 100 Hz on sim "
           "time (realtime)", choices=("odometry", "timer")),
     Field("max_odometry_age", "float", "an older estimate is not solved from (timer trigger)", "s", 0.0, 10.0,

@@ -17,6 +17,12 @@ from rcl_interfaces.msg import ParameterDescriptor
 WRITER_DEPTH = 1000
 
 
+def reliable_qos(depth: int = 10):
+    """The graph's QoS (DESIGN.md "Topics"): reliable, keep the last `depth` samples."""
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+
+
 _ROS_TYPE = {"float": "DOUBLE", "int": "INTEGER", "bool": "BOOL", "str": "STRING",
              "float[]": "DOUBLE_ARRAY", "str[]": "STRING_ARRAY"}
 
