@@ -143,3 +143,38 @@ def test_odometry_encode(frame, child):
     back = deserialize_message(raw, Odometry)
     assert abs(back.twist.twist.linear.x - 0.5) > 1e-3           # rotated into the body frame, not world
     assert list(back.pose.covariance) == [0.0] * 36 and list(back.twist.covariance) == [0.0] * 36
+
+
+@pytest.mark.parametrize("frame,child", [("world", "base_link"), ("", "b"), ("odom_frame", "")])
+def test_odometry_pose_decode(frame, child):
+    from nav_msgs.msg import Odometry
+    m = Odometry()
+    m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id, m.child_frame_id = 7, 250_000_000, frame, child
+    m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z = 1.5, -2.0, 0.25
+    o = m.pose.pose.orientation
+    o.x, o.y, o.z, o.w = 0.1, -0.2, 0.3, 0.927
+    m.twist.twist.linear.x = 9.0                       # not read
+    assert cdr.decode_odometry_pose(serialize_message(m)) == (7, 250_000_000, (1.5, -2.0, 0.25), (0.1, -0.2, 0.3, 0.927))
+    with pytest.raises(ValueError):
+        cdr.decode_odometry_pose(serialize_message(m)[:60])
+
+
+@pytest.mark.parametrize("n_states,n_inputs,message", [(21 * 13, 20 * 6, "ok"), (0, 0, ""), (13, 6, "é fallback")])
+def test_mpc_horizon_decode(n_states, n_inputs, message):
+    import numpy as np
+    from tdcqp_msgs.msg import MpcHorizon
+    rng = np.random.default_rng(n_states)
+    m = MpcHorizon()
+    m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id = 3, 10_000_000, "world"
+    m.dt, m.nx, m.nu = 0.05, 13, 6
+    m.states = rng.normal(size=n_states).tolist()
+    m.inputs = rng.normal(size=n_inputs).tolist()
+    m.status, m.status_message, m.cost, m.solve_time, m.iterations = 2, message, 12.5, 6.1e-4, 1
+    d = cdr.decode_mpc_horizon(serialize_message(m))
+    assert (d["sec"], d["nanosec"], d["frame_id"], d["dt"], d["nx"], d["nu"]) == (3, 10_000_000, "world", 0.05, 13, 6)
+    np.testing.assert_array_equal(d["states"], np.asarray(m.states))
+    np.testing.assert_array_equal(d["inputs"], np.asarray(m.inputs))
+    assert (d["status"], d["status_message"], d["cost"], d["solve_time"], d["iterations"]) == (2, message, 12.5,
+                                                                                                6.1e-4, 1)
+    with pytest.raises(ValueError):
+        cdr.decode_mpc_horizon(serialize_message(m)[:40])

@@ -112,10 +112,14 @@ def test_separate_processes(tmp_path):
     assert m["end_state"] == "finished" and not m["failed_nodes"], m
     # one command per tick; a tick whose IMU sample the watchdog re-sent is answered twice
     assert m["messages"]["rotor_speed_cmd"] >= 3000
-    # every message the nodes published (their last /diagnostics, sent at SIGINT) reached the monitor
+    # not recording: the monitor took only what the metrics need (imu and the other
+    # topics have their consumer as their only reader); every message it took of them
+    # reached it (the nodes' last /diagnostics, sent at SIGINT, say how many they published)
+    from tdcqp_bringup.monitor import GRAPH_TOPICS, METRIC_TOPICS
     published = m["published"]
-    assert set(published) == set(m["messages"]) - {"/diagnostics"}, published
-    for topic, n in published.items():
-        assert m["messages"][topic] == n, topic
+    assert set(published) == set(GRAPH_TOPICS) - {"/diagnostics"}, published
+    assert set(m["messages"]) == set(METRIC_TOPICS) and "imu" not in m["messages"]
+    for topic in set(METRIC_TOPICS) - {"/diagnostics"}:
+        assert m["messages"][topic] == published[topic], topic
     for node in ("sim_node", "nmpc_node", "inner_node"):
         assert "ready" in (tmp_path / f"{node}.log").read_text()

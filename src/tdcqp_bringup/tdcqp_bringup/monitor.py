@@ -6,11 +6,19 @@ through the `rosbags` library, custom message definitions included so the bag
 is self-describing) when asked, keeps what the metrics need, and sees the
 simulator's end-of-run status on /diagnostics.
 
-Cost (issue 12): the monitor takes every message of the graph, so it does the least per
-message: it is not a use_sim_time node (that would be a second /clock subscription); its
-sim time, the bag's receive stamps, is the newest stamp of /clock and imu it has seen (the
-same time a sim-time clock would read); the 1 kHz commands and inner/status are kept as
-bytes and decoded only when the metrics ask for them.
+Cost (issue 12): the monitor does the least per message.
+- It takes only what the run needs: every topic of the graph when recording (the bag holds
+  every message) or when a fault is injected (the fault summaries read mocap, odometry,
+  rotor speeds, imu); otherwise METRIC_TOPICS, so imu, mocap/pose, rotor_speeds, odometry
+  and reference have their consumer as their only reader (one delivery less per message
+  for their publisher; their counts are the nodes' own, `published` in metrics.json).
+- Its subscriptions sit on a node no executor spins: poll() takes what has queued, in one
+  batch per call (the launcher calls it every few ms), instead of one executor wake-up and
+  Python callback per message.
+- It is not a use_sim_time node (that would be a second /clock subscription); its sim time,
+  the bag's receive stamps, is the newest stamp of /clock and imu it has taken (each poll
+  takes those two topics first).
+- Messages are kept as bytes and decoded (tdcqp_core.ros.cdr) only when the metrics ask.
 """
 from __future__ import annotations
 
@@ -29,6 +37,7 @@ from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu
 
+from tdcqp_core import quaternion as quat
 from tdcqp_core.ros import cdr, diagnostics, rosio
 from tdcqp_core.ros.node_util import take_all
 from tdcqp_msgs.msg import InnerLoopStatus, MpcHorizon, RotorSpeeds
@@ -48,6 +57,13 @@ GRAPH_TOPICS = {
     "/diagnostics": (DiagnosticArray, "diagnostic_msgs/msg/DiagnosticArray"),
 }
 CUSTOM_TYPES = ("RotorSpeeds", "MpcHorizon", "InnerLoopStatus")
+
+#: what metrics.json needs of a run without faults (sim time and the start, tracking errors
+#: and figures, the NMPC's solve times and latency, the commands, the loop's status and the
+#: nodes' final reports): the topics the monitor takes when it neither records nor watches a fault
+METRIC_TOPICS = ("/clock", "ground_truth", "mpc/horizon", "rotor_speed_cmd", "inner/status", "/diagnostics")
+#: taken first in every poll: the sim time the others are recorded at
+_TIME_TOPICS = ("/clock", "imu")
 
 
 
@@ -121,8 +137,8 @@ class RunData:
     status_qp = _decoded("status_qp")              # QP status
     status_messages = _decoded("status_messages")  # (t, status_message) of the ticks that had one
 
-    def __init__(self):
-        self.counts = {name: 0 for name in GRAPH_TOPICS}
+    def __init__(self, topics=tuple(GRAPH_TOPICS)):
+        self.counts = {name: 0 for name in topics}   # messages taken, per topic taken
         self.truth_t, self.truth_p, self.truth_q = [], [], []
         self._raw_cmd, self._raw_status = [], []   # serialized rotor_speed_cmd / inner/status, not yet decoded
         self._series = {k: [] for k in _DECODED}
@@ -135,26 +151,27 @@ class RunData:
         self.sim_status: dict = {}
         self.node_status: dict = {}
         self.end_state = None
-        self._raw_handlers = {"rotor_speed_cmd": self._raw_cmd.append, "inner/status": self._raw_status.append}
-        self._handlers = {"ground_truth": self._on_truth, "mpc/horizon": self._on_horizon,
-                          "/diagnostics": self._on_diagnostics, "mocap/pose": self._on_mocap,
+        self._raw_handlers = {"rotor_speed_cmd": self._raw_cmd.append, "inner/status": self._raw_status.append,
+                              "ground_truth": self._on_truth, "mpc/horizon": self._on_horizon}
+        self._handlers = {"/diagnostics": self._on_diagnostics, "mocap/pose": self._on_mocap,
                           "odometry": self._on_odometry, "rotor_speeds": self._on_motors}
 
     def wants(self, name: str) -> bool:
         return name in self._handlers or name in self._raw_handlers
 
     def add(self, name: str, raw: bytes) -> None:
-        """One serialized message of topic `name` (a wanted one). The 1 kHz topics are read
-        with tdcqp_core.ros.cdr, the others through rclpy's message types."""
+        """One serialized message of topic `name` (a wanted one). The 1 kHz topics, ground_truth
+        and mpc/horizon are read with tdcqp_core.ros.cdr, the others through rclpy's message types."""
         if name in self._raw_handlers:
             self._raw_handlers[name](raw)
         else:
             self._handlers[name](deserialize_message(raw, GRAPH_TOPICS[name][0]))
 
-    def _on_truth(self, msg: Odometry) -> None:
-        self.truth_t.append(rosio.stamp_to_sec(msg.header.stamp))
-        self.truth_p.append(rosio.vector3(msg.pose.pose.position))
-        self.truth_q.append(rosio.quaternion_from_msg(msg.pose.pose.orientation))
+    def _on_truth(self, raw: bytes) -> None:
+        sec, nanosec, p, q_xyzw = cdr.decode_odometry_pose(raw)
+        self.truth_t.append(sec + nanosec * 1e-9)
+        self.truth_p.append(np.array(p))
+        self.truth_q.append(quat.from_ros_xyzw(*q_xyzw))
 
     def decoded(self) -> dict:
         """Decode the bytes kept since the last call into the cmd_* / status_* series."""
@@ -179,13 +196,14 @@ class RunData:
                 s["status_messages"].append((t, m["status_message"]))
         return s
 
-    def _on_horizon(self, msg: MpcHorizon) -> None:
-        self.solve_times.append(msg.solve_time)
-        self.horizon_t.append(rosio.stamp_to_sec(msg.header.stamp))
-        states = np.asarray(msg.states, float)
-        self.horizon_bad.append(bool(msg.nx <= 0 or states.size % msg.nx or states.size // msg.nx
-                                     != len(msg.inputs) // max(msg.nu, 1) + 1 or not np.all(np.isfinite(states))
-                                     or not np.all(np.isfinite(msg.inputs))))
+    def _on_horizon(self, raw: bytes) -> None:
+        msg = cdr.decode_mpc_horizon(raw)
+        self.solve_times.append(msg["solve_time"])
+        self.horizon_t.append(msg["sec"] + msg["nanosec"] * 1e-9)
+        states, inputs, nx = msg["states"], msg["inputs"], msg["nx"]
+        self.horizon_bad.append(bool(nx <= 0 or states.size % nx or states.size // nx
+                                     != inputs.size // max(msg["nu"], 1) + 1 or not np.all(np.isfinite(states))
+                                     or not np.all(np.isfinite(inputs))))
 
     def _on_mocap(self, msg: PoseStamped) -> None:
         self.mocap_t.append(rosio.stamp_to_sec(msg.header.stamp))
@@ -230,40 +248,46 @@ class RunData:
 
 
 class RunMonitor(Node):
-    """Counts, records and keeps the run's data; `done` once the simulator says the run ended."""
+    """Counts, records and keeps the run's data; `done` once the simulator says the run ended.
 
-    def __init__(self, bag_path: Path | None = None, bag_metadata: dict | None = None, **kwargs):
+    every_topic: take every topic of the graph even when not recording (a run with faults)."""
+
+    def __init__(self, bag_path: Path | None = None, bag_metadata: dict | None = None, every_topic: bool = False,
+                 **kwargs):
         super().__init__("tdcqp_monitor", **kwargs)
         ns = self.get_namespace().rstrip("/")
         self.resolved = {name: (name if name.startswith("/") else f"{ns}/{name}") for name in GRAPH_TOPICS}
-        self.data = RunData()
+        self.topics = tuple(GRAPH_TOPICS) if bag_path or every_topic else METRIC_TOPICS
+        self.data = RunData(self.topics)
         self.recorder = BagRecorder(bag_path, {self.resolved[n]: GRAPH_TOPICS[n][1] for n in GRAPH_TOPICS},
                                     bag_metadata) if bag_path else None
         self.wall_start = time.monotonic()
-        self.sim_time_ns = 0      # newest /clock or imu stamp seen (ns of sim time)
-        self.last_cmd_ns = -1     # newest rotor_speed_cmd stamp seen
+        self.sim_time_ns = 0      # newest /clock or imu stamp taken (ns of sim time)
+        self.last_imu_ns = -1     # newest imu stamp taken (when imu is taken)
+        self.last_cmd_ns = -1     # newest rotor_speed_cmd stamp taken
+        # the subscriptions are on a node no executor spins: poll() takes their queues in a
+        # batch; a take also gives each sample's DDS source and reception timestamps (the
+        # horizon's latency, across a link too), which the EventsExecutor cannot pass to a callback
+        self._reader = rclpy.create_node("tdcqp_monitor_reader", context=self.context,
+                                         namespace=self.get_namespace())
+        order = [n for n in _TIME_TOPICS if n in self.topics] + [n for n in self.topics if n not in _TIME_TOPICS]
         self.subscriptions_by_topic = {
-            name: self.create_subscription(GRAPH_TOPICS[name][0], name, self._make_cb(name), _qos(), raw=True)
-            for name in GRAPH_TOPICS if name != "mpc/horizon"}
-        # mpc/horizon is taken by poll() rather than by the executor, on a node the executor does
-        # not spin: a take gives the sample's DDS source and reception timestamps (the horizon's
-        # latency, across a link too), which the EventsExecutor cannot pass to a callback
-        self._probe = rclpy.create_node("tdcqp_monitor_horizons", context=self.context,
-                                        namespace=self.get_namespace())
-        self.subscriptions_by_topic["mpc/horizon"] = self._probe.create_subscription(
-            MpcHorizon, "mpc/horizon", lambda raw: None, _qos(), raw=True)
-        self._horizon_cb = self._make_cb("mpc/horizon")
+            name: self._reader.create_subscription(GRAPH_TOPICS[name][0], name, lambda raw: None, _qos(), raw=True)
+            for name in order}
+        self._takers = [(self.subscriptions_by_topic[name], self._make_cb(name)) for name in order]
 
-    def poll(self) -> None:
-        """Take every horizon that has arrived (call it whenever the executor has spun)."""
-        latency, cb = self.data.horizon_latency_ns, self._horizon_cb
-        for raw, info in take_all(self.subscriptions_by_topic["mpc/horizon"]):
-            latency.append(info["received_timestamp"] - info["source_timestamp"])
-            cb(raw)
+    def poll(self) -> int:
+        """Take every message that has arrived (call it every few ms); returns how many."""
+        n = 0
+        for sub, cb in self._takers:
+            for raw, info in take_all(sub):
+                cb(raw, info)
+                n += 1
+        return n
 
     def unmatched_topics(self) -> list[str]:
-        """Topics whose publishers this monitor has not matched yet; a run starts only when
-        this is empty (startup.wait_for_start), so no message is missed for late discovery."""
+        """Topics taken whose publishers this monitor has not matched yet; a run starts only
+        when this is empty (startup.wait_for_start), so no message is missed for late discovery."""
         return [name for name, sub in self.subscriptions_by_topic.items()
                 if sub.get_publisher_count() < GRAPH_PUBLISHERS[name]]
 
@@ -271,27 +295,52 @@ class RunMonitor(Node):
     def done(self) -> bool:
         return self.data.end_state is not None
 
+    def last_imu_unanswered(self) -> bool:
+        """Lockstep, at the end: has a command for the simulator's last IMU sample not come yet?
+        (its stamp, when imu is taken; else every IMU sample the simulator reported sending,
+        re-sent ones too, is answered by one command)"""
+        if "imu" in self.topics:
+            return self.last_cmd_ns < self.last_imu_ns
+        sent = self.data.published_counts().get("imu")
+        return sent is not None and self.data.counts["rotor_speed_cmd"] < sent
+
     def _make_cb(self, name):
         topic = self.resolved[name]
-        data = self.data
+        data, counts = self.data, self.data.counts
         wanted = data.wants(name)
+        recorder = self.recorder
 
-        stamped = name in ("/clock", "imu", "rotor_speed_cmd")   # CDR: 4-byte header, then the stamp first
-        def cb(raw: bytes) -> None:     # noqa: E306
-            data.counts[name] += 1
-            if stamped:
-                if name == "rotor_speed_cmd":
-                    self.last_cmd_ns = max(self.last_cmd_ns, cdr.stamp_ns(raw))
-                else:
-                    self.sim_time_ns = max(self.sim_time_ns, cdr.stamp_ns(raw))
-            if self.recorder is not None and not self.recorder.closed:
-                self.recorder.write(topic, self.sim_time_ns, raw)
+        def cb(raw: bytes, info: dict) -> None:
+            counts[name] += 1
+            if recorder is not None and not recorder.closed:
+                recorder.write(topic, self.sim_time_ns, raw)
             if wanted:
                 data.add(name, raw)
+
+        if name in _TIME_TOPICS:          # CDR: 4-byte header, then the stamp first
+            def cb(raw: bytes, info: dict, inner=cb) -> None:  # noqa: F811
+                t = cdr.stamp_ns(raw)
+                if t > self.sim_time_ns:
+                    self.sim_time_ns = t
+                if name == "imu" and t > self.last_imu_ns:
+                    self.last_imu_ns = t
+                inner(raw, info)
+        elif name == "rotor_speed_cmd":
+            def cb(raw: bytes, info: dict, inner=cb) -> None:  # noqa: F811
+                t = cdr.stamp_ns(raw)
+                if t > self.last_cmd_ns:
+                    self.last_cmd_ns = t
+                inner(raw, info)
+        elif name == "mpc/horizon":
+            latency = data.horizon_latency_ns
+
+            def cb(raw: bytes, info: dict, inner=cb) -> None:  # noqa: F811
+                latency.append(info["received_timestamp"] - info["source_timestamp"])
+                inner(raw, info)
         return cb
 
     def destroy_node(self) -> None:
-        self._probe.destroy_node()
+        self._reader.destroy_node()
         super().destroy_node()
 
     def close(self) -> None:

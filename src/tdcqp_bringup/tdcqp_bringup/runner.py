@@ -93,7 +93,9 @@ def run(cfg: RunConfig, out_dir: Path, in_process: bool = False, record: bool = 
         raise RunFailed(f"{bag} exists already; choose another --out")
     duration = cfg.sim_duration()
     check_faults(cfg.faults, duration, in_process, cfg.inner, two_hosts=PLAN_ENV in os.environ)
-    overrides = cfg.write_overrides(out_dir / "run_params.yaml")
+    # the simulator starts once the inner loop (and the monitor, if it takes imu) listens to imu
+    overrides = cfg.write_overrides(out_dir / "run_params.yaml",
+                                    **({} if monitor_takes_imu(cfg, record) else {"min_imu_subscribers": 1}))
     wall_timeout = wall_timeout or max(120.0, 20.0 * duration + 60.0)
     log(f"run: scenario {cfg.scenario} ({cfg.scenario_file.name}), inner {cfg.inner}, clock {cfg.clock}, "
         f"seed {cfg.seed}, {duration:.1f} s, {'in-process' if in_process else 'processes'}"
@@ -113,13 +115,24 @@ def run(cfg: RunConfig, out_dir: Path, in_process: bool = False, record: bool = 
 
 
 # --- shared by both modes ---------------------------------------------------------
+#: s of wall time between two polls of the monitor (it takes what has queued, in a batch)
+POLL_PERIOD = 0.002
+
+
+def monitor_takes_imu(cfg: RunConfig, record: bool) -> bool:
+    """The monitor takes every topic when recording or watching a fault, else only
+    monitor.METRIC_TOPICS (no imu)."""
+    return bool(record or cfg.faults)
+
+
 def _start_monitor(cfg: RunConfig, bag, context):
     """The RunMonitor in the run's context and namespace."""
     from tdcqp_bringup.monitor import RunMonitor
     kw = {"context": context}
     if cfg.namespace:
         kw["namespace"] = cfg.namespace
-    return RunMonitor(bag, cfg.bag_metadata(), **kw), kw   # not use_sim_time: its clock is the stamps it sees
+    # not use_sim_time: its clock is the stamps it sees
+    return RunMonitor(bag, cfg.bag_metadata(), every_topic=monitor_takes_imu(cfg, bag is not None), **kw), kw
 
 
 class _Starter:
@@ -156,7 +169,7 @@ def _drain(executor, context, monitor, quiet: float = 0.3, limit: float = 15.0) 
     t_end = time.monotonic() + limit
     last_total, last_change = -1, time.monotonic()
     while context.ok() and time.monotonic() < t_end:
-        executor.spin_once(timeout_sec=0.05)
+        executor.spin_once(timeout_sec=0.01)
         monitor.poll()
         total = sum(monitor.data.counts.values())
         now = time.monotonic()
@@ -189,11 +202,19 @@ def _run_in_process(cfg, overrides, bag, wall_timeout, executor_kind, stop):
             executor.add_node(n)
         starter = _Starter(monitor, print)
         t_end = time.monotonic() + wall_timeout
+        spin_once, clock = executor.spin_once, time.monotonic
+        next_poll = 0.0
         try:
-            while context.ok() and not monitor.done and time.monotonic() < t_end and not stop.stop:
-                executor.spin_once(timeout_sec=0.1)
+            while True:
+                spin_once(timeout_sec=POLL_PERIOD)   # one event (the graph's) or POLL_PERIOD idle
+                now = clock()
+                if now < next_poll:
+                    continue
+                next_poll = now + POLL_PERIOD         # the rest only every POLL_PERIOD s
                 monitor.poll()
                 starter.poll()
+                if not context.ok() or monitor.done or now >= t_end or stop.stop:
+                    break
         except KeyboardInterrupt:
             interrupted = True
         interrupted = interrupted or stop.stop
@@ -259,7 +280,7 @@ def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, lo
         sim_exited = None
         try:
             while not monitor.done and time.monotonic() < t_end and not stop.stop:
-                executor.spin_once(timeout_sec=0.1)
+                executor.spin_once(timeout_sec=POLL_PERIOD)   # the monitor's node has no subscription
                 monitor.poll()
                 starter.poll()
                 if hosts is not None:
@@ -291,10 +312,11 @@ def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, lo
         interrupted = interrupted or stop.stop
         if monitor.done:   # the simulator ends by itself (exit 0 / 1): do not interrupt its last acks,
             t_exit = time.monotonic() + 5.0   # and let the inner loop answer the last IMU sample
-            last_ns = monitor.sim_time_ns if cfg.clock == "lockstep" and "inner_node" in procs else -1
-            while ((procs["sim_node"].poll() is None or monitor.last_cmd_ns < last_ns)
+            answer = cfg.clock == "lockstep" and "inner_node" in procs
+            while ((procs["sim_node"].poll() is None or (answer and monitor.last_imu_unanswered()))
                    and time.monotonic() < t_exit and procs["inner_node"].poll() is None):
-                executor.spin_once(timeout_sec=0.05)
+                executor.spin_once(timeout_sec=0.01)
+                monitor.poll()
         cpu = {n: process_cpu_seconds(p.pid) for n, p in procs.items()}
         cpu["monitor"] = time.process_time()
         if cpu0:  # CPU of the run itself, start-up excluded
@@ -303,7 +325,7 @@ def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, lo
             cpu["sim_node"] = float(monitor.data.sim_status["cpu_s"])
         # stop the nodes while the monitor still listens: each one's last /diagnostics
         # carries its published-message counts, to be compared with what was recorded
-        _stop_processes(procs, spin=lambda: executor.spin_once(timeout_sec=0.05))
+        _stop_processes(procs, spin=lambda: (executor.spin_once(timeout_sec=0.01), monitor.poll()))
         _drain(executor, context, monitor)
         two_hosts = None
         if hosts is not None:

@@ -262,6 +262,31 @@ class OdometryEncoder:
                                  *linear, *angular)
 
 
+def decode_odometry_pose(raw: bytes) -> tuple[int, int, tuple, tuple]:
+    """(sec, nanosec, position (3), orientation_xyzw (4)) of a nav_msgs/Odometry (the run
+    monitor's tracking errors read no more of ground_truth)."""
+    r = CdrReader(raw)
+    sec, nanosec, _ = r.header()
+    r.string()                           # child_frame_id
+    pose = r.f64_array(7)
+    return sec, nanosec, pose[:3], pose[3:]
+
+
+# --- tdcqp_msgs/MpcHorizon ---------------------------------------------------------
+def decode_mpc_horizon(raw: bytes) -> dict:
+    """Every field of a tdcqp_msgs/MpcHorizon, by name (stamp as sec, nanosec; states and
+    inputs as float64 numpy arrays over the bytes, flat as on the wire)."""
+    import numpy as np
+    r = CdrReader(raw)
+    sec, nanosec, frame_id = r.header()
+    out = {"sec": sec, "nanosec": nanosec, "frame_id": frame_id, "dt": r.f64(), "nx": r.u32(), "nu": r.u32()}
+    for name in ("states", "inputs"):
+        n = r._length()          # (an empty sequence has no alignment padding in rclpy's bytes)
+        out[name] = np.frombuffer(raw, "<f8", n, r._take(8 * n, 8)) if n else np.zeros(0)
+    out.update(status=r.u8(), status_message=r.string(), cost=r.f64(), solve_time=r.f64(), iterations=r.u32())
+    return out
+
+
 # --- tdcqp_msgs/InnerLoopStatus ----------------------------------------------------
 def encode_inner_status(sec: int, nanosec: int, frame_id: str, mode: str, nu, acceleration, u0, du,
                         command, at_limit, qp_status: int, qp_iterations: int, compute_time: float,
