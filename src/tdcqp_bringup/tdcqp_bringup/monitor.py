@@ -62,6 +62,15 @@ CUSTOM_TYPES = ("RotorSpeeds", "MpcHorizon", "InnerLoopStatus")
 #: and figures, the NMPC's solve times and latency, the commands, the loop's status and the
 #: nodes' final reports): the topics the monitor takes when it neither records nor watches a fault
 METRIC_TOPICS = ("/clock", "ground_truth", "mpc/horizon", "rotor_speed_cmd", "inner/status", "/diagnostics")
+
+
+def taken_topics(recording: bool, faults: bool) -> tuple:
+    """The topics the run monitor takes: every topic of the graph when it records (the bag
+    holds every message) or watches a fault (the summaries read mocap, odometry, rotor speeds,
+    imu), else METRIC_TOPICS."""
+    return tuple(GRAPH_TOPICS) if recording or faults else METRIC_TOPICS
+
+
 #: taken first in every poll: the sim time the others are recorded at
 _TIME_TOPICS = ("/clock", "imu")
 
@@ -137,7 +146,10 @@ class RunData:
     status_qp = _decoded("status_qp")              # QP status
     status_messages = _decoded("status_messages")  # (t, status_message) of the ticks that had one
 
-    def __init__(self, topics=tuple(GRAPH_TOPICS)):
+    #: read only for the fault summaries (tdcqp_bringup.faults): mocap, odometry, rotor speeds
+    FAULT_TOPICS = ("mocap/pose", "odometry", "rotor_speeds")
+
+    def __init__(self, topics=tuple(GRAPH_TOPICS), faults: bool = True):
         self.counts = {name: 0 for name in topics}   # messages taken, per topic taken
         self.truth_t, self.truth_p, self.truth_q = [], [], []
         self._raw_cmd, self._raw_status = [], []   # serialized rotor_speed_cmd / inner/status, not yet decoded
@@ -155,6 +167,9 @@ class RunData:
                               "ground_truth": self._on_truth, "mpc/horizon": self._on_horizon}
         self._handlers = {"/diagnostics": self._on_diagnostics, "mocap/pose": self._on_mocap,
                           "odometry": self._on_odometry, "rotor_speeds": self._on_motors}
+        if not faults:    # a run without faults: counted (and recorded), not decoded
+            for name in self.FAULT_TOPICS:
+                del self._handlers[name]
 
     def wants(self, name: str) -> bool:
         return name in self._handlers or name in self._raw_handlers
@@ -250,15 +265,16 @@ class RunData:
 class RunMonitor(Node):
     """Counts, records and keeps the run's data; `done` once the simulator says the run ended.
 
-    every_topic: take every topic of the graph even when not recording (a run with faults)."""
+    faults: the run injects faults: take every topic of the graph even when not recording and
+    keep what the fault summaries read."""
 
-    def __init__(self, bag_path: Path | None = None, bag_metadata: dict | None = None, every_topic: bool = False,
+    def __init__(self, bag_path: Path | None = None, bag_metadata: dict | None = None, faults: bool = False,
                  **kwargs):
         super().__init__("tdcqp_monitor", **kwargs)
         ns = self.get_namespace().rstrip("/")
         self.resolved = {name: (name if name.startswith("/") else f"{ns}/{name}") for name in GRAPH_TOPICS}
-        self.topics = tuple(GRAPH_TOPICS) if bag_path or every_topic else METRIC_TOPICS
-        self.data = RunData(self.topics)
+        self.topics = taken_topics(bag_path is not None, faults)
+        self.data = RunData(self.topics, faults=faults)
         self.recorder = BagRecorder(bag_path, {self.resolved[n]: GRAPH_TOPICS[n][1] for n in GRAPH_TOPICS},
                                     bag_metadata) if bag_path else None
         self.wall_start = time.monotonic()

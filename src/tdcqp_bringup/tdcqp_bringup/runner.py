@@ -94,8 +94,10 @@ def run(cfg: RunConfig, out_dir: Path, in_process: bool = False, record: bool = 
     duration = cfg.sim_duration()
     check_faults(cfg.faults, duration, in_process, cfg.inner, two_hosts=PLAN_ENV in os.environ)
     # the simulator starts once the inner loop (and the monitor, if it takes imu) listens to imu
+    from tdcqp_bringup.monitor import taken_topics
     overrides = cfg.write_overrides(out_dir / "run_params.yaml",
-                                    **({} if monitor_takes_imu(cfg, record) else {"min_imu_subscribers": 1}))
+                                    **({} if "imu" in taken_topics(record, bool(cfg.faults))
+                                       else {"min_imu_subscribers": 1}))
     wall_timeout = wall_timeout or max(120.0, 20.0 * duration + 60.0)
     log(f"run: scenario {cfg.scenario} ({cfg.scenario_file.name}), inner {cfg.inner}, clock {cfg.clock}, "
         f"seed {cfg.seed}, {duration:.1f} s, {'in-process' if in_process else 'processes'}"
@@ -115,14 +117,11 @@ def run(cfg: RunConfig, out_dir: Path, in_process: bool = False, record: bool = 
 
 
 # --- shared by both modes ---------------------------------------------------------
-#: s of wall time between two polls of the monitor (it takes what has queued, in a batch)
-POLL_PERIOD = 0.002
-
-
-def monitor_takes_imu(cfg: RunConfig, record: bool) -> bool:
-    """The monitor takes every topic when recording or watching a fault, else only
-    monitor.METRIC_TOPICS (no imu)."""
-    return bool(record or cfg.faults)
+#: s of wall time between two polls of the monitor (it takes what has queued, in a batch): in
+#: one process, where the graph's events return from spin_once one by one, and in the launcher
+#: of separate processes, where spin_once waits for nothing but the start service's answer
+POLL_PERIOD = 0.005
+POLL_PERIOD_PROCESSES = 0.01
 
 
 def _start_monitor(cfg: RunConfig, bag, context):
@@ -132,7 +131,7 @@ def _start_monitor(cfg: RunConfig, bag, context):
     if cfg.namespace:
         kw["namespace"] = cfg.namespace
     # not use_sim_time: its clock is the stamps it sees
-    return RunMonitor(bag, cfg.bag_metadata(), every_topic=monitor_takes_imu(cfg, bag is not None), **kw), kw
+    return RunMonitor(bag, cfg.bag_metadata(), faults=bool(cfg.faults), **kw), kw
 
 
 class _Starter:
@@ -280,7 +279,7 @@ def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, lo
         sim_exited = None
         try:
             while not monitor.done and time.monotonic() < t_end and not stop.stop:
-                executor.spin_once(timeout_sec=POLL_PERIOD)   # the monitor's node has no subscription
+                executor.spin_once(timeout_sec=POLL_PERIOD_PROCESSES)   # the monitor's node has no subscription
                 monitor.poll()
                 starter.poll()
                 if hosts is not None:
