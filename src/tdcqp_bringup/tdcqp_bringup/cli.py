@@ -115,7 +115,10 @@ def _launcher() -> list[str]:
 def run_matrix(scenarios, controllers, out: Path, jobs: int = 2, extra=()) -> dict:
     """Every (scenario, controller) pair, one process each, `jobs` at a time, each on its own
     ROS domain (ROS_DOMAIN_ID + i % 20, else 100 + i % 20) so that parallel runs do not hear each other."""
-    pairs = [(s, c) for s in scenarios for c in controllers]
+    # the longest flights first (S2's 37 s before the 30 s ones): the last to start are short
+    # and the two workers end together
+    length = {s: RunConfig(s).sim_duration() for s in scenarios}
+    pairs = sorted(((s, c) for s in scenarios for c in controllers), key=lambda sc: -length[sc[0]])
     # run i on ROS domain base + i % 20: base = ROS_DOMAIN_ID if set (a shared machine gives each
     # user a range), else 100
     domain_base = min(int(os.environ.get("ROS_DOMAIN_ID") or 100), 212)

@@ -162,15 +162,21 @@ class _Starter:
             self.warn_at = time.monotonic() + 10.0
 
 
-def _drain(executor, context, monitor, quiet: float = 0.3, limit: float = 15.0) -> None:
+def _drain(executor, context, monitor, quiet: float = 0.3, limit: float = 15.0, expected: dict | None = None) -> None:
     """Spin until no message has reached the monitor for `quiet` s (at most `limit` s), so
-    that a monitor lagging behind the graph still gets every message of the run."""
+    that a monitor lagging behind the graph still gets every message of the run; with
+    `expected` ({topic: messages}, in one process the nodes' own published counts), until
+    the monitor has taken that many of every topic it takes (no quiet time to wait out)."""
     t_end = time.monotonic() + limit
     last_total, last_change = -1, time.monotonic()
+    counts = monitor.data.counts
+    expected = {t: n for t, n in (expected or {}).items() if t in counts}
     while context.ok() and time.monotonic() < t_end:
         executor.spin_once(timeout_sec=0.01)
         monitor.poll()
-        total = sum(monitor.data.counts.values())
+        if expected and all(counts[t] >= n for t, n in expected.items()):
+            return
+        total = sum(counts.values())
         now = time.monotonic()
         if total != last_total:
             last_total, last_change = total, now
@@ -217,8 +223,12 @@ def _run_in_process(cfg, overrides, bag, wall_timeout, executor_kind, stop):
         except KeyboardInterrupt:
             interrupted = True
         interrupted = interrupted or stop.stop
+        diagnostics = monitor.data.counts["/diagnostics"]
         nodes[2].publish_diagnostics()   # the inner loop's final counts, in the bag too (tdcqp report)
-        _drain(executor, context, monitor)
+        published = {"/diagnostics": diagnostics + 1}
+        for n in nodes[1:]:
+            published.update(n.published)
+        _drain(executor, context, monitor, expected=published)
         return {"monitor": monitor, "sim": nodes[-1].summary(), "interrupted": interrupted,
                 "cpu_start": cpu_start,
                 "node_summaries": {"inner_node": nodes[2].summary(), "nmpc_node": nodes[1].summary()},
