@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import queue
 import subprocess
 import sys
 import time
@@ -113,26 +114,34 @@ def _launcher() -> list[str]:
 
 
 def run_matrix(scenarios, controllers, out: Path, jobs: int = 2, extra=()) -> dict:
-    """Every (scenario, controller) pair, one process each, `jobs` at a time, each on its own
-    ROS domain (ROS_DOMAIN_ID + i % 20, else 100 + i % 20) so that parallel runs do not hear each other."""
+    """Every (scenario, controller) pair, one process each, `jobs` at a time, each on a ROS
+    domain no other run of the matrix uses meanwhile (ROS_DOMAIN_ID + k, else 100 + k, k < jobs)
+    so that parallel runs do not hear each other."""
     # the longest flights first (S2's 37 s before the 30 s ones): the last to start are short
     # and the two workers end together
     length = {s: RunConfig(s).sim_duration() for s in scenarios}
     pairs = sorted(((s, c) for s in scenarios for c in controllers), key=lambda sc: -length[sc[0]])
-    # run i on ROS domain base + i % 20: base = ROS_DOMAIN_ID if set (a shared machine gives each
-    # user a range), else 100
-    domain_base = min(int(os.environ.get("ROS_DOMAIN_ID") or 100), 212)
+    # a run takes a free domain base + k (k < jobs) and gives it back when its process has
+    # exited: base = ROS_DOMAIN_ID if set (a shared machine gives each user a range), else 100
+    domain_base = min(int(os.environ.get("ROS_DOMAIN_ID") or 100), 232 - jobs)
+    free_domains = queue.SimpleQueue()
+    for k in range(jobs):
+        free_domains.put(domain_base + k)
     results: dict = {}
     t0 = time.monotonic()
     done = [0]
 
-    def one(i_pair):
-        i, (s, c) = i_pair
+    def one(pair):
+        s, c = pair
         d = out / f"{s}_{c}"
-        env = dict(os.environ, ROS_DOMAIN_ID=str(domain_base + i % 20))
+        domain_id = free_domains.get()
+        env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id))
         cmd = _launcher() + ["run", "--scenario", s, "--inner", c, "--in-process", "--out", str(d), *extra]
-        with open(out / f"{s}_{c}.log", "w") as logf:
-            subprocess.run(cmd, stdout=logf, stderr=subprocess.STDOUT, env=env)
+        try:
+            with open(out / f"{s}_{c}.log", "w") as logf:
+                subprocess.run(cmd, stdout=logf, stderr=subprocess.STDOUT, env=env)
+        finally:
+            free_domains.put(domain_id)
         mfile = d / "metrics.json"
         results[(s, c)] = json.loads(mfile.read_text()) if mfile.exists() else None
         done[0] += 1
@@ -142,7 +151,7 @@ def run_matrix(scenarios, controllers, out: Path, jobs: int = 2, extra=()) -> di
 
     out.mkdir(parents=True, exist_ok=True)
     with ThreadPoolExecutor(max_workers=jobs) as pool:
-        list(pool.map(one, enumerate(pairs)))
+        list(pool.map(one, pairs))
     return results
 
 
