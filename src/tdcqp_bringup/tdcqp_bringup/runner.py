@@ -162,19 +162,23 @@ class _Starter:
             self.warn_at = time.monotonic() + 10.0
 
 
-def _drain(executor, context, monitor, quiet: float = 0.3, limit: float = 15.0, expected: dict | None = None) -> None:
+def _drain(executor, context, monitor, quiet: float = 0.3, limit: float = 15.0, expected=None) -> None:
     """Spin until no message has reached the monitor for `quiet` s (at most `limit` s), so
-    that a monitor lagging behind the graph still gets every message of the run; with
-    `expected` ({topic: messages}, in one process the nodes' own published counts), until
-    the monitor has taken that many of every topic it takes (no quiet time to wait out)."""
+    that a monitor lagging behind the graph still gets every message of the run.  In one
+    process, `expected()` ({topic: messages}: the nodes' own published counts, live) ends it
+    sooner: once the executor has had nothing to do for two spins of 10 ms (the last IMU
+    sample answered, every callback run) and the monitor has taken that many of every topic
+    it takes."""
     t_end = time.monotonic() + limit
     last_total, last_change = -1, time.monotonic()
     counts = monitor.data.counts
-    expected = {t: n for t, n in (expected or {}).items() if t in counts}
+    idle = 0
     while context.ok() and time.monotonic() < t_end:
+        t0 = time.monotonic()
         executor.spin_once(timeout_sec=0.01)
+        idle = idle + 1 if time.monotonic() - t0 >= 0.009 else 0   # it waited: no event was ready
         monitor.poll()
-        if expected and all(counts[t] >= n for t, n in expected.items()):
+        if expected is not None and idle >= 2 and all(counts[t] >= n for t, n in expected().items() if t in counts):
             return
         total = sum(counts.values())
         now = time.monotonic()
@@ -223,11 +227,14 @@ def _run_in_process(cfg, overrides, bag, wall_timeout, executor_kind, stop):
         except KeyboardInterrupt:
             interrupted = True
         interrupted = interrupted or stop.stop
-        diagnostics = monitor.data.counts["/diagnostics"]
+        diagnostics = monitor.data.counts["/diagnostics"] + 1
         nodes[2].publish_diagnostics()   # the inner loop's final counts, in the bag too (tdcqp report)
-        published = {"/diagnostics": diagnostics + 1}
-        for n in nodes[1:]:
-            published.update(n.published)
+
+        def published() -> dict:
+            out = {"/diagnostics": diagnostics}
+            for n in nodes[1:]:
+                out.update(n.published)
+            return out
         _drain(executor, context, monitor, expected=published)
         return {"monitor": monitor, "sim": nodes[-1].summary(), "interrupted": interrupted,
                 "cpu_start": cpu_start,
