@@ -227,11 +227,11 @@ def _run_in_process(cfg, overrides, bag, wall_timeout, executor_kind, stop):
         except KeyboardInterrupt:
             interrupted = True
         interrupted = interrupted or stop.stop
-        diagnostics = monitor.data.counts["/diagnostics"] + 1
+        n_diagnostics = monitor.data.counts["/diagnostics"] + 1
         nodes[2].publish_diagnostics()   # the inner loop's final counts, in the bag too (tdcqp report)
 
         def published() -> dict:
-            out = {"/diagnostics": diagnostics}
+            out = {"/diagnostics": n_diagnostics}
             for n in nodes[1:]:
                 out.update(n.published)
             return out
