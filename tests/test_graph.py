@@ -123,3 +123,26 @@ def test_separate_processes(tmp_path):
         assert m["messages"][topic] == published[topic], topic
     for node in ("sim_node", "nmpc_node", "inner_node"):
         assert "ready" in (tmp_path / f"{node}.log").read_text()
+
+
+def test_recorder_writes_the_bag_rosbags_would(tmp_path):
+    """BagRecorder writes MCAP message records itself (rosbags' writer is ~3x slower per
+    message): the bag is rosbags' own to the byte, but for its file name in the metadata."""
+    import random
+    from tdcqp_bringup.monitor import GRAPH_TOPICS, BagRecorder
+    topics = {"/" + n.lstrip("/"): GRAPH_TOPICS[n][1] for n in GRAPH_TOPICS}
+    fast, slow = BagRecorder(tmp_path / "a", topics, {"k": "v"}), BagRecorder(tmp_path / "b", topics, {"k": "v"})
+    assert fast._mcap is not None          # the pinned rosbags (requirements-extras.txt) takes the fast path
+    slow._mcap = None                      # Writer.write
+    rng = random.Random(1)
+    for i in range(5000):                  # > 1 MiB: several chunks; stamps out of order within a chunk
+        t, name = 1000 * i + rng.randint(0, 5000), rng.choice(list(topics))
+        data = rng.randbytes(rng.randint(10, 400))
+        fast.write(name, t, data)
+        slow.write(name, t, data)
+    fast.close()
+    slow.close()
+    assert (tmp_path / "a" / "a.mcap").read_bytes().replace(b"a.mcap", b"b.mcap") == \
+        (tmp_path / "b" / "b.mcap").read_bytes()
+    assert (tmp_path / "a" / "metadata.yaml").read_text().replace("a.mcap", "b.mcap") == \
+        (tmp_path / "b" / "metadata.yaml").read_text()

@@ -23,6 +23,7 @@ Cost (issue 12): the monitor does the least per message.
 from __future__ import annotations
 
 
+import struct
 import time
 from pathlib import Path
 
@@ -98,6 +99,10 @@ def make_typestore():
     return store
 
 
+#: an MCAP message record's head: opcode, record length, channel id, sequence, log time, publish time
+_MCAP_MESSAGE = struct.Struct("<BQHIQQ")
+
+
 class BagRecorder:
     """Writes serialized messages into a rosbag2 bag with MCAP storage."""
 
@@ -112,9 +117,48 @@ class BagRecorder:
                             for name, type_name in topics.items()}
         self.path = path
         self.closed = False
+        # the MCAP message record written here directly (rosbags 0.11's McapWriter.write builds
+        # it field by field in a BytesIO: 6 against 1.2 µs per message, measured); through
+        # Writer.write on any other rosbags
+        from rosbags.rosbag2 import storage_mcap
+        from rosbags.rosbag2.enums import CompressionMode
+        storage = getattr(self.writer, "storage", None)
+        self._mcap = storage if (type(storage) is getattr(storage_mcap, "McapWriter", None)
+                                 and all(hasattr(storage, a) for a in ("chunk", "channel_stats", "close_chunk"))
+                                 and all(hasattr(self.writer, a) for a in ("counts", "min_timestamp", "max_timestamp"))
+                                 and getattr(self.writer, "compression_mode", None) == CompressionMode.NONE) else None
 
     def write(self, topic: str, t_ns: int, data: bytes) -> None:
-        self.writer.write(self.connections[topic], t_ns, data)
+        conn = self.connections[topic]
+        st = self._mcap
+        if st is None:
+            self.writer.write(conn, t_ns, data)
+            return
+        # what McapWriter.write does, in the MCAP format: message record (opcode 0x05, length,
+        # channel id, sequence 0, log time, publish time, data), the chunk's and the bag's time
+        # range, the channel's count; Writer.write's count and time range for metadata.yaml
+        cid, chunk = conn.id, st.chunk
+        if t_ns < st.message_start_time:
+            st.message_start_time = t_ns
+        if t_ns > st.message_end_time:
+            st.message_end_time = t_ns
+        if t_ns < chunk.message_start_time:
+            chunk.message_start_time = t_ns
+        if t_ns > chunk.message_end_time:
+            chunk.message_end_time = t_ns
+        st.channel_stats[cid] += 1
+        bio = chunk.bio
+        chunk.msgs[cid].append((t_ns, bio.tell()))
+        bio.write(_MCAP_MESSAGE.pack(0x05, 22 + len(data), cid, 0, t_ns, t_ns))
+        bio.write(data)
+        if bio.tell() > 2**20:
+            st.close_chunk()
+        w = self.writer
+        w.counts[cid] += 1
+        if t_ns < w.min_timestamp:
+            w.min_timestamp = t_ns
+        if t_ns > w.max_timestamp:
+            w.max_timestamp = t_ns
 
     def close(self) -> None:
         if not self.closed:
