@@ -75,6 +75,7 @@ def cmd_run(a) -> int:
     from tdcqp_bringup.runner import RunFailed, run
     try:
         cfg = RunConfig(a.scenario, inner=a.inner, seed=a.seed, clock=a.clock, duration=a.duration,
+                        sched_fifo=a.sched_fifo,
                         namespace=a.namespace or "", faults=tuple(a.fault or ()))
         if a.hosts == "two" and twohosts.PLAN_ENV not in os.environ:
             if a.in_process:
@@ -209,6 +210,9 @@ def add_run_parser(sub) -> None:
     r.add_argument("--duration", type=float, default=None, help="s of sim time (default: the whole trajectory)")
     r.add_argument("--seed", type=int, default=0)
     r.add_argument("--clock", default="lockstep", choices=CLOCK_MODES)
+    r.add_argument("--sched-fifo", type=int, default=0, metavar="PRIORITY",
+                   help="the simulator's clock thread and the inner loop under SCHED_FIFO at this priority "
+                        "(1-99, needs root or CAP_SYS_NICE; 0 = off, the default; README \"Time\")")
     r.add_argument("--in-process", action="store_true", help="spin every node in one executor")
     r.add_argument("--record", action="store_true", help="write a rosbag2 (MCAP) bag of every topic to OUT/bag")
     r.add_argument("--namespace", default="", help="run the vehicle's graph under this namespace")

@@ -401,7 +401,7 @@ def realtime_line(m: dict) -> str:
             + (f" ({100 * frac:.2f} %)" if frac is not None else "")
             + (f", latency imu->rotor_speed_cmd p50 {lat['p50']:.0f} / p99 {lat['p99']:.0f} us" if lat else "")
             + (f", CPU {cpu:.0f} % of a core ({per})" if cpu is not None else "")
-            + f", SCHED_FIFO {m.get('sched_fifo') or 'off'}")
+            + f", SCHED_FIFO sim {m.get('sched_fifo') or 'off'}, inner {m.get('sched_fifo_inner') or 'off'}")
 
 
 def inner_tick_metrics(report: dict | None) -> dict | None:
@@ -522,7 +522,8 @@ def metrics_from_data(cfg: RunConfig, m, wall_start: float | None, bag: Path | N
         # realtime: wall time from an IMU sample's publish to its command's arrival, at the simulator
         "latency_imu_cmd_us": ({k: float(sim_status[f"latency_us_{k}"]) for k in ("p50", "p99")}
                                if "latency_us_p50" in sim_status else None),
-        "sched_fifo": sim_status.get("sched_fifo"),
+        "sched_fifo": sim_status.get("sched_fifo"),                       # the sim's clock thread
+        "sched_fifo_inner": (inner_report or {}).get("sched_fifo"),       # the inner loop's thread
         "wall_s": wall,
         "realtime_factor": sim_time / wall if wall > 0 else None,
         "messages": dict(m.counts),
