@@ -597,7 +597,12 @@ def _graph_summary(m: dict) -> dict:
 
 
 def bench_graph(sizes: Sizes, out: Path, log=print) -> dict:
+    import shutil
     from tdcqp_bringup.runner import run
+    # the graph runs' directories are the bench's own: a second `make bench` must not find the
+    # last one's bags there (the runner refuses to record over a bag)
+    shutil.rmtree(out, ignore_errors=True)
+    out.mkdir(parents=True)
     from tdcqp_bringup.scenario import RunConfig
     res = {"setup": f"S1 (chirp), TDC-QP, seed 0, {sizes.graph_duration:g} s of sim time, executor "
                     f"{os.environ.get('TDCQP_EXECUTOR', 'events')}"}
