@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tdcqp_core.metrics import percentiles, tracking_errors
+from tdcqp_core.metrics import input_bounds_sq, percentiles, tracking_errors
 from tdcqp_core.ros import diagnostics
 from tdcqp_core.vehicle import load_vehicle
 from tdcqp_bringup.faults import check_faults, summarize
@@ -480,7 +480,7 @@ def metrics_from_data(cfg: RunConfig, m, wall_start: float | None, bag: Path | N
     tol = 1e-9 * vehicle.speed_max
     cmds = np.asarray(m.cmd_speeds) if m.cmd_speeds else np.zeros((0, vehicle.n_rotors))
     cmd_violations = int(np.sum(np.any((cmds < vehicle.speed_min - tol) | (cmds > vehicle.speed_max + tol), axis=1)))
-    # the law's own input u = u0 + du against [u_min, u_max] (squared speeds, 1e-6 relative slack)
+    # the law's own input u = u0 + du against [u_min, u_max] (metrics.input_bounds_sq)
     if inner_report is None and hasattr(m, "node_reports"):
         inner_report = m.node_reports().get(diagnostics.INNER)
     inner = inner_tick_metrics(inner_report)
@@ -488,9 +488,8 @@ def metrics_from_data(cfg: RunConfig, m, wall_start: float | None, bag: Path | N
         inner = None        # inner/status at every tick: the stream itself (as recorded)
     if inner is None:
         u_rng = np.asarray(m.status_u_range) if m.status_u_range else np.zeros((0, 2))
-        u_tol = 1e-6 * vehicle.speed_max ** 2
-        violations = int(np.sum((u_rng[:, 0] < vehicle.speed_min ** 2 - u_tol)
-                                | (u_rng[:, 1] > vehicle.speed_max ** 2 + u_tol)))
+        u_lo, u_hi = input_bounds_sq(vehicle)
+        violations = int(np.sum((u_rng[:, 0] < u_lo) | (u_rng[:, 1] > u_hi)))
         compute_us = percentiles(m.status_compute, 1e6)
         age_ms = percentiles([a for a in m.status_age if a >= 0.0], 1e3)
         hover_hold = float(np.sum(m.status_holding)) * 1e-3

@@ -10,6 +10,13 @@ import numpy as np
 from tdcqp_core import quaternion as quat
 
 
+def input_bounds_sq(vehicle) -> tuple[float, float]:
+    """[u_min, u_max] of (17) in (rad/s)^2, widened by 1e-6 u_max^2: a law's input u = u0 + du
+    outside it is an input-bound violation (the count of Table II's runs)."""
+    slack = 1e-6 * vehicle.speed_max ** 2
+    return vehicle.speed_min ** 2 - slack, vehicle.speed_max ** 2 + slack
+
+
 def percentiles(values, scale: float = 1.0) -> dict:
     """{p50, p99, max} of a sample (empty -> None entries)."""
     a = np.asarray(values, dtype=float) * scale

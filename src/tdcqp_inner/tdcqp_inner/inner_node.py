@@ -35,7 +35,7 @@ from sensor_msgs.msg import Imu
 
 from tdcqp_core import units
 from tdcqp_core.ros import cdr, diagnostics, rosio
-from tdcqp_core.metrics import percentiles
+from tdcqp_core.metrics import input_bounds_sq, percentiles
 from tdcqp_core.rtclock import set_cpu_affinity, set_sched_fifo, set_sched_fifo_threads
 from tdcqp_core.lockstep import FusionDelay, InnerGate
 from tdcqp_core.time_windows import in_windows
@@ -72,8 +72,7 @@ class InnerNode(Node):
         self._odom_tick = None  # tick of the last odometry published
         self.status_every = max(1, rosio.tick_of(1.0 / node_p["status_rate"], self.dt))
         # the run's per-tick metrics, counted where the data is (README "Time")
-        self._u_sq_lo = self.vehicle.speed_min ** 2 - 1e-6 * self.vehicle.speed_max ** 2   # (rad/s)^2, as
-        self._u_sq_hi = self.vehicle.speed_max ** 2 + 1e-6 * self.vehicle.speed_max ** 2   # metrics_from_data
+        self._u_sq_lo, self._u_sq_hi = input_bounds_sq(self.vehicle)   # (rad/s)^2, as metrics_from_data
         self.tick_metrics = {"window_ticks": 0, "saturated_ticks": 0, "input_bound_violations": 0}
         self._ages, self._qp_compute = [], []   # horizon age [s] (when used), QP compute time [s], per tick
 
