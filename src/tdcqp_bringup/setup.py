@@ -34,7 +34,8 @@ setup(
     license='BSD-3-Clause',
     entry_points={
         'console_scripts': [
-            'tdcqp = tdcqp_bringup.cli:main'
+            'tdcqp = tdcqp_bringup.cli:main',
+            'vehicle = tdcqp_bringup.vehicle:main'
         ],
     },
 )

@@ -75,14 +75,17 @@ def cmd_run(a) -> int:
     from tdcqp_bringup.runner import RunFailed, run
     try:
         cfg = RunConfig(a.scenario, inner=a.inner, seed=a.seed, clock=a.clock, duration=a.duration,
-                        sched_fifo=a.sched_fifo,
+                        sched_fifo=a.sched_fifo, pin=a.pin,
                         namespace=a.namespace or "", faults=tuple(a.fault or ()))
+        if a.in_process and (a.vehicle_process or a.pin):
+            raise ValueError("--vehicle-process and --pin place separate processes: not with --in-process")
         if a.hosts == "two" and twohosts.PLAN_ENV not in os.environ:
             if a.in_process:
                 raise ValueError("--hosts two runs the NMPC on another host: separate processes (no --in-process)")
             check_faults(cfg.faults, cfg.sim_duration(), False, cfg.inner, two_hosts=True)
             return twohosts.launch_on_two_hosts(_launcher() + a.argv, Path(a.out), a.link_mtu, a.link_rate)
-        m = run(cfg, Path(a.out), in_process=a.in_process, record=a.record, executor=a.executor)
+        m = run(cfg, Path(a.out), in_process=a.in_process, record=a.record, executor=a.executor,
+                vehicle_process=a.vehicle_process)
     except (ValueError, RunFailed, twohosts.HostsError) as e:
         print(f"tdcqp run: {e}", file=sys.stderr)
         return 2
@@ -214,6 +217,12 @@ def add_run_parser(sub) -> None:
                    help="the simulator's clock thread and the inner loop under SCHED_FIFO at this priority "
                         "(1-99, needs root or CAP_SYS_NICE; 0 = off, the default; README \"Time\")")
     r.add_argument("--in-process", action="store_true", help="spin every node in one executor")
+    r.add_argument("--vehicle-process", action="store_true",
+                   help="sim_node and inner_node composed in one process (`ros2 run tdcqp_bringup vehicle`), "
+                        "the NMPC in its own (README \"Processes\")")
+    r.add_argument("--pin", action="store_true",
+                   help="the simulator and the inner loop on the last CPU, the NMPC on the one before, the launcher "
+                        "on the others (each node's cpu_affinity; README \"Processes\")")
     r.add_argument("--record", action="store_true", help="write a rosbag2 (MCAP) bag of every topic to OUT/bag")
     r.add_argument("--namespace", default="", help="run the vehicle's graph under this namespace")
     r.add_argument("--executor", default=None, choices=("events", "single", "multi"))

@@ -134,7 +134,8 @@ def report_bag(bag: Path, out: Path) -> dict:
     scen.write_text(custom["tdcqp.scenario_yaml"])
     cfg = RunConfig(str(scen), inner=run["inner"], seed=run["seed"], clock=run["clock"],
                     duration=run["duration"], namespace=run.get("namespace", ""),
-                    faults=tuple(run.get("faults", ())), sched_fifo=int(run.get("sched_fifo", 0)))
+                    faults=tuple(run.get("faults", ())), sched_fifo=int(run.get("sched_fifo", 0)),
+                    pin=bool(run.get("pin", False)))
     m = metrics_from_data(cfg, data, None, Path(bag))
     m["scenario"] = run["scenario"]
     # the faults and what they triggered, from the recorded topics and the nodes' last reports

@@ -1,5 +1,7 @@
-"""Running a graph: all nodes in one process (one executor) or each node as its own
-process (as `ros2 run` would), the RunMonitor beside them; metrics.json.
+"""Running a graph: all nodes in one process (one executor), each node as its own
+process (as `ros2 run` would), or the simulator and the inner loop composed in one process
+(`vehicle`, tdcqp_bringup.vehicle) and the NMPC in its own; the RunMonitor beside them;
+metrics.json.
 
 Stopping: SIGINT (Ctrl-C) or SIGTERM to the launcher ends the run cleanly: every node is
 sent SIGINT (it publishes its final /diagnostics with its published-message counts), the
@@ -27,8 +29,11 @@ from tdcqp_bringup.faults import check_faults, summarize
 from tdcqp_bringup.scenario import RunConfig
 from tdcqp_bringup.twohosts import NODE_HOST, PLAN_ENV, LinkSchedule, TwoHosts
 
+#: the processes of a run: name -> (package, executable), one per node ...
 EXECUTABLES = {"sim_node": ("hexa_sim", "sim_node"), "nmpc_node": ("tdcqp_nmpc", "nmpc_node"),
                "inner_node": ("tdcqp_inner", "inner_node")}
+#: ... or, with vehicle_process, the 1 kHz pair composed in one (README "Processes")
+VEHICLE_EXECUTABLES = {"vehicle": ("tdcqp_bringup", "vehicle"), "nmpc_node": ("tdcqp_nmpc", "nmpc_node")}
 
 
 class RunFailed(RuntimeError):
@@ -84,8 +89,12 @@ def _ros_args(cfg: RunConfig, overrides: Path) -> list[str]:
 
 
 def run(cfg: RunConfig, out_dir: Path, in_process: bool = False, record: bool = False,
-        wall_timeout: float | None = None, executor: str | None = None, log=print) -> dict:
-    """Run one scenario to its end (duration, crash, Ctrl-C); write and return metrics.json."""
+        wall_timeout: float | None = None, executor: str | None = None, log=print,
+        vehicle_process: bool = False) -> dict:
+    """Run one scenario to its end (duration, crash, Ctrl-C); write and return metrics.json.
+    `vehicle_process`: sim_node and inner_node in one process (VEHICLE_EXECUTABLES)."""
+    if in_process and (vehicle_process or cfg.pin):
+        raise ValueError("vehicle_process and pin place separate processes: not with in_process")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     bag = out_dir / "bag"
@@ -100,14 +109,16 @@ def run(cfg: RunConfig, out_dir: Path, in_process: bool = False, record: bool = 
                                        else {"min_imu_subscribers": 1}))
     wall_timeout = wall_timeout or max(120.0, 20.0 * duration + 60.0)
     log(f"run: scenario {cfg.scenario} ({cfg.scenario_file.name}), inner {cfg.inner}, clock {cfg.clock}, "
-        f"seed {cfg.seed}, {duration:.1f} s, {'in-process' if in_process else 'processes'}"
+        f"seed {cfg.seed}, {duration:.1f} s, "
+        + ("in-process" if in_process else "processes: vehicle (sim + inner), nmpc" if vehicle_process else "processes")
+        + (", pinned" if cfg.pin else "")
         + (", recording" if record else "") + (f", faults {' '.join(f.spec for f in cfg.faults)}" if cfg.faults else ""))
     with StopSignals(log) as stop:
         if in_process:
             result = _run_in_process(cfg, overrides, bag if record else None, wall_timeout, executor, stop)
         else:
             result = _run_processes(cfg, overrides, bag if record else None, wall_timeout, executor, out_dir, log,
-                                    stop)
+                                    stop, VEHICLE_EXECUTABLES if vehicle_process else EXECUTABLES)
     metrics = make_metrics(cfg, result, bag if record else None)
     (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
     if cfg.clock == "realtime":
@@ -259,7 +270,12 @@ def executable(package: str, name: str) -> str:
     return str(path)
 
 
-def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, log, stop):
+def process_of(node: str, executables: dict) -> str:
+    """The process that runs `node` (a key of `executables`)."""
+    return node if node in executables else "vehicle"
+
+
+def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, log, stop, executables):
     import rclpy
     from rclpy.context import Context
     from tdcqp_core.ros.node_util import make_executor
@@ -270,6 +286,10 @@ def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, lo
     hosts = TwoHosts.from_environment()       # tdcqp run --hosts two: this launcher is on the vehicle host
     if hosts is not None:
         link = LinkSchedule(hosts, cfg.faults, log)
+    sim, inner = process_of("sim_node", executables), process_of("inner_node", executables)
+    essential = {process_of(n, executables) for n in ESSENTIAL_NODES}
+    if cfg.pin:   # before any thread of rclpy's: they inherit it
+        os.sched_setaffinity(0, cfg.placement["launcher"])
     context = Context()
     rclpy.init(args=["tdcqp"] + _ros_args(cfg, overrides), context=context)
     procs: dict[str, subprocess.Popen] = {}
@@ -282,7 +302,7 @@ def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, lo
         monitor, _ = _start_monitor(cfg, bag, context)
         executor = make_executor(executor_kind, context)
         executor.add_node(monitor)
-        for node, (pkg, exe) in EXECUTABLES.items():
+        for node, (pkg, exe) in executables.items():
             logs[node] = open(out_dir / f"{node}.log", "w")
             argv, node_env = [executable(pkg, exe)] + _ros_args(cfg, overrides), env
             if hosts is not None:
@@ -306,7 +326,7 @@ def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, lo
                     cpu0["monitor"] = time.process_time()
                     link0 = hosts.counters() if hosts is not None else None
                 for n, p in procs.items():
-                    if n == "sim_node" and p.poll() in SIM_ENDED_CODES:
+                    if n == sim and p.poll() in SIM_ENDED_CODES:
                         # the simulator ended the run by itself (its last /diagnostics, acked,
                         # says how); give the monitor a moment to take it, then stop the rest
                         sim_exited = sim_exited or time.monotonic()
@@ -315,30 +335,30 @@ def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, lo
                         failed.append((n, p.returncode))
                         t_sim = monitor.sim_time_ns * 1e-9
                         log(f"run: FAILED NODE {n} (exit {p.returncode}) at t = {t_sim:.3f} s"
-                            + ("" if n in ESSENTIAL_NODES else "; the run goes on without it"))
-                if any(f[0] in ESSENTIAL_NODES for f in failed):
+                            + ("" if n in essential else "; the run goes on without it"))
+                if any(f[0] in essential for f in failed):
                     break
                 if sim_exited and time.monotonic() - sim_exited > 5.0:
-                    code = procs["sim_node"].returncode
-                    log(f"run: FAILED NODE sim_node (exit {code}): its end-of-run /diagnostics never arrived")
-                    failed.append(("sim_node", code))
+                    code = procs[sim].returncode
+                    log(f"run: FAILED NODE {sim} (exit {code}): sim_node's end-of-run /diagnostics never arrived")
+                    failed.append((sim, code))
                     break
         except KeyboardInterrupt:
             interrupted = True
         interrupted = interrupted or stop.stop
         if monitor.done:   # the simulator ends by itself (exit 0 / 1): do not interrupt its last acks,
             t_exit = time.monotonic() + 5.0   # and let the inner loop answer the last IMU sample
-            answer = cfg.clock == "lockstep" and "inner_node" in procs
-            while ((procs["sim_node"].poll() is None or (answer and monitor.last_imu_unanswered()))
-                   and time.monotonic() < t_exit and procs["inner_node"].poll() is None):
+            answer = cfg.clock == "lockstep" and inner != sim
+            while ((procs[sim].poll() is None or (answer and monitor.last_imu_unanswered()))
+                   and time.monotonic() < t_exit and procs[inner].poll() is None):
                 executor.spin_once(timeout_sec=0.01)
                 monitor.poll()
         cpu = {n: process_cpu_seconds(p.pid) for n, p in procs.items()}
         cpu["monitor"] = time.process_time()
         if cpu0:  # CPU of the run itself, start-up excluded
             cpu = {n: (c - cpu0[n]) if c is not None and cpu0.get(n) is not None else None for n, c in cpu.items()}
-        if cpu.get("sim_node") is None and "cpu_s" in monitor.data.sim_status:   # it has exited: its own count
-            cpu["sim_node"] = float(monitor.data.sim_status["cpu_s"])
+        if cpu.get(sim) is None and "cpu_s" in monitor.data.sim_status:   # it has exited: its own count
+            cpu[sim] = float(monitor.data.sim_status["cpu_s"])
         # stop the nodes while the monitor still listens: each one's last /diagnostics
         # carries its published-message counts, to be compared with what was recorded
         _stop_processes(procs, spin=lambda: (executor.spin_once(timeout_sec=0.01), monitor.poll()))
@@ -353,7 +373,7 @@ def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, lo
     finally:
         codes = _stop_processes(procs)
         for n, code in codes.items():
-            if n == "sim_node" and code in SIM_ENDED_CODES and monitor is not None and monitor.done:
+            if n == sim and code in SIM_ENDED_CODES and monitor is not None and monitor.done:
                 continue   # exited by itself at the end of the run (finished 0, crashed 1)
             if code not in (0, None) and not any(f[0] == n for f in failed):
                 failed.append((n, code))

@@ -29,6 +29,19 @@ CLOCK_MODES = ("lockstep", "realtime")
 NODES = ("sim_node", "nmpc_node", "inner_node")
 
 
+def cpu_placement(cpus=None) -> dict:
+    """`tdcqp run --pin`: each node's CPU (its cpu_affinity) and the launcher's CPUs, from
+    `cpus` (default: the CPUs this process may use).  The simulator and the inner loop (the
+    1 kHz pair, one after the other on every tick) share the last CPU; the NMPC, which solves
+    for ~1 ms every 10 ms, gets the one before, so that its solves never delay a tick; the
+    launcher and its run monitor keep every CPU but the last.  Needs at least 2 CPUs (ValueError)."""
+    import os
+    cpus = sorted(os.sched_getaffinity(0) if cpus is None else cpus)
+    if len(cpus) < 2:
+        raise ValueError(f"--pin needs at least 2 CPUs; this process may use {len(cpus)}")
+    return {"sim_node": cpus[-1], "inner_node": cpus[-1], "nmpc_node": cpus[-2], "launcher": set(cpus[:-1])}
+
+
 def scenario_path(name_or_path: str) -> Path:
     """S1..S4 / hover (installed scenarios) or a path to a scenario file."""
     p = Path(name_or_path)
@@ -55,6 +68,8 @@ class RunConfig:
     namespace: str = ""
     faults: tuple = ()                  # Fault or 'NAME@T[:DURATION]' (tdcqp_bringup.faults)
     sched_fifo: int = 0                 # SCHED_FIFO priority of the sim's clock thread and the inner loop (0: off)
+    pin: bool = False                   # the 1 kHz pair on the last CPU, the NMPC on the one before (cpu_placement)
+    placement: dict | None = dataclasses.field(default=None, repr=False, compare=False)  # cpu_placement(), if pin
 
     def __post_init__(self):
         self.faults = tuple(f if isinstance(f, Fault) else parse_fault(f) for f in self.faults)
@@ -69,6 +84,8 @@ class RunConfig:
         if not 0 <= self.sched_fifo <= 99:
             raise ValueError(f"sched_fifo {self.sched_fifo}; allowed: 0 (off) .. 99")
         self.scenario_file = scenario_path(self.scenario)
+        if self.pin and self.placement is None:
+            self.placement = cpu_placement()   # once: the launcher is then pinned itself
 
     def base_parameters(self, node: str) -> dict:
         """Package defaults < scenario, for `node`."""
@@ -118,6 +135,9 @@ class RunConfig:
         if self.sched_fifo:   # the 1 kHz path's two threads (README "Time"); the NMPC stays at normal priority
             for node in ("sim_node", "inner_node"):
                 out[f"/**/{node}"]["ros__parameters"]["realtime.sched_fifo_priority"] = int(self.sched_fifo)
+        if self.pin:
+            for node in NODES:
+                out[f"/**/{node}"]["ros__parameters"]["cpu_affinity"] = self.placement[node]
         for node, params in node_overrides(self.faults, self.sim_duration()).items():
             out[f"/**/{node}"]["ros__parameters"].update(params)
         return out
@@ -126,7 +146,7 @@ class RunConfig:
         """custom_data of a recorded bag: enough to rebuild this RunConfig (tdcqp report)."""
         return {"tdcqp.run": json.dumps({"scenario": self.scenario, "inner": self.inner, "seed": self.seed,
                                          "clock": self.clock, "duration": self.duration,
-                                         "namespace": self.namespace, "sched_fifo": self.sched_fifo,
+                                         "namespace": self.namespace, "sched_fifo": self.sched_fifo, "pin": self.pin,
                                          "faults": [f.spec for f in self.faults]}),
                 "tdcqp.scenario_yaml": self.scenario_file.read_text()}
 

@@ -29,7 +29,8 @@ from pathlib import Path
 
 HOSTS = ("ground", "vehicle")
 #: which host each node runs on
-NODE_HOST = {"nmpc_node": "ground", "sim_node": "vehicle", "inner_node": "vehicle", "monitor": "vehicle"}
+NODE_HOST = {"nmpc_node": "ground", "sim_node": "vehicle", "inner_node": "vehicle", "monitor": "vehicle",
+             "vehicle": "vehicle"}   # the last: the composed process (tdcqp_bringup.vehicle)
 ADDRESSES = {"ground": "192.0.2.1", "vehicle": "192.0.2.2"}
 PREFIX_LEN = 30
 SOCKET_BUFFER = 4 * 1024 * 1024    # bytes, each DDS socket's send and receive buffer

@@ -282,31 +282,49 @@ def make_executor(kind: str | None = None, context=None):
 
 
 def spin_node(node, executor=None, until=lambda: False) -> None:
-    """Spin one node until its context shuts down or `until()` is true.
+    """Spin one node until its context shuts down or `until()` is true (spin_nodes)."""
+    spin_nodes((node,), executor, until)
+
+
+def spin_nodes(nodes, executor=None, until=lambda: False) -> None:
+    """Spin `nodes` (one context) in one executor until the context shuts down or `until()`
+    is true.
 
     spin_once in a loop, not spin(): rclpy 7.1's EventsExecutor.spin() was seen
     here to busy-wait at 100 % of a core and to ignore SIGINT/SIGTERM.
     """
-    executor = executor or make_executor(context=node.context)
-    executor.add_node(node)
+    context = nodes[0].context
+    executor = executor or make_executor(context=context)
+    for node in nodes:
+        executor.add_node(node)
     try:
-        while node.context.ok() and not until():
+        while context.ok() and not until():
             executor.spin_once(timeout_sec=0.1)
     finally:
-        executor.remove_node(node)
+        for node in nodes:
+            executor.remove_node(node)
         executor.shutdown()
 
 
 def run_node(node_class, name: str, args=None) -> int:
-    """The `main` of a tdcqp node: init, build, spin until SIGINT/SIGTERM, clean shutdown.
+    """The `main` of a tdcqp node: init, build, spin until SIGINT/SIGTERM, clean shutdown
+    (run_nodes with one node)."""
+    return run_nodes((node_class,), name, args)
+
+
+def run_nodes(node_classes, name: str, args=None) -> int:
+    """The `main` of a process of tdcqp nodes (one, or several composed in one executor):
+    init, build each, spin until SIGINT/SIGTERM, clean shutdown.
 
     SIGINT/SIGTERM end the spin (our handler, not rclpy's, so that the context is still
-    up): the node then publishes its final /diagnostics (its published-message counts, so
+    up): every node then publishes its final /diagnostics (its published-message counts, so
     a recorder can prove it lost nothing) before it is destroyed.  A bad parameter
-    (ValueError from the node's validation) is printed with the node's name and exits 2;
+    (ValueError from a node's validation) is printed with the process's name and exits 2;
     a clean stop exits 0.  A node with an `exit_code` property ends the spin by itself when
     that is no longer None (sim_node: its run finished, crashed or failed) and the process
-    exits with it, its `final_log_line()` (if any) the last line it logs.
+    exits with it, each node's `final_log_line()` (if any) the last line it logs.
+    The nodes are built in order by the thread that spins them (inner_node's SCHED_FIFO
+    applies to that thread).
     """
     import signal
     import sys
@@ -317,25 +335,30 @@ def run_node(node_class, name: str, args=None) -> int:
     stop = []
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda signum, frame: stop.append(signum))
-    code, node = 0, None
+    code, nodes = 0, []
     try:
-        node = node_class()
-        ended = lambda: getattr(node, "exit_code", None) is not None  # noqa: E731
-        spin_node(node, until=lambda: bool(stop) or ended())
-        if hasattr(node, "publish_diagnostics"):
-            from rclpy.duration import Duration
-            node.publish_diagnostics()
+        for node_class in node_classes:
+            nodes.append(node_class())
+        ending = [n for n in nodes if hasattr(n, "exit_code")]
+        ended = lambda: next((n.exit_code for n in ending if n.exit_code is not None), None)  # noqa: E731
+        spin_nodes(nodes, until=lambda: bool(stop) or ended() is not None)
+        from rclpy.duration import Duration
+        for node in nodes:
+            if hasattr(node, "publish_diagnostics"):
+                node.publish_diagnostics()
+        for node in nodes:
             for pub in node.publishers:   # every message sent (the last tick's too) reaches its readers
                 pub.wait_for_all_acked(Duration(seconds=1.0))
-        if ended():
-            code = node.exit_code
-        if hasattr(node, "final_log_line"):
-            node.get_logger().info(node.final_log_line())
+        if ended() is not None:
+            code = ended()
+        for node in nodes:
+            if hasattr(node, "final_log_line"):
+                node.get_logger().info(node.final_log_line())
     except ValueError as e:
         print(f"{name}: {e}", file=sys.stderr)
         code = 2
     finally:
-        if node is not None:
+        for node in reversed(nodes):
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
