@@ -146,3 +146,35 @@ def test_recorder_writes_the_bag_rosbags_would(tmp_path):
         (tmp_path / "b" / "b.mcap").read_bytes()
     assert (tmp_path / "a" / "metadata.yaml").read_text().replace("a.mcap", "b.mcap") == \
         (tmp_path / "b" / "metadata.yaml").read_text()
+
+
+def test_the_vehicle_process_flies_the_in_process_flight_pinned(tmp_path):
+    """sim_node and inner_node composed in one process (`vehicle`), the NMPC in its own, every
+    node pinned (--pin): lockstep flies the very flight of one process, message for message,
+    and every message a node published reached the monitor."""
+    a = run(RunConfig("hover", inner="tdcqp", seed=3, duration=3.0), tmp_path / "one", in_process=True)
+    cfg = RunConfig("hover", inner="tdcqp", seed=3, duration=3.0, pin=True)
+    b = run(cfg, tmp_path / "vehicle", vehicle_process=True)
+    assert b["end_state"] == "finished" and not b["failed_nodes"], b
+    ta, tb = np.load(tmp_path / "one" / "timeseries.npz"), np.load(tmp_path / "vehicle" / "timeseries.npz")
+    np.testing.assert_array_equal(ta["truth_p"], tb["truth_p"])
+    np.testing.assert_array_equal(ta["cmd_speeds"], tb["cmd_speeds"])
+    assert a["rms_position_m"] == b["rms_position_m"] and a["rms_attitude_deg"] == b["rms_attitude_deg"]
+    for topic in set(b["messages"]) - {"/diagnostics"}:
+        assert b["messages"][topic] == b["published"][topic], topic
+    assert set(b["cpu_s"]) == {"vehicle", "nmpc_node", "monitor"}
+    log = (tmp_path / "vehicle" / "vehicle.log").read_text()
+    assert "inner_node ready" in log and "sim_node ready" in log
+    p = cfg.placement
+    assert b["cpu_affinity"] == {"sim_node": f"cpu {p['sim_node']}", "inner_node": f"cpu {p['inner_node']}",
+                                 "nmpc_node": f"cpu {p['nmpc_node']}"}
+
+
+def test_pin_places_the_1khz_pair_apart_from_the_nmpc():
+    from tdcqp_bringup.scenario import cpu_placement
+    assert cpu_placement({0, 1}) == {"sim_node": 1, "inner_node": 1, "nmpc_node": 0, "launcher": {0}}
+    assert cpu_placement([4, 2, 7, 3]) == {"sim_node": 7, "inner_node": 7, "nmpc_node": 4, "launcher": {2, 3, 4}}
+    with pytest.raises(ValueError, match="at least 2 CPUs"):
+        cpu_placement({0})
+    with pytest.raises(ValueError, match="not with in_process"):
+        run(RunConfig("hover", duration=1.0, pin=True), "/nonexistent", in_process=True)

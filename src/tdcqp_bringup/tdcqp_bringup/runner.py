@@ -288,7 +288,8 @@ def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, lo
         link = LinkSchedule(hosts, cfg.faults, log)
     sim, inner = process_of("sim_node", executables), process_of("inner_node", executables)
     essential = {process_of(n, executables) for n in ESSENTIAL_NODES}
-    if cfg.pin:   # before any thread of rclpy's: they inherit it
+    affinity = os.sched_getaffinity(0)
+    if cfg.pin:   # before any thread of rclpy's: they inherit it (restored at the end)
         os.sched_setaffinity(0, cfg.placement["launcher"])
     context = Context()
     rclpy.init(args=["tdcqp"] + _ros_args(cfg, overrides), context=context)
@@ -385,6 +386,7 @@ def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, lo
         if executor is not None:
             executor.shutdown()
         rclpy.shutdown(context=context)
+        os.sched_setaffinity(0, affinity)
 
 
 def process_cpu_seconds(pid: int) -> float | None:

@@ -300,6 +300,10 @@ def spin_nodes(nodes, executor=None, until=lambda: False) -> None:
     try:
         while context.ok() and not until():
             executor.spin_once(timeout_sec=0.1)
+        for _ in range(10 if len(nodes) > 1 and context.ok() else 0):
+            # composed: the others answer what the node that ended the spin sent last (the
+            # simulator's last IMU sample is already queued for the inner loop)
+            executor.spin_once(timeout_sec=0.01)
     finally:
         for node in nodes:
             executor.remove_node(node)
