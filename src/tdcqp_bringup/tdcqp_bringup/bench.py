@@ -13,10 +13,13 @@ Prints a table (each target met / missed with the figure) and writes DIR/bench.j
   sim.step_us                   {p50, p99, max} us, HexaSim.step (motor model, mj_step, sensors)
   graph.in_process_lockstep     {wall_s, realtime_factor, ...}: S1, 20 s, all nodes in one executor
   graph.processes_lockstep      likewise, one process per node
+  graph.vehicle_lockstep        likewise, sim_node + inner_node composed in one process, the NMPC in
+                                its own, pinned (tdcqp run --vehicle-process --pin)
   graph.realtime                {deadline_miss_fraction_1khz, deadline_miss_fraction_100hz,
                                 cpu_percent_total, latency_us {p50, p99}, cpu_s per node, ...}
   graph.realtime_sched_fifo     likewise, the sim's clock thread and the inner loop under
                                 SCHED_FIFO (SCHED_FIFO_PRIORITY; `sched_fifo` says what the OS allowed)
+  graph.realtime_vehicle        likewise, the vehicle process and the NMPC pinned (--vehicle-process --pin)
   cold_start_s                  {cold, warm}: `tdcqp run` launch -> first mpc/horizon, with the
                                 NMPC's generated-code cache empty / filled
   machine, date                 and the load other processes put on the machine meanwhile
@@ -474,17 +477,20 @@ def probe_main(out_file: str, poll_period: float = 0.005) -> int:
 class Probe:
     """Runs probe_main in its own process for the duration of a `with` block."""
 
-    def __init__(self, out_file: Path, log=print):
+    def __init__(self, out_file: Path, log=print, cpus=None):
         self.file = Path(out_file)
         self.log = log
+        self.cpus = cpus           # the CPUs it may use (a pinned run: the launcher's), None: any
         self.proc = None
         self.cpu_s = self.cpu_percent = self._cpu0 = None
 
     def __enter__(self) -> "Probe":
         ready = Path(str(self.file) + ".ready")
         ready.unlink(missing_ok=True)
+        pin = (lambda: os.sched_setaffinity(0, self.cpus)) if self.cpus else None
         self.proc = subprocess.Popen([sys.executable, "-m", "tdcqp_bringup.bench", "--probe", str(self.file)],
-                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+                                     preexec_fn=pin)
         t_end = time.monotonic() + 30.0
         while not ready.exists() and time.monotonic() < t_end and self.proc.poll() is None:
             time.sleep(0.05)
@@ -611,32 +617,35 @@ def bench_graph(sizes: Sizes, out: Path, log=print) -> dict:
     meter = LoadMeter().start()
     res["floor"] = bench_floor(sizes.floor_seconds, log)
     res["floor"]["load"] = meter.stop()
-    for key, in_process, record in (("in_process_lockstep", True, False), ("in_process_lockstep_record", True, True),
-                                    ("processes_lockstep", False, False)):
-        cfg = RunConfig("S1", inner="tdcqp", clock="lockstep", duration=sizes.graph_duration)
+    for key, in_process, record, vehicle in (("in_process_lockstep", True, False, False),
+                                             ("in_process_lockstep_record", True, True, False),
+                                             ("processes_lockstep", False, False, False),
+                                             ("vehicle_lockstep", False, False, True)):
+        cfg = RunConfig("S1", inner="tdcqp", clock="lockstep", duration=sizes.graph_duration, pin=vehicle)
         meter = LoadMeter().start()
-        m = run(cfg, out / key, in_process=in_process, record=record, log=quiet)
+        m = run(cfg, out / key, in_process=in_process, record=record, log=quiet, vehicle_process=vehicle)
         r = _graph_summary(m)
         r["load"] = meter.stop()   # the nodes are waited-for children: their CPU is counted as ours
         res[key] = r
         log(f"  graph {key:20s} {r['duration_s']:.1f} s sim in {r['wall_s']:.1f} s wall: realtime factor "
             f"{r['realtime_factor'] or 0:.2f}, {r['cpu_percent_total'] or 0:.0f} % of a core, {r['end_state']}")
     # realtime, separate processes, with the probe listening: normal scheduling, then the 1 kHz
-    # path's two threads under SCHED_FIFO (tdcqp run --sched-fifo)
-    for key, prio in (("realtime", 0), ("realtime_sched_fifo", SCHED_FIFO_PRIORITY)):
+    # path's two threads under SCHED_FIFO (tdcqp run --sched-fifo), then the vehicle process pinned
+    for key, prio, vehicle in (("realtime", 0, False), ("realtime_sched_fifo", SCHED_FIFO_PRIORITY, False),
+                               ("realtime_vehicle", 0, True)):
         res[key] = _bench_realtime(RunConfig("S1", inner="tdcqp", clock="realtime", duration=sizes.graph_duration,
-                                             sched_fifo=prio), out / key, log)
+                                             sched_fifo=prio, pin=vehicle), out / key, log, vehicle_process=vehicle)
     return res
 
 
-def _bench_realtime(cfg, out: Path, log=print) -> dict:
+def _bench_realtime(cfg, out: Path, log=print, vehicle_process: bool = False) -> dict:
     """One realtime run of `cfg` (separate processes, recording) with the probe listening."""
     from tdcqp_bringup.runner import run
     quiet = lambda *a, **k: None  # noqa: E731
     cfg = _probed(cfg)
     meter = LoadMeter().start()
-    with Probe(out.parent / f"{out.name}_probe.npz", log) as probe:
-        m = run(cfg, out, in_process=False, record=True, log=quiet)
+    with Probe(out.parent / f"{out.name}_probe.npz", log, cfg.placement and cfg.placement["launcher"]) as probe:
+        m = run(cfg, out, in_process=False, record=True, log=quiet, vehicle_process=vehicle_process)
     r = _graph_summary(m)
     cpu = m.get("cpu_s") or {}
     node_cpu = sum(v for k, v in cpu.items() if v and k != "monitor")
@@ -819,6 +828,8 @@ def table_rows(b: dict) -> list[tuple[str, str, str, str]]:
                                    ("in_process_lockstep_record", "graph, in-process lockstep, recording",
                                     TARGETS["rtf_record"]),
                                    ("processes_lockstep", "graph, separate processes, lockstep",
+                                    TARGETS["rtf_processes"]),
+                                   ("vehicle_lockstep", "graph, vehicle process (sim + inner) + NMPC, pinned, lockstep",
                                     TARGETS["rtf_processes"])):
             r = g.get(key)
             if not r:
@@ -830,7 +841,9 @@ def table_rows(b: dict) -> list[tuple[str, str, str, str]]:
                          f"{_f(r.get('cpu_s_per_sim_s'), '{:.2f}')} CPU-s per sim-s)",
                          f">= {target:g}x real time", _verdict(None if r["realtime_factor"] is None
                                                               else r["realtime_factor"] >= target)))
-        for key, how in (("realtime", ""), ("realtime_sched_fifo", f", SCHED_FIFO {SCHED_FIFO_PRIORITY}")):
+        for key, how in (("realtime", "separate processes"),
+                         ("realtime_sched_fifo", f"separate processes, SCHED_FIFO {SCHED_FIFO_PRIORITY}"),
+                         ("realtime_vehicle", "vehicle process (sim + inner) + NMPC, pinned")):
             r = g.get(key)
             if not r:
                 continue
@@ -838,7 +851,7 @@ def table_rows(b: dict) -> list[tuple[str, str, str, str]]:
             lat = r.get("latency_us") or {}
             crash = f"; vehicle lost at {r['crash_time_s']:.1f} s" if r.get("crashed") and r.get("crash_time_s") else ""
             fl_late = (fl.get("realtime_processes") or {}).get("late_fraction")
-            rows.append((f"graph, realtime, separate processes, recording{how}: missed 1 kHz deadlines",
+            rows.append((f"graph, realtime, {how}, recording: missed 1 kHz deadlines",
                          f"{_f(100 * r['deadline_miss_fraction_1khz'], '{:.1f}')} % of {r['ticks']} ticks{crash}"
                          + (f" (floor {100 * fl_late:.2f} %)" if fl_late is not None else ""),
                          "< 1 %", _verdict(r["deadline_miss_fraction_1khz"] < TARGETS["miss_1khz"])))
