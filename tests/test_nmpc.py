@@ -359,6 +359,23 @@ def test_a_rejoin_starts_only_after_a_gap_in_the_solves(params):
     assert nmpc.rejoins == 1 and nmpc.rejoin.offset == pytest.approx(1.0)
 
 
+def test_after_a_gap_a_vehicle_closing_in_starts_no_rejoin(params):
+    """After a gap, 0.1 m behind the chirp but 1.2 m/s faster along it (closing in: the NMPC's to
+    correct) no rejoin starts; as far behind and 1.2 m/s slower (falling back) one does."""
+    traj = chirp_trajectory(**S1_CHIRP)
+    def state(t, behind, faster):
+        d = traj.sample(t)
+        u = d.v / np.linalg.norm(d.v)
+        return np.r_[d.p - behind * u, 1.0, 0.0, 0.0, 0.0, d.v + faster * u, 0.0, 0.0, 0.0]
+    for faster, rejoins in ((1.2, 0), (-1.2, 1)):
+        nmpc = Nmpc(VEHICLE, params)
+        nmpc.set_trajectory(traj)
+        for k in range(320):                               # the start is a gap: past its window
+            nmpc.solve(10.0 + 0.01 * k, state(10.0 + 0.01 * k, 0.0, 0.0))
+        nmpc.solve(13.7, state(13.7, 0.1, faster))          # back after a 0.5 s gap
+        assert nmpc.rejoins == rejoins, faster
+
+
 def test_rejoin_parameters_are_in_nmpc_yaml_and_checked():
     p = default_nmpc_params()
     assert (p.rejoin_gap, p.rejoin_window, p.rejoin_distance, p.rejoin_speed, p.rejoin_accel, p.rejoin_time_min,

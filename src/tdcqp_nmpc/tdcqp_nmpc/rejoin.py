@@ -69,7 +69,9 @@ class Rejoin:
         self.t_s = float(t_s)
         self.p0 = np.asarray(p0, float).reshape(3).copy()
         self.v0 = np.asarray(v0, float).reshape(3).copy()
-        self.offset = float(np.linalg.norm(self.p0 - base.sample_array(np.array([self.t_s]))[0][0]))
+        P, V, _ = base.sample_array(np.array([self.t_s]))
+        self.offset = float(np.linalg.norm(self.p0 - P[0]))          # m, |p0 - p_d(t_s)|
+        self.speed_offset = float(np.linalg.norm(self.v0 - V[0]))    # m/s, |v0 - v_d(t_s)|
         self._t_stop = 2.0 * float(np.linalg.norm(self.v0)) / limits.accel
         lo, hi = limits.t_min, limits.t_max
         if self._added(lo, samples) > limits.accel:

@@ -427,9 +427,14 @@ class Nmpc:
         was lost, the inner loop's failsafe may be braking; or a first solve, after reset() or a
         restart, later than rejoin_window into the flight) or during a rejoin: start (or
         re-plan) one when the estimate is more than rejoin_distance from the reference tracked
-        now, or its velocity more than rejoin_speed from the reference's; end it once it has
-        merged into the trajectory (rejoin.py).  Tracking without a gap never starts one: an
-        error grown under a running NMPC (an inner law losing the vehicle) is its own to correct."""
+        now, or its velocity more than rejoin_speed from the reference's while that velocity
+        difference does not close the distance ((p - p_d) . (v - v_d) >= 0: a vehicle braked or
+        held behind a reference that runs on); end it once it has merged into the trajectory
+        (rejoin.py).  A vehicle already closing in is left to the NMPC: after a 0.5 s link outage
+        in S4 (realtime, two hosts) one 0.1 m behind, catching up at 0.9 m/s, started a rejoin
+        that braked it to rest and took it 4.5 m off the trajectory.  Tracking without a gap
+        never starts one: an error grown under a running NMPC (an inner law losing the vehicle)
+        is its own to correct."""
         if self.rejoin is not None and self.rejoin.done(t):
             self.rejoin = None
         lim = self.rejoin_limits
@@ -437,8 +442,9 @@ class Nmpc:
             return
         ref = self.rejoin if self.rejoin is not None else self.trajectory
         P, V, _ = ref.sample_array(np.array([t]))
-        if (float(np.linalg.norm(x0[0:3] - P[0])) > lim.distance
-                or float(np.linalg.norm(x0[7:10] - V[0])) > lim.speed):
+        dp, dv = x0[0:3] - P[0], x0[7:10] - V[0]
+        if (float(np.linalg.norm(dp)) > lim.distance
+                or (float(np.linalg.norm(dv)) > lim.speed and float(dp @ dv) >= 0.0)):
             self.rejoin = Rejoin(self.trajectory, t, x0[0:3], x0[7:10], lim)
             self.rejoins += 1
 
