@@ -71,6 +71,32 @@ def test_inner_gate_never_holds_two_ticks():
     assert g.admit(12, "b", now=0.0) == [(11, "a"), (12, "b")] and g.overtaken == 1
 
 
+def test_with_a_lead_the_gates_wait_for_horizon_g_only_when_its_tick_uses_it():
+    """NMPC latency 3 ms (lead 2): the inner loop applies horizon g from tick g + 3, so the
+    simulator steps past g and g + 1 without it and waits only past g + 2; the inner loop holds
+    IMU g + 3, not g + 1."""
+    from tdcqp_core.lockstep import horizon_lead
+    assert horizon_lead(0.0, DT) == 0 and horizon_lead(0.001, DT) == 0
+    assert horizon_lead(0.003, DT) == 2 and horizon_lead(0.0025, DT) == 2
+    s = SimGate(nmpc_every=10, dt=DT, lead=2)
+    for j, waits in ((10, False), (11, False), (12, True)):
+        s.sent(j)
+        s.on_command(j)
+        assert s.ready() is (not waits) and s.waiting_only_for_horizon() is waits, j
+    s.on_horizon(10)
+    assert s.ready()
+    first = SimGate(nmpc_every=10, dt=DT, lead=2)
+    first.sent(2)
+    first.on_command(2)
+    assert not first.ready()                               # 2 - lead = 0, an NMPC tick: horizon 0 awaited
+    g = InnerGate(nmpc_every=10, dt=DT, lead=2)
+    g.on_horizon(0)
+    assert g.admit(11, "s11", now=0.0) == [(11, "s11")]    # uses horizon 0 still
+    assert g.admit(12, "s12", now=0.0) == [(12, "s12")]
+    assert g.admit(13, "s13", now=0.0) == []                # its tick applies horizon 10
+    assert g.on_horizon(10) == [(13, "s13")]
+
+
 # --- the mocap fusion delay -----------------------------------------------------------
 def test_fusion_delay_fuses_each_sample_at_the_first_tick_past_its_delay_and_counts_late_ones():
     f = FusionDelay(0.007)

@@ -56,6 +56,10 @@ NMPC_NS = (10, 20, 40)
 #: the second realtime run: the sim's clock thread and the inner loop under SCHED_FIFO (tdcqp run --sched-fifo)
 SCHED_FIFO_PRIORITY = 40
 
+
+def _quiet(*args, **kwargs) -> None:
+    """The runs' log: the bench prints its own lines."""
+
 #: (json path, field, op, limit, label): the targets of issue 8 (2-core machine)
 TARGETS = {
     "nmpc_p50": 1.0, "nmpc_p99": 2.0,            # ms, RTI, N = 20
@@ -612,7 +616,6 @@ def bench_graph(sizes: Sizes, out: Path, log=print) -> dict:
     from tdcqp_bringup.scenario import RunConfig
     res = {"setup": f"S1 (chirp), TDC-QP, seed 0, {sizes.graph_duration:g} s of sim time, executor "
                     f"{os.environ.get('TDCQP_EXECUTOR', 'events')}"}
-    quiet = lambda *a, **k: None  # noqa: E731
     from tdcqp_bringup.floor import bench_floor
     meter = LoadMeter().start()
     res["floor"] = bench_floor(sizes.floor_seconds, log)
@@ -623,7 +626,7 @@ def bench_graph(sizes: Sizes, out: Path, log=print) -> dict:
                                              ("vehicle_lockstep", False, False, True)):
         cfg = RunConfig("S1", inner="tdcqp", clock="lockstep", duration=sizes.graph_duration, pin=vehicle)
         meter = LoadMeter().start()
-        m = run(cfg, out / key, in_process=in_process, record=record, log=quiet, vehicle_process=vehicle)
+        m = run(cfg, out / key, in_process=in_process, record=record, log=_quiet, vehicle_process=vehicle)
         r = _graph_summary(m)
         r["load"] = meter.stop()   # the nodes are waited-for children: their CPU is counted as ours
         res[key] = r
@@ -641,11 +644,10 @@ def bench_graph(sizes: Sizes, out: Path, log=print) -> dict:
 def _bench_realtime(cfg, out: Path, log=print, vehicle_process: bool = False) -> dict:
     """One realtime run of `cfg` (separate processes, recording) with the probe listening."""
     from tdcqp_bringup.runner import run
-    quiet = lambda *a, **k: None  # noqa: E731
     cfg = _probed(cfg)
     meter = LoadMeter().start()
     with Probe(out.parent / f"{out.name}_probe.npz", log, cfg.placement and cfg.placement["launcher"]) as probe:
-        m = run(cfg, out, in_process=False, record=True, log=quiet, vehicle_process=vehicle_process)
+        m = run(cfg, out, in_process=False, record=True, log=_quiet, vehicle_process=vehicle_process)
     r = _graph_summary(m)
     cpu = m.get("cpu_s") or {}
     node_cpu = sum(v for k, v in cpu.items() if v and k != "monitor")
@@ -713,7 +715,6 @@ def bench_cold_start(sizes: Sizes, out: Path, log=print, attempts: int = 2) -> d
     from tdcqp_bringup.scenario import RunConfig
     res, detail = {}, {}
     saved = os.environ.get("TDCQP_CACHE_DIR")
-    quiet = lambda *a, **k: None  # noqa: E731
     caches = []
     try:
         for key in ("cold", "warm"):
@@ -725,7 +726,7 @@ def bench_cold_start(sizes: Sizes, out: Path, log=print, attempts: int = 2) -> d
                 cfg = _probed(RunConfig("hover", inner="tdcqp", clock="lockstep", duration=sizes.cold_duration))
                 with Probe(out / f"{name}_probe.npz", log) as probe:
                     t_launch = time.time_ns()
-                    run(cfg, out / name, in_process=False, log=quiet)
+                    run(cfg, out / name, in_process=False, log=_quiet)
                 d = probe.data()
                 hor = d["mpc/horizon"] if d is not None else np.zeros((0, 3))
                 imu = d["imu"] if d is not None else np.zeros((0, 3))

@@ -4,12 +4,16 @@ Ticks are indices on the simulator's grid (t_k = k dt); NMPC ticks are the multi
 `nmpc_every`.  Three parties, each with an object here:
 
 - `SimGate` (simulator): after sending the IMU sample of tick j it steps to j+1 only once a
-  command stamped t_j has come and, if j is an NMPC tick, a horizon stamped t_j (unless j
-  lies in a horizon gap: the NMPC is known to be silent, or has died).
+  command stamped t_j has come and, if g = j - lead is an NMPC tick, a horizon stamped t_g
+  (unless g lies in a horizon gap: the NMPC is known to be silent, or has died).  `lead`
+  (`horizon_lead`) is the NMPC latency d in ticks less one: the inner loop applies a horizon
+  stamped t_g from tick g + lead + 1 on (tdcqp_inner.inner_loop, `horizon_latency`), so the
+  ticks before it do not need it, and the simulator and the inner loop step them while the
+  NMPC solves (lead 0, d <= one tick: the horizon is awaited at once, as before).
 - `InnerGate` (inner loop): the simulator's guarantee is its own, not the inner loop's: the
   horizon stamped t_g that let the simulator step past NMPC tick g reaches the inner loop on
-  a DDS delivery of its own, and the IMU sample of tick g + 1 may come first.  Ticked at
-  once, tick g + 1 would use the old horizon on a loaded machine and the previous one on an
+  a DDS delivery of its own, and the IMU sample of tick g + lead + 1 may come first.  Ticked
+  at once, that tick would use the old horizon on a loaded machine and the previous one on an
   idle one: separate-process runs of one seed differed (issue 15.6).  So tick j waits until
   the horizon the simulator had before it sent IMU j has arrived (or a wall timeout, logged
   and counted, or the NMPC is known to be silent there).
@@ -26,12 +30,20 @@ from tdcqp_core.time_windows import in_windows
 NMPC_PERIOD = 0.01
 
 
+def horizon_lead(latency: float, dt: float) -> int:
+    """Ticks a horizon stamped t_g is not yet needed after tick g: the inner loop applies it
+    from the first tick at t_g + latency on (latency <= dt: the next tick, lead 0)."""
+    import math
+    return max(1, math.ceil(latency / dt - 1e-9)) - 1
+
+
 class SimGate:
     """May the simulator step past the tick whose IMU sample it sent last?"""
 
-    def __init__(self, nmpc_every: int, dt: float, wait_for_horizon: bool = True, horizon_gaps=()):
+    def __init__(self, nmpc_every: int, dt: float, wait_for_horizon: bool = True, horizon_gaps=(), lead: int = 0):
         self.nmpc_every = max(1, int(nmpc_every))
         self.dt = dt
+        self.lead = max(0, int(lead))  # ticks after NMPC tick g stepped without horizon g (horizon_lead)
         self.wait_for_horizon = bool(wait_for_horizon)
         self.horizon_gaps = tuple(horizon_gaps)
         self.awaited = None            # tick of the IMU sample last sent (None: none on this tick)
@@ -48,30 +60,32 @@ class SimGate:
     def on_horizon(self, tick: int) -> None:
         self.horizon_tick = max(self.horizon_tick, tick)
 
-    def horizon_awaited(self, j: int) -> bool:
-        """Does stepping past tick j wait for a horizon stamped t_j?"""
-        return (self.wait_for_horizon and j % self.nmpc_every == 0
-                and not (self.horizon_gaps and in_windows(j * self.dt, self.horizon_gaps)))
+    def horizon_awaited(self, g: int) -> bool:
+        """Is a horizon stamped t_g (g an NMPC tick) awaited, lead ticks after g?"""
+        return (self.wait_for_horizon and g >= 0 and g % self.nmpc_every == 0
+                and not (self.horizon_gaps and in_windows(g * self.dt, self.horizon_gaps)))
 
     def ready(self) -> bool:
         """Has the IMU sample last sent (t_j) been answered by a command stamped t_j and, if
-        j is an NMPC tick whose horizon is awaited, by a horizon stamped t_j?"""
+        g = j - lead is an NMPC tick whose horizon is awaited, by a horizon stamped t_g?"""
         j = self.awaited
         if j is None:
             return True
         if self.cmd_tick < j:
             return False
-        if j % self.nmpc_every == 0 and self.horizon_tick < j:
-            if self.horizon_awaited(j):
+        g = j - self.lead
+        if g >= 0 and g % self.nmpc_every == 0 and self.horizon_tick < g:
+            if self.horizon_awaited(g):
                 return False
             if self.wait_for_horizon:
                 self.horizon_ticks_not_awaited += 1
         return True
 
     def waiting_only_for_horizon(self) -> bool:
-        """The command of the awaited tick has come, its horizon has not (a dead NMPC?)."""
+        """The command of the awaited tick has come, the horizon due has not (a dead NMPC?)."""
         j = self.awaited
-        return (j is not None and self.cmd_tick >= j and self.horizon_tick < j and self.horizon_awaited(j))
+        return (j is not None and self.cmd_tick >= j and self.horizon_tick < j - self.lead
+                and self.horizon_awaited(j - self.lead))
 
 
 class InnerGate:
@@ -85,9 +99,10 @@ class InnerGate:
     older horizon had it run at once)."""
 
     def __init__(self, nmpc_every: int, dt: float, enabled: bool = True, horizon_gaps=(),
-                 timeout: float = 0.5):
+                 timeout: float = 0.5, lead: int = 0):
         self.nmpc_every = max(1, int(nmpc_every))
         self.dt = dt
+        self.lead = max(0, int(lead))  # the simulator's SimGate.lead (horizon_lead of the loop's latency)
         self.enabled = bool(enabled)
         self.horizon_gaps = tuple(horizon_gaps)
         self.timeout = float(timeout)
@@ -99,10 +114,10 @@ class InnerGate:
         self.overtaken = 0             # a held tick released because a newer IMU sample came
 
     def horizon_needed(self, j: int) -> int | None:
-        """Tick of the horizon the simulator waited for before it sent IMU j: the last NMPC
-        tick g <= j - 1 (only tick g + 1 can be early: later ones come after it), if the
-        simulator waited for it."""
-        g = j - 1
+        """Tick of the horizon the simulator waited for before it sent IMU j: the NMPC tick
+        g = j - 1 - lead (only tick g + lead + 1 can be early: later ones come after it), if
+        the simulator waited for it."""
+        g = j - 1 - self.lead
         if g < 0 or g % self.nmpc_every != 0:
             return None
         if self.horizon_gaps and in_windows(g * self.dt, self.horizon_gaps):
