@@ -178,3 +178,75 @@ def test_mpc_horizon_decode(n_states, n_inputs, message):
                                                                                                 6.1e-4, 1)
     with pytest.raises(ValueError):
         cdr.decode_mpc_horizon(serialize_message(m)[:40])
+
+
+@pytest.mark.parametrize("frame", FRAMES)
+def test_imu_decode_fixed_layout_rejects_malformed(frame):
+    """decode_imu reads at offsets computed from the frame_id's length: every truncation, a wrong
+    encapsulation or an absurd frame_id length is a ValueError, never a misread."""
+    raw = cdr.ImuEncoder(frame).encode(3, 5, (0.0, 0.0, 0.0, 1.0), (1.0, 2.0, 3.0), (4.0, 5.0, 6.0))
+    assert cdr.decode_imu(raw) == (3, 5, (1.0, 2.0, 3.0), (4.0, 5.0, 6.0))
+    for cut in range(len(raw)):
+        with pytest.raises(ValueError):
+            cdr.decode_imu(raw[:cut])
+    for head in (b"\x01\x00\x00\x00", b"\x00\x00\x00\x00"):      # not little-endian CDR
+        with pytest.raises(ValueError):
+            cdr.decode_imu(head + raw[4:])
+    for n in (len(frame) + 9, 10**9):                            # frame_id longer than the message
+        bad = bytearray(raw)
+        struct.pack_into("<I", bad, 12, n)
+        with pytest.raises(ValueError):
+            cdr.decode_imu(bytes(bad))
+
+
+def test_imu_decode_empty_frame_id_as_length_zero():
+    """Some writers send an empty string as length 0 (no NUL): the doubles then start at offset 20."""
+    m = Imu()
+    m.header.stamp.sec, m.header.stamp.nanosec = 1, 2
+    m.angular_velocity.x, m.linear_acceleration.z = 0.5, 9.81
+    raw = bytearray(serialize_message(m))
+    assert struct.unpack_from("<I", raw, 12)[0] == 1               # rclpy: length 1, the NUL; doubles at 20
+    struct.pack_into("<I", raw, 12, 0)
+    raw[16] = 0xAA                                                 # what was the NUL is padding now
+    assert cdr.decode_imu(bytes(raw)) == (1, 2, (0.5, 0.0, 0.0), (0.0, 0.0, 9.81))
+
+
+@pytest.mark.parametrize("frame", FRAMES)
+def test_pose_stamped_decode(frame):
+    from geometry_msgs.msg import PoseStamped
+    m = PoseStamped()
+    m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id = 9, 123, frame
+    m.pose.position.x, m.pose.position.y, m.pose.position.z = 0.5, -1.5, 2.25
+    o = m.pose.orientation
+    o.x, o.y, o.z, o.w = 0.1, -0.2, 0.3, 0.927
+    raw = serialize_message(m)
+    assert cdr.decode_pose_stamped(raw) == (9, 123, frame, (0.5, -1.5, 2.25), (0.1, -0.2, 0.3, 0.927))
+    for cut in (0, 3, 15, len(raw) - 1):
+        with pytest.raises(ValueError):
+            cdr.decode_pose_stamped(raw[:cut])
+
+
+@pytest.mark.parametrize("empty", [("u0",), ("du", "command"), ("u0", "du", "command", "at_limit")])
+def test_inner_status_with_empty_sequences(empty):
+    """rclpy writes no alignment padding after the length of an empty float64 sequence: what we
+    write, rclpy reads; what rclpy writes, we read (the u0 = [] of an InnerLoopStatus was misread
+    before).  rclpy's buffer is then longer than its data (its size estimate counts padding it does
+    not write; the tail is uninitialised): its bytes cut to our length read back the same."""
+    m = InnerLoopStatus()
+    m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id = 4, 5, "base_link"
+    m.mode = "tdc"
+    m.nu, m.acceleration = [0.5] * 6, [-0.5] * 6
+    m.u0, m.du, m.command = [1e5 + i for i in range(6)], [1.0 * i for i in range(6)], [300.0 + i for i in range(6)]
+    m.at_limit = [False, True, False, False, False, True]
+    for name in empty:
+        setattr(m, name, [])
+    m.qp_status, m.qp_iterations, m.compute_time, m.horizon_age = 1, 3, 1e-5, 0.004
+    m.holding_hover, m.status_message = False, "after the empty ones"
+    fields = dict(sec=4, nanosec=5, frame_id="base_link", mode="tdc", nu=tuple(m.nu), acceleration=tuple(m.acceleration),
+                  u0=tuple(m.u0), du=tuple(m.du), command=tuple(m.command), at_limit=tuple(m.at_limit),
+                  qp_status=1, qp_iterations=3, compute_time=1e-5, horizon_age=0.004, holding_hover=False,
+                  status_message="after the empty ones")
+    raw = cdr.encode_inner_status(**fields)
+    assert deserialize_message(raw, InnerLoopStatus) == m
+    assert deserialize_message(serialize_message(m)[:len(raw)], InnerLoopStatus) == m
+    assert cdr.decode_inner_status(serialize_message(m)) == fields

@@ -1,7 +1,8 @@
 """Hostile input of a ROS graph (issue 15.2) and runtime parameter sets (issue 15.3).
 
 The nodes are built in-process in a private rclpy context and their callbacks are fed
-messages directly (the stamps a `ros2 topic pub` would give), so each case is exact and
+messages directly (the stamps a `ros2 topic pub` would give; serialized for a subscription
+that takes them raw), so each case is exact and
 needs no spinning graph; the parameter tests go through the real set_parameters service
 (an AsyncParameterClient in the same process).
 """
@@ -11,6 +12,8 @@ import numpy as np
 import pytest
 
 rclpy = pytest.importorskip("rclpy")
+
+from rclpy.serialization import serialize_message  # noqa: E402
 
 from domains import domain  # noqa: E402
 from tdcqp_core.ros import cdr, rosio  # noqa: E402
@@ -61,7 +64,7 @@ def feed_mocap(node, t, p=(0.0, 0.0, 1.0)):
     m.header.frame_id = "world"
     rosio.set_vector3(m.pose.position, p)
     rosio.set_quaternion(m.pose.orientation, np.array([1.0, 0.0, 0.0, 0.0]))
-    node._on_mocap(m)
+    node._on_mocap(serialize_message(m))      # inner_node takes mocap/pose serialized (raw=True)
 
 
 def hover_horizon(t0, N=20, dt=0.05, p=(0.0, 0.0, 1.0)):
@@ -82,14 +85,14 @@ def test_a_future_stamped_horizon_is_rejected_and_does_not_lock_out_the_nmpc(ctx
     try:
         for k in range(1, 11):
             feed_imu(node, k)
-        node._on_horizon(hover_horizon(100000.0))           # hostile: far in the future
-        node._on_horizon(hover_horizon(10 * DT))            # the real NMPC, stamped at the loop's tick
+        node._on_horizon(serialize_message(hover_horizon(100000.0)))           # hostile: far in the future
+        node._on_horizon(serialize_message(hover_horizon(10 * DT)))            # the real NMPC, stamped at the loop's tick
         feed_imu(node, 11)
         age = node.outs[-1].horizon_age
         assert abs(age - DT) < 1e-9, f"the loop follows the hostile horizon: age {age} s"
         assert node.rejects.counts.get("mpc/horizon", 0) == 1
         for k in range(12, 30):                              # and it keeps taking real horizons
-            node._on_horizon(hover_horizon((k - 1) * DT))
+            node._on_horizon(serialize_message(hover_horizon((k - 1) * DT)))
             feed_imu(node, k)
             assert abs(node.outs[-1].horizon_age - DT) < 1e-9
     finally:
@@ -101,9 +104,9 @@ def test_past_and_backwards_horizon_stamps_are_rejected_and_counted(ctx):
     try:
         for k in range(1, 2001):                             # 2 s of ticks
             feed_imu(node, k)
-        node._on_horizon(hover_horizon(2.0))
-        node._on_horizon(hover_horizon(0.5))                 # 1.5 s old: older than horizon_max_age
-        node._on_horizon(hover_horizon(1.99))                # backwards relative to the one in use
+        node._on_horizon(serialize_message(hover_horizon(2.0)))
+        node._on_horizon(serialize_message(hover_horizon(0.5)))                 # 1.5 s old: older than horizon_max_age
+        node._on_horizon(serialize_message(hover_horizon(1.99)))                # backwards relative to the one in use
         assert node.rejects.counts["mpc/horizon"] == 2
         feed_imu(node, 2001)
         assert abs(node.outs[-1].horizon_age - DT) < 1e-9   # still the horizon stamped 2.0
@@ -142,14 +145,40 @@ def test_a_future_stamped_imu_sample_or_mocap_sample_does_not_lock_out_the_loop(
         node.destroy_node()
 
 
+def test_malformed_serialized_input_is_rejected_and_counted(ctx):
+    """inner_node takes imu, mocap/pose and mpc/horizon serialized (raw=True) and decodes them
+    itself: bytes that are not the message (empty, another encapsulation, truncated, another
+    type) are rejected with a counter, and the loop flies on."""
+    from geometry_msgs.msg import PoseStamped
+    node = flying_inner(ctx, 100)
+    try:
+        imu = _IMU.encode(0, 0, (0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0), (0.0, 0.0, 9.81))
+        pose = serialize_message(PoseStamped())
+        horizon = serialize_message(hover_horizon(100 * DT))
+        cases = {"imu": (node._on_imu, imu), "mocap/pose": (node._on_mocap, pose),
+                 "mpc/horizon": (node._on_horizon, horizon)}
+        for topic, (callback, good) in cases.items():
+            for bad in (b"", b"\x01\x00\x00\x00" + good[4:], good[:30], good[:-9]):
+                callback(bad)
+        callback = node._on_mocap
+        callback(cdr.RotorSpeedsEncoder("world", 2).encode(0, 0, [1.0, 2.0]))   # a RotorSpeeds: too short
+        assert node.rejects.counts == {"imu": 4, "mocap/pose": 5, "mpc/horizon": 4}
+        n = len(node.outs)
+        fly(node, 50)
+        assert len(node.outs) == n + 50 and node.rejects.counts["mocap/pose"] == 5
+        assert node.loop.counters["mocap_dropouts"] == 0 and node.loop.counters["horizons"] >= 14
+    finally:
+        node.destroy_node()
+
+
 def test_horizon_in_another_frame_or_far_from_the_estimate_is_rejected(ctx):
     node = flying_inner(ctx, 100)
     try:
         h = hover_horizon(100 * DT)
         h.header.frame_id = "map"
-        node._on_horizon(h)
+        node._on_horizon(serialize_message(h))
         assert node.rejects.counts["mpc/horizon"] == 1
-        node._on_horizon(hover_horizon(100 * DT, p=(1000.0, 0.0, 1.0)))   # would ask for nu_x = 9000 m/s^2
+        node._on_horizon(serialize_message(hover_horizon(100 * DT, p=(1000.0, 0.0, 1.0))))   # would ask for nu_x = 9000 m/s^2
         assert node.rejects.counts["mpc/horizon"] == 2
         assert abs(fly(node, 1).nu[0]) < 5.0
     finally:
@@ -255,7 +284,7 @@ def fly(node, ticks, horizon_p=(0.1, 0.0, 1.0)):
             feed_mocap(node, k * DT)
         feed_imu(node, k)
         if k % 10 == 0:
-            node._on_horizon(hover_horizon(k * DT, p=horizon_p))
+            node._on_horizon(serialize_message(hover_horizon(k * DT, p=horizon_p)))
     return node.outs[-1]
 
 

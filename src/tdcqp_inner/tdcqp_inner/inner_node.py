@@ -84,8 +84,8 @@ class InnerNode(Node):
         # the 1 kHz topics go as serialized CDR (tdcqp_core.ros.cdr: rclpy's message objects cost
         # more than the law); the wire format is the same
         self.create_subscription(Imu, "imu", self._on_imu, reliable_qos(2), raw=True)
-        self.create_subscription(PoseStamped, "mocap/pose", self._on_mocap, reliable_qos(100))
-        self.create_subscription(MpcHorizon, "mpc/horizon", self._on_horizon, reliable_qos())
+        self.create_subscription(PoseStamped, "mocap/pose", self._on_mocap, reliable_qos(100), raw=True)
+        self.create_subscription(MpcHorizon, "mpc/horizon", self._on_horizon, reliable_qos(), raw=True)
 
         self.rejects = RejectCounter(self.get_logger())
         self._fusion = FusionDelay(node_p["mocap_fusion_delay"])
@@ -121,27 +121,36 @@ class InnerNode(Node):
         self.get_logger().info(f"inner_node ready: mode {self.params.inner_mode}")
 
     # --- inputs -------------------------------------------------------------
-    def _on_mocap(self, msg: PoseStamped) -> None:
-        p = rosio.vector3(msg.pose.position)
-        q = rosio.quaternion_from_msg(msg.pose.orientation)
-        n = float(np.linalg.norm(q))
-        if not rosio.finite(p, q) or abs(n - 1.0) > 1e-3:
+    def _on_mocap(self, raw: bytes) -> None:
+        try:
+            sec, nanosec, frame_id, p, (qx, qy, qz, qw) = cdr.decode_pose_stamped(raw)
+        except ValueError as e:
+            self.rejects.reject("mocap/pose", f"malformed message: {e}")
+            return
+        q = np.array((qw, qx, qy, qz))           # core [w, x, y, z]
+        n = math.sqrt(q.dot(q))                  # = np.linalg.norm(q), to the bit (the estimator's input)
+        if not all(map(math.isfinite, p + (qw, qx, qy, qz))) or abs(n - 1.0) > 1e-3:
             self.rejects.reject("mocap/pose", "non-finite or non-unit pose p={}, |q|={}", p, n)
             return
-        if msg.header.frame_id != self.p["frame_id.world"]:
-            self.rejects.reject("mocap/pose", "frame_id {} is not the world frame {}", msg.header.frame_id,
+        if frame_id != self.p["frame_id.world"]:
+            self.rejects.reject("mocap/pose", "frame_id {} is not the world frame {}", frame_id,
                                 self.p["frame_id.world"])
             return
-        t = rosio.stamp_to_sec(msg.header.stamp)
+        t = sec + nanosec * 1e-9
         why = self._mocap_guard.check(t, None if self._last_tick is None else self._last_tick * self.dt)
         if why is not None and self._last_tick is not None:
             self.rejects.reject("mocap/pose", why)
             return
-        self._fusion.push(t, p, q / n)
+        self._fusion.push(t, p, (qw / n, qx / n, qy / n, qz / n))
 
-    def _on_horizon(self, msg: MpcHorizon) -> None:
+    def _on_horizon(self, raw: bytes) -> None:
+        try:
+            msg = cdr.decode_mpc_horizon(raw)
+        except ValueError as e:
+            self.rejects.reject("mpc/horizon", f"malformed message: {e}")
+            return
         # its arrival releases a tick held for it (valid or not: the simulator took it)
-        stamp = rosio.stamp_to_sec(msg.header.stamp)
+        stamp = msg["sec"] + msg["nanosec"] * 1e-9
         if self._last_tick is None or stamp - self._last_tick * self.dt <= self._horizon_guard.max_lead:
             run = self.gate.on_horizon(rosio.tick_of(stamp, self.dt))
         else:
@@ -167,14 +176,15 @@ class InnerNode(Node):
         for tick, (t, f, w) in ticks:
             self._tick(t, tick, f, w)
 
-    def _on_horizon_msg(self, msg: MpcHorizon) -> None:
+    def _on_horizon_msg(self, msg: dict) -> None:
+        """A horizon as cdr.decode_mpc_horizon reads it: checked, then to the loop."""
         try:
-            h = rosio.horizon_from_msg(msg, self.n_rotors)
+            h = rosio.horizon_from_cdr(msg, self.n_rotors)
         except ValueError as e:
             self.rejects.reject("mpc/horizon", str(e))
             return
-        if msg.header.frame_id != self.p["frame_id.world"]:
-            self.rejects.reject("mpc/horizon", "frame_id {} is not the world frame {}", msg.header.frame_id,
+        if msg["frame_id"] != self.p["frame_id.world"]:
+            self.rejects.reject("mpc/horizon", "frame_id {} is not the world frame {}", msg["frame_id"],
                                 self.p["frame_id.world"])
             return
         now = None if self._last_tick is None else self._last_tick * self.dt
@@ -219,13 +229,11 @@ class InnerNode(Node):
             if self._last_imu is None:
                 return
             f, w = self._last_imu  # hold the last good sample for this tick: the loop must still answer
-        else:
-            f, w = np.array(f), np.array(w)
-        self._last_imu = (f, w)
+        self._last_imu = (f, w)    # tuples of floats: what the estimator takes
         self._run(self.gate.admit(tick, (t, f, w), time.monotonic()))
 
     # --- the tick -----------------------------------------------------------
-    def _tick(self, t: float, tick: int, f: np.ndarray, w: np.ndarray) -> None:
+    def _tick(self, t: float, tick: int, f: tuple, w: tuple) -> None:
         if self.live._pending is not None:
             self._apply_live(self.live.take())
         w0 = time.perf_counter()
@@ -263,13 +271,16 @@ class InnerNode(Node):
         """One tick into the run's metrics: the same tests runner.metrics_from_data applies to
         every inner/status message (u = u0 + du in (rad/s)^2 against the vehicle's bounds)."""
         m = self.tick_metrics
-        u = np.asarray(out.u0) * units.RAD2_PER_HZ2 + np.asarray(out.du) * units.RAD2_PER_HZ2
-        if u.size and (u.min() < self._u_sq_lo or u.max() > self._u_sq_hi):
-            m["input_bound_violations"] += 1
+        k, lo, hi = units.RAD2_PER_HZ2, self._u_sq_lo, self._u_sq_hi
+        for a, b in zip(out.u0.tolist(), out.du.tolist()):     # floats: a few numpy calls cost more
+            u = a * k + b * k
+            if u < lo or u > hi:
+                m["input_bound_violations"] += 1
+                break
         for a, b in self.p["metrics.window"]:
             if a <= t < b:
                 m["window_ticks"] += 1
-                m["saturated_ticks"] += bool(np.any(out.at_limit))
+                m["saturated_ticks"] += True in out.at_limit.tolist()
                 break
         age = float(out.horizon_age)
         if math.isfinite(age) and age >= 0.0:

@@ -82,8 +82,7 @@ class CdrWriter:
 
     def f64_sequence(self, values) -> None:
         self.u32(len(values))
-        self._align(8)          # Fast CDR aligns the elements even of an empty sequence
-        self.f64_array(values)
+        self.f64_array(values)  # an empty sequence: no alignment padding after its length (as rclpy)
 
     def bool_sequence(self, values) -> None:
         self.u32(len(values))
@@ -151,9 +150,7 @@ class CdrReader:
         return struct.unpack_from(f"<{n}d", self.raw, self._take(8 * n, 8))
 
     def f64_sequence(self) -> tuple:
-        n = self._length()
-        self._take(0, 8)        # the elements' alignment, there even when n = 0
-        return self.f64_array(n)
+        return self.f64_array(self._length())   # n = 0: no alignment padding follows the length
 
     def bool_sequence(self) -> tuple:
         n = self._length()
@@ -162,6 +159,27 @@ class CdrReader:
 
     def header(self) -> tuple[int, int, str]:
         return self.i32(), self.u32(), self.string()
+
+
+_STAMP_NAME = struct.Struct("<iII").unpack_from      # stamp sec, nanosec, frame_id length (its NUL counted)
+
+
+def _header_fixed(raw: bytes) -> tuple[int, int, int]:
+    """(sec, nanosec, offset of the first 8-aligned field after the frame_id) of a message that
+    starts with a std_msgs/Header; ValueError as CdrReader raises it."""
+    if len(raw) < _HEAD + 12 or raw[0] != 0 or raw[1] != 1:
+        CdrReader(raw).header()          # raises what is wrong
+        raise ValueError(f"message truncated: {len(raw)} bytes")
+    sec, nanosec, n = _STAMP_NAME(raw, _HEAD)
+    if n > _MAX_SEQUENCE:
+        raise ValueError(f"sequence or string length {n} is absurd")
+    return sec, nanosec, _HEAD + ((12 + n + 7) & ~7)
+
+
+def _frame_id(raw: bytes) -> str:
+    """The frame_id of a message that starts with a std_msgs/Header (checked by _header_fixed)."""
+    n = _STAMP_NAME(raw, _HEAD)[2]
+    return raw[_HEAD + 12:_HEAD + 11 + n].decode("utf-8", errors="replace") if n else ""
 
 
 # --- rosgraph_msgs/Clock ---------------------------------------------------------
@@ -193,16 +211,20 @@ class ImuEncoder:
                                  *linear_acceleration, *c[18:27])
 
 
+_IMU_DOUBLES = 8 * (4 + 9 + 3 + 9 + 3 + 9)     # orientation, angular velocity, linear acceleration, covariances
+_IMU_RATES = struct.Struct("<3d72x3d").unpack_from   # angular_velocity, (its covariance), linear_acceleration
+
+
 def decode_imu(raw: bytes) -> tuple[int, int, tuple, tuple]:
-    """(sec, nanosec, angular_velocity (3), linear_acceleration (3)) of a sensor_msgs/Imu."""
-    r = CdrReader(raw)
-    sec, nanosec, _ = r.header()
-    r.f64_array(4 + 9)                   # orientation, its covariance
-    angular_velocity = r.f64_array(3)
-    r.f64_array(9)
-    linear_acceleration = r.f64_array(3)
-    r.f64_array(9)
-    return sec, nanosec, angular_velocity, linear_acceleration
+    """(sec, nanosec, angular_velocity (3), linear_acceleration (3)) of a sensor_msgs/Imu.
+
+    Fixed layout after the frame_id (the per-sample path: one unpack, not a CdrReader walk):
+    the doubles start at the first 8-aligned offset after it."""
+    sec, nanosec, data = _header_fixed(raw)
+    if data + _IMU_DOUBLES > len(raw):
+        raise ValueError(f"message truncated: need {data + _IMU_DOUBLES} bytes, have {len(raw)}")
+    wx, wy, wz, fx, fy, fz = _IMU_RATES(raw, data + 8 * (4 + 9))
+    return sec, nanosec, (wx, wy, wz), (fx, fy, fz)
 
 
 # --- tdcqp_msgs/RotorSpeeds ------------------------------------------------------
@@ -241,6 +263,18 @@ class PoseStampedEncoder:
     def encode(self, sec: int, nanosec: int, position, orientation_xyzw) -> bytes:
         return self._struct.pack(ENCAPSULATION, sec, nanosec, len(self._name), self._name,
                                  *position, *orientation_xyzw)
+
+
+_POSE = struct.Struct("<3d4d").unpack_from
+
+
+def decode_pose_stamped(raw: bytes) -> tuple[int, int, str, tuple, tuple]:
+    """(sec, nanosec, frame_id, position (3), orientation_xyzw (4)) of a geometry_msgs/PoseStamped."""
+    sec, nanosec, data = _header_fixed(raw)
+    if data + 56 > len(raw):
+        raise ValueError(f"message truncated: need {data + 56} bytes, have {len(raw)}")
+    px, py, pz, qx, qy, qz, qw = _POSE(raw, data)
+    return sec, nanosec, _frame_id(raw), (px, py, pz), (qx, qy, qz, qw)
 
 
 # --- nav_msgs/Odometry -------------------------------------------------------------

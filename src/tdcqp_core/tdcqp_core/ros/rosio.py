@@ -132,15 +132,31 @@ def horizon_to_msg(h: Horizon, msg, frame_id="world"):
 
 def horizon_from_msg(msg, n_rotors: int) -> Horizon:
     """tdcqp_msgs/MpcHorizon -> validated core Horizon; ValueError says what is wrong."""
-    if msg.nx != NX or msg.nu != n_rotors:
-        raise ValueError(f"horizon nx={msg.nx}, nu={msg.nu}; expected nx={NX}, nu={n_rotors}")
-    states = np.asarray(msg.states, dtype=float)
-    inputs = np.asarray(msg.inputs, dtype=float)
+    return horizon_from_fields(stamp_to_sec(msg.header.stamp), msg.dt, msg.nx, msg.nu, msg.states, msg.inputs,
+                               msg.status, msg.status_message, msg.cost, msg.solve_time, msg.iterations, n_rotors)
+
+
+def horizon_from_cdr(fields: dict, n_rotors: int) -> Horizon:
+    """A tdcqp_msgs/MpcHorizon as tdcqp_core.ros.cdr.decode_mpc_horizon reads it (serialized, raw=True)
+    -> validated core Horizon; ValueError says what is wrong."""
+    d = fields
+    return horizon_from_fields(d["sec"] + d["nanosec"] * 1e-9, d["dt"], d["nx"], d["nu"], d["states"], d["inputs"],
+                               d["status"], d["status_message"], d["cost"], d["solve_time"], d["iterations"], n_rotors)
+
+
+def horizon_from_fields(t0: float, dt, nx: int, nu: int, states, inputs, status, status_message: str, cost,
+                        solve_time, iterations, n_rotors: int) -> Horizon:
+    """The fields of a tdcqp_msgs/MpcHorizon (t0 its stamp in s; states, inputs flat, inputs in
+    (rad/s)^2) -> validated core Horizon; ValueError says what is wrong."""
+    if nx != NX or nu != n_rotors:
+        raise ValueError(f"horizon nx={nx}, nu={nu}; expected nx={NX}, nu={n_rotors}")
+    states = np.asarray(states, dtype=float)
+    inputs = np.asarray(inputs, dtype=float)
     if states.size % NX or inputs.size % n_rotors or states.size // NX != inputs.size // n_rotors + 1:
         raise ValueError(f"horizon sizes inconsistent: {states.size} state values, {inputs.size} input values")
-    h = Horizon(t0=stamp_to_sec(msg.header.stamp), dt=float(msg.dt),
+    h = Horizon(t0=t0, dt=float(dt),
                 states=states.reshape(-1, NX), inputs=inputs.reshape(-1, n_rotors) / units.RAD2_PER_HZ2,
-                status=int(msg.status), status_message=msg.status_message, cost=float(msg.cost),
-                solve_time=float(msg.solve_time), iterations=int(msg.iterations))
+                status=int(status), status_message=status_message, cost=float(cost),
+                solve_time=float(solve_time), iterations=int(iterations))
     h.validate(n_rotors)
     return h
