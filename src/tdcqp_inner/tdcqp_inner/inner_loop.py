@@ -52,7 +52,7 @@ from tdcqp_inner.params import MODES, InnerParams
 from tdcqp_inner.reference import HorizonInterpolator, ModelInverse
 
 
-@dataclasses.dataclass
+@dataclasses.dataclass(slots=True)
 class InnerOutput:
     """What the loop did on one tick. u, u0, du in Hz^2; command in rad/s."""
 
@@ -274,7 +274,6 @@ class InnerLoop:
             if path is None:
                 path = _QP_PATHS[method] = "qp_path_" + (method or "none").replace("+", "_")
             self.counters[path] = self.counters.get(path, 0) + 1
-            u = np.array(ul)
         else:
             if mode == "tdc":
                 u = laws.tdc(R, x2dot0, nu, u0a, self._Gp, self._inv_gbar)
@@ -282,12 +281,11 @@ class InnerLoop:
                 u = laws.indi(R, x2dot0, nu, u0a, self._Gp_cf, self._M)
             else:
                 u = laws.none(u_r)
-            ul = u.tolist()
+            ul = u.tolist()                       # u: the array of these, below
         # --- safety: never a non-finite command
         if not math.isfinite(sum(ul) + sum(nu) + sum(x2dot0) + sum(u0)):
             self.counters["fallbacks"] += 1
-            u = self._fallback(u_r, msgs)
-            ul = u.tolist()
+            ul = self._fallback(u_r, msgs).tolist()
             self.filter.ready = False             # re-seed the filters from finite values
             if mode == "tdcqp":
                 qp_status = laws.QP_FAILED
@@ -295,19 +293,23 @@ class InnerLoop:
         cmd = _clip(ul, umin, umax)
         sqrt, two_pi = math.sqrt, units.TWO_PI
         n = self.n
-        buf = np.array(cmd + [two_pi * sqrt(c) for c in cmd] + nu + x2dot0)   # one array, viewed
+        # one array, viewed: cmd (Hz^2) | command (rad/s) | nu | x2dot_0 | u | du = u - u0
+        # (floats: the same IEEE operations numpy would do, one array instead of four)
+        buf = np.array(cmd + [two_pi * sqrt(c) for c in cmd] + nu + x2dot0 + ul + [a - b for a, b in zip(ul, u0)])
         cmd_u = buf[:n]
+        u = buf[2 * n + 12:3 * n + 12]
         self._last_good_cmd = cmd_u
         self._u_prev = cmd_u if mode == "tdcqp" else u     # tdc/indi: no anti-windup (Sec. V-C)
         lo_t, hi_t = umin + tol, umax - tol
+        at_limit = [c <= lo_t or c >= hi_t for c in ul]
         if holding:
-            self._check_brake_saturation(any(c <= lo_t or c >= hi_t for c in ul), msgs)
+            self._check_brake_saturation(True in at_limit, msgs)
         # InnerOutput(t, mode, command_rad_s, u, u0, du, nu, acceleration, at_limit, qp_status,
         #   qp_iterations, compute_time, horizon_age, holding_hover, status_message,
         #   qp_dual_residual, qp_polished, qp_method)  -- positional: the field order
         out = InnerOutput(
-            t, mode, buf[n:2 * n], u, u0a, u - u0a, buf[2 * n:2 * n + 6], buf[2 * n + 6:],
-            np.array([c <= lo_t or c >= hi_t for c in ul]), int(qp_status), qp_it, 0.0,
+            t, mode, buf[n:2 * n], u, u0a, buf[3 * n + 12:], buf[2 * n:2 * n + 6], buf[2 * n + 6:2 * n + 12],
+            np.array(at_limit), int(qp_status), qp_it, 0.0,
             float(age), holding, "; ".join(msgs) if msgs else "", dual, polished, method)
         out.compute_time = time.perf_counter() - t_start + self._imu_time
         return out

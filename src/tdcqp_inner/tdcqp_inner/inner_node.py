@@ -191,7 +191,7 @@ class InnerNode(Node):
         why = self._horizon_guard.check(h.t0, now)
         if why is None and self.loop.estimator.valid:
             # the NMPC starts from this loop's estimate: node 0 far from it is not a plan to follow
-            off = float(np.linalg.norm(h.states[0, :3] - self.loop.estimate().p))
+            off = float(np.linalg.norm(h.states[0, :3] - np.array(self.loop.estimator.p)))   # = estimate().p
             if off > self.p["horizon_max_offset"]:
                 why = (f"node 0 at {off:.3f} m from the estimated position "
                        f"(allowed: {self.p['horizon_max_offset']} m)")

@@ -14,6 +14,7 @@ The numpy forms these are tested against are tests/oracles.py.
 """
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -77,18 +78,23 @@ class HorizonInterpolator:
         self.n_segments = int(self._X.shape[0] - 1)
         self.t_end = self.t0 + self.n_segments * self.dt
         self._t1 = self.t0 + self.dt
-        #: the largest tilt of the planned attitudes, rad: cos(tilt) = 1 - 2 (q_x^2 + q_y^2)
-        qxy = self._X[:, 4] ** 2 + self._X[:, 5] ** 2
-        self.max_tilt = float(np.arccos(np.clip(1.0 - 2.0 * np.max(qxy / np.sum(self._X[:, 3:7] ** 2, axis=1)), -1.0, 1.0)))
         self.segment = -1
         self._set_segment(0)
+
+    @functools.cached_property
+    def max_tilt(self) -> float:
+        """The largest tilt of the planned attitudes, rad: cos(tilt) = 1 - 2 (q_x^2 + q_y^2).
+        Computed when first asked (the failsafe's hand-back and gap checks), not per horizon."""
+        qxy = self._X[:, 4] ** 2 + self._X[:, 5] ** 2
+        return float(np.arccos(np.clip(1.0 - 2.0 * np.max(qxy / np.sum(self._X[:, 3:7] ** 2, axis=1)), -1.0, 1.0)))
 
     def _set_segment(self, k: int) -> None:
         """Constants of the segment between nodes k and k+1 (once per segment, not per tick)."""
         X, U = self._X, self._U
         x0, x1 = X[k], X[k + 1]
-        q0 = x0[3:7] / np.linalg.norm(x0[3:7])
-        q1 = x1[3:7] / np.linalg.norm(x1[3:7])
+        q0, q1 = x0[3:7], x1[3:7]
+        q0 = q0 / math.sqrt(q0.dot(q0))          # = np.linalg.norm (sqrt of the same dot), to the bit
+        q1 = q1 / math.sqrt(q1.dot(q1))
         if float(np.dot(q0, q1)) < 0.0:
             q1 = -q1
         d = min(1.0, float(np.dot(q0, q1)))
