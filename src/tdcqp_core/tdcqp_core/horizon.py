@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -38,14 +39,16 @@ class Horizon:
 
     def validate(self, n_rotors: int) -> None:
         """Raise ValueError if the horizon cannot be used by a controller."""
-        if not (np.isfinite(self.t0) and np.isfinite(self.dt) and self.dt > 0.0):
+        # (method forms of the reductions, math.isfinite on the scalars: this runs on every horizon, twice
+        # in the inner node, and numpy's wrappers cost more than the checks)
+        if not (math.isfinite(self.t0) and math.isfinite(self.dt) and self.dt > 0.0):
             raise ValueError(f"horizon t0/dt invalid: t0={self.t0}, dt={self.dt}")
         if self.states.ndim != 2 or self.states.shape[1] != NX or self.states.shape[0] < 2:
             raise ValueError(f"horizon states shape {self.states.shape}, need (N+1>=2, {NX})")
         if self.inputs.shape != (self.states.shape[0] - 1, n_rotors):
             raise ValueError(f"horizon inputs shape {self.inputs.shape}, need ({self.states.shape[0] - 1}, {n_rotors})")
-        if not (np.all(np.isfinite(self.states)) and np.all(np.isfinite(self.inputs))):
+        if not (np.isfinite(self.states).all() and np.isfinite(self.inputs).all()):
             raise ValueError("horizon contains NaN or Inf")
         qn = np.linalg.norm(self.states[:, 3:7], axis=1)
-        if np.any(np.abs(qn - 1.0) > 1e-3):
+        if (np.abs(qn - 1.0) > 1e-3).any():
             raise ValueError("horizon quaternions are not unit")

@@ -95,13 +95,13 @@ class HorizonInterpolator:
         q0, q1 = x0[3:7], x1[3:7]
         q0 = q0 / math.sqrt(q0.dot(q0))          # = np.linalg.norm (sqrt of the same dot), to the bit
         q1 = q1 / math.sqrt(q1.dot(q1))
-        if float(np.dot(q0, q1)) < 0.0:
-            q1 = -q1
-        d = min(1.0, float(np.dot(q0, q1)))
-        self._theta = math.acos(d)
+        d = float(q0.dot(q1))
+        if d < 0.0:
+            q1, d = -q1, -d                      # exact: the same products and sums, negated
+        self._theta = math.acos(min(1.0, d))
         self._sin = math.sin(self._theta)
-        self._q0t = tuple(float(c) for c in q0)
-        self._q1t = tuple(float(c) for c in q1)
+        self._q0t = tuple(q0.tolist())
+        self._q1t = tuple(q1.tolist())
         xl, dxl = x0.tolist(), (x1 - x0).tolist()
         self._p0, self._dp = tuple(xl[0:3]), tuple(dxl[0:3])
         self._v0, self._dv = tuple(xl[7:10]), tuple(dxl[7:10])

@@ -98,6 +98,9 @@ class CdrWriter:
         return bytes(self.buf)
 
 
+_I32, _U32, _F64 = (struct.Struct(f).unpack_from for f in ("<i", "<I", "<d"))
+
+
 class CdrReader:
     """Reads primitives with CDR alignment from a serialized message."""
 
@@ -110,10 +113,12 @@ class CdrReader:
         self.pos = _HEAD
 
     def _take(self, size: int, align: int) -> int:
-        start = self.pos + _pad(self.pos - _HEAD, align)
-        if start + size > len(self.raw):
-            raise ValueError(f"message truncated: need {start + size} bytes, have {len(self.raw)}")
-        self.pos = start + size
+        pos = self.pos
+        start = pos + (_HEAD - pos) % align        # _pad(pos - _HEAD, align), inlined
+        end = start + size
+        if end > len(self.raw):
+            raise ValueError(f"message truncated: need {end} bytes, have {len(self.raw)}")
+        self.pos = end
         return start
 
     def u8(self) -> int:
@@ -123,13 +128,13 @@ class CdrReader:
         return self.raw[self._take(1, 1)] != 0
 
     def i32(self) -> int:
-        return struct.unpack_from("<i", self.raw, self._take(4, 4))[0]
+        return _I32(self.raw, self._take(4, 4))[0]
 
     def u32(self) -> int:
-        return struct.unpack_from("<I", self.raw, self._take(4, 4))[0]
+        return _U32(self.raw, self._take(4, 4))[0]
 
     def f64(self) -> float:
-        return struct.unpack_from("<d", self.raw, self._take(8, 8))[0]
+        return _F64(self.raw, self._take(8, 8))[0]
 
     def _length(self) -> int:
         n = self.u32()
