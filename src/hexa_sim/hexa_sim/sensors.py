@@ -6,7 +6,13 @@ out ``latency`` later (the first tick with t >= t_meas + latency; `DelayLine`).
 
 Noise comes from one numpy Generator per sensor (spawned from the run's seed, so
 turning one sensor's noise off never changes another's); standard-normal draws are
-made in blocks of `NoiseSource.BLOCK` rows so the per-tick cost is one row view.
+made in blocks of `NoiseSource.BLOCK` rows so the per-tick cost is one row.
+
+Per-tick arithmetic on 3- and 6-vectors runs on Python floats, element by element in the
+order of the equations below (each + and * one IEEE rounding, as numpy's would be: the
+same bits); numpy only where a sum over an axis is (the vibration's product), whose
+rounding is the BLAS kernel's.  A numpy call on six numbers costs ~1 us, several times
+that in the running graph (issue 12); the samples are float sequences.
 
 IMU (1 kHz), for body specific force f = R^T (a + g e_z) and rate omega:
     f_meas     = f + b_a + sigma_a n_a + vib_a          b_a += sigma_ba sqrt(T) n
@@ -25,7 +31,7 @@ import numpy as np
 
 
 class NoiseSource:
-    """Standard-normal vectors of fixed width, drawn in blocks (allocation-free per call)."""
+    """Standard-normal vectors of fixed width, drawn in blocks, handed out as lists of floats."""
 
     BLOCK = 1024
 
@@ -34,16 +40,19 @@ class NoiseSource:
         self.width = width
         self.enabled = enabled
         self._buf = np.zeros((self.BLOCK, width))
+        self._zeros = [0.0] * width
+        self._rows: list = []
         self._i = self.BLOCK
 
-    def next(self) -> np.ndarray:
-        """A row of N(0, 1) draws (a view: use before the next call, do not keep)."""
+    def next(self) -> list:
+        """A row of N(0, 1) draws as `width` floats (do not modify it)."""
         if not self.enabled:
-            return self._buf[0]  # zeros
+            return self._zeros
         if self._i >= self.BLOCK:
             self.rng.standard_normal(out=self._buf)
+            self._rows = self._buf.tolist()
             self._i = 0
-        row = self._buf[self._i]
+        row = self._rows[self._i]
         self._i += 1
         return row
 
@@ -83,23 +92,23 @@ class Imu:
         T = self.period_ticks * dt
         self.dt = dt
         on = noise_enabled
-        self.white_std = np.array([p.accel_noise_std] * 3 + [p.gyro_noise_std] * 3) * on
-        self.bias_step_std = np.array([p.accel_bias_random_walk] * 3 + [p.gyro_bias_random_walk] * 3) * \
-            math.sqrt(T) * on
-        self.bias0 = np.array(list(p.accel_bias) + list(p.gyro_bias)) * on
-        self.bias = self.bias0.copy()
-        self.noise = NoiseSource(rng, 12, enabled=on and bool(np.any(self.white_std) or np.any(self.bias_step_std)))
+        self.white_std = (np.array([p.accel_noise_std] * 3 + [p.gyro_noise_std] * 3) * on).tolist()
+        self.bias_step_std = (np.array([p.accel_bias_random_walk] * 3 + [p.gyro_bias_random_walk] * 3) *
+                              math.sqrt(T) * on).tolist()
+        self.bias0 = (np.array(list(p.accel_bias) + list(p.gyro_bias)) * on).tolist()
+        self.bias = list(self.bias0)
+        self.noise = NoiseSource(rng, 12, enabled=on and bool(any(self.white_std) or any(self.bias_step_std)))
         self.vibration = on and (p.vibration_accel_amplitude > 0.0 or p.vibration_gyro_amplitude > 0.0)
-        self.vib_amp = np.array([p.vibration_accel_amplitude] * 3 + [p.vibration_gyro_amplitude] * 3) / n_rotors
+        self.vib_amp = (np.array([p.vibration_accel_amplitude] * 3 + [p.vibration_gyro_amplitude] * 3) /
+                        n_rotors).tolist()
         self.vib_phase_offset = rng.uniform(0.0, 2.0 * math.pi, size=(6, n_rotors))
         self.rotor_angle = np.zeros(n_rotors)
         self.inv_wmax2 = 1.0 / (speed_max * speed_max)
         self.delay = DelayLine(p.latency, dt)
-        self._tmp = np.zeros(6)
         self._n2 = np.zeros(n_rotors)
 
     def reset(self) -> None:
-        self.bias[:] = self.bias0
+        self.bias = list(self.bias0)
         self.rotor_angle[:] = 0.0
 
     def advance_rotors(self, w: np.ndarray) -> None:
@@ -107,18 +116,17 @@ class Imu:
         if self.vibration:
             self.rotor_angle += w * self.dt
 
-    def measure(self, true6: np.ndarray, w: np.ndarray) -> np.ndarray:
-        """[f(3), omega(3)] measured from the exact [f, omega] (a fresh array)."""
+    def measure(self, true6, w: np.ndarray) -> list:
+        """[f(3), omega(3)] measured (a fresh list of floats) from the exact [f, omega] (6 floats)
+        at rotor speeds w (array, for the vibration)."""
         n = self.noise.next()
-        out = np.multiply(self.white_std, n[:6])
-        out += true6
-        out += self.bias
+        out = [s * x + t + b for s, x, t, b in zip(self.white_std, n, true6, self.bias)]
         if self.vibration:
             np.multiply(w, w, out=self._n2)
             self._n2 *= self.inv_wmax2
-            out += self.vib_amp * (np.sin(self.rotor_angle + self.vib_phase_offset) @ self._n2)
-        np.multiply(self.bias_step_std, n[6:], out=self._tmp)
-        self.bias += self._tmp
+            vib = (np.sin(self.rotor_angle + self.vib_phase_offset) @ self._n2).tolist()
+            out = [o + a * v for o, a, v in zip(out, self.vib_amp, vib)]
+        self.bias = [b + s * x for b, s, x in zip(self.bias, self.bias_step_std, n[6:])]
         return out
 
 
@@ -132,12 +140,15 @@ class Mocap:
         self.noise = NoiseSource(rng, 6, enabled=bool(noise_enabled and (self.pos_std > 0 or self.att_std > 0)))
         self.delay = DelayLine(p.latency, dt)
 
-    def measure(self, pos: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def measure(self, pos, q) -> tuple[tuple, tuple]:
+        """(position, quaternion wxyz) measured, float tuples, from the true ones (floats)."""
         n = self.noise.next()
-        p_meas = pos + self.pos_std * n[:3]
+        s = self.pos_std
+        p_meas = (pos[0] + s * n[0], pos[1] + s * n[1], pos[2] + s * n[2])
         if self.att_std > 0.0:
             # q (x) dq, dq = [1, delta/2] normalised, delta ~ N(0, sigma^2 I) (body-frame rotation vector)
-            dx, dy, dz = (0.5 * self.att_std) * n[3:6]
+            h = 0.5 * self.att_std
+            dx, dy, dz = h * n[3], h * n[4], h * n[5]
             dw = 1.0
             w, x, y, z = q
             qm = np.array([w * dw - x * dx - y * dy - z * dz,
@@ -145,9 +156,8 @@ class Mocap:
                            w * dy - x * dz + y * dw + z * dx,
                            w * dz + x * dy - y * dx + z * dw])
             qm /= math.sqrt(qm @ qm)
-        else:
-            qm = q.copy()
-        return p_meas, qm
+            return p_meas, tuple(qm.tolist())
+        return p_meas, tuple(q)
 
 
 class RotorSpeedSensor:
@@ -159,8 +169,10 @@ class RotorSpeedSensor:
         self.noise = NoiseSource(rng, n_rotors, enabled=bool(noise_enabled and self.std > 0))
         self.delay = DelayLine(p.latency, dt)
 
-    def measure(self, w: np.ndarray) -> np.ndarray:
-        return w + self.std * self.noise.next()
+    def measure(self, w) -> tuple:
+        """w + sigma n, floats in and out."""
+        s = self.std
+        return tuple([wi + s * x for wi, x in zip(w, self.noise.next())])
 
 
 __all__ = ["NoiseSource", "DelayLine", "Imu", "Mocap", "RotorSpeedSensor"]

@@ -32,6 +32,11 @@ at the hub (v_i the hub's velocity relative to the air, z_i its thrust axis; bod
 main unmodelled aerodynamic force of multirotors at these speeds.  After a crash the physics is frozen: further steps only
      advance time and report the (frozen) ground truth.
 
+The tick's arithmetic on 3- and 6-vectors runs on Python floats in the order of the
+equations (the same IEEE roundings numpy's element-wise calls make, so the same bits); the
+matrix products stay numpy's (their rounding is the BLAS kernel's).  A numpy call on six
+numbers costs ~1 us hot, several times that in the running graph (issue 12).
+
 Poses are of the body's geometric frame (rotor-plane centre, where the mocap markers
 and the IMU are); with the nominal com_offset = 0 it is the CoM the controllers assume.
 Velocities: v in the world frame (of that point), omega in the body frame.
@@ -54,7 +59,8 @@ from hexa_sim.sensors import Imu, Mocap, RotorSpeedSensor
 
 
 class SimOutputs:
-    """What one tick produced.  Each sensor field is None or a tuple (see HexaSim docs):
+    """What one tick produced.  Each sensor field is None or a tuple (see HexaSim docs); the
+    sensors' vectors are sequences of floats, ground truth's are arrays:
 
     imu:          (t, specific_force_body[3] m/s^2, angular_velocity_body[3] rad/s)
     mocap:        (t_measured, position_world[3] m, quaternion_wxyz[4])
@@ -142,12 +148,6 @@ class HexaSim:
                                              m.geom("ground").id)
 
         self.w = np.zeros(self.n_rotors)          # true rotor speeds, rad/s
-        self._cmd = np.zeros(self.n_rotors)        # scratch
-        # motor-step scratch (no per-tick allocation): gains per branch, per-rotor gain, mask
-        self._alpha_up = np.full(self.n_rotors, self.motor_alpha_up)
-        self._alpha_down = np.full(self.n_rotors, self.motor_alpha_down)
-        self._alpha = np.empty(self.n_rotors)
-        self._spin_down = np.zeros(self.n_rotors, dtype=bool)
         # realism (issue 14): ESC slew limit, command transport delay, battery sag, rotor drag
         esc = self.params.esc
         self._slew = esc.max_acceleration * self.dt if esc.max_acceleration > 0.0 else 0.0
@@ -224,8 +224,8 @@ class HexaSim:
         self._gt_period = int(round(1.0 / (p.ground_truth.rate * dt)))
         self._xfrc[:] = 0.0
         if self.wind.active:
-            self.wind.apply(self._qvel[:3], self._xfrc)
-        self._cmd_queue = collections.deque([self.w.copy() for _ in range(self._cmd_delay_ticks)])
+            self.wind.apply(self._qvel[:3].tolist(), self._xfrc)
+        self._cmd_queue = collections.deque([self.w.tolist() for _ in range(self._cmd_delay_ticks)])
         self._w_max_now = self.speed_max
 
         self._crash_detector.reset(float(pos[2]))
@@ -249,49 +249,51 @@ class HexaSim:
                 out.ground_truth = self._ground_truth(out.time)
             return out
         cmd = rotor_speed_cmd_rad_s
-        if type(cmd) is not np.ndarray:
+        if type(cmd) is not np.ndarray or cmd.dtype != np.float64:
             cmd = np.asarray(cmd, dtype=float)
         if cmd.shape != self.w.shape:
             raise ValueError(f"rotor command needs shape {self.w.shape}, got {cmd.shape}")
+        cmd = cmd.tolist()
 
-        if not math.isfinite(cmd.sum()):       # a NaN/Inf command never reaches MuJoCo
+        if not math.isfinite(sum(cmd)):       # a NaN/Inf command never reaches MuJoCo
             self.crashed, self.crash_reason, self.crash_time = True, "non-finite rotor command", out.time
             out.crashed = True
             return out
         # 1. motors: hard limits, then first-order lag (exact discretisation), with the
         #    spin-up gain where the command is above the speed and spin-down gain below
         if self._cmd_delay_ticks:               # transport delay: the motors see the command of tick k - n
-            self._cmd_queue.append(cmd.copy())
+            self._cmd_queue.append(cmd)
             cmd = self._cmd_queue.popleft()
         if self._sag_per_s:
             self._w_max_now = self.speed_max * max(0.0, 1.0 - self._sag_per_s * k * self.dt)
-        c = self._cmd
-        np.maximum(cmd, self.speed_min, out=c)
-        np.minimum(c, self._w_max_now, out=c)
-        c -= self.w
-        alpha, down = self._alpha, self._spin_down
-        np.less(c, 0.0, out=down)
-        np.copyto(alpha, self._alpha_up)
-        np.copyto(alpha, self._alpha_down, where=down)
-        c *= alpha
-        if self._slew:
-            np.clip(c, -self._slew, self._slew, out=c)
-        self.w += c
+        lo, hi, slew = self.speed_min, self._w_max_now, self._slew
+        up, down = self.motor_alpha_up, self.motor_alpha_down
+        w = []
+        for c, wi in zip(cmd, self.w.tolist()):
+            c = c if c >= lo else lo            # clip(cmd) to [w_min, w_max]: max first, then min
+            c = c if c <= hi else hi
+            dw = c - wi
+            dw *= down if dw < 0.0 else up
+            if slew:                            # ESC slew limit |w_{k+1} - w_k| <= a_max dt
+                dw = -slew if dw < -slew else slew if dw > slew else dw
+            w.append(wi + dw)
+        self.w[:] = w
         # 2. rotor thrusts gamma = c_f w^2 -> site actuators; wind/drag on the CoM
-        np.multiply(self.w, self.w, out=self._ctrl)
-        self._ctrl *= self.cf
+        cf = self.cf
+        self._ctrl[:] = [wi * wi * cf for wi in w]
         imu = self.imu
         if imu.vibration:
             imu.advance_rotors(self.w)
-        if self.wind.active:
-            self.wind.apply(self._qvel[:3], self._xfrc)
-        if self._rotor_drag:
-            self._apply_rotor_drag()
+        if self.wind.active or self._rotor_drag:
+            wrench = self.wind.advance(self._qvel[:3].tolist()) if self.wind.active else [0.0] * 6
+            if self._rotor_drag:
+                wrench = self._add_rotor_drag(wrench)
+            self._xfrc[:] = wrench
         # 3. physics
         mujoco.mj_step(self.model, self.data)
         # 4. sensors: IMU of tick k (computed inside mj_step at t_k)
         if k % imu.period_ticks == 0:
-            meas = imu.measure(self._imu_true, self.w)
+            meas = imu.measure(self._imu_true.tolist(), self.w)
             sample = (k * self.dt, meas[:3], meas[3:])
             if imu.delay.delay_ticks <= 1:      # measured at t_k, due by t_{k+1}: now
                 out.imu = sample
@@ -300,9 +302,10 @@ class HexaSim:
                 out.imu = imu.delay.pop(k1)
         elif imu.delay.delay_ticks > 1:
             out.imu = imu.delay.pop(k1)
-        self._sample_state(k1, out)
+        qpos = self._qpos.tolist()
+        self._sample_state(k1, out, qpos)
         # 5. crash detection
-        reason = self._crash_detector.check(self._qpos.tolist(), self._qvel.tolist(), self.data)
+        reason = self._crash_detector.check(qpos, self._qvel.tolist(), self.data)
         if reason is None and self.data.time < 0.5 * out.time:
             reason = "MuJoCo instability (state reset)"
         if reason is not None:
@@ -317,34 +320,36 @@ class HexaSim:
         F_i = -k w_i (v_i - (v_i . z_i) z_i), v_i = R^T (v - v_wind) + omega x p_i, as one
         linear map of [R^T v_air; omega] weighted by the rotor speeds (`_rotor_drag_maps`)."""
         if R is None:
-            R = quat.to_rotation_matrix(self._qpos[3:])
+            R = np.array(quat.rotation_matrix_floats(*self._qpos[3:].tolist())).reshape(3, 3)
         v_air = self._qvel[:3] - self.wind.wind_velocity()
         K = (self.w @ self._drag_maps).reshape(6, 6)
         wrench = -self._rotor_drag * (K[:, :3] @ (R.T @ v_air) + K[:, 3:] @ self._qvel[3:])
         return wrench[:3], wrench[3:]
 
-    def _apply_rotor_drag(self) -> None:
-        """Adds the rotor drag (world frame) to the body's applied force (after the wind wrote it)."""
-        if not self.wind.active:
-            self._xfrc[:] = 0.0
-        R = quat.to_rotation_matrix(self._qpos[3:])
+    def _add_rotor_drag(self, wrench: list) -> list:
+        """wrench (world [F; tau], 6 floats) plus the rotor drag, rotated into the world frame."""
+        R = np.array(quat.rotation_matrix_floats(*self._qpos[3:].tolist())).reshape(3, 3)
         F, tau = self.rotor_drag_body(R)
-        self._xfrc[:3] += R @ F
-        self._xfrc[3:] += R @ tau
+        f, t = (R @ F).tolist(), (R @ tau).tolist()
+        return [wrench[0] + f[0], wrench[1] + f[1], wrench[2] + f[2],
+                wrench[3] + t[0], wrench[4] + t[1], wrench[5] + t[2]]
 
-    def _sample_state(self, k1: int, out: SimOutputs) -> SimOutputs:
-        """Mocap, rotor-speed and ground-truth samples of the state at tick k1."""
+    def _sample_state(self, k1: int, out: SimOutputs, qpos: list | None = None) -> SimOutputs:
+        """Mocap, rotor-speed and ground-truth samples of the state at tick k1 (qpos: the
+        vehicle's 7 position floats, if the caller has them)."""
         t = k1 * self.dt
         mc = self.mocap
         if k1 % mc.period_ticks == 0:
-            pos, q = mc.measure(self._qpos[:3], self._qpos[3:])
+            if qpos is None:
+                qpos = self._qpos.tolist()
+            pos, q = mc.measure(qpos[:3], qpos[3:])
             ready = mc.delay.push(k1, (t, pos, q))
             out.mocap = ready if ready is not None else mc.delay.pop(k1)
         elif mc.delay.delay_ticks:
             out.mocap = mc.delay.pop(k1)
         rs = self.rotor_sensor
         if k1 % rs.period_ticks == 0:
-            ready = rs.delay.push(k1, (t, rs.measure(self.w)))
+            ready = rs.delay.push(k1, (t, rs.measure(self.w.tolist())))
             out.rotor_speeds = ready if ready is not None else rs.delay.pop(k1)
         elif rs.delay.delay_ticks:
             out.rotor_speeds = rs.delay.pop(k1)
