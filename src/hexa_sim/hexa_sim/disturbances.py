@@ -36,9 +36,13 @@ class Wind:
     def reset(self) -> None:
         self.state = (self.std * self.rng.standard_normal(6)).tolist() if self.turbulent else [0.0] * 6
 
-    def wind_velocity(self) -> np.ndarray:
+    def velocity(self) -> list:
+        """The wind's velocity v_mean + n_v (world, 3 floats)."""
         m, s = self.mean, self.state
-        return np.array([m[0] + s[0], m[1] + s[1], m[2] + s[2]])
+        return [m[0] + s[0], m[1] + s[1], m[2] + s[2]]
+
+    def wind_velocity(self) -> np.ndarray:
+        return np.array(self.velocity())
 
     def advance(self, v_world) -> list:
         """Advance the turbulence one tick; the wrench [F; tau] (world, 6 floats) on the body

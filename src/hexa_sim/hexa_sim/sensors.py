@@ -106,6 +106,8 @@ class Imu:
         self.inv_wmax2 = 1.0 / (speed_max * speed_max)
         self.delay = DelayLine(p.latency, dt)
         self._n2 = np.zeros(n_rotors)
+        self._sin = np.zeros((6, n_rotors))
+        self._vib = np.zeros(6)
 
     def reset(self) -> None:
         self.bias = list(self.bias0)
@@ -124,7 +126,9 @@ class Imu:
         if self.vibration:
             np.multiply(w, w, out=self._n2)
             self._n2 *= self.inv_wmax2
-            vib = (np.sin(self.rotor_angle + self.vib_phase_offset) @ self._n2).tolist()
+            np.add(self.rotor_angle, self.vib_phase_offset, out=self._sin)
+            np.sin(self._sin, out=self._sin)
+            vib = np.matmul(self._sin, self._n2, out=self._vib).tolist()
             out = [o + a * v for o, a, v in zip(out, self.vib_amp, vib)]
         self.bias = [b + s * x for b, s, x in zip(self.bias, self.bias_step_std, n[6:])]
         return out

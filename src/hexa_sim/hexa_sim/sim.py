@@ -157,6 +157,16 @@ class HexaSim:
         self._rotor_drag = self.params.aero.rotor_drag_coefficient
         self._drag_maps = _rotor_drag_maps(vt.rotor_positions() + vt.com_offset, vt.rotor_positions(),
                                            vt.thrust_axes())
+        # rotor-drag scratch: arrays and views made once, so that the tick's matrix products
+        # (numpy's, for their BLAS rounding) allocate and slice nothing
+        self._R = np.empty((3, 3))
+        self._R_flat, self._RT = self._R.reshape(9), self._R.T
+        self._omega = self._qvel[3:]
+        self._K = np.empty((6, 6))
+        self._K_flat, self._K_v, self._K_omega = self._K.reshape(36), self._K[:, :3], self._K[:, 3:]
+        self._v_air, self._u, self._RF, self._Rtau = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+        self._Ku, self._Komega, self._drag = np.empty(6), np.empty(6), np.empty(6)
+        self._drag_F, self._drag_tau = self._drag[:3], self._drag[3:]
         self.reset()
 
     # ------------------------------------------------------------------ setup
@@ -285,9 +295,10 @@ class HexaSim:
         if imu.vibration:
             imu.advance_rotors(self.w)
         if self.wind.active or self._rotor_drag:
-            wrench = self.wind.advance(self._qvel[:3].tolist()) if self.wind.active else [0.0] * 6
+            v = self._qvel[:3].tolist()
+            wrench = self.wind.advance(v) if self.wind.active else [0.0] * 6
             if self._rotor_drag:
-                wrench = self._add_rotor_drag(wrench)
+                wrench = self._add_rotor_drag(wrench, v)
             self._xfrc[:] = wrench
         # 3. physics
         mujoco.mj_step(self.model, self.data)
@@ -320,17 +331,34 @@ class HexaSim:
         F_i = -k w_i (v_i - (v_i . z_i) z_i), v_i = R^T (v - v_wind) + omega x p_i, as one
         linear map of [R^T v_air; omega] weighted by the rotor speeds (`_rotor_drag_maps`)."""
         if R is None:
-            R = np.array(quat.rotation_matrix_floats(*self._qpos[3:].tolist())).reshape(3, 3)
-        v_air = self._qvel[:3] - self.wind.wind_velocity()
-        K = (self.w @ self._drag_maps).reshape(6, 6)
-        wrench = -self._rotor_drag * (K[:, :3] @ (R.T @ v_air) + K[:, 3:] @ self._qvel[3:])
-        return wrench[:3], wrench[3:]
+            self._R_flat[:] = quat.rotation_matrix_floats(*self._qpos[3:].tolist())
+        else:
+            self._R[:] = R
+        v, wv = self._qvel[:3].tolist(), self.wind.velocity()
+        self._rotor_drag_now([v[0] - wv[0], v[1] - wv[1], v[2] - wv[2]])
+        return self._drag_F.copy(), self._drag_tau.copy()
 
-    def _add_rotor_drag(self, wrench: list) -> list:
-        """wrench (world [F; tau], 6 floats) plus the rotor drag, rotated into the world frame."""
-        R = np.array(quat.rotation_matrix_floats(*self._qpos[3:].tolist())).reshape(3, 3)
-        F, tau = self.rotor_drag_body(R)
-        f, t = (R @ F).tolist(), (R @ tau).tolist()
+    def _rotor_drag_now(self, v_air: list) -> None:
+        """self._drag = [F; tau] of `rotor_drag_body` at R = self._R and v_air (3 floats):
+        -k (K_v (R^T v_air) + K_omega omega), [K_v K_omega] = sum_i w_i T_i."""
+        mm = np.matmul
+        self._v_air[:] = v_air
+        mm(self.w, self._drag_maps, out=self._K_flat)
+        mm(self._RT, self._v_air, out=self._u)
+        mm(self._K_v, self._u, out=self._Ku)
+        mm(self._K_omega, self._omega, out=self._Komega)
+        np.add(self._Ku, self._Komega, out=self._drag)
+        self._drag *= -self._rotor_drag
+
+    def _add_rotor_drag(self, wrench: list, v: list) -> list:
+        """wrench (world [F; tau], 6 floats) plus the rotor drag, rotated into the world frame
+        (v: the body's world velocity, 3 floats)."""
+        self._R_flat[:] = quat.rotation_matrix_floats(*self._qpos[3:].tolist())
+        wv = self.wind.velocity()
+        self._rotor_drag_now([v[0] - wv[0], v[1] - wv[1], v[2] - wv[2]])
+        np.matmul(self._R, self._drag_F, out=self._RF)
+        np.matmul(self._R, self._drag_tau, out=self._Rtau)
+        f, t = self._RF.tolist(), self._Rtau.tolist()
         return [wrench[0] + f[0], wrench[1] + f[1], wrench[2] + f[2],
                 wrench[3] + t[0], wrench[4] + t[1], wrench[5] + t[2]]
 

@@ -190,8 +190,10 @@ class SimNode(Node):
         self._lockstep_advance()
 
     def _apply_cmd(self, tick: int, speeds: tuple) -> None:
-        # plain floats: numpy's checks cost more than the whole test on six numbers (NaN fails 0 <= s)
-        if len(speeds) != self.n_rotors or not all(0.0 <= s < math.inf for s in speeds):
+        # plain floats: numpy's checks cost more than the whole test on six numbers; a finite sum
+        # means no NaN or Inf among them (else, or on overflow, each is checked: NaN fails 0 <= s)
+        if len(speeds) != self.n_rotors or not (min(speeds) >= 0.0 if math.isfinite(sum(speeds)) else
+                                                all(0.0 <= s < math.inf for s in speeds)):
             # the motors keep their last valid command; in lockstep the tick still counts as answered
             self.rejects.reject("rotor_speed_cmd", "need {} finite non-negative speeds, got {}", self.n_rotors, speeds)
         else:
@@ -356,7 +358,7 @@ class SimNode(Node):
             self.published["/clock"] += 1
         if out.rotor_speeds is not None:
             ts, speeds = out.rotor_speeds
-            self.pub_rotors.publish(self._rotors_encoder.encode(*rosio.sec_nanosec(ts), [float(s) for s in speeds]))
+            self.pub_rotors.publish(self._rotors_encoder.encode(*rosio.sec_nanosec(ts), speeds))
             self.published["rotor_speeds"] += 1
         if out.ground_truth is not None:
             ts, p, q, v, w = out.ground_truth[:5]
