@@ -41,18 +41,16 @@ class NoiseSource:
         self.enabled = enabled
         self._buf = np.zeros((self.BLOCK, width))
         self._zeros = [0.0] * width
-        self._rows: list = []
         self._i = self.BLOCK
 
     def next(self) -> list:
-        """A row of N(0, 1) draws as `width` floats (do not modify it)."""
+        """A row of N(0, 1) draws as `width` floats (the zeros row when disabled: do not modify it)."""
         if not self.enabled:
             return self._zeros
         if self._i >= self.BLOCK:
             self.rng.standard_normal(out=self._buf)
-            self._rows = self._buf.tolist()
             self._i = 0
-        row = self._rows[self._i]
+        row = self._buf[self._i].tolist()
         self._i += 1
         return row
 
