@@ -91,6 +91,7 @@ sim_node:
     vehicle_file: ""                  # '' = tdcqp_core config/tilthex.yaml; same name in every node
     lockstep.wait_for_horizon: true   # on NMPC ticks also wait for the horizon of that tick
     lockstep.nmpc_period: 0.01        # s, NMPC period (ticks whose time is a multiple of it)
+    lockstep.horizon_latency: 0.0     # s, the inner loop's NMPC latency: wait for a horizon only where it is used
     lockstep.resend_period: 1.0       # s wall without progress -> re-send the current tick
     lockstep.horizon_gaps: []         # [start, end, ...] s: do not wait for horizons (NMPC stalled / killed)
     startup.timeout: 120.0            # s wall, to wait for the controllers before giving up

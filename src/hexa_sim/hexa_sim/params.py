@@ -262,6 +262,9 @@ NODE_FIELDS = (
     Field("lockstep.wait_for_horizon", "bool", "on NMPC ticks also wait for the horizon of that tick"),
     Field("lockstep.nmpc_period", "float", "NMPC period (ticks whose time is a multiple of it)", "s", 0.0, 10.0,
           lo_open=True),
+    Field("lockstep.horizon_latency", "float", "the inner loop's NMPC latency d (its horizon_latency): the horizon "
+          "of NMPC tick g is first used at g + d, so stepping on waits for it only there (tdcqp_core.lockstep"
+          ".horizon_lead; 0 = at tick g); tdcqp run sets it from the inner loop's", "s", 0.0, 0.5),
     Field("lockstep.resend_period", "float", "wall time without progress before the current tick is re-sent",
           "s", 0.0, 1e3, lo_open=True),
     Field("lockstep.horizon_gaps", "float[]", "[start, end, ...] s of sim time in which lockstep does not wait "

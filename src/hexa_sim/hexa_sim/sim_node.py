@@ -42,7 +42,7 @@ from sensor_msgs.msg import Imu
 from std_srvs.srv import Trigger
 
 from tdcqp_core.ros import cdr, diagnostics, rosio
-from tdcqp_core.lockstep import SimGate
+from tdcqp_core.lockstep import SimGate, horizon_lead
 from tdcqp_core.rtclock import set_cpu_affinity, set_sched_fifo, set_sched_fifo_threads, set_timer_slack, wait_until
 from tdcqp_core.time_windows import in_windows
 from tdcqp_core.ros.node_util import (WRITER_DEPTH, reliable_qos, LiveParameters, RejectCounter, declare_spec,
@@ -126,7 +126,8 @@ class SimNode(Node):
         self.k = 0                                   # index of the tick last published (sim time k dt)
         self.cmd = np.zeros(self.n_rotors)           # rad/s, applied until replaced
         # the lockstep protocol (tdcqp_core.lockstep): which stamps answer the tick last sent
-        self.gate = SimGate(self.nmpc_every, self.dt, node_p["lockstep.wait_for_horizon"], self.horizon_gaps)
+        self.gate = SimGate(self.nmpc_every, self.dt, node_p["lockstep.wait_for_horizon"], self.horizon_gaps,
+                            lead=horizon_lead(node_p["lockstep.horizon_latency"], self.dt))
         self.deadline_misses = 0
         self.faults_injected = {"imu_nan": 0, "mocap_dropout": 0}
         self.ticks_stepped = 0

@@ -125,6 +125,8 @@ class RunConfig:
                 "clock_mode": self.clock, "seed": int(self.seed),
                 "duration": self.sim_duration(),
                 "startup.min_imu_subscribers": int(min_imu_subscribers),
+                # the horizon is awaited where the inner loop first uses it (tdcqp_core.lockstep)
+                "lockstep.horizon_latency": float(self.base_parameters("inner_node")["horizon_latency"]),
                 "startup.wait_for_start": True}},  # the run monitor calls sim_node/start
             "/**/nmpc_node": {"ros__parameters": {"use_sim_time": True, "trigger": "odometry" if lock else "timer"}},
             "/**/inner_node": {"ros__parameters": {

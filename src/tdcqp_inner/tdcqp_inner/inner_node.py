@@ -37,7 +37,7 @@ from tdcqp_core import units
 from tdcqp_core.ros import cdr, diagnostics, rosio
 from tdcqp_core.metrics import input_bounds_sq, percentiles
 from tdcqp_core.rtclock import set_cpu_affinity, set_sched_fifo, set_sched_fifo_threads
-from tdcqp_core.lockstep import FusionDelay, InnerGate
+from tdcqp_core.lockstep import FusionDelay, InnerGate, horizon_lead
 from tdcqp_core.time_windows import in_windows
 from tdcqp_core.ros.node_util import (WRITER_DEPTH, reliable_qos, LiveParameters, RejectCounter, declare_spec,
                                   run_node, watch_graph)
@@ -90,7 +90,8 @@ class InnerNode(Node):
         self.rejects = RejectCounter(self.get_logger())
         self._fusion = FusionDelay(node_p["mocap_fusion_delay"])
         self.gate = InnerGate(max(1, rosio.tick_of(node_p["lockstep.nmpc_period"], self.dt)), self.dt, node_p["lockstep"],
-                              node_p["lockstep.horizon_gaps"], node_p["lockstep.horizon_timeout"])
+                              node_p["lockstep.horizon_gaps"], node_p["lockstep.horizon_timeout"],
+                              lead=horizon_lead(self.params.horizon_latency, self.dt))  # as the simulator's
         # a horizon's stamp against the loop's clock (its latest IMU tick): issue 15.2
         self._horizon_guard = StampGuard(node_p["horizon_max_lead"], node_p["horizon_max_age"])
         self._mocap_guard = StampGuard(node_p["mocap_max_lead"], math.inf, monotonic=False)
