@@ -11,7 +11,10 @@ Cost (issue 12): the monitor does the least per message.
   every message) or when a fault is injected (the fault summaries read mocap, odometry,
   rotor speeds, imu); otherwise METRIC_TOPICS, so imu, mocap/pose, rotor_speeds, odometry
   and reference have their consumer as their only reader (one delivery less per message
-  for their publisher; their counts are the nodes' own, `published` in metrics.json).
+  for their publisher; their counts are the nodes' own, `published` in metrics.json).  With
+  the vehicle process (README "Processes") not rotor_speed_cmd either (VEHICLE_METRIC_TOPICS):
+  the command then never leaves that process (measured: its CPU -13 %, S1 lockstep), and its
+  bound check is the inner loop's own count (runner.metrics_from_data).
 - Its subscriptions sit on a node no executor spins: poll() takes what has queued, in one
   batch per call (the launcher calls it every few ms), instead of one executor wake-up and
   Python callback per message.
@@ -63,13 +66,16 @@ CUSTOM_TYPES = ("RotorSpeeds", "MpcHorizon", "InnerLoopStatus")
 #: and figures, the NMPC's solve times and latency, the commands, the loop's status and the
 #: nodes' final reports): the topics the monitor takes when it neither records nor watches a fault
 METRIC_TOPICS = ("/clock", "ground_truth", "mpc/horizon", "rotor_speed_cmd", "inner/status", "/diagnostics")
+VEHICLE_METRIC_TOPICS = tuple(t for t in METRIC_TOPICS if t != "rotor_speed_cmd")
 
 
-def taken_topics(recording: bool, faults: bool) -> tuple:
+def taken_topics(recording: bool, faults: bool, vehicle_process: bool = False) -> tuple:
     """The topics the run monitor takes: every topic of the graph when it records (the bag
     holds every message) or watches a fault (the summaries read mocap, odometry, rotor speeds,
-    imu), else METRIC_TOPICS."""
-    return tuple(GRAPH_TOPICS) if recording or faults else METRIC_TOPICS
+    imu), else METRIC_TOPICS (VEHICLE_METRIC_TOPICS with the vehicle process)."""
+    if recording or faults:
+        return tuple(GRAPH_TOPICS)
+    return VEHICLE_METRIC_TOPICS if vehicle_process else METRIC_TOPICS
 
 
 #: taken first in every poll: the sim time the others are recorded at
@@ -313,11 +319,11 @@ class RunMonitor(Node):
     keep what the fault summaries read."""
 
     def __init__(self, bag_path: Path | None = None, bag_metadata: dict | None = None, faults: bool = False,
-                 **kwargs):
+                 vehicle_process: bool = False, **kwargs):
         super().__init__("tdcqp_monitor", **kwargs)
         ns = self.get_namespace().rstrip("/")
         self.resolved = {name: (name if name.startswith("/") else f"{ns}/{name}") for name in GRAPH_TOPICS}
-        self.topics = taken_topics(bag_path is not None, faults)
+        self.topics = taken_topics(bag_path is not None, faults, vehicle_process)
         self.data = RunData(self.topics, faults=faults)
         self.recorder = BagRecorder(bag_path, {self.resolved[n]: GRAPH_TOPICS[n][1] for n in GRAPH_TOPICS},
                                     bag_metadata) if bag_path else None

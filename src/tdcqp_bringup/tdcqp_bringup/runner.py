@@ -135,14 +135,14 @@ POLL_PERIOD = 0.005
 POLL_PERIOD_PROCESSES = 0.01
 
 
-def _start_monitor(cfg: RunConfig, bag, context):
+def _start_monitor(cfg: RunConfig, bag, context, vehicle_process: bool = False):
     """The RunMonitor in the run's context and namespace."""
     from tdcqp_bringup.monitor import RunMonitor
     kw = {"context": context}
     if cfg.namespace:
         kw["namespace"] = cfg.namespace
     # not use_sim_time: its clock is the stamps it sees
-    return RunMonitor(bag, cfg.bag_metadata(), faults=bool(cfg.faults), **kw), kw
+    return RunMonitor(bag, cfg.bag_metadata(), faults=bool(cfg.faults), vehicle_process=vehicle_process, **kw), kw
 
 
 class _Starter:
@@ -300,7 +300,7 @@ def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, lo
     interrupted = False
     failed = []
     try:
-        monitor, _ = _start_monitor(cfg, bag, context)
+        monitor, _ = _start_monitor(cfg, bag, context, vehicle_process=sim == inner)
         executor = make_executor(executor_kind, context)
         executor.add_node(monitor)
         for node, (pkg, exe) in executables.items():
@@ -506,6 +506,9 @@ def metrics_from_data(cfg: RunConfig, m, wall_start: float | None, bag: Path | N
     if inner_report is None and hasattr(m, "node_reports"):
         inner_report = m.node_reports().get(diagnostics.INNER)
     inner = inner_tick_metrics(inner_report)
+    if "rotor_speed_cmd" not in m.counts:   # the command never left the vehicle process: the loop's own count
+        cmd_violations = None if inner is None or inner.get("command_bound_violations") is None else \
+            int(inner["command_bound_violations"])
     if inner is not None and inner.get("status_every", 1.0) <= 1.0 and m.status_t:
         inner = None        # inner/status at every tick: the stream itself (as recorded)
     if inner is None:
