@@ -151,17 +151,20 @@ def test_recorder_writes_the_bag_rosbags_would(tmp_path):
 def test_the_vehicle_process_flies_the_in_process_flight_pinned(tmp_path):
     """sim_node and inner_node composed in one process (`vehicle`), the NMPC in its own, every
     node pinned (--pin): lockstep flies the very flight of one process, message for message,
-    and every message a node published reached the monitor."""
+    and every message a node published reached the monitor; the command never left the
+    vehicle process (the monitor does not take it there) and its bound check is the loop's."""
     a = run(RunConfig("hover", inner="tdcqp", seed=3, duration=3.0), tmp_path / "one", in_process=True)
     cfg = RunConfig("hover", inner="tdcqp", seed=3, duration=3.0, pin=True)
     b = run(cfg, tmp_path / "vehicle", vehicle_process=True)
     assert b["end_state"] == "finished" and not b["failed_nodes"], b
     ta, tb = np.load(tmp_path / "one" / "timeseries.npz"), np.load(tmp_path / "vehicle" / "timeseries.npz")
     np.testing.assert_array_equal(ta["truth_p"], tb["truth_p"])
-    np.testing.assert_array_equal(ta["cmd_speeds"], tb["cmd_speeds"])
+    np.testing.assert_array_equal(ta["truth_q"], tb["truth_q"])
     assert a["rms_position_m"] == b["rms_position_m"] and a["rms_attitude_deg"] == b["rms_attitude_deg"]
     for topic in set(b["messages"]) - {"/diagnostics"}:
         assert b["messages"][topic] == b["published"][topic], topic
+    assert "rotor_speed_cmd" not in b["messages"] and tb["cmd_speeds"].size == 0
+    assert b["published"]["rotor_speed_cmd"] == a["messages"]["rotor_speed_cmd"]
     assert set(b["cpu_s"]) == {"vehicle", "nmpc_node", "monitor"}
     log = (tmp_path / "vehicle" / "vehicle.log").read_text()
     assert "inner_node ready" in log and "sim_node ready" in log
