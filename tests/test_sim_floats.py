@@ -9,6 +9,7 @@ import dataclasses
 import math
 
 import numpy as np
+import pytest
 
 from tdcqp_core.vehicle import load_vehicle
 from hexa_sim.disturbances import Wind
@@ -116,3 +117,35 @@ def test_wind_is_the_numpy_form_bit_for_bit():
         want = np.concatenate(((np.array(p.velocity) + s[:3] - v) * p.drag_coefficient, s[3:]))
         assert _bits(got) == _bits(want), f"tick {k}"
         assert _bits(wind.wind_velocity()) == _bits(np.array(p.velocity) + s[:3])
+
+
+def _outputs(o) -> tuple:
+    """Every value of a SimOutputs as bytes (None as b'-')."""
+    fields = []
+    for f in (o.imu, o.mocap, o.rotor_speeds, o.ground_truth):
+        fields.append(b"-" if f is None else b"".join(_bits(x) for x in f))
+    return (o.time, o.crashed, *fields)
+
+
+def test_the_tick_in_two_parts_is_the_tick():
+    """step_imu + finish_step (sim_node's realtime loop: the IMU sample out in between) gives
+    what step gives, tick for tick, through a crash; a tick left unfinished is refused."""
+    p = default_sim_params()
+    p = dataclasses.replace(p, imu=dataclasses.replace(p.imu, vibration_accel_amplitude=2.0),
+                            aero=dataclasses.replace(p.aero, rotor_drag_coefficient=3e-4))
+    one, two = HexaSim(VEH, p, seed=4), HexaSim(VEH, p, seed=4)
+    hover, flip = one.hover_rotor_speeds(), np.array([VEH.speed_max] * 3 + [VEH.speed_min] * 3)
+    for sim in (one, two):
+        sim.reset(position=(0.0, 0.0, 2.0), rotor_speeds=hover)
+    for k in range(800):
+        cmd = hover if k < 300 else flip          # hover, then a flip: a crash ("tilt beyond")
+        a = one.step(cmd)
+        b = two.step_imu(cmd)
+        assert b.mocap is None and b.ground_truth is None or two.crashed
+        b = two.finish_step(b)
+        assert _outputs(a) == _outputs(b), f"tick {k}"
+    assert one.crashed and two.crashed and one.crash_reason == two.crash_reason
+    two.reset()
+    two.step_imu(cmd)
+    with pytest.raises(RuntimeError):
+        two.step_imu(cmd)

@@ -3,6 +3,7 @@
     sim = HexaSim(nominal_vehicle, params, seed)   # true vehicle = nominal.perturbed(params.mismatch)
     out = sim.reset()                              # standing on the ground (params.start)
     out = sim.step(rotor_speed_cmd_rad_s)          # exactly one physics tick (params.physics.dt)
+    out = sim.step_imu(cmd); ...; sim.finish_step(out)   # the same tick in two parts (steps 1-4 IMU, 4-5)
 
 One tick k -> k+1 (t_k = k dt):
   1. motors: the command is cut to [w_min, w_max] (the ESC's hard limits: saturation
@@ -243,12 +244,22 @@ class HexaSim:
         self.crash_reason = ""
         self.crash_time: float | None = None
         self._tick = 0
+        self._unfinished = None            # the outputs of a tick step_imu began and finish_step has not ended
         mujoco.mj_forward(m, d)
         return self._sample_state(0, SimOutputs(0.0))
 
     # ------------------------------------------------------------------ the tick
     def step(self, rotor_speed_cmd_rad_s) -> SimOutputs:
         """Advance exactly one physics tick under the given rotor-speed command [rad/s]."""
+        return self.finish_step(self.step_imu(rotor_speed_cmd_rad_s))
+
+    def step_imu(self, rotor_speed_cmd_rad_s) -> SimOutputs:
+        """The first part of `step`: motors, physics and the IMU sample (steps 1-4 of the module
+        docstring); `finish_step` must end the tick before the next one (mocap, rotor speeds,
+        ground truth, crash detection).  In between a realtime caller hands the IMU sample out:
+        the same outputs as `step`, the IMU sooner."""
+        if self._unfinished is not None:
+            raise RuntimeError("HexaSim.step_imu: the last tick was not ended by finish_step")
         k = self._tick
         k1 = k + 1
         self._tick = k1
@@ -313,6 +324,16 @@ class HexaSim:
                 out.imu = imu.delay.pop(k1)
         elif imu.delay.delay_ticks > 1:
             out.imu = imu.delay.pop(k1)
+        self._unfinished = out
+        return out
+
+    def finish_step(self, out: SimOutputs) -> SimOutputs:
+        """The rest of the tick `step_imu` began (out: what it returned): the state's samples at
+        t_{k+1} and crash detection (a tick that did not step the physics has none)."""
+        if out is not self._unfinished:
+            return out
+        self._unfinished = None
+        k1 = self._tick
         qpos = self._qpos.tolist()
         self._sample_state(k1, out, qpos)
         # 5. crash detection

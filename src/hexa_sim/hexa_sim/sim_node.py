@@ -12,7 +12,8 @@ clock_mode:
   realtime  the physics follows the wall clock from a thread of its own, which also
             takes the commands, just before each step (a subscription on a node no
             executor spins): the 1 kHz path never crosses threads; a tick whose command
-            has not arrived by then is a counted deadline miss.
+            has not arrived by then is a counted deadline miss.  The IMU sample goes out
+            before the rest of the tick (HexaSim.finish_step, then the other topics).
 
 lockstep.horizon_gaps [start, end, ...] (s of sim time): windows in which lockstep does
 not wait for horizons, because the NMPC is known to be silent there (an injected stall,
@@ -317,7 +318,8 @@ class SimNode(Node):
         if self._cpu_start is None:
             self._cpu_start = time.process_time()
         w0 = time.perf_counter()
-        out = self.sim.step(self.cmd)
+        # realtime: the tick's second part (HexaSim.finish_step) after the IMU sample is out
+        out = self.sim.step(self.cmd) if self.lockstep else self.sim.step_imu(self.cmd)
         self._step_wall.append(time.perf_counter() - w0)
         self.k += 1
         self.ticks_stepped += 1
@@ -350,6 +352,9 @@ class SimNode(Node):
         else:
             self._publish_imu(out)    # first: the tick's deadline runs from here; the others can wait
             self._imu_out.append(time.monotonic() - self._tick_due)
+            w0 = time.perf_counter()
+            self.sim.finish_step(out)     # mocap, rotor speeds, ground truth, crash detection
+            self._step_wall[-1] += time.perf_counter() - w0
             self._publish_others(out)
 
     def _publish_others(self, out) -> None:
