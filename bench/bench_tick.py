@@ -4,8 +4,9 @@ follows (tdcqp_inner.tick_bench.bench_callbacks), on the flights of `tdcqp bench
 
     tools/run python bench/bench_tick.py [--seconds 6] [--repeat 3] [--modes tdc,tdcqp,indi]
 
-Prints us per call (median, p99, mean) of each callback and the total per tick, the lowest
-median of `repeat` interleaved runs, with the load (1-minute load average, cores) it ran under.
+Prints us per call (median, p99, mean) of each callback and the total per tick (wall, and the
+CPU time of the callbacks' thread), the run with the lowest median (CPU: the lowest) of `repeat`
+interleaved runs, with the load (1-minute load average, cores) it ran under.
 """
 from __future__ import annotations
 
@@ -38,9 +39,10 @@ def main() -> None:
     for (flight, mode), rs in runs.items():
         r = min(rs, key=lambda r: r["imu"]["p50"])
         medians = ", ".join(f"{x['imu']['p50']:.1f}" for x in rs)
+        r["per_tick_cpu_us"] = min(x["per_tick_cpu_us"] for x in rs)      # the least disturbed run
         print(f"  {mode:6s} {flight:11s} imu tick p50 {r['imu']['p50']:6.1f} p99 {r['imu']['p99']:6.1f} "
               f"mean {r['imu']['mean']:6.1f} | horizon mean {r['horizon']['mean']:6.1f} | mocap mean "
-              f"{r['mocap']['mean']:5.1f} | per tick {r['per_tick_us']:6.1f} us (loop alone p50 "
+              f"{r['mocap']['mean']:5.1f} | per tick {r['per_tick_us']:6.1f} us, CPU {r['per_tick_cpu_us']:6.1f} us (loop alone p50 "
               f"{r['loop_us_p50']:.1f}) [imu p50 of runs: {medians}]"
               f"{' rejected ' + str(r['rejected']) if r['rejected'] else ''}")
 

@@ -49,6 +49,7 @@ class Horizon:
             raise ValueError(f"horizon inputs shape {self.inputs.shape}, need ({self.states.shape[0] - 1}, {n_rotors})")
         if not (np.isfinite(self.states).all() and np.isfinite(self.inputs).all()):
             raise ValueError("horizon contains NaN or Inf")
-        qn = np.linalg.norm(self.states[:, 3:7], axis=1)
+        q = self.states[:, 3:7]
+        qn = np.sqrt((q * q).sum(axis=1))          # np.linalg.norm(q, axis=1)'s arithmetic, without its wrapper
         if (np.abs(qn - 1.0) > 1e-3).any():
             raise ValueError("horizon quaternions are not unit")

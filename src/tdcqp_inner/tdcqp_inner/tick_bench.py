@@ -27,10 +27,12 @@ def bench_callbacks(mode: str = "tdcqp", chirp=(0.2, 0.6, 20.0), mismatch=None, 
     Hz, duration s) (tdcqp_bringup.bench.INNER_FLIGHTS) on a TruthPlant perturbed by `mismatch`,
     `seconds` at 1 kHz; `parameters`: node parameter overrides ('.' in names as '__').
 
-    Returns us per call {p50, p99, mean} of the IMU callback (one tick: IMU bytes in, command
-    published, then odometry, status, metrics), of the horizon and mocap callbacks, and
-    `per_tick_us` (every callback's time / ticks: the node's Python work per ms of flight);
-    the first 0.2 s (idle until the first horizon, filter start) dropped."""
+    Returns us per call {p50, p99, mean} (wall) of the IMU callback (one tick: IMU bytes in,
+    command published, then odometry, status, metrics), of the horizon and mocap callbacks,
+    `per_tick_us` (every callback's wall time / ticks: the node's work per ms of flight) and
+    `per_tick_cpu_us` (the same in this thread's CPU time, time.thread_time: what a loaded
+    machine's preemption does not inflate; each reading costs ~1 us, counted in); the first
+    0.2 s (idle until the first horizon, filter start) dropped."""
     import rclpy
     from rclpy.context import Context
     from rclpy.parameter import Parameter
@@ -73,26 +75,30 @@ def bench_callbacks(mode: str = "tdcqp", chirp=(0.2, 0.6, 20.0), mismatch=None, 
         desired = Chirp(*chirp, repeat=True)
         n = max(300, int(seconds * 1000))
         t_imu, t_mocap, t_horizon = np.zeros(n), [], []
-        clock = time.perf_counter
+        cpu = np.zeros(n)               # CPU time of the tick's callbacks (this thread): robust to preemption
+        clock, cpu_clock = time.perf_counter, time.thread_time
         dt = node.dt
         for k in range(n):
             t = k * dt
             sec, nanosec = rosio.sec_nanosec(t)
             for tm, p, q in sensors.mocap(t):
                 raw = pose_enc.encode(*rosio.sec_nanosec(tm), *rosio.pose_fields(p, q))
-                c0 = clock()
+                p0, c0 = cpu_clock(), clock()
                 on_mocap(raw)
                 t_mocap.append((k, clock() - c0))
+                cpu[k] += cpu_clock() - p0
             f, w = sensors.imu()
             raw = imu_enc.encode(sec, nanosec, tuple(plant.x[[4, 5, 6, 3]].tolist()), w.tolist(), f.tolist())
-            c0 = clock()
+            p0, c0 = cpu_clock(), clock()
             on_imu(raw)
             t_imu[k] = clock() - c0
+            cpu[k] += cpu_clock() - p0
             if k % 10 == 0:                 # the NMPC answers the odometry of this tick
                 raw = serialize_message(rosio.horizon_to_msg(feedforward_horizon(veh, t, desired), MpcHorizon()))
-                c0 = clock()
+                p0, c0 = cpu_clock(), clock()
                 on_horizon(raw)
                 t_horizon.append((k, clock() - c0))
+                cpu[k] += cpu_clock() - p0
             _, _, speeds = cdr.decode_rotor_speeds(node._cmd_msg)
             plant.step(np.array(speeds))
             if not np.all(np.isfinite(plant.x)) or abs(plant.x[2]) > 50:
@@ -111,6 +117,7 @@ def bench_callbacks(mode: str = "tdcqp", chirp=(0.2, 0.6, 20.0), mismatch=None, 
         node.destroy_node()
         return {"mode": mode, "ticks": ticks, "imu": pct(im), "horizon": pct(ho), "mocap": pct(mo),
                 "per_tick_us": float((im.sum() + mo.sum() + ho.sum()) / ticks * 1e6),
+                "per_tick_cpu_us": float(cpu[warm:].mean() * 1e6),
                 "loop_us_p50": summary["metrics"].get("inner_compute_us_p50"),
                 "rejected": summary["rejected"], "qp_failures": summary["qp_failures"]}
     finally:
