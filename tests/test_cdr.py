@@ -250,3 +250,21 @@ def test_inner_status_with_empty_sequences(empty):
     assert deserialize_message(raw, InnerLoopStatus) == m
     assert deserialize_message(serialize_message(m)[:len(raw)], InnerLoopStatus) == m
     assert cdr.decode_inner_status(serialize_message(m)) == fields
+
+
+def test_inner_status_encoder_one_layout_per_mode_and_length():
+    """One InnerStatusEncoder (the node's) across a live mode switch and other sequence lengths:
+    each message as rclpy reads it, the cached layouts not mixed up."""
+    enc = cdr.InnerStatusEncoder("base_link")
+    for mode, n, message in [("tdc", 6, ""), ("tdcqp", 6, "qp: max iterations"), ("tdc", 6, "x"),
+                             ("none", 4, "holding hover"), ("tdcqp", 6, "")]:
+        m = InnerLoopStatus()
+        m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id = 8, 9, "base_link"
+        m.mode, m.status_message = mode, message
+        m.nu, m.acceleration = [1.5] * 6, [-2.5] * 6
+        m.u0, m.du, m.command = [1e5 + i for i in range(n)], [0.5 * i for i in range(n)], [250.0 + i for i in range(n)]
+        m.at_limit = [i % 2 == 0 for i in range(n)]
+        m.qp_status, m.qp_iterations, m.compute_time, m.horizon_age, m.holding_hover = 1, 2, 3e-5, -1.0, True
+        raw = enc.encode(8, 9, mode, m.nu, m.acceleration, m.u0, m.du, m.command, m.at_limit, 1, 2, 3e-5, -1.0, True,
+                         message)
+        assert same_as_rclpy(raw, m)

@@ -106,6 +106,7 @@ class InnerNode(Node):
         self._cmd_msg = None            # the command last published, serialized (answers a re-sent tick)
         self._odom_encoder = cdr.OdometryEncoder(self.p["frame_id.world"], self.p["frame_id.body"])
         self._odom_msg = None           # the odometry last published, serialized
+        self._status_encoder = cdr.InnerStatusEncoder(self.p["frame_id.body"])
         self._compute = []
         self.ticks = 0
         self.published = {"rotor_speed_cmd": 0, "odometry": 0, "inner/status": 0}
@@ -290,8 +291,8 @@ class InnerNode(Node):
 
     def _publish_status(self, sec: int, nanosec: int, out) -> None:
         age = float(out.horizon_age)
-        self._publish(self.pub_status, "inner/status", cdr.encode_inner_status(
-            sec, nanosec, self.p["frame_id.body"], self.params.inner_mode, out.nu.tolist(),
+        self._publish(self.pub_status, "inner/status", self._status_encoder.encode(
+            sec, nanosec, self.params.inner_mode, out.nu.tolist(),
             out.acceleration.tolist(),
             (np.asarray(out.u0) * units.RAD2_PER_HZ2).tolist(),   # Hz^2 -> (rad/s)^2
             (np.asarray(out.du) * units.RAD2_PER_HZ2).tolist(), out.command_rad_s.tolist(),

@@ -40,64 +40,6 @@ def _pad(offset: int, size: int) -> int:
     return (-offset) % size
 
 
-class CdrWriter:
-    """Appends primitives with CDR alignment; `bytes()` gives the serialized message."""
-
-    __slots__ = ("buf",)
-
-    def __init__(self):
-        self.buf = bytearray(ENCAPSULATION)
-
-    def _align(self, size: int) -> None:
-        self.buf += b"\x00" * _pad(len(self.buf) - _HEAD, size)
-
-    def u8(self, v: int) -> None:
-        self.buf.append(v & 0xFF)
-
-    def boolean(self, v: bool) -> None:
-        self.buf.append(1 if v else 0)
-
-    def i32(self, v: int) -> None:
-        self._align(4)
-        self.buf += struct.pack("<i", v)
-
-    def u32(self, v: int) -> None:
-        self._align(4)
-        self.buf += struct.pack("<I", v)
-
-    def f64(self, v: float) -> None:
-        self._align(8)
-        self.buf += struct.pack("<d", v)
-
-    def string(self, s: str) -> None:
-        data = s.encode("utf-8")
-        self.u32(len(data) + 1)
-        self.buf += data + b"\x00"
-
-    def f64_array(self, values) -> None:
-        """A fixed-size float64[N] (no length prefix)."""
-        if len(values):
-            self._align(8)
-            self.buf += struct.pack(f"<{len(values)}d", *values)
-
-    def f64_sequence(self, values) -> None:
-        self.u32(len(values))
-        self.f64_array(values)  # an empty sequence: no alignment padding after its length (as rclpy)
-
-    def bool_sequence(self, values) -> None:
-        self.u32(len(values))
-        self.buf += bytes(1 if v else 0 for v in values)
-
-    def header(self, sec: int, nanosec: int, frame_id: str) -> None:
-        """std_msgs/Header."""
-        self.i32(sec)
-        self.u32(nanosec)
-        self.string(frame_id)
-
-    def __bytes__(self) -> bytes:
-        return bytes(self.buf)
-
-
 _I32, _U32, _F64 = (struct.Struct(f).unpack_from for f in ("<i", "<I", "<d"))
 
 
@@ -327,26 +269,67 @@ def decode_mpc_horizon(raw: bytes) -> dict:
 
 
 # --- tdcqp_msgs/InnerLoopStatus ----------------------------------------------------
+class InnerStatusEncoder:
+    """tdcqp_msgs/InnerLoopStatus with a fixed frame_id: one struct.pack per message, the layout
+    (CDR alignment of every field, as CdrReader reads it) made once per mode and sequence lengths."""
+
+    def __init__(self, frame_id: str):
+        self._name = frame_id.encode("utf-8") + b"\x00"
+        self._layouts: dict = {}
+
+    def _layout(self, mode: bytes, lengths: tuple) -> struct.Struct:
+        fmt, off = ["<4siI"], 8                     # encapsulation; stamp (payload offset 8 after it)
+
+        def field(code: str, size: int, align: int) -> None:
+            nonlocal off
+            pad = _pad(off, align)
+            fmt.append(f"{pad}x{code}" if pad else code)
+            off += pad + size
+        field("I", 4, 4)
+        field(f"{len(self._name)}s", len(self._name), 1)            # header.frame_id
+        field("I", 4, 4)
+        field(f"{len(mode)}s", len(mode), 1)                        # mode
+        field("12d", 96, 8)                                         # nu, acceleration (float64[6] each)
+        for n in lengths[:3]:                                       # u0, du, command
+            field("I", 4, 4)
+            if n:                                                   # no padding after an empty one (as rclpy)
+                field(f"{n}d", 8 * n, 8)
+        field("I", 4, 4)
+        field(f"{lengths[3]}?", lengths[3], 1)                      # at_limit
+        field("B", 1, 1)                                            # qp_status
+        field("I", 4, 4)                                            # qp_iterations
+        field("2d", 16, 8)                                          # compute_time, horizon_age
+        field("?", 1, 1)                                            # holding_hover
+        field("I", 4, 4)                                            # status_message's length; its bytes follow
+        return struct.Struct("".join(fmt))
+
+    def encode(self, sec: int, nanosec: int, mode: str, nu, acceleration, u0, du, command, at_limit,
+               qp_status: int, qp_iterations: int, compute_time: float, horizon_age: float,
+               holding_hover: bool, status_message: str) -> bytes:
+        m = mode.encode("utf-8") + b"\x00"
+        key = (m, len(u0), len(du), len(command), len(at_limit))
+        layout = self._layouts.get(key)
+        if layout is None:
+            layout = self._layouts[key] = self._layout(m, key[1:])
+        text = status_message.encode("utf-8") + b"\x00"
+        return layout.pack(ENCAPSULATION, sec, nanosec, len(self._name), self._name, len(m), m, *nu, *acceleration,
+                           len(u0), *u0, len(du), *du, len(command), *command, len(at_limit), *at_limit,
+                           qp_status & 0xFF, qp_iterations, compute_time, horizon_age, holding_hover,
+                           len(text)) + text
+
+
+_STATUS_ENCODERS: dict = {}
+
+
 def encode_inner_status(sec: int, nanosec: int, frame_id: str, mode: str, nu, acceleration, u0, du,
                         command, at_limit, qp_status: int, qp_iterations: int, compute_time: float,
                         horizon_age: float, holding_hover: bool, status_message: str) -> bytes:
-    """tdcqp_msgs/InnerLoopStatus, fields in the order of the .msg file."""
-    w = CdrWriter()
-    w.header(sec, nanosec, frame_id)
-    w.string(mode)
-    w.f64_array(nu)
-    w.f64_array(acceleration)
-    w.f64_sequence(u0)
-    w.f64_sequence(du)
-    w.f64_sequence(command)
-    w.bool_sequence(at_limit)
-    w.u8(qp_status)
-    w.u32(qp_iterations)
-    w.f64(compute_time)
-    w.f64(horizon_age)
-    w.boolean(holding_hover)
-    w.string(status_message)
-    return bytes(w)
+    """tdcqp_msgs/InnerLoopStatus, fields in the order of the .msg file (InnerStatusEncoder of frame_id)."""
+    enc = _STATUS_ENCODERS.get(frame_id)
+    if enc is None:
+        enc = _STATUS_ENCODERS[frame_id] = InnerStatusEncoder(frame_id)
+    return enc.encode(sec, nanosec, mode, nu, acceleration, u0, du, command, at_limit, qp_status, qp_iterations,
+                      compute_time, horizon_age, holding_hover, status_message)
 
 
 def decode_inner_status(raw: bytes) -> dict:
