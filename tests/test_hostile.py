@@ -477,6 +477,29 @@ def test_the_loops_own_tick_counts_are_the_metrics_of_every_tick_status(ctx):
         node.destroy_node()
 
 
+def test_the_loops_command_bound_count_is_the_metrics_count_of_the_command_stream(ctx):
+    """command_bound_violations counted by the loop on the commands it publishes (the count of a
+    run whose command never leaves the vehicle process) is runner.metrics_from_data's count on
+    the rotor_speed_cmd stream: a tick with a speed beyond [speed_min, speed_max] (1e-9 speed_max
+    slack) counts once; NaN (a corrupted command) is not a bound violation there either."""
+    node = flying_inner(ctx, 20)
+    try:
+        out = node.outs[-1]
+        vmin, vmax = VEHICLE.speed_min, VEHICLE.speed_max
+        ticks = [[vmax] * 6, [vmax * (1 + 2e-9)] + [vmax] * 5, [vmin * 0.99] * 6, [math.nan] * 6,
+                 [vmin - 0.5e-9 * vmax, vmax + 0.5e-9 * vmax] * 3, [0.0, 1e9] * 3]
+        before = node.tick_metrics["command_bound_violations"]
+        for speeds in ticks:
+            node._count_tick(0.0, out, speeds)
+        cmds, tol = np.array(ticks), 1e-9 * vmax        # runner.metrics_from_data's test on the stream
+        stream = int(np.sum(np.any((cmds < vmin - tol) | (cmds > vmax + tol), axis=1)))
+        assert before == 0 and stream == 3
+        assert node.tick_metrics["command_bound_violations"] == stream
+        assert node.summary()["metrics"]["command_bound_violations"] == stream
+    finally:
+        node.destroy_node()
+
+
 def test_inner_status_goes_at_status_rate(ctx):
     node = inner_node(ctx, status_rate=100.0)
     node.tick = 0

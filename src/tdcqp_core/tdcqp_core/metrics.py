@@ -17,6 +17,13 @@ def input_bounds_sq(vehicle) -> tuple[float, float]:
     return vehicle.speed_min ** 2 - slack, vehicle.speed_max ** 2 + slack
 
 
+def command_bounds(vehicle) -> tuple[float, float]:
+    """[speed_min, speed_max] in rad/s, widened by 1e-9 speed_max: a rotor speed command outside
+    it is a command-bound violation (a tick whose command has one counts once)."""
+    tol = 1e-9 * vehicle.speed_max
+    return vehicle.speed_min - tol, vehicle.speed_max + tol
+
+
 def percentiles(values, scale: float = 1.0) -> dict:
     """{p50, p99, max} of a sample (empty -> None entries)."""
     a = np.asarray(values, dtype=float) * scale

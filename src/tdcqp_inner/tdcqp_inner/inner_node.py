@@ -35,7 +35,7 @@ from sensor_msgs.msg import Imu
 
 from tdcqp_core import units
 from tdcqp_core.ros import cdr, diagnostics, rosio
-from tdcqp_core.metrics import input_bounds_sq, percentiles
+from tdcqp_core.metrics import command_bounds, input_bounds_sq, percentiles
 from tdcqp_core.rtclock import set_cpu_affinity, set_sched_fifo, set_sched_fifo_threads
 from tdcqp_core.lockstep import FusionDelay, InnerGate, horizon_lead
 from tdcqp_core.time_windows import in_windows
@@ -73,7 +73,9 @@ class InnerNode(Node):
         self.status_every = max(1, rosio.tick_of(1.0 / node_p["status_rate"], self.dt))
         # the run's per-tick metrics, counted where the data is (README "Time")
         self._u_sq_lo, self._u_sq_hi = input_bounds_sq(self.vehicle)   # (rad/s)^2, as metrics_from_data
-        self.tick_metrics = {"window_ticks": 0, "saturated_ticks": 0, "input_bound_violations": 0}
+        self._cmd_lo, self._cmd_hi = command_bounds(self.vehicle)        # rad/s, the published command's
+        self.tick_metrics = {"window_ticks": 0, "saturated_ticks": 0, "input_bound_violations": 0,
+                             "command_bound_violations": 0}
         self._ages, self._qp_compute = [], []   # horizon age [s] (when used), QP compute time [s], per tick
 
         self.pub_cmd = self.create_publisher(RotorSpeeds, "rotor_speed_cmd", reliable_qos(WRITER_DEPTH))
@@ -260,7 +262,7 @@ class InnerNode(Node):
         self.ticks += 1
         self.qp_failures += out.qp_status == 3
         self.hover_ticks += bool(out.holding_hover)
-        self._count_tick(t, out)
+        self._count_tick(t, out, speeds)
         if self._odom_tick is None or tick // self.odom_every != self._odom_tick // self.odom_every:
             self._odom_tick = tick  # first tick of each odometry period
             e = self.loop.estimate()
@@ -269,10 +271,17 @@ class InnerNode(Node):
         if self.p["publish_status"] and tick % self.status_every == 0:
             self._publish_status(sec, nanosec, out)
 
-    def _count_tick(self, t: float, out) -> None:
+    def _count_tick(self, t: float, out, speeds: list) -> None:
         """One tick into the run's metrics: the same tests runner.metrics_from_data applies to
-        every inner/status message (u = u0 + du in (rad/s)^2 against the vehicle's bounds)."""
+        every inner/status message (u = u0 + du in (rad/s)^2 against the vehicle's bounds) and
+        to every rotor_speed_cmd (`speeds`, rad/s, as published: the count of a run whose command
+        never leaves the vehicle process)."""
         m = self.tick_metrics
+        lo, hi = self._cmd_lo, self._cmd_hi
+        for c in speeds:
+            if c < lo or c > hi:
+                m["command_bound_violations"] += 1
+                break
         k, lo, hi = units.RAD2_PER_HZ2, self._u_sq_lo, self._u_sq_hi
         for a, b in zip(out.u0.tolist(), out.du.tolist()):     # floats: a few numpy calls cost more
             u = a * k + b * k
