@@ -165,6 +165,7 @@ def test_the_vehicle_process_flies_the_in_process_flight_pinned(tmp_path):
         assert b["messages"][topic] == b["published"][topic], topic
     assert "rotor_speed_cmd" not in b["messages"] and tb["cmd_speeds"].size == 0
     assert b["published"]["rotor_speed_cmd"] == a["messages"]["rotor_speed_cmd"]
+    assert b["command_bound_violations"] == a["command_bound_violations"] == 0   # the loop's count, the stream's
     assert set(b["cpu_s"]) == {"vehicle", "nmpc_node", "monitor"}
     log = (tmp_path / "vehicle" / "vehicle.log").read_text()
     assert "inner_node ready" in log and "sim_node ready" in log
