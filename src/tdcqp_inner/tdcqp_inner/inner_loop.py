@@ -165,7 +165,7 @@ class InnerLoop:
         self._pending: list[str] = []
         self.mocap_lost = False   # no motion capture for mocap_timeout: IMU-only estimate (reported)
         self._latency = float(params.horizon_latency)   # NMPC latency d, s (issue 14)
-        self._delayed: collections.deque = collections.deque()
+        self._delayed: collections.deque = collections.deque()   # (horizon, its interpolator or None)
         #: set by the caller for the ticks of an injected QP failure (fault qp_fail)
         self.inject_qp_failure = False
         self.counters = {"ticks": 0, "fallbacks": 0, "horizons": 0, "horizons_rejected": 0,
@@ -197,24 +197,34 @@ class InnerLoop:
         """Use h from now on (if valid and not older than the current one); with an NMPC latency
         d = params.horizon_latency > 0, from the first tick t >= h.t0 + d on (issue 14)."""
         if self._latency > 0.0 and math.isfinite(h.t0):   # NMPC latency: queued, applied in step()
-            self._delayed.append(h)
+            # its interpolator made now, not in the tick that applies it (before that tick's command);
+            # an invalid horizon is rejected when it is due, as without the latency
+            try:
+                h.validate(self.n)
+                interp = HorizonInterpolator(h)
+            except ValueError:
+                interp = None
+            self._delayed.append((h, interp))
             return True
         return self._use_horizon(h)
 
-    def _use_horizon(self, h: Horizon) -> bool:
-        try:
-            h.validate(self.n)
-        except ValueError as e:
-            self.counters["horizons_rejected"] += 1
-            self._pending.append(f"horizon rejected: {e}")
-            return False
+    def _use_horizon(self, h: Horizon, interp: HorizonInterpolator | None = None) -> bool:
+        """h from now on if valid and not older than the one in use; `interp`: its interpolator,
+        made (and h validated) when it came."""
+        if interp is None:
+            try:
+                h.validate(self.n)
+            except ValueError as e:
+                self.counters["horizons_rejected"] += 1
+                self._pending.append(f"horizon rejected: {e}")
+                return False
         if self._interp is not None and h.t0 < self._interp.t0:
             self.counters["horizons_rejected"] += 1
             self._pending.append("horizon older than the one in use, ignored")
             return False
         if h.status != STATUS_OK:
             self._pending.append(f"horizon status {h.status}: {h.status_message}")
-        self._interp = HorizonInterpolator(h)
+        self._interp = interp if interp is not None else HorizonInterpolator(h)
         self._had_horizon = True
         self.counters["horizons"] += 1
         return True
@@ -228,8 +238,8 @@ class InnerLoop:
         of `inner_mode` ((11), (13), (14)-(18)) and the command (18), each one call to its kernel
         (tdcqp_core.filters, reference, laws); the rest is the loop's safety logic."""
         t_start = time.perf_counter()
-        while self._delayed and self._delayed[0].t0 + self._latency <= t + 1e-9:   # NMPC latency d
-            self._use_horizon(self._delayed.popleft())
+        while self._delayed and self._delayed[0][0].t0 + self._latency <= t + 1e-9:   # NMPC latency d
+            self._use_horizon(*self._delayed.popleft())
         self.counters["ticks"] += 1
         msgs = self._pending
         self._pending = []
