@@ -204,3 +204,31 @@ def test_nmpc_latency_delays_the_horizon_by_d_ticks():
     assert not np.allclose(c["now"][20], c["none"][20])                    # no latency: used at once
     assert not np.allclose(c["late"][20 + d], c["none"][20 + d])           # d ticks later: in use
     assert loops["late"].counters["horizons"] == loops["now"].counters["horizons"] == 2
+
+
+def test_nmpc_latency_rejects_an_invalid_horizon_when_it_is_due():
+    """With the latency a horizon is checked and its interpolator made when it comes; one that is
+    not valid (a NaN node) is still rejected at its due tick t0 + d, counted and said there, and
+    the loop keeps the horizon it had."""
+    d = 3
+    here = lambda t: (np.array([0.0, 0.0, 1.0]), np.zeros(3), np.zeros(3))          # noqa: E731
+    lp = _loop(d * 1e-3)
+    q, f = np.array([1.0, 0.0, 0.0, 0.0]), np.array([0.0, 0.0, VEH.gravity])
+    msgs = []
+    for k in range(20):
+        t = k * 1e-3
+        lp.on_imu(t, f, np.zeros(3))
+        if k % 5 == 0:
+            lp.on_mocap(t, np.array([0.0, 0.0, 1.0]), q)
+        if k in (0, 10):
+            h = feedforward_horizon(VEH, t, here)
+            if k == 10:
+                h.states[4, 2] = np.nan
+            assert lp.on_horizon(h)                                 # queued either way
+        out = lp.step(t)
+        msgs.append(out.status_message)
+        if k == 10 + d - 1:
+            assert lp.counters["horizons_rejected"] == 0            # not yet due
+    assert lp.counters["horizons"] == 1 and lp.counters["horizons_rejected"] == 1
+    assert "horizon rejected" in msgs[10 + d] and not any("horizon rejected" in m for m in msgs[:10 + d])
+    assert out.horizon_age == pytest.approx(19e-3)                  # still the horizon stamped 0
