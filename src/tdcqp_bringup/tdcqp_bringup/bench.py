@@ -67,6 +67,8 @@ TARGETS = {
     "rtf_in_process": 3.0,                        # in-process lockstep, x real time (issue 12)
     "rtf_record": 2.0,                            # ... recording
     "rtf_processes": 2.0,                         # separate processes, lockstep
+    "graph_nmpc_p99": 2.0,                        # ms, NMPC solve inside a lockstep graph of processes
+    "graph_inner_p99": 150.0,                     # us, inner tick inside it
     "miss_1khz": 0.01,                            # realtime, separate processes
     "cpu_total": 100.0,                           # % of one core
     "warm_start": 5.0,                            # s, launch -> first horizon, warm cache
@@ -842,6 +844,16 @@ def table_rows(b: dict) -> list[tuple[str, str, str, str]]:
                          f"{_f(r.get('cpu_s_per_sim_s'), '{:.2f}')} CPU-s per sim-s)",
                          f">= {target:g}x real time", _verdict(None if r["realtime_factor"] is None
                                                               else r["realtime_factor"] >= target)))
+            if "in_process" in key:
+                continue
+            # inside the running graph, where the processes compete for the cores (issue 12)
+            ns, us = r.get("nmpc_solve_ms") or {}, r.get("inner_compute_us") or {}
+            rows.append(("... NMPC solve inside this graph", f"median {_f(ns.get('p50'))} / p99 {_f(ns.get('p99'))} ms",
+                         f"p99 <= {TARGETS['graph_nmpc_p99']:g} ms",
+                         _verdict(None if ns.get("p99") is None else ns["p99"] <= TARGETS["graph_nmpc_p99"])))
+            rows.append(("... inner tick inside this graph", f"median {_f(us.get('p50'), '{:.0f}')} / p99 "
+                         f"{_f(us.get('p99'), '{:.0f}')} us", f"p99 <= {TARGETS['graph_inner_p99']:g} us",
+                         _verdict(None if us.get("p99") is None else us["p99"] <= TARGETS["graph_inner_p99"])))
         for key, how in (("realtime", "separate processes"),
                          ("realtime_sched_fifo", f"separate processes, SCHED_FIFO {SCHED_FIFO_PRIORITY}"),
                          ("realtime_vehicle", "vehicle process (sim + inner) + NMPC, pinned")):

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tdcqp_core.metrics import input_bounds_sq, percentiles, tracking_errors
+from tdcqp_core.metrics import command_bounds, input_bounds_sq, percentiles, tracking_errors
 from tdcqp_core.ros import diagnostics
 from tdcqp_core.vehicle import load_vehicle
 from tdcqp_bringup.faults import check_faults, summarize
@@ -499,9 +499,9 @@ def metrics_from_data(cfg: RunConfig, m, wall_start: float | None, bag: Path | N
     err = tracking_errors(m.truth_t, m.truth_p, m.truth_q, traj) if m.truth_t else {
         "rms_position_m": None, "rms_attitude_deg": None}
     vehicle = load_vehicle(cfg.node_parameters("inner_node").get("vehicle_file") or None)
-    tol = 1e-9 * vehicle.speed_max
     cmds = np.asarray(m.cmd_speeds) if m.cmd_speeds else np.zeros((0, vehicle.n_rotors))
-    cmd_violations = int(np.sum(np.any((cmds < vehicle.speed_min - tol) | (cmds > vehicle.speed_max + tol), axis=1)))
+    w_lo, w_hi = command_bounds(vehicle)
+    cmd_violations = int(np.sum(np.any((cmds < w_lo) | (cmds > w_hi), axis=1)))
     # the law's own input u = u0 + du against [u_min, u_max] (metrics.input_bounds_sq)
     if inner_report is None and hasattr(m, "node_reports"):
         inner_report = m.node_reports().get(diagnostics.INNER)
