@@ -62,3 +62,20 @@ def test_sim_holds_tick0_until_start_is_called():
         peer.destroy_node()
     finally:
         rclpy.shutdown(context=context)
+
+
+def test_a_node_that_fails_before_the_start_ends_the_run_at_once(tmp_path):
+    """Separate processes: the NMPC refuses a bad parameter and exits 2 before tick 0; the run
+    stops with it in failed_nodes (it used to wait for its horizons until the wall timeout)."""
+    from tdcqp_bringup.runner import run
+    from tdcqp_bringup.scenario import RunConfig
+    from tdcqp_core.config import share_file
+    text = share_file("tdcqp_bringup", "config/scenarios/hover.yaml").read_text()
+    key = "/**/nmpc_node:\n  ros__parameters:\n"
+    assert text.count(key) == 1
+    scenario = tmp_path / "bad_nmpc.yaml"
+    scenario.write_text(text.replace(key, key + "    solver.mode: fastest\n"))
+    m = run(RunConfig(str(scenario), inner="tdcqp", duration=2.0), tmp_path / "run", wall_timeout=90.0)
+    assert any(f.startswith("nmpc_node (exit 2)") for f in m["failed_nodes"]), m["failed_nodes"]
+    assert m["end_state"] != "timeout" and m["duration_s"] == 0.0
+    assert "solver.mode" in (tmp_path / "run" / "nmpc_node.log").read_text()

@@ -335,10 +335,13 @@ def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, lo
                     if p.poll() is not None and not any(f[0] == n for f in failed):
                         failed.append((n, p.returncode))
                         t_sim = monitor.sim_time_ns * 1e-9
+                        started = cpu0 is not None
                         log(f"run: FAILED NODE {n} (exit {p.returncode}) at t = {t_sim:.3f} s"
-                            + ("" if n in essential else "; the run goes on without it"))
-                if any(f[0] in essential for f in failed):
-                    break
+                            + ("" if n in essential else "; the run goes on without it" if started else
+                               f" before the run started (a bad parameter? {out_dir / (n + '.log')}): "
+                               "stopping the run"))
+                if any(f[0] in essential for f in failed) or (failed and cpu0 is None):
+                    break   # without the world or the loop, or a graph that never started whole
                 if sim_exited and time.monotonic() - sim_exited > 5.0:
                     code = procs[sim].returncode
                     log(f"run: FAILED NODE {sim} (exit {code}): sim_node's end-of-run /diagnostics never arrived")
@@ -552,6 +555,6 @@ def metrics_from_data(cfg: RunConfig, m, wall_start: float | None, bag: Path | N
         "realtime_factor": sim_time / wall if wall > 0 else None,
         "messages": dict(m.counts),
         "bag": str(bag) if bag else None,
-        "end_state": m.end_state or ("interrupted" if interrupted else "timeout"),
+        "end_state": m.end_state or ("interrupted" if interrupted else "failed" if failed_nodes else "timeout"),
         "failed_nodes": [f"{n} (exit {c})" for n, c in failed_nodes],
     }
