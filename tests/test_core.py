@@ -154,3 +154,21 @@ def test_horizon_message_round_trip_converts_units():
     msg.nu = 5
     with pytest.raises(ValueError):
         rosio.horizon_from_msg(msg, 6)
+
+
+def test_samples_keep_the_last_capacity_in_order_and_their_percentiles_equal_numpys():
+    import random
+    from tdcqp_core.metrics import percentiles
+    from tdcqp_core.samples import Samples
+    xs = [random.random() for _ in range(250)]
+    s = Samples(capacity=100)
+    for x in xs[:80]:
+        s.append(x)
+    assert len(s) == 80 and s.percentiles(2.0) == percentiles(xs[:80], 2.0)   # under capacity: all of them
+    for x in xs[80:]:
+        s.append(x)
+    assert s.count == 250 and len(s) == 100                                   # bounded
+    assert np.array_equal(s.values(), np.array(xs[-100:]))                     # the newest, oldest first
+    assert np.array_equal(s.values(recent=7), np.array(xs[-7:]))
+    assert s.percentiles(recent=30) == percentiles(xs[-30:])
+    assert Samples(10).percentiles() == {"p50": None, "p99": None, "max": None}

@@ -45,6 +45,7 @@ from std_srvs.srv import Trigger
 from tdcqp_core.ros import cdr, diagnostics, rosio
 from tdcqp_core.lockstep import SimGate, horizon_lead
 from tdcqp_core.rtclock import set_cpu_affinity, set_sched_fifo, set_sched_fifo_threads, set_timer_slack, wait_until
+from tdcqp_core.samples import RECENT_TICKS, Samples
 from tdcqp_core.time_windows import in_windows
 from tdcqp_core.ros.node_util import (WRITER_DEPTH, reliable_qos, LiveParameters, RejectCounter, declare_spec,
                                   run_node, take_all, watch_graph)
@@ -140,11 +141,12 @@ class SimNode(Node):
         self._last_progress = time.monotonic()
         self._last_outputs = None
         self._present_since = None
-        self._step_wall = []
+        self._step_wall = Samples()                  # s, the tick's HexaSim step (both parts in realtime)
+        self._step_s = 0.0                           # s, the first part of the current tick's step
         self._imu_sent_ns = {}                       # tick -> time.time_ns() its IMU sample went out (realtime)
-        self._latency = []                           # s, IMU sample out -> its command received by DDS (realtime)
-        self._wake_late = []                         # s, how late the clock thread woke for each tick (realtime)
-        self._imu_out = []                           # s, each tick's due time -> its IMU sample published (realtime)
+        self._latency = Samples()                    # s, IMU sample out -> its command received by DDS (realtime)
+        self._wake_late = Samples()                  # s, how late the clock thread woke for each tick (realtime)
+        self._imu_out = Samples()                    # s, each tick's due time -> its IMU sample published (realtime)
         self._tick_due = 0.0                         # time.monotonic() the current tick was due (realtime)
         self.sched_fifo = "off"
         self.timer_slack_ns = None
@@ -320,7 +322,9 @@ class SimNode(Node):
         w0 = time.perf_counter()
         # realtime: the tick's second part (HexaSim.finish_step) after the IMU sample is out
         out = self.sim.step(self.cmd) if self.lockstep else self.sim.step_imu(self.cmd)
-        self._step_wall.append(time.perf_counter() - w0)
+        self._step_s = time.perf_counter() - w0
+        if self.lockstep:
+            self._step_wall.append(self._step_s)
         self.k += 1
         self.ticks_stepped += 1
         self._last_progress = time.monotonic()
@@ -354,7 +358,7 @@ class SimNode(Node):
             self._imu_out.append(time.monotonic() - self._tick_due)
             w0 = time.perf_counter()
             self.sim.finish_step(out)     # mocap, rotor speeds, ground truth, crash detection
-            self._step_wall[-1] += time.perf_counter() - w0
+            self._step_wall.append(self._step_s + time.perf_counter() - w0)
             self._publish_others(out)
 
     def _publish_others(self, out) -> None:
@@ -436,9 +440,9 @@ class SimNode(Node):
         cpu = ((self._cpu_end or time.process_time()) - self._cpu_start) if self._cpu_start is not None else 0.0
         t = self.k * self.dt
         # while running, the recent samples only: this runs in the executor thread and holds
-        # the GIL the clock thread needs (100 000 samples into numpy: ~5 ms)
-        n = 2000 if self.state == STATE_RUNNING else 100000
-        steps = np.asarray(self._step_wall[-min(n, 20000):]) * 1e6
+        # the GIL the clock thread needs (tdcqp_core.samples)
+        n = RECENT_TICKS if self.state == STATE_RUNNING else None
+        steps = self._step_wall.values(n) * 1e6
         return {
             "state": self.state, "sim_time": t, "wall_time": wall,
             "realtime_factor": t / wall if wall > 0 else 0.0,
@@ -452,8 +456,8 @@ class SimNode(Node):
             "faults_injected": dict(self.faults_injected),
             "step_us_p50": float(np.percentile(steps, 50)) if steps.size else 0.0,
             "sched_fifo": self.sched_fifo, "cpu_affinity": self.cpu_affinity, "cpu_s": cpu,
-            **({} if self.lockstep else {**latency_summary(self._latency[-n:]),
-                                         **wake_summary(self._wake_late[-n:], self._imu_out[-n:]),
+            **({} if self.lockstep else {**latency_summary(self._latency.values(n)),
+                                         **wake_summary(self._wake_late.values(n), self._imu_out.values(n)),
                                          "timer_slack_ns": self.timer_slack_ns}),
             "published": dict(self.published),
         }

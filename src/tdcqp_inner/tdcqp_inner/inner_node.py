@@ -35,7 +35,8 @@ from sensor_msgs.msg import Imu
 
 from tdcqp_core import units
 from tdcqp_core.ros import cdr, diagnostics, rosio
-from tdcqp_core.metrics import command_bounds, input_bounds_sq, percentiles
+from tdcqp_core.metrics import command_bounds, input_bounds_sq
+from tdcqp_core.samples import RECENT_TICKS, Samples
 from tdcqp_core.rtclock import set_cpu_affinity, set_sched_fifo, set_sched_fifo_threads
 from tdcqp_core.lockstep import FusionDelay, InnerGate, horizon_lead
 from tdcqp_core.time_windows import in_windows
@@ -76,7 +77,7 @@ class InnerNode(Node):
         self._cmd_lo, self._cmd_hi = command_bounds(self.vehicle)        # rad/s, the published command's
         self.tick_metrics = {"window_ticks": 0, "saturated_ticks": 0, "input_bound_violations": 0,
                              "command_bound_violations": 0}
-        self._ages, self._qp_compute = [], []   # horizon age [s] (when used), QP compute time [s], per tick
+        self._ages, self._qp_compute = Samples(), Samples()   # horizon age [s] (when used), QP compute time [s], per tick
 
         self.pub_cmd = self.create_publisher(RotorSpeeds, "rotor_speed_cmd", reliable_qos(WRITER_DEPTH))
         self.pub_odom = self.create_publisher(Odometry, "odometry", reliable_qos(WRITER_DEPTH))
@@ -109,7 +110,7 @@ class InnerNode(Node):
         self._odom_encoder = cdr.OdometryEncoder(self.p["frame_id.world"], self.p["frame_id.body"])
         self._odom_msg = None           # the odometry last published, serialized
         self._status_encoder = cdr.InnerStatusEncoder(self.p["frame_id.body"])
-        self._compute = []
+        self._compute = Samples()       # s, the tick's estimator + law (w1 - w0)
         self.ticks = 0
         self.published = {"rotor_speed_cmd": 0, "odometry": 0, "inner/status": 0}
         self.qp_failures = 0
@@ -119,7 +120,8 @@ class InnerNode(Node):
             self.get_logger().warning(f"fault injection armed: cmd_nan {list(self.fault_cmd_nan)}, "
                                       f"qp_fail {list(self.fault_qp_fail)}")
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(1.0, self.publish_diagnostics, clock=steady)
+        # while flying, percentiles of the recent ticks only; the last report (at the end) has the whole run's
+        self.create_timer(1.0, lambda: self.publish_diagnostics(recent=RECENT_TICKS), clock=steady)
         if self.gate.enabled:
             self.create_timer(0.05, self._gate_watchdog, clock=steady)
         self.get_logger().info(f"inner_node ready: mode {self.params.inner_mode}")
@@ -328,8 +330,11 @@ class InnerNode(Node):
         self._horizon_guard.max_lead, self._horizon_guard.max_age = node_p["horizon_max_lead"], node_p["horizon_max_age"]
         self._mocap_guard.max_lead = node_p["mocap_max_lead"]
 
-    def summary(self) -> dict:
-        c = np.asarray(self._compute[-20000:]) * 1e6
+    def summary(self, recent: int | None = None) -> dict:
+        """The node's counters and the run's per-tick metrics; percentiles over the kept samples
+        (tdcqp_core.samples: the whole flight up to 65 s), or the last `recent` ticks' (the 1 Hz
+        /diagnostics while flying: this runs in the ticks' thread)."""
+        c = self._compute.values(recent) * 1e6
         return {"mode": self.params.inner_mode, "ticks": self.ticks, "qp_failures": self.qp_failures,
                 "published": dict(self.published),
                 "hover_ticks": self.hover_ticks, "cpu_affinity": self.cpu_affinity, "sched_fifo": self.sched_fifo, "rejected": dict(self.rejects.counts),
@@ -340,14 +345,14 @@ class InnerNode(Node):
                 "metrics": {**self.tick_metrics, "hover_ticks": self.hover_ticks, "status_every": self.status_every,
                             "window_start": self.p["metrics.window"][0][0] if self.p["metrics.window"] else None,
                             "window_end": self.p["metrics.window"][-1][1] if self.p["metrics.window"] else None,
-                            **{f"horizon_age_ms_{k}": v for k, v in percentiles(self._ages, 1e3).items()},
-                            **{f"inner_compute_us_{k}": v for k, v in percentiles(self._qp_compute, 1e6).items()}},
+                            **{f"horizon_age_ms_{k}": v for k, v in self._ages.percentiles(1e3, recent).items()},
+                            **{f"inner_compute_us_{k}": v for k, v in self._qp_compute.percentiles(1e6, recent).items()}},
                 "tick_us_p50": float(np.percentile(c, 50)) if c.size else 0.0,
                 "tick_us_p99": float(np.percentile(c, 99)) if c.size else 0.0}
 
-    def publish_diagnostics(self) -> None:
+    def publish_diagnostics(self, recent: int | None = None) -> None:
         self.graph.check()
-        s = self.summary()
+        s = self.summary(recent)
         c = self.loop.counters
         level = 1 if (self.rejects.total or self.qp_failures or c["qp_fallbacks"] or c["mocap_dropouts"]
                       or c["late_horizon_ticks"] or self.loop.mocap_lost) else 0
