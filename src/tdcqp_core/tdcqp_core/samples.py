@@ -1,7 +1,8 @@
 """A node's per-tick samples (compute times, latencies, horizon ages) in bounded memory.
 
 A flight node appends a few numbers on every 1 kHz tick; kept in Python lists they grow by
-~50 MB an hour, and their percentiles, taken for /diagnostics once a second in the thread
+~115 MB an hour each (a float object and a list slot per tick: 3.6e6 x 32 bytes, computed), and
+their percentiles, taken for /diagnostics once a second in the thread
 that runs the ticks, cost more the longer the flight (20 000 samples: ~1.5 ms per list, a late
 tick in realtime).  `Samples` keeps the last `capacity` of them in a numpy ring (65 s at 1 kHz
 by default: every scenario's whole flight) and gives percentiles over those or the most
