@@ -60,6 +60,7 @@ SCHED_FIFO_PRIORITY = 40
 def _quiet(*args, **kwargs) -> None:
     """The runs' log: the bench prints its own lines."""
 
+
 #: (json path, field, op, limit, label): the targets of issue 8 (2-core machine)
 TARGETS = {
     "nmpc_p50": 1.0, "nmpc_p99": 2.0,            # ms, RTI, N = 20

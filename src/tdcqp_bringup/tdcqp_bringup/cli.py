@@ -77,8 +77,6 @@ def cmd_run(a) -> int:
         cfg = RunConfig(a.scenario, inner=a.inner, seed=a.seed, clock=a.clock, duration=a.duration,
                         sched_fifo=a.sched_fifo, pin=a.pin,
                         namespace=a.namespace or "", faults=tuple(a.fault or ()))
-        if a.in_process and (a.vehicle_process or a.pin):
-            raise ValueError("--vehicle-process and --pin place separate processes: not with --in-process")
         if a.hosts == "two" and twohosts.PLAN_ENV not in os.environ:
             if a.in_process:
                 raise ValueError("--hosts two runs the NMPC on another host: separate processes (no --in-process)")

@@ -502,16 +502,17 @@ def metrics_from_data(cfg: RunConfig, m, wall_start: float | None, bag: Path | N
     err = tracking_errors(m.truth_t, m.truth_p, m.truth_q, traj) if m.truth_t else {
         "rms_position_m": None, "rms_attitude_deg": None}
     vehicle = load_vehicle(cfg.node_parameters("inner_node").get("vehicle_file") or None)
-    cmds = np.asarray(m.cmd_speeds) if m.cmd_speeds else np.zeros((0, vehicle.n_rotors))
-    w_lo, w_hi = command_bounds(vehicle)
-    cmd_violations = int(np.sum(np.any((cmds < w_lo) | (cmds > w_hi), axis=1)))
-    # the law's own input u = u0 + du against [u_min, u_max] (metrics.input_bounds_sq)
     if inner_report is None and hasattr(m, "node_reports"):
         inner_report = m.node_reports().get(diagnostics.INNER)
     inner = inner_tick_metrics(inner_report)
-    if "rotor_speed_cmd" not in m.counts:   # the command never left the vehicle process: the loop's own count
+    if "rotor_speed_cmd" in m.counts:       # the commands on the wire
+        cmds = np.asarray(m.cmd_speeds) if m.cmd_speeds else np.zeros((0, vehicle.n_rotors))
+        w_lo, w_hi = command_bounds(vehicle)
+        cmd_violations = int(np.sum(np.any((cmds < w_lo) | (cmds > w_hi), axis=1)))
+    else:                                   # they never left the vehicle process: the loop's own count
         cmd_violations = None if inner is None or inner.get("command_bound_violations") is None else \
             int(inner["command_bound_violations"])
+    # the law's own input u = u0 + du against [u_min, u_max] (metrics.input_bounds_sq)
     if inner is not None and inner.get("status_every", 1.0) <= 1.0 and m.status_t:
         inner = None        # inner/status at every tick: the stream itself (as recorded)
     if inner is None:

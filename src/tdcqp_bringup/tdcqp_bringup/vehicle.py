@@ -19,14 +19,10 @@ import sys
 
 from tdcqp_core.ros.node_util import run_nodes
 
-#: the nodes this process runs, in the order they are built (the inner loop listens to imu
-#: before the simulator can start)
-NODES = ("inner_node", "sim_node")
-
-
 def main(args=None) -> int:
     from hexa_sim.sim_node import SimNode
     from tdcqp_inner.inner_node import InnerNode
+    # built in this order: the inner loop listens to imu before the simulator can start
     return run_nodes((InnerNode, SimNode), "vehicle", args)
 
 
