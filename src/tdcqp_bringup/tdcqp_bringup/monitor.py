@@ -13,7 +13,8 @@ Cost (issue 12): the monitor does the least per message.
   and reference have their consumer as their only reader (one delivery less per message
   for their publisher; their counts are the nodes' own, `published` in metrics.json).  With
   the vehicle process (README "Processes") not rotor_speed_cmd either (VEHICLE_METRIC_TOPICS):
-  the command then never leaves that process (measured: its CPU -13 %, S1 lockstep), and its
+  the command then never leaves that process (measured: its CPU -13 %, S1 lockstep, one pair
+  under load), and its
   bound check is the inner loop's own count (runner.metrics_from_data).
 - Its subscriptions sit on a node no executor spins: poll() takes what has queued, in one
   batch per call (the launcher calls it every few ms), instead of one executor wake-up and
