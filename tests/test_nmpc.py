@@ -361,7 +361,9 @@ def test_a_rejoin_starts_only_after_a_gap_in_the_solves(params):
 
 def test_after_a_gap_a_vehicle_closing_in_starts_no_rejoin(params):
     """After a gap, 0.1 m behind the chirp but 1.2 m/s faster along it (closing in: the NMPC's to
-    correct) no rejoin starts; as far behind and 1.2 m/s slower (falling back) one does."""
+    correct) no rejoin starts; as far behind and 1.2 m/s slower (falling back) one does (the
+    distance and speed criteria: rejoin.tilt off)."""
+    params = params.replace(rejoin_tilt=0.0)
     traj = chirp_trajectory(**S1_CHIRP)
     def state(t, behind, faster):
         d = traj.sample(t)
@@ -376,11 +378,61 @@ def test_after_a_gap_a_vehicle_closing_in_starts_no_rejoin(params):
         assert nmpc.rejoins == rejoins, faster
 
 
+def _back_after_following_the_last_horizon(params, behind, slower, t_back=9.41, gap=0.5):
+    """NMPC + nominal plant on S1's chirp until t_back - gap; then the vehicle follows the last
+    horizon through the gap (as the inner loop does) and is back at t_back `behind` and `slower`
+    along the reference's acceleration, at the chirp's sharpest turn (|a_d| 5.6 m/s^2 at 9.41 s).
+    Returns (nmpc, the state at t_back, the horizon solved there)."""
+    nmpc = Nmpc(VEHICLE, params)
+    traj = chirp_trajectory(**S1_CHIRP)
+    _, _, hs = closed_loop(nmpc, traj, t_back - gap, x0=np.r_[traj.sample(0.0).p, 1.0, np.zeros(9)])
+    last = hs[-1]
+    x = last.states[int(round((t_back - last.t0) / last.dt))].copy()
+    a = traj.sample(t_back).a
+    u = a / np.linalg.norm(a)
+    x[0:3] -= behind * u
+    x[7:10] -= slower * u
+    return nmpc, x, nmpc.solve(t_back, x)
+
+
+def test_after_a_gap_a_steep_plan_starts_a_rejoin_that_follows_the_mission(params):
+    """S4 after a 0.5 s outage (README "Two machines"): 8 cm behind and 0.26 m/s slower at the
+    chirp's turn, the NMPC plans > 30 deg of tilt to catch up (38 deg; the vehicle tilted 22);
+    with rejoin.tilt 30 a rejoin starts that follows the mission and the plan stays below it.
+    The rejoin's reference starts at the state, its V and A are P's derivatives, it adds at most
+    rejoin.accel to a_d, stays within |e_0| + 4 |e_0'|^2 / (3 accel) of p_d (the offset's rate
+    brought to rest at accel / 2) and is p_d from t_s + T on.  On track, no rejoin starts."""
+    t_b = 9.41
+    _, _, steep = _back_after_following_the_last_horizon(params.replace(rejoin_tilt=0.0), 0.08, 0.26, t_b)
+    assert _tilt_deg(steep.states[1:]) > 35.0
+    nmpc, x, h = _back_after_following_the_last_horizon(params, 0.08, 0.26, t_b)
+    assert nmpc.rejoins == 1 and nmpc.rejoin.follows and "rejoin.tilt" in nmpc.rejoin.why
+    assert _tilt_deg(h.states[1:]) < 30.0
+    r, traj, lim = nmpc.rejoin, nmpc.trajectory, nmpc.rejoin_limits
+    ts = t_b + np.linspace(0.0, r.T + 1.0, 2001)
+    P, V, A = r.sample_array(ts)
+    assert np.allclose(P[0], x[0:3]) and np.allclose(V[0], x[7:10])
+    dt = 1e-4
+    Pp, Vp, _ = r.sample_array(ts + dt)
+    Pm, Vm, _ = r.sample_array(ts - dt)
+    assert np.abs((Pp - Pm)[1:] / (2 * dt) - V[1:]).max() < 1e-5
+    assert np.abs((Vp - Vm)[1:] / (2 * dt) - A[1:]).max() < 1e-3
+    Pd, Vd, Ad = traj.sample_array(ts)
+    assert np.linalg.norm(A - Ad, axis=1).max() <= lim.accel * 1.001          # T chosen on 200 samples
+    e0, de0 = np.linalg.norm(P[0] - Pd[0]), np.linalg.norm(V[0] - Vd[0])
+    assert np.linalg.norm(P - Pd, axis=1).max() <= e0 + 4.0 * de0 ** 2 / (3.0 * lim.accel) + 1e-9
+    after = ts >= t_b + r.T
+    assert np.abs(P[after] - Pd[after]).max() < 1e-12 and np.abs(V[after] - Vd[after]).max() < 1e-12
+    on_track, _, h = _back_after_following_the_last_horizon(params, 0.0, 0.0, t_b)
+    assert on_track.rejoins == 0 and _tilt_deg(h.states[1:]) < 30.0
+
+
 def test_rejoin_parameters_are_in_nmpc_yaml_and_checked():
     p = default_nmpc_params()
     assert (p.rejoin_gap, p.rejoin_window, p.rejoin_distance, p.rejoin_speed, p.rejoin_accel, p.rejoin_time_min,
-            p.rejoin_time_max) == (0.1, 3.0, 0.5, 1.0, 1.5, 2.0, 10.0)
-    for key, value in (("rejoin.accel", 0.0), ("rejoin.distance", -1.0), ("rejoin.time_min", 0.0)):
+            p.rejoin_time_max, p.rejoin_tilt) == (0.1, 3.0, 0.5, 1.0, 1.5, 2.0, 10.0, 30.0)
+    for key, value in (("rejoin.accel", 0.0), ("rejoin.distance", -1.0), ("rejoin.time_min", 0.0),
+                       ("rejoin.tilt", 91.0)):
         with pytest.raises(ValueError, match=key.replace(".", r"\.")):
             nmpc_params_from_dict({key: value})
 

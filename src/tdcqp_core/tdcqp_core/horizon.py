@@ -14,6 +14,14 @@ STATUS_FAILED = 2
 STATUS_INVALID_INPUT = 3
 
 
+def max_tilt(states: np.ndarray) -> float:
+    """The largest tilt of the attitudes in rows of `states` ([p, q(wxyz), ...]), rad:
+    cos(tilt) = 1 - 2 (q_x^2 + q_y^2) for a unit q (the angle between body z and world z)."""
+    X = np.asarray(states, float)
+    qxy = X[:, 4] ** 2 + X[:, 5] ** 2
+    return float(np.arccos(np.clip(1.0 - 2.0 * np.max(qxy / np.sum(X[:, 3:7] ** 2, axis=1)), -1.0, 1.0)))
+
+
 @dataclasses.dataclass
 class Horizon:
     """Optimal states and inputs of one NMPC solve (3).

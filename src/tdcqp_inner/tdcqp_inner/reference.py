@@ -20,7 +20,7 @@ import math
 import numpy as np
 
 from tdcqp_core import quaternion as quat
-from tdcqp_core.horizon import Horizon
+from tdcqp_core.horizon import Horizon, max_tilt
 from tdcqp_core.vehicle import Vehicle
 
 
@@ -83,10 +83,9 @@ class HorizonInterpolator:
 
     @functools.cached_property
     def max_tilt(self) -> float:
-        """The largest tilt of the planned attitudes, rad: cos(tilt) = 1 - 2 (q_x^2 + q_y^2).
-        Computed when first asked (the failsafe's hand-back and gap checks), not per horizon."""
-        qxy = self._X[:, 4] ** 2 + self._X[:, 5] ** 2
-        return float(np.arccos(np.clip(1.0 - 2.0 * np.max(qxy / np.sum(self._X[:, 3:7] ** 2, axis=1)), -1.0, 1.0)))
+        """The largest tilt of the planned attitudes, rad (tdcqp_core.horizon.max_tilt). Computed
+        when first asked (the failsafe's hand-back and gap checks), not per horizon."""
+        return max_tilt(self._X)
 
     def _set_segment(self, k: int) -> None:
         """Constants of the segment between nodes k and k+1 (once per segment, not per tick)."""

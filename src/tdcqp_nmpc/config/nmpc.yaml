@@ -30,11 +30,12 @@ nmpc_node:
     # --- rejoin: back after a gap, far from the reference (the inner loop's failsafe), a reference back onto it
     rejoin.gap: 0.1                                # s; only after no solve for longer than this (or during a rejoin)
     rejoin.window: 3.0                             # s; ... and within this time of the first solve after it
-    rejoin.distance: 0.5                           # m; the estimate further than this from the reference starts one (0: off)
+    rejoin.distance: 0.5                           # m; the estimate further than this from the reference starts one (0: no rejoin at all)
     rejoin.speed: 1.0                              # m/s; so does its velocity further than this from the reference's
     rejoin.accel: 1.5                              # m/s^2, bound of the acceleration it adds to the trajectory's
     rejoin.time_min: 2.0                           # s, shortest rejoin
     rejoin.time_max: 10.0                          # s, longest
+    rejoin.tilt: 30.0                              # deg; so does a plan tilting more than this (inner loop's failsafe_handback_tilt)
     # --- generated code -------------------------------------------------------
     codegen.enabled: true                          # compile the QP-data function to C (else casadi's VM)
     codegen.cache_dir: ""                          # "" = $TDCQP_CACHE_DIR or ~/.cache/tdcqp/nmpc

@@ -161,9 +161,8 @@ class NmpcNode(Node):
         h = self.nmpc.solve(t, x)
         if self.nmpc.rejoins != rejoins:
             r = self.nmpc.rejoin
-            self.get_logger().warning(f"rejoin: the estimate is {r.offset:.2f} m and {r.speed_offset:.2f} m/s from the reference "
-                                      f"at t = {t:.3f} s: "
-                                      f"a reference back onto it in {r.T:.2f} s (adds <= {r.max_added_accel:.2f} m/s^2)")
+            self.get_logger().warning(f"rejoin at t = {t:.3f} s: {r.why}: a reference back onto the trajectory "
+                                      f"in {r.T:.2f} s (adds <= {r.max_added_accel:.2f} m/s^2)")
         self._last_solved_tick = tick
         self.solves += 1
         self.solve_times.append(h.solve_time)

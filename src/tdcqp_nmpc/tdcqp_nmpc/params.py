@@ -63,6 +63,7 @@ class NmpcParams:
     rejoin_accel: float
     rejoin_time_min: float
     rejoin_time_max: float
+    rejoin_tilt: float
     codegen: bool
     cache_dir: str
     compiler: str
@@ -125,7 +126,7 @@ SPEC = Spec([
     Field("rejoin.gap", "float", "a rejoin may start only after no solve for longer than this", "s", 0.0, 1e3),
     Field("rejoin.window", "float", "... and within this time of the first solve after such a gap", "s", 0.0, 1e3),
     Field("rejoin.distance", "float", "after such a gap, an estimate further than this from the reference starts a "
-          "rejoin (rejoin.py: a reference from the state back onto the trajectory); 0 = off", "m", 0.0, 1e3),
+          "rejoin (rejoin.py: a reference from the state back onto the trajectory); 0 = no rejoin at all", "m", 0.0, 1e3),
     Field("rejoin.speed", "float", "so does an estimated velocity further than this from the reference's", "m/s",
           0.0, 1e3, lo_open=True),
     Field("rejoin.accel", "float", "bound of the acceleration a rejoin adds to the trajectory's", "m/s^2", 0.0, 100.0,
@@ -133,6 +134,8 @@ SPEC = Spec([
     Field("rejoin.time_min", "float", "shortest rejoin", "s", 0.0, 100.0, lo_open=True),
     Field("rejoin.time_max", "float", "longest rejoin (beyond it the bound rejoin.accel is given up)", "s", 0.0,
           1000.0, lo_open=True),
+    Field("rejoin.tilt", "float", "after such a gap, a plan tilting more than this starts a rejoin too; 0 = off",
+          "deg", 0.0, 90.0),
     Field("codegen.enabled", "bool", "compile the QP-data function to C (else casadi's VM)"),
     Field("codegen.cache_dir", "str", "'' = $TDCQP_CACHE_DIR or ~/.cache/tdcqp/nmpc"),
     Field("codegen.compiler", "str", "C compiler command"),
@@ -173,7 +176,7 @@ _FIELDS = {
     "solver.max_failures": "max_failures", "rejoin.gap": "rejoin_gap", "rejoin.window": "rejoin_window",
     "rejoin.distance": "rejoin_distance",
     "rejoin.speed": "rejoin_speed", "rejoin.accel": "rejoin_accel", "rejoin.time_min": "rejoin_time_min",
-    "rejoin.time_max": "rejoin_time_max",
+    "rejoin.time_max": "rejoin_time_max", "rejoin.tilt": "rejoin_tilt",
     "codegen.enabled": "codegen", "codegen.cache_dir": "cache_dir",
     "codegen.compiler": "compiler", "codegen.flags": "compiler_flags", "vehicle_file": "vehicle_file",
 }

@@ -35,6 +35,20 @@ rejoin adds.  T is the shortest time in [t_min, t_max] for which the bracket sta
 roughly that of the mission plus that of `accel` (1.5 m/s^2: with 2.5 a rejoin's plan reached
 31 deg just after a hand-back, the hand-back was revoked and that braking lost the vehicle).
 
+A rejoin also starts, within `window` of a gap, when the NMPC's plan tilts more than `tilt`
+(solver.Nmpc._check_plan_tilt): a vehicle that followed the last horizon through a short gap may
+be close in position and speed and still get a steep catch-up at a sharp turn of the mission.
+That vehicle is not braked: h then follows the mission, offset by the initial error e_0 =
+p_0 - p_d(t_s) whose rate e_0' = v_0 - v_d(t_s) is brought to rest at accel / 2 (half of the
+bound; the other half is left to beta's terms),
+
+    h(t) = p_d(t) + e_0 + e_0' (tau - tau^2 / T_e + tau^3 / (3 T_e^2)),  T_e = min(T, 4 |e_0'| / accel),
+
+and the bracket's first term is (1 - beta)(h'' - a_d): the added acceleration is counted
+against a_d itself.  So r = p_d + (1 - beta)(h - p_d): the reference starts at the vehicle and
+slides onto the mission without leaving it (from rest behind a moving mission the first shape
+stays: there h - p_d would grow by the mission's own motion).
+
 A rejoin is re-planned from the state whenever the estimate is again more than `distance`
 from r(t), or `speed` from r'(t) (the vehicle was held longer, or lost the NMPC again).
 Without a gap none starts: an error that grows while the NMPC runs (an inner law losing the
@@ -57,6 +71,7 @@ class RejoinLimits:
     accel: float      # m/s^2: bound of the acceleration the rejoin adds
     t_min: float      # s: shortest rejoin
     t_max: float      # s: longest rejoin (the bound `accel` is given up beyond it)
+    tilt: float = 0.0  # rad: after a gap, a plan tilting more than this starts one too (0 = off; solver.py)
 
 
 class Rejoin:
@@ -64,7 +79,8 @@ class Rejoin:
 
     `sample_array(ts)` -> (P, V, A) like tdcqp_core.trajectories.Trajectory; `done(t)`."""
 
-    def __init__(self, base, t_s: float, p0, v0, limits: RejoinLimits, samples: int = 200):
+    def __init__(self, base, t_s: float, p0, v0, limits: RejoinLimits, samples: int = 200, why: str = "",
+                 follows: bool = False):
         self.base = base
         self.t_s = float(t_s)
         self.p0 = np.asarray(p0, float).reshape(3).copy()
@@ -72,7 +88,11 @@ class Rejoin:
         P, V, _ = base.sample_array(np.array([self.t_s]))
         self.offset = float(np.linalg.norm(self.p0 - P[0]))          # m, |p0 - p_d(t_s)|
         self.speed_offset = float(np.linalg.norm(self.v0 - V[0]))    # m/s, |v0 - v_d(t_s)|
+        self.why = why or f"the estimate is {self.offset:.2f} m and {self.speed_offset:.2f} m/s from the reference"
         self._t_stop = 2.0 * float(np.linalg.norm(self.v0)) / limits.accel
+        self._e0, self._de0 = self.p0 - P[0], self.v0 - V[0]
+        self._t_stop_offset = 4.0 * self.speed_offset / limits.accel     # at accel / 2: half left to beta
+        self.follows = follows
         lo, hi = limits.t_min, limits.t_max
         if self._added(lo, samples) > limits.accel:
             if self._added(hi, samples) > limits.accel:
@@ -88,33 +108,44 @@ class Rejoin:
     def done(self, t: float) -> bool:
         return t - self.t_s >= self.T
 
-    def _parts(self, ts, T):
-        """beta, beta', beta'' (K, 1) and h, h', h'' (K, 3) at ts for rejoin time T."""
+    def _parts(self, ts, T, P=None, V=None, A=None):
+        """beta, beta', beta'' (K, 1) and h, h', h'' (K, 3) at ts for rejoin time T (the mission's
+        P, V, A at ts for the shape that follows it)."""
         tau = np.clip(np.atleast_1d(np.asarray(ts, float)) - self.t_s, 0.0, T)[:, None]
         x = tau / T
         b = x ** 3 * (10.0 - 15.0 * x + 6.0 * x * x)
         bd = 30.0 * x * x * (1.0 - x) ** 2 / T
         bdd = 60.0 * x * (1.0 - x) * (1.0 - 2.0 * x) / (T * T)
-        v0, Th = self.v0, max(1e-6, min(T, self._t_stop))
-        th = np.minimum(tau, Th)
-        h = self.p0 + v0 * (th - th * th / Th + th ** 3 / (3.0 * Th * Th))
-        hd = v0 * (1.0 - th / Th) ** 2
-        hdd = v0 * (2.0 * th / (Th * Th) - 2.0 / Th) * (tau < Th)
-        return b, bd, bdd, h, hd, hdd
+        if self.follows:       # the mission offset by the initial error, its rate brought to rest
+            e, de, dde = _to_rest(tau, self._de0, max(1e-6, min(T, self._t_stop_offset)))
+            return b, bd, bdd, P + self._e0 + e, V + de, A + dde
+        h, hd, hdd = _to_rest(tau, self.v0, max(1e-6, min(T, self._t_stop)))
+        return b, bd, bdd, self.p0 + h, hd, hdd
 
     def _added(self, T: float, samples: int) -> float:
-        """max over [0, T] of |(1 - beta) h'' + 2 beta' (v_d - h') + beta'' (p_d - h)|."""
+        """max over [0, T] of the acceleration the rejoin adds: |(1 - beta) h'' + 2 beta' (v_d - h')
+        + beta'' (p_d - h)| (to beta a_d) from rest; with a_d in place of the first h'' (to a_d)
+        for the shape that follows the mission."""
         ts = self.t_s + np.linspace(0.0, T, samples)
-        P, V, _ = self.base.sample_array(ts)
-        b, bd, bdd, h, hd, hdd = self._parts(ts, T)
-        a = (1.0 - b) * hdd + 2.0 * bd * (V - hd) + bdd * (P - h)
+        P, V, A = self.base.sample_array(ts)
+        b, bd, bdd, h, hd, hdd = self._parts(ts, T, P, V, A)
+        a = (1.0 - b) * (hdd - A if self.follows else hdd) + 2.0 * bd * (V - hd) + bdd * (P - h)
         return float(np.max(np.linalg.norm(a, axis=1)))
 
     def sample_array(self, ts):
         P, V, A = self.base.sample_array(ts)
-        b, bd, bdd, h, hd, hdd = self._parts(ts, self.T)
+        b, bd, bdd, h, hd, hdd = self._parts(ts, self.T, P, V, A)
         d, dv = P - h, V - hd
         return h + b * d, hd + b * dv + bd * d, hdd + b * (A - hdd) + 2.0 * bd * dv + bdd * d
+
+
+def _to_rest(tau, v0, Th):
+    """Displacement, velocity and acceleration (K, 3) at tau (K, 1) of a motion from velocity v0
+    brought to rest in Th, decelerating at 2 |v0| / Th at first: v0 (t - t^2 / Th + t^3 / (3 Th^2)),
+    t = min(tau, Th)."""
+    th = np.minimum(tau, Th)
+    return (v0 * (th - th * th / Th + th ** 3 / (3.0 * Th * Th)), v0 * (1.0 - th / Th) ** 2,
+            v0 * (2.0 * th / (Th * Th) - 2.0 / Th) * (tau < Th))
 
 
 __all__ = ["Rejoin", "RejoinLimits"]

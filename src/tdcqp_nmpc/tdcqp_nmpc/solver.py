@@ -41,7 +41,7 @@ import casadi as ca
 import numpy as np
 
 from tdcqp_core.horizon import (STATUS_FAILED, STATUS_INVALID_INPUT, STATUS_MAX_ITERATIONS, STATUS_OK,
-                                Horizon)
+                                Horizon, max_tilt)
 from tdcqp_core.trajectories import DesiredState, hover_trajectory
 from tdcqp_core.vehicle import Vehicle
 from tdcqp_nmpc.ocp import NR, Ocp
@@ -317,7 +317,7 @@ class Nmpc:
         self.trajectory = None
         self.rejoin_limits = RejoinLimits(params.rejoin_gap, params.rejoin_window, params.rejoin_distance,
                                           params.rejoin_speed, params.rejoin_accel, params.rejoin_time_min,
-                                          params.rejoin_time_max)
+                                          params.rejoin_time_max, math.radians(params.rejoin_tilt))
         self.rejoin: Rejoin | None = None    # the reference back onto the trajectory, while one runs
         self._gap_end = -math.inf            # the first solve after the last gap in the solves
         self.rejoins = 0
@@ -387,12 +387,12 @@ class Nmpc:
         lim = self.rejoin_limits
         if (t - self._t > lim.gap) if self._t is not None else (t > lim.window):
             self._gap_end = t      # back after a gap in the solves, or started (again) in flight
-        self._check_rejoin(t, x0, t - self._gap_end <= lim.window)
-        Xd = self._reference(t)
-        if self.mode == "rti":
-            ok, status, msg, X, S, cost, it = self._rti(X, S, Xd, iterations)
-        else:
-            ok, status, msg, X, S, cost, it = self._converged(x0, X, S, Xd)
+        after_gap = t - self._gap_end <= lim.window
+        self._check_rejoin(t, x0, after_gap)
+        ok, status, msg, Xs, Ss, cost, it = self._iterate(x0, X, S, self._reference(t), iterations)
+        if ok and self._check_plan_tilt(t, x0, Xs, after_gap):
+            ok, status, msg, Xs, Ss, cost, it = self._iterate(x0, X, S, self._reference(t), iterations)
+        X, S = Xs, Ss
         if not ok:
             self._failures += 1
             Xs, Ss = (self._shifted(tau) if (self._X is not None and not first) else
@@ -447,6 +447,32 @@ class Nmpc:
                 or (float(np.linalg.norm(dv)) > lim.speed and float(dp @ dv) >= 0.0)):
             self.rejoin = Rejoin(self.trajectory, t, x0[0:3], x0[7:10], lim)
             self.rejoins += 1
+
+    def _check_plan_tilt(self, t: float, x0: np.ndarray, X: np.ndarray, after_gap: bool) -> bool:
+        """Within rejoin_window of a gap in the solves and outside a rejoin: a plan tilting more
+        than rejoin_tilt (nodes 1..N; 0 = off) starts a rejoin from the state that follows the
+        mission (rejoin.py), and the solve is done again on it (True).  The vehicle need not be far for the NMPC's catch-up to be
+        steep: in S4 after a 0.5 s stall or link outage at 15.9 s, the inner loop had followed
+        the last horizon to 8 cm and 0.26 m/s behind the chirp at its turn (a_d 5.6 m/s^2), and
+        the plan (converged or RTI alike) tilted 36-38 deg, then 46; the vehicle, 45 % of the
+        time at a rotor bound with its two unmodelled masses, rolled to 58 deg, and in one of 7
+        realtime flights over two hosts lost 128 deg of yaw and sank to 0.24 m."""
+        lim = self.rejoin_limits
+        if lim.tilt <= 0.0 or lim.distance <= 0.0 or not after_gap or self.rejoin is not None:
+            return False
+        tilt = max_tilt(X[1:])
+        if tilt <= lim.tilt:
+            return False
+        self.rejoin = Rejoin(self.trajectory, t, x0[0:3], x0[7:10], lim, follows=True, why=f"the plan tilts "
+                             f"{math.degrees(tilt):.0f} deg > rejoin.tilt {math.degrees(lim.tilt):.0f} deg")
+        self.rejoins += 1
+        return True
+
+    def _iterate(self, x0, X, S, Xd, iterations):
+        """One solve from the warm start (X, S) towards Xd: RTI steps or the converged NLP."""
+        if self.mode == "rti":
+            return self._rti(X, S, Xd, iterations)
+        return self._converged(x0, X, S, Xd)
 
     def _reference(self, t: float) -> np.ndarray:
         ts = t + self.dt * np.arange(self.N + 1)
