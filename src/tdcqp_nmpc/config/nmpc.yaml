@@ -35,7 +35,7 @@ nmpc_node:
     rejoin.accel: 1.5                              # m/s^2, bound of the acceleration it adds to the trajectory's
     rejoin.time_min: 2.0                           # s, shortest rejoin
     rejoin.time_max: 10.0                          # s, longest
-    rejoin.tilt: 30.0                              # deg; so does a plan tilting more than this (inner loop's failsafe_handback_tilt)
+    rejoin.tilt: 30.0                              # deg; after a gap <= the horizon, so does a plan tilting more (inner's failsafe_handback_tilt)
     # --- generated code -------------------------------------------------------
     codegen.enabled: true                          # compile the QP-data function to C (else casadi's VM)
     codegen.cache_dir: ""                          # "" = $TDCQP_CACHE_DIR or ~/.cache/tdcqp/nmpc

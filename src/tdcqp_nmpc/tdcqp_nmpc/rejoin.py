@@ -35,9 +35,10 @@ rejoin adds.  T is the shortest time in [t_min, t_max] for which the bracket sta
 roughly that of the mission plus that of `accel` (1.5 m/s^2: with 2.5 a rejoin's plan reached
 31 deg just after a hand-back, the hand-back was revoked and that braking lost the vehicle).
 
-A rejoin also starts, within `window` of a gap, when the NMPC's plan tilts more than `tilt`
-(solver.Nmpc._check_plan_tilt): a vehicle that followed the last horizon through a short gap may
-be close in position and speed and still get a steep catch-up at a sharp turn of the mission.
+A rejoin also starts, within `window` of a gap no longer than the horizon, when the NMPC's plan
+tilts more than `tilt` (solver.Nmpc._check_plan_tilt): a vehicle that followed the last horizon
+through a short gap may be close in position and speed and still get a steep catch-up at a
+sharp turn of the mission.
 That vehicle is not braked: h then follows the mission, offset by the initial error e_0 =
 p_0 - p_d(t_s) whose rate e_0' = v_0 - v_d(t_s) is brought to rest at accel / 2 (half of the
 bound; the other half is left to beta's terms),

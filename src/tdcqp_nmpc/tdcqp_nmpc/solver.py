@@ -320,6 +320,7 @@ class Nmpc:
                                           params.rejoin_time_max, math.radians(params.rejoin_tilt))
         self.rejoin: Rejoin | None = None    # the reference back onto the trajectory, while one runs
         self._gap_end = -math.inf            # the first solve after the last gap in the solves
+        self._gap = math.inf                 # s, the length of that gap
         self.rejoins = 0
         self.reset()
         self.construction_time = time.perf_counter() - t_start
@@ -387,6 +388,7 @@ class Nmpc:
         lim = self.rejoin_limits
         if (t - self._t > lim.gap) if self._t is not None else (t > lim.window):
             self._gap_end = t      # back after a gap in the solves, or started (again) in flight
+            self._gap = t - self._t if self._t is not None else math.inf
         after_gap = t - self._gap_end <= lim.window
         self._check_rejoin(t, x0, after_gap)
         ok, status, msg, Xs, Ss, cost, it = self._iterate(x0, X, S, self._reference(t), iterations)
@@ -449,16 +451,19 @@ class Nmpc:
             self.rejoins += 1
 
     def _check_plan_tilt(self, t: float, x0: np.ndarray, X: np.ndarray, after_gap: bool) -> bool:
-        """Within rejoin_window of a gap in the solves and outside a rejoin: a plan tilting more
-        than rejoin_tilt (nodes 1..N; 0 = off) starts a rejoin from the state that follows the
-        mission (rejoin.py), and the solve is done again on it (True).  The vehicle need not be far for the NMPC's catch-up to be
+        """Within rejoin_window of a gap in the solves no longer than the horizon (N dt: the inner
+        loop may have followed the last horizon through it rather than braked) and outside a
+        rejoin: a plan tilting more than rejoin_tilt (nodes 1..N; 0 = off) starts a rejoin from the
+        state that follows the mission (rejoin.py), and the solve is done again on it (True).
+        After a longer gap the failsafe has braked: the distance and speed criteria decide.  The vehicle need not be far for the NMPC's catch-up to be
         steep: in S4 after a 0.5 s stall or link outage at 15.9 s, the inner loop had followed
         the last horizon to 8 cm and 0.26 m/s behind the chirp at its turn (a_d 5.6 m/s^2), and
         the plan (converged or RTI alike) tilted 36-38 deg, then 46; the vehicle, 45 % of the
         time at a rotor bound with its two unmodelled masses, rolled to 58 deg, and in one of 7
         realtime flights over two hosts lost 128 deg of yaw and sank to 0.24 m."""
         lim = self.rejoin_limits
-        if lim.tilt <= 0.0 or lim.distance <= 0.0 or not after_gap or self.rejoin is not None:
+        if (lim.tilt <= 0.0 or lim.distance <= 0.0 or not after_gap or self.rejoin is not None
+                or self._gap > self.N * self.dt):
             return False
         tilt = max_tilt(X[1:])
         if tilt <= lim.tilt:
