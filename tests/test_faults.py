@@ -329,6 +329,24 @@ def test_s1_stall_inside_the_horizon_follows_it_and_one_beyond_holds_hover(s1):
     assert long_["max_position_error_m"] < 0.05
 
 
+def test_s4_after_a_short_stall_at_the_turn_the_nmpc_rejoins_instead_of_a_steep_catch_up(tmp_path):
+    """S4 (two masses the controllers do not know, ~20 % of the ticks at a rotor bound), the NMPC
+    stalled for 0.5 s at 15.9 s: the inner loop follows the last horizon through the gap and is
+    back 8 cm behind the chirp at its turn, where the NMPC's catch-up plan tilts 36 deg.  With
+    rejoin.tilt (30 deg) the NMPC starts a rejoin that follows the mission instead, and the
+    vehicle tilts at most 40 deg after the gap (47 deg with rejoin.tilt 0, 31 without a stall;
+    README "Two machines": in realtime across two hosts that catch-up once lost the yaw)."""
+    from tdcqp_bringup.runner import run
+    from tdcqp_bringup.scenario import RunConfig
+    m = run(RunConfig("S4", inner="tdcqp", duration=17.5, faults=("nmpc_stall@15.9:0.5",)), tmp_path, in_process=True)
+    assert m["end_state"] == "finished" and m["faults"][0]["survived"], m
+    assert m["nmpc_rejoins"] == 1
+    d = np.load(tmp_path / "timeseries.npz")
+    q = d["truth_q"][d["truth_t"] >= 16.4]
+    tilt = np.degrees(np.arccos(np.clip(1.0 - 2.0 * (q[:, 1] ** 2 + q[:, 2] ** 2), -1.0, 1.0)))
+    assert tilt.max() < 40.0, tilt.max()
+
+
 def test_s1_malformed_messages_are_rejected_at_the_boundary(s1):
     m, faults = s1
     nan, size = faults["horizon_nan@10:0.05"]["triggered"], faults["horizon_bad_size@10.5:0.03"]["triggered"]

@@ -468,6 +468,9 @@ def make_metrics(cfg: RunConfig, result: dict, bag: Path | None) -> dict:
                  diagnostics.NMPC: result.get("node_summaries", {}).get("nmpc_node")}
     m["cpu_affinity"] = {node: (summaries[key] or reports.get(key) or {}).get("cpu_affinity")
                          for key, node in diagnostics.NODE_OF.items()}
+    # rejoins the NMPC started (README "The NMPC lost at speed"): its own summary, else its last /diagnostics
+    m["nmpc_rejoins"] = diagnostics.count(diagnostics.report(summaries[diagnostics.NMPC]) or reports.get(diagnostics.NMPC),
+                                          "rejoins")
     if cfg.faults:
         # the nodes' own summaries (in-process), else what they last said on /diagnostics
         reports = {k: diagnostics.report(v) for k, v in summaries.items() if v} or data.node_reports()
