@@ -455,12 +455,14 @@ class Nmpc:
         loop may have followed the last horizon through it rather than braked) and outside a
         rejoin: a plan tilting more than rejoin_tilt (nodes 1..N; 0 = off) starts a rejoin from the
         state that follows the mission (rejoin.py), and the solve is done again on it (True).
-        After a longer gap the failsafe has braked: the distance and speed criteria decide.  The vehicle need not be far for the NMPC's catch-up to be
-        steep: in S4 after a 0.5 s stall or link outage at 15.9 s, the inner loop had followed
-        the last horizon to 8 cm and 0.26 m/s behind the chirp at its turn (a_d 5.6 m/s^2), and
-        the plan (converged or RTI alike) tilted 36-38 deg, then 46; the vehicle, 45 % of the
-        time at a rotor bound with its two unmodelled masses, rolled to 58 deg, and in one of 7
-        realtime flights over two hosts lost 128 deg of yaw and sank to 0.24 m."""
+        After a longer gap the failsafe has braked: the distance and speed criteria decide.
+
+        The vehicle need not be far for the NMPC's catch-up to be steep: in S4 after a 0.5 s
+        stall or link outage at 15.9 s, the inner loop had followed the last horizon to 8 cm and
+        0.26 m/s behind the chirp at its turn (a_d 5.6 m/s^2), and the plan (converged or RTI
+        alike) tilted 36-38 deg, then 46; the vehicle, with its two unmodelled masses and often at
+        a rotor bound, rolled to 42-58 deg in realtime, and in one of 7 flights over two hosts
+        lost 128 deg of yaw and sank to 0.24 m."""
         lim = self.rejoin_limits
         if (lim.tilt <= 0.0 or lim.distance <= 0.0 or not after_gap or self.rejoin is not None
                 or self._gap > self.N * self.dt):
