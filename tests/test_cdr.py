@@ -268,3 +268,87 @@ def test_inner_status_encoder_one_layout_per_mode_and_length():
         raw = enc.encode(8, 9, mode, m.nu, m.acceleration, m.u0, m.du, m.command, m.at_limit, 1, 2, 3e-5, -1.0, True,
                          message)
         assert same_as_rclpy(raw, m)
+
+
+@pytest.mark.parametrize("frame", FRAMES)
+@pytest.mark.parametrize("n", [0, 1, 6])
+def test_rotor_speeds_decode_fixed_layout_rejects_malformed(frame, n):
+    """decode_rotor_speeds reads at offsets computed from the frame_id's and the sequence's
+    lengths: what CdrReader's walk reads, and every truncation is a ValueError, never a misread."""
+    raw = cdr.RotorSpeedsEncoder(frame, n).encode(7, 999, [100.0 + i for i in range(n)])
+    r = cdr.CdrReader(raw)
+    assert cdr.decode_rotor_speeds(raw) == (*r.header()[:2], r.f64_sequence())
+    for cut in range(r.pos):                 # (an empty sequence needs none of the encoder's padding after it)
+        with pytest.raises(ValueError):
+            cdr.decode_rotor_speeds(raw[:cut])
+    bad = bytearray(raw)
+    struct.pack_into("<I", bad, 4 + 12 + len(frame) + 1 + (-(13 + len(frame)) % 4), 10**9)   # absurd length
+    with pytest.raises(ValueError):
+        cdr.decode_rotor_speeds(bytes(bad))
+
+
+@pytest.mark.parametrize("frame", FRAMES)
+def test_header_stamp_checks_the_header(frame):
+    imu = Imu()
+    imu.header.stamp.sec, imu.header.stamp.nanosec, imu.header.frame_id = 3, 1_000_000, frame
+    raw = serialize_message(imu)
+    assert cdr.header_stamp(raw) == (3, 1_000_000)
+    for bad in [raw[:cut] for cut in range(4 + 12 + len(frame) + 1)] + [b"\x01\x00\x00\x00" + raw[4:]]:
+        with pytest.raises(ValueError):
+            cdr.header_stamp(bad)
+
+
+@pytest.mark.parametrize("frame,child", [("world", "base_link"), ("", "b"), ("odom_frame", ""), ("a", "abcdefg")])
+def test_odometry_decode(frame, child):
+    """Every field nmpc_node reads, as rclpy wrote it; a cut message is a ValueError."""
+    from nav_msgs.msg import Odometry
+    m = Odometry()
+    m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id, m.child_frame_id = 7, 250_000_000, frame, child
+    m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z = 1.5, -2.0, 0.25
+    o = m.pose.pose.orientation
+    o.x, o.y, o.z, o.w = 0.1, -0.2, 0.3, 0.927
+    m.pose.covariance[3] = m.twist.covariance[35] = 5.0             # not read, skipped
+    t = m.twist.twist
+    t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z = 9.0, -8.0, 7.0, 0.5, -0.25, 0.125
+    raw = serialize_message(m)
+    assert cdr.decode_odometry(raw) == (7, 250_000_000, frame, child, (1.5, -2.0, 0.25), (0.1, -0.2, 0.3, 0.927),
+                                        (9.0, -8.0, 7.0), (0.5, -0.25, 0.125))
+    for cut in (0, 10, 60, len(raw) - 1):
+        with pytest.raises(ValueError):
+            cdr.decode_odometry(raw[:cut])
+
+
+@pytest.mark.parametrize("n_nodes,nu,frame,message", [(21, 6, "world", ""), (2, 6, "", "max iterations"),
+                                                       (21, 4, "map", "é fallback"), (3, 6, "w", "ok")])
+def test_mpc_horizon_encode(n_nodes, nu, frame, message):
+    """encode_mpc_horizon writes the layout of rclpy's serialisation of horizon_to_msg's message
+    and it reads back field for field (the doubles bit for bit); decode_mpc_horizon reads it."""
+    import numpy as np
+    from tdcqp_core.horizon import Horizon
+    from tdcqp_core.ros import rosio
+    from tdcqp_msgs.msg import MpcHorizon
+    rng = np.random.default_rng(n_nodes + nu)
+    h = Horizon(t0=12.34, dt=0.05, states=rng.normal(size=(n_nodes, 13)), inputs=rng.normal(size=(n_nodes - 1, nu)),
+                status=2, status_message=message, cost=3.5, solve_time=6.1e-4, iterations=1)
+    raw = cdr.encode_mpc_horizon(**rosio.horizon_fields(h, frame))
+    m = rosio.horizon_to_msg(h, MpcHorizon(), frame)
+    assert same_as_rclpy(raw, m)
+    d = cdr.decode_mpc_horizon(raw)
+    np.testing.assert_array_equal(d["states"], h.states.ravel())
+    np.testing.assert_array_equal(d["inputs"], np.asarray(m.inputs))
+
+
+def test_mpc_horizon_encode_empty_sequences():
+    """No padding after the length of an empty sequence (as rclpy writes it; its buffer is then
+    longer than its data: its bytes cut to our length read back the same)."""
+    import numpy as np
+    from tdcqp_msgs.msg import MpcHorizon
+    for states, inputs in ((np.zeros(0), np.zeros(0)), (np.arange(13.0), np.zeros(0)), (np.zeros(0), np.ones(6))):
+        f = dict(sec=1, nanosec=2, frame_id="world", dt=0.05, nx=13, nu=6, states=states, inputs=inputs,
+                 status=3, status_message="x", cost=0.5, solve_time=0.25, iterations=7)
+        raw = cdr.encode_mpc_horizon(**f)
+        m = deserialize_message(raw, MpcHorizon)
+        assert (m.header.frame_id, m.nx, m.nu, list(m.states), list(m.inputs), m.status, m.status_message,
+                m.cost, m.solve_time, m.iterations) == ("world", 13, 6, states.tolist(), inputs.tolist(), 3, "x",
+                                                        0.5, 0.25, 7)
+        assert deserialize_message(serialize_message(m)[:len(raw)], MpcHorizon) == m

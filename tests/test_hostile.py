@@ -197,8 +197,14 @@ def test_sim_node_rejects_commands_and_horizons_stamped_far_from_its_time(ctx):
         assert node.gate.cmd_tick == -1 and not np.any(node.cmd)      # neither applied nor an answer
         node._on_cmd(enc.encode(*rosio.sec_nanosec(5.0), [300.0] * 6))
         assert node.gate.cmd_tick == 5000 and np.all(node.cmd == 300.0)
-        node._on_horizon(hover_horizon(100000.0))                     # lockstep would stop waiting for the NMPC
+        node._on_horizon(serialize_message(hover_horizon(100000.0)))  # lockstep would stop waiting for the NMPC
         assert node.rejects.counts["mpc/horizon"] == 1 and node.gate.horizon_tick == -1
+        good = serialize_message(hover_horizon(5.0))                  # taken serialized: its stamp only
+        for bad in (b"", b"\x01\x00\x00\x00" + good[4:], good[:10], good[:18]):   # not CDR, cut in the header
+            node._on_horizon(bad)
+        assert node.rejects.counts["mpc/horizon"] == 5 and node.gate.horizon_tick == -1
+        node._on_horizon(good)
+        assert node.gate.horizon_tick == 5000
     finally:
         node.destroy_node()
 
@@ -536,3 +542,44 @@ print("ok")
 """
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr
+
+
+def test_nmpc_node_takes_odometry_serialized_and_publishes_rclpys_messages(ctx):
+    """nmpc_node takes odometry serialized (raw=True) and writes mpc/horizon and reference as
+    CDR: malformed, non-finite or non-unit estimates are rejected and counted; a good one is
+    solved from, the bytes published read back (rclpy's deserialisation) as the message objects
+    rosio.horizon_to_msg / fill_odometry build from the same solve, with rclpy's layout; a
+    re-sent tick is answered with the same bytes."""
+    from nav_msgs.msg import Odometry
+    from rclpy.serialization import deserialize_message
+    from tdcqp_msgs.msg import MpcHorizon
+    from tdcqp_nmpc.nmpc_node import NmpcNode
+    node = make_node(NmpcNode, ctx)
+    sent = {"h": [], "r": []}
+    node.pub_horizon.publish, node.pub_reference.publish = sent["h"].append, sent["r"].append
+    solve, solved = node.nmpc.solve, []
+    node.nmpc.solve = lambda t, x: solved.append(solve(t, x)) or solved[-1]
+    try:
+        def odometry(t, p=(0.0, 0.0, 1.0), q=(1.0, 0.0, 0.0, 0.0), v=(0.1, 0.0, 0.0)):
+            return serialize_message(rosio.fill_odometry(Odometry(), t, np.array(p), np.array(q), np.array(v),
+                                                         np.zeros(3)))
+        good = odometry(0.0)
+        for bad in (b"", b"\x01\x00\x00\x00" + good[4:], good[:40], good[:-1],
+                    odometry(0.0, p=(math.nan, 0.0, 1.0)), odometry(0.0, q=(0.9, 0.0, 0.0, 0.0))):
+            node._on_odometry(bad)
+        assert node.rejects.counts == {"odometry": 6} and node.solves == 0 and not sent["h"]
+        node._on_odometry(good)
+        assert node.solves == 1 and len(sent["h"]) == len(sent["r"]) == 1
+        t, x = rosio.odometry_to_state(deserialize_message(good, Odometry))
+        assert node._x.tolist() == x.tolist() and node._t_x == t           # what the typed path read, bit for bit
+        m = deserialize_message(sent["h"][0], MpcHorizon)
+        assert m == rosio.horizon_to_msg(solved[0], MpcHorizon()) and len(sent["h"][0]) == len(serialize_message(m))
+        assert (m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id, m.nx, m.nu) == (0, 0, "world", 13, 6)
+        d = node.nmpc.reference_at(0.0)
+        ref = rosio.fill_odometry(Odometry(), 0.0, d.p, np.array([1.0, 0.0, 0.0, 0.0]), d.v, np.zeros(3), "world",
+                                  "reference")
+        assert deserialize_message(sent["r"][0], Odometry) == ref and len(sent["r"][0]) == len(serialize_message(ref))
+        node._on_odometry(good)                                                 # the simulator re-sent the tick
+        assert node.solves == 1 and sent["h"][1] is sent["h"][0]
+    finally:
+        node.destroy_node()

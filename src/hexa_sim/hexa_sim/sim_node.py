@@ -112,8 +112,10 @@ class SimNode(Node):
         self._rotors_encoder = cdr.RotorSpeedsEncoder(node_p["frame_id.body"], self.n_rotors)
         self._truth_encoder = cdr.OdometryEncoder(node_p["frame_id.world"], node_p["frame_id.body"])
         if self.lockstep:   # only lockstep waits for horizons: in realtime the
-            # subscription would only cost a copy of every horizon (across a link: README "Two machines")
-            self.create_subscription(MpcHorizon, "mpc/horizon", self._on_horizon, reliable_qos())
+            # subscription would only cost a copy of every horizon (across a link: README "Two machines");
+            # serialized: lockstep needs its stamp only (rclpy's message object of a 3.4 kB horizon cost
+            # ~50 us per horizon); the inner loop checks the rest
+            self.create_subscription(MpcHorizon, "mpc/horizon", self._on_horizon, reliable_qos(), raw=True)
         self._start_requested = False
         self.create_service(Trigger, "~/start", self._on_start)
 
@@ -204,8 +206,13 @@ class SimNode(Node):
             self.cmd = np.array(speeds, dtype=float)
         self.gate.on_command(tick)
 
-    def _on_horizon(self, msg: MpcHorizon) -> None:
-        stamp = rosio.stamp_to_sec(msg.header.stamp)
+    def _on_horizon(self, raw: bytes) -> None:
+        try:
+            sec, nanosec = cdr.header_stamp(raw)
+        except ValueError as e:
+            self.rejects.reject("mpc/horizon", f"malformed message: {e}")
+            return
+        stamp = sec + nanosec * 1e-9
         why = self._horizon_guard.check(stamp, self.k * self.dt)
         if why is not None:   # a future stamp would end lockstep's wait for the NMPC for good
             self.rejects.reject("mpc/horizon", why)

@@ -35,7 +35,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 
-from tdcqp_core.ros import diagnostics, rosio
+from tdcqp_core.ros import cdr, diagnostics, rosio
 from tdcqp_core.horizon import STATUS_OK
 from tdcqp_core.time_windows import in_windows
 from tdcqp_core.ros.node_util import (WRITER_DEPTH, reliable_qos, LiveParameters, RejectCounter, declare_spec,
@@ -70,7 +70,11 @@ class NmpcNode(Node):
         self._nodes_sent = node_p["horizon.nodes_sent"]
         self.pub_reference = self.create_publisher(Odometry, "reference", reliable_qos(WRITER_DEPTH))
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", reliable_qos())
-        self.create_subscription(Odometry, "odometry", self._on_odometry, reliable_qos())
+        # odometry in, horizon and reference out as serialized CDR (tdcqp_core.ros.cdr: rclpy's
+        # message objects cost ~40 us per odometry taken and ~70 us per message published); the
+        # wire format is the same
+        self.create_subscription(Odometry, "odometry", self._on_odometry, reliable_qos(), raw=True)
+        self._ref_encoder = cdr.OdometryEncoder(node_p["frame_id.world"], "reference")
         self.rejects = RejectCounter(self.get_logger())
         # ros2 param set: the weights (and max_odometry_age) live, checked by the start-up rules
         self.live = LiveParameters(self, SPEC, values, self._build_live)
@@ -81,7 +85,7 @@ class NmpcNode(Node):
         self._x = None
         self._t_x = None
         self._last_solved_tick = None
-        self._horizon_msg, self._ref_msg = MpcHorizon(), Odometry()
+        self._horizon_msg = None         # the horizon last published, serialized (answers a re-sent tick)
         self.solves = 0
         self.published = {"mpc/horizon": 0, "reference": 0}
         self.failed = 0
@@ -97,9 +101,14 @@ class NmpcNode(Node):
         self.get_logger().info(f"nmpc_node ready: N={self.params.N}, dt={self.params.dt}, "
                                f"solver {self.params.mode}, trigger {node_p['trigger']}")
 
-    def _on_odometry(self, msg: Odometry) -> None:
+    def _on_odometry(self, raw: bytes) -> None:
         try:
-            t, x = rosio.odometry_to_state(msg)
+            sec, nanosec, _, _, p, q, v, w = cdr.decode_odometry(raw)
+        except ValueError as e:
+            self.rejects.reject("odometry", f"malformed message: {e}")
+            return
+        try:
+            t, x = rosio.odometry_fields_to_state(sec, nanosec, p, q, v, w)
         except ValueError as e:
             self.rejects.reject("odometry", str(e))
             return
@@ -169,18 +178,19 @@ class NmpcNode(Node):
         if h.status != STATUS_OK:
             self.failed += 1
             self.rejects.reject("solve", f"status {h.status}: {h.status_message}")
-        msg = rosio.horizon_to_msg(first_nodes(h, self._nodes_sent), self._horizon_msg, self.p["frame_id.world"])
+        f = rosio.horizon_fields(first_nodes(h, self._nodes_sent), self.p["frame_id.world"])
         if self.faults["horizon_nan"] and in_windows(t, self.faults["horizon_nan"]):
-            msg.states = [float("nan")] + list(msg.states[1:])        # injected: corrupted on the wire
+            f["states"] = f["states"].copy()
+            f["states"][0] = float("nan")                             # injected: corrupted on the wire
             self.faults_injected["horizon_nan"] += 1
         elif self.faults["horizon_bad_size"] and in_windows(t, self.faults["horizon_bad_size"]):
-            msg.states = list(msg.states[:-msg.nx])                   # injected: one state short
+            f["states"] = f["states"][:-f["nx"]]                      # injected: one state short
             self.faults_injected["horizon_bad_size"] += 1
-        self.pub_horizon.publish(msg)
+        self._horizon_msg = cdr.encode_mpc_horizon(**f)
+        self.pub_horizon.publish(self._horizon_msg)
         d = self.nmpc.reference_at(t)
-        rosio.fill_odometry(self._ref_msg, t, d.p, np.array([1.0, 0.0, 0.0, 0.0]), d.v, np.zeros(3),
-                            self.p["frame_id.world"], "reference")
-        self.pub_reference.publish(self._ref_msg)
+        self.pub_reference.publish(self._ref_encoder.encode(
+            *rosio.sec_nanosec(t), *rosio.odometry_fields(d.p, np.array([1.0, 0.0, 0.0, 0.0]), d.v, np.zeros(3))))
         self.published["mpc/horizon"] += 1
         self.published["reference"] += 1
 

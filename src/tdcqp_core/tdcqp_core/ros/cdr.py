@@ -109,6 +109,7 @@ class CdrReader:
 
 
 _STAMP_NAME = struct.Struct("<iII").unpack_from      # stamp sec, nanosec, frame_id length (its NUL counted)
+_STAMP_NAME_PACK = struct.Struct("<iII").pack
 
 
 def _header_fixed(raw: bytes) -> tuple[int, int, int]:
@@ -121,6 +122,17 @@ def _header_fixed(raw: bytes) -> tuple[int, int, int]:
     if n > _MAX_SEQUENCE:
         raise ValueError(f"sequence or string length {n} is absurd")
     return sec, nanosec, _HEAD + ((12 + n + 7) & ~7)
+
+
+def header_stamp(raw: bytes) -> tuple[int, int]:
+    """(sec, nanosec) of a message that starts with a std_msgs/Header, its header checked
+    (little-endian CDR, the frame_id inside the message); ValueError otherwise.  For a reader
+    that needs the stamp only (the simulator's lockstep wait for a horizon)."""
+    sec, nanosec, _ = _header_fixed(raw)
+    end = _HEAD + 12 + _STAMP_NAME(raw, _HEAD)[2]
+    if end > len(raw):
+        raise ValueError(f"message truncated: need {end} bytes, have {len(raw)}")
+    return sec, nanosec
 
 
 def _frame_id(raw: bytes) -> str:
@@ -190,11 +202,37 @@ class RotorSpeedsEncoder:
         return self._struct.pack(ENCAPSULATION, sec, nanosec, len(self._name), self._name, self.n, *speeds)
 
 
+_DOUBLES: dict = {}                  # n -> the unpack_from of n little-endian doubles
+
+
+def _doubles(n: int):
+    f = _DOUBLES.get(n)
+    if f is None:
+        f = _DOUBLES[n] = struct.Struct(f"<{n}d").unpack_from
+    return f
+
+
 def decode_rotor_speeds(raw: bytes) -> tuple[int, int, tuple]:
-    """(sec, nanosec, speeds) of a tdcqp_msgs/RotorSpeeds."""
-    r = CdrReader(raw)
-    sec, nanosec, _ = r.header()
-    return sec, nanosec, r.f64_sequence()
+    """(sec, nanosec, speeds) of a tdcqp_msgs/RotorSpeeds.
+
+    Fixed layout (the simulator's per-tick path: one unpack, not a CdrReader walk): the
+    sequence length at the first 4-aligned offset after the frame_id, the doubles at the
+    first 8-aligned one after that (none after an empty sequence, as CdrReader reads it)."""
+    sec, nanosec, _ = _header_fixed(raw)
+    pos = 12 + _STAMP_NAME(raw, _HEAD)[2]
+    pos = _HEAD + pos + (-pos) % 4
+    if pos + 4 > len(raw):
+        raise ValueError(f"message truncated: need {pos + 4} bytes, have {len(raw)}")
+    n = _U32(raw, pos)[0]
+    if n == 0:
+        return sec, nanosec, ()
+    if n > _MAX_SEQUENCE:
+        raise ValueError(f"sequence or string length {n} is absurd")
+    pos += 4
+    pos += (_HEAD - pos) % 8
+    if pos + 8 * n > len(raw):
+        raise ValueError(f"message truncated: need {pos + 8 * n} bytes, have {len(raw)}")
+    return sec, nanosec, _doubles(n)(raw, pos)
 
 
 # --- geometry_msgs/PoseStamped ----------------------------------------------------
@@ -253,7 +291,60 @@ def decode_odometry_pose(raw: bytes) -> tuple[int, int, tuple, tuple]:
     return sec, nanosec, pose[:3], pose[3:]
 
 
+_ODOMETRY = struct.Struct("<7d288x6d288x")      # pose, its covariance, twist, its covariance
+
+
+def decode_odometry(raw: bytes) -> tuple[int, int, str, str, tuple, tuple, tuple, tuple]:
+    """(sec, nanosec, frame_id, child_frame_id, position (3), orientation_xyzw (4), linear (3),
+    angular (3): the twist as on the wire, in the child frame) of a nav_msgs/Odometry: the two
+    strings walked, the doubles after them in one unpack (the whole message must be there)."""
+    r = CdrReader(raw)
+    sec, nanosec, frame_id = r.header()
+    child = r.string()
+    start = r._take(_ODOMETRY.size, 8)
+    v = _ODOMETRY.unpack_from(raw, start)
+    return sec, nanosec, frame_id, child, v[0:3], v[3:7], v[7:10], v[10:13]
+
+
 # --- tdcqp_msgs/MpcHorizon ---------------------------------------------------------
+_U32_PACK = struct.Struct("<I").pack
+_HORIZON_HEAD = struct.Struct("<dII").pack       # dt, nx, nu
+_HORIZON_TAIL = struct.Struct("<ddI").pack       # cost, solve_time, iterations
+
+
+def encode_mpc_horizon(sec: int, nanosec: int, frame_id: str, dt: float, nx: int, nu: int, states, inputs,
+                       status: int, status_message: str, cost: float, solve_time: float, iterations: int) -> bytes:
+    """tdcqp_msgs/MpcHorizon, fields in the order of the .msg file; `states` and `inputs` flat
+    float64 numpy arrays (their bytes are the sequences' doubles).  The padding is zeros; no
+    padding after the length of an empty sequence (as rclpy writes it)."""
+    out = bytearray(ENCAPSULATION)
+
+    def align(size: int) -> None:
+        pad = (_HEAD - len(out)) % size
+        if pad:
+            out.extend(bytes(pad))
+    name = frame_id.encode("utf-8") + b"\x00"
+    out += _STAMP_NAME_PACK(sec, nanosec, len(name))
+    out += name
+    align(8)
+    out += _HORIZON_HEAD(dt, nx, nu)
+    for a in (states, inputs):
+        align(4)
+        out += _U32_PACK(a.size)
+        if a.size:
+            align(8)
+            out += a.astype("<f8", copy=False).tobytes()
+    out.append(status & 0xFF)
+    text = status_message.encode("utf-8") + b"\x00"
+    align(4)
+    out += _U32_PACK(len(text))
+    out += text
+    align(8)
+    out += _HORIZON_TAIL(cost, solve_time, iterations)
+    return bytes(out)
+
+
+
 def decode_mpc_horizon(raw: bytes) -> dict:
     """Every field of a tdcqp_msgs/MpcHorizon, by name (stamp as sec, nanosec; states and
     inputs as float64 numpy arrays over the bytes, flat as on the wire)."""

@@ -98,10 +98,21 @@ def pose_fields(p, q) -> tuple[tuple, tuple]:
 
 def odometry_to_state(msg) -> tuple[float, np.ndarray]:
     """nav_msgs/Odometry -> (t, x = [p, q, v_world, omega_body]); ValueError if not finite or not unit."""
-    p = vector3(msg.pose.pose.position)
-    q = quaternion_from_msg(msg.pose.pose.orientation)
-    v_body = vector3(msg.twist.twist.linear)
-    omega = vector3(msg.twist.twist.angular)
+    pos, o = msg.pose.pose.position, msg.pose.pose.orientation
+    lin, ang = msg.twist.twist.linear, msg.twist.twist.angular
+    return odometry_fields_to_state(msg.header.stamp.sec, msg.header.stamp.nanosec, (pos.x, pos.y, pos.z),
+                                    (o.x, o.y, o.z, o.w), (lin.x, lin.y, lin.z), (ang.x, ang.y, ang.z))
+
+
+def odometry_fields_to_state(sec: int, nanosec: int, position, orientation_xyzw, linear_body,
+                             angular_body) -> tuple[float, np.ndarray]:
+    """The fields of a nav_msgs/Odometry (REP 105: the twist in the body frame; as
+    cdr.decode_odometry reads them) -> (t, x = [p, q, v_world, omega_body]); ValueError if not
+    finite or not unit."""
+    p = np.array(position, dtype=float)
+    q = quat.from_ros_xyzw(*orientation_xyzw)
+    v_body = np.array(linear_body, dtype=float)
+    omega = np.array(angular_body, dtype=float)
     if not finite(p, q, v_body, omega):
         raise ValueError("odometry contains NaN or Inf")
     n = float(np.linalg.norm(q))
@@ -109,24 +120,32 @@ def odometry_to_state(msg) -> tuple[float, np.ndarray]:
         raise ValueError(f"odometry quaternion norm {n:.6f} is not 1")
     q = q / n
     x = np.concatenate((p, q, quat.to_rotation_matrix(q) @ v_body, omega))
-    return stamp_to_sec(msg.header.stamp), x
+    return sec + nanosec * 1e-9, x
 
 
 # --- horizon -----------------------------------------------------------------
+def horizon_fields(h: Horizon, frame_id="world") -> dict:
+    """Core Horizon (inputs Hz^2) -> the fields of a tdcqp_msgs/MpcHorizon by name (inputs
+    (rad/s)^2; states and inputs flat float64 arrays; the stamp as sec, nanosec): for
+    horizon_to_msg and cdr.encode_mpc_horizon alike."""
+    sec, nanosec = sec_nanosec(h.t0)
+    return {"sec": sec, "nanosec": nanosec, "frame_id": frame_id, "dt": float(h.dt),
+            "nx": int(h.states.shape[1]), "nu": int(h.inputs.shape[1]),
+            "states": np.ascontiguousarray(h.states, dtype=float).ravel(),
+            "inputs": np.ascontiguousarray(h.inputs, dtype=float).ravel() * units.RAD2_PER_HZ2,
+            "status": int(h.status), "status_message": h.status_message, "cost": float(h.cost),
+            "solve_time": float(h.solve_time), "iterations": int(h.iterations)}
+
+
 def horizon_to_msg(h: Horizon, msg, frame_id="world"):
     """Core Horizon (inputs Hz^2) -> tdcqp_msgs/MpcHorizon (inputs (rad/s)^2)."""
-    sec_to_stamp(h.t0, msg.header.stamp)
+    f = horizon_fields(h, frame_id)
+    msg.header.stamp.sec, msg.header.stamp.nanosec = f["sec"], f["nanosec"]
     msg.header.frame_id = frame_id
-    msg.dt = float(h.dt)
-    msg.nx = int(h.states.shape[1])
-    msg.nu = int(h.inputs.shape[1])
-    msg.states = np.ascontiguousarray(h.states, dtype=float).ravel().tolist()
-    msg.inputs = (np.ascontiguousarray(h.inputs, dtype=float).ravel() * units.RAD2_PER_HZ2).tolist()
-    msg.status = int(h.status)
-    msg.status_message = h.status_message
-    msg.cost = float(h.cost)
-    msg.solve_time = float(h.solve_time)
-    msg.iterations = int(h.iterations)
+    msg.dt, msg.nx, msg.nu = f["dt"], f["nx"], f["nu"]
+    msg.states, msg.inputs = f["states"].tolist(), f["inputs"].tolist()
+    msg.status, msg.status_message = f["status"], f["status_message"]
+    msg.cost, msg.solve_time, msg.iterations = f["cost"], f["solve_time"], f["iterations"]
     return msg
 
 
