@@ -11,6 +11,14 @@ QP solver variants, and cold / warm construction time.
 
 RTI and converged by N (10, 20, 40) are also in `tdcqp bench --sections nmpc`; the solver
 variants and the construction times are here only.
+
+    tools/run python bench/bench_nmpc.py --gaps [--seconds 8]
+
+the same closed loop (RTI, N = 20) with a wait of 0-20 ms after each solve, slept or spun (a
+loop on the clock: the CPU stays busy, touching no memory), and each solve's CPU time (this
+thread's): in the running graph a solve comes 10 ms after the last one (issue 12: the solve is
+~2x slower in the graph than back to back, on this 2-vCPU VM; the CPU time says that it is not
+preemption).
 """
 import argparse
 import tempfile
@@ -37,15 +45,53 @@ def line(name, ms, rms, viol, fails):
           f"   |e_p| rms {rms * 1e3:6.2f} mm  bound viol {viol:.1e} Hz^2  non-OK {fails}")
 
 
+def spun(ms):
+    """A wait of `ms` ms on the clock, the CPU busy (no sleep, no memory touched)."""
+    def wait():
+        t_end = time.perf_counter() + ms * 1e-3
+        while time.perf_counter() < t_end:
+            pass
+    return wait
+
+
+def slept(ms):
+    return lambda: time.sleep(ms * 1e-3)
+
+
+def gaps(v, base, model, traj, seconds):
+    """Solve time against the wait between two solves (module docstring)."""
+    nmpc = Nmpc(v, base)
+    solve = nmpc.solve
+    cpu = []
+
+    def timed(t, x):
+        c0 = time.thread_time()
+        h = solve(t, x)
+        cpu.append(time.thread_time() - c0)
+        return h
+    nmpc.solve = timed
+    print(f"\n-- RTI N = 20, a wait after each solve ({seconds:g} s; the graph waits ~9 ms) --")
+    for name, wait in [("back to back", None)] + [(f"spun {ms:g} ms", spun(ms)) for ms in (1, 4, 9, 20)] + \
+            [(f"slept {ms:g} ms", slept(ms)) for ms in (1, 4, 9, 20)]:
+        cpu.clear()
+        ms = nmpc_closed_loop(nmpc, seconds, model, traj, between=wait)["ms"]
+        c = np.asarray(cpu[1:]) * 1e3
+        print(f"{name:14s} median {np.median(ms):6.3f}  p99 {np.percentile(ms, 99):6.3f} ms   CPU median "
+              f"{np.median(c):6.3f} ms", flush=True)
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--quick", action="store_true", help="skip the converged mode and the QP variants")
+    ap.add_argument("--gaps", action="store_true", help="only the solve time against the wait between solves")
     a = ap.parse_args()
     v = load_vehicle()
     model = NominalModel(v)
     traj = chirp_trajectory(1.0, 0.4, 20.0)
     base = default_nmpc_params()
+    if a.gaps:
+        return gaps(v, base, model, traj, a.seconds)
     print(f"NMPC benchmark: {a.seconds:g} s closed-loop chirp (A 1 m, f_m 0.4 Hz, t_bar 20 s), 100 Hz, "
           f"nominal plant")
 

@@ -185,9 +185,11 @@ def machine_info() -> dict:
 
 
 # ============================================================================ NMPC
-def nmpc_closed_loop(nmpc, seconds: float, model, traj) -> dict:
+def nmpc_closed_loop(nmpc, seconds: float, model, traj, between=None) -> dict:
     """Solve time per call of Nmpc.solve (the whole call: reference, warm start, QP data, QP,
-    packing) at 100 Hz on the nominal plant (RK4 at 5 ms, zero-order hold of inputs[0])."""
+    packing) at 100 Hz on the nominal plant (RK4 at 5 ms, zero-order hold of inputs[0]).
+    `between()`, if given, runs after each solve's plant step (bench/bench_nmpc.py --gaps: the
+    wait of the running graph between two solves)."""
     from tdcqp_core.model import hover_state
     nmpc.reset()
     nmpc.set_trajectory(traj)
@@ -202,6 +204,8 @@ def nmpc_closed_loop(nmpc, seconds: float, model, traj) -> dict:
         for _ in range(2):
             x = model.rk4_step(x, h.inputs[0], 0.005)
         err.append(np.linalg.norm(x[0:3] - traj.sample(t + 0.01).p))
+        if between is not None:
+            between()
     out = pct(np.asarray(times[1:]), 1e3)   # the first call does the initial iterations
     out["not_ok"] = int(fails)
     out["rms_position_error_m"] = float(np.sqrt(np.mean(np.square(err))))
