@@ -145,20 +145,6 @@ def test_odometry_encode(frame, child):
     assert list(back.pose.covariance) == [0.0] * 36 and list(back.twist.covariance) == [0.0] * 36
 
 
-@pytest.mark.parametrize("frame,child", [("world", "base_link"), ("", "b"), ("odom_frame", "")])
-def test_odometry_pose_decode(frame, child):
-    from nav_msgs.msg import Odometry
-    m = Odometry()
-    m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id, m.child_frame_id = 7, 250_000_000, frame, child
-    m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z = 1.5, -2.0, 0.25
-    o = m.pose.pose.orientation
-    o.x, o.y, o.z, o.w = 0.1, -0.2, 0.3, 0.927
-    m.twist.twist.linear.x = 9.0                       # not read
-    assert cdr.decode_odometry_pose(serialize_message(m)) == (7, 250_000_000, (1.5, -2.0, 0.25), (0.1, -0.2, 0.3, 0.927))
-    with pytest.raises(ValueError):
-        cdr.decode_odometry_pose(serialize_message(m)[:60])
-
-
 @pytest.mark.parametrize("n_states,n_inputs,message", [(21 * 13, 20 * 6, "ok"), (0, 0, ""), (13, 6, "é fallback")])
 def test_mpc_horizon_decode(n_states, n_inputs, message):
     import numpy as np
@@ -300,7 +286,8 @@ def test_header_stamp_checks_the_header(frame):
 
 @pytest.mark.parametrize("frame,child", [("world", "base_link"), ("", "b"), ("odom_frame", ""), ("a", "abcdefg")])
 def test_odometry_decode(frame, child):
-    """Every field nmpc_node reads, as rclpy wrote it; a cut message is a ValueError."""
+    """Every field nmpc_node reads (and the run monitor's pose of ground_truth), as rclpy wrote it;
+    a cut message is a ValueError."""
     from nav_msgs.msg import Odometry
     m = Odometry()
     m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id, m.child_frame_id = 7, 250_000_000, frame, child
@@ -313,9 +300,11 @@ def test_odometry_decode(frame, child):
     raw = serialize_message(m)
     assert cdr.decode_odometry(raw) == (7, 250_000_000, frame, child, (1.5, -2.0, 0.25), (0.1, -0.2, 0.3, 0.927),
                                         (9.0, -8.0, 7.0), (0.5, -0.25, 0.125))
+    assert cdr.decode_odometry_pose(raw) == (7, 250_000_000, (1.5, -2.0, 0.25), (0.1, -0.2, 0.3, 0.927))
     for cut in (0, 10, 60, len(raw) - 1):
-        with pytest.raises(ValueError):
-            cdr.decode_odometry(raw[:cut])
+        for decode in (cdr.decode_odometry, cdr.decode_odometry_pose):
+            with pytest.raises(ValueError):
+                decode(raw[:cut])
 
 
 @pytest.mark.parametrize("n_nodes,nu,frame,message", [(21, 6, "world", ""), (2, 6, "", "max iterations"),

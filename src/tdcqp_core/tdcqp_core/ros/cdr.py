@@ -281,14 +281,6 @@ class OdometryEncoder:
                                  *linear, *angular)
 
 
-def decode_odometry_pose(raw: bytes) -> tuple[int, int, tuple, tuple]:
-    """(sec, nanosec, position (3), orientation_xyzw (4)) of a nav_msgs/Odometry (the run
-    monitor's tracking errors read no more of ground_truth)."""
-    r = CdrReader(raw)
-    sec, nanosec, _ = r.header()
-    r.string()                           # child_frame_id
-    pose = r.f64_array(7)
-    return sec, nanosec, pose[:3], pose[3:]
 
 
 _ODOMETRY = struct.Struct("<7d288x6d288x")      # pose, its covariance, twist, its covariance
@@ -304,6 +296,13 @@ def decode_odometry(raw: bytes) -> tuple[int, int, str, str, tuple, tuple, tuple
     start = r._take(_ODOMETRY.size, 8)
     v = _ODOMETRY.unpack_from(raw, start)
     return sec, nanosec, frame_id, child, v[0:3], v[3:7], v[7:10], v[10:13]
+
+
+def decode_odometry_pose(raw: bytes) -> tuple[int, int, tuple, tuple]:
+    """(sec, nanosec, position (3), orientation_xyzw (4)) of a nav_msgs/Odometry (the run
+    monitor's tracking errors read no more of ground_truth)."""
+    sec, nanosec, _, _, p, q, _, _ = decode_odometry(raw)
+    return sec, nanosec, p, q
 
 
 # --- tdcqp_msgs/MpcHorizon ---------------------------------------------------------
