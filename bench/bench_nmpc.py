@@ -15,7 +15,7 @@ variants and the construction times are here only.
     tools/run python bench/bench_nmpc.py --gaps [--seconds 8]
 
 the same closed loop (RTI, N = 20) with a wait of 0-20 ms after each solve, slept or spun (a
-loop on the clock: the CPU stays busy, touching no memory), and each solve's CPU time (this
+loop on the clock: the CPU stays busy, touching no memory), the cases in turn, and each solve's CPU time (this
 thread's): in the running graph a solve comes 10 ms after the last one (issue 12: the solve is
 ~2x slower in the graph than back to back, on this 2-vCPU VM; the CPU time says that it is not
 preemption).
@@ -58,8 +58,10 @@ def slept(ms):
     return lambda: time.sleep(ms * 1e-3)
 
 
-def gaps(v, base, model, traj, seconds):
-    """Solve time against the wait between two solves (module docstring)."""
+def gaps(v, base, model, traj, seconds, rounds=4):
+    """Solve time against the wait between two solves (module docstring): the cases in turn,
+    `rounds` times over (the machine's speed drifts while it is shared: each case sees each
+    part of the run), seconds / rounds of the closed loop each time."""
     nmpc = Nmpc(v, base)
     solve = nmpc.solve
     cpu = []
@@ -70,12 +72,18 @@ def gaps(v, base, model, traj, seconds):
         cpu.append(time.thread_time() - c0)
         return h
     nmpc.solve = timed
-    print(f"\n-- RTI N = 20, a wait after each solve ({seconds:g} s; the graph waits ~9 ms) --")
-    for name, wait in [("back to back", None)] + [(f"spun {ms:g} ms", spun(ms)) for ms in (1, 4, 9, 20)] + \
-            [(f"slept {ms:g} ms", slept(ms)) for ms in (1, 4, 9, 20)]:
-        cpu.clear()
-        ms = nmpc_closed_loop(nmpc, seconds, model, traj, between=wait)["ms"]
-        c = np.asarray(cpu[1:]) * 1e3
+    cases = [("back to back", None)] + [(f"spun {ms:g} ms", spun(ms)) for ms in (1, 4, 9, 20)] + \
+        [(f"slept {ms:g} ms", slept(ms)) for ms in (1, 4, 9, 20)]
+    wall, cpus = {name: [] for name, _ in cases}, {name: [] for name, _ in cases}
+    for _ in range(rounds):
+        for name, wait in cases:
+            cpu.clear()
+            wall[name].append(nmpc_closed_loop(nmpc, seconds / rounds, model, traj, between=wait)["ms"])
+            cpus[name].append(np.asarray(cpu[1:]) * 1e3)
+    print(f"\n-- RTI N = 20, a wait after each solve ({seconds:g} s per case in {rounds} turns; "
+          f"the graph waits ~9 ms) --")
+    for name, _ in cases:
+        ms, c = np.concatenate(wall[name]), np.concatenate(cpus[name])
         print(f"{name:14s} median {np.median(ms):6.3f}  p99 {np.percentile(ms, 99):6.3f} ms   CPU median "
               f"{np.median(c):6.3f} ms", flush=True)
 
