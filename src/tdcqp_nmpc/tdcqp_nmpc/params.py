@@ -134,8 +134,8 @@ SPEC = Spec([
     Field("rejoin.time_min", "float", "shortest rejoin", "s", 0.0, 100.0, lo_open=True),
     Field("rejoin.time_max", "float", "longest rejoin (beyond it the bound rejoin.accel is given up)", "s", 0.0,
           1000.0, lo_open=True),
-    Field("rejoin.tilt", "float", "after such a gap, a plan tilting more than this starts a rejoin too; 0 = off",
-          "deg", 0.0, 90.0),
+    Field("rejoin.tilt", "float", "after such a gap no longer than the horizon, a plan tilting more than this "
+          "starts a rejoin that follows the trajectory; 0 = off", "deg", 0.0, 90.0),
     Field("codegen.enabled", "bool", "compile the QP-data function to C (else casadi's VM)"),
     Field("codegen.cache_dir", "str", "'' = $TDCQP_CACHE_DIR or ~/.cache/tdcqp/nmpc"),
     Field("codegen.compiler", "str", "C compiler command"),
