@@ -87,11 +87,11 @@ class Rejoin:
         self.p0 = np.asarray(p0, float).reshape(3).copy()
         self.v0 = np.asarray(v0, float).reshape(3).copy()
         P, V, _ = base.sample_array(np.array([self.t_s]))
-        self.offset = float(np.linalg.norm(self.p0 - P[0]))          # m, |p0 - p_d(t_s)|
-        self.speed_offset = float(np.linalg.norm(self.v0 - V[0]))    # m/s, |v0 - v_d(t_s)|
+        self._e0, self._de0 = self.p0 - P[0], self.v0 - V[0]        # the initial error and its rate
+        self.offset = float(np.linalg.norm(self._e0))               # m, |p0 - p_d(t_s)|
+        self.speed_offset = float(np.linalg.norm(self._de0))        # m/s, |v0 - v_d(t_s)|
         self.why = why or f"the estimate is {self.offset:.2f} m and {self.speed_offset:.2f} m/s from the reference"
         self._t_stop = 2.0 * float(np.linalg.norm(self.v0)) / limits.accel
-        self._e0, self._de0 = self.p0 - P[0], self.v0 - V[0]
         self._t_stop_offset = 4.0 * self.speed_offset / limits.accel     # at accel / 2: half left to beta
         self.follows = follows
         lo, hi = limits.t_min, limits.t_max

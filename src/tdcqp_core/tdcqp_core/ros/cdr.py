@@ -282,8 +282,6 @@ class OdometryEncoder:
                                  *linear, *angular)
 
 
-
-
 _ODOMETRY = struct.Struct("<7d288x6d288x")      # pose, its covariance, twist, its covariance
 
 
@@ -342,7 +340,6 @@ def encode_mpc_horizon(sec: int, nanosec: int, frame_id: str, dt: float, nx: int
     align(8)
     out += _HORIZON_TAIL(cost, solve_time, iterations)
     return bytes(out)
-
 
 
 def decode_mpc_horizon(raw: bytes) -> dict:

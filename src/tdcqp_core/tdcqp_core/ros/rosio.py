@@ -49,11 +49,6 @@ def set_vector3(msg, v) -> None:
     msg.x, msg.y, msg.z = float(v[0]), float(v[1]), float(v[2])
 
 
-def quaternion_from_msg(msg) -> np.ndarray:
-    """geometry_msgs/Quaternion -> core [w, x, y, z]."""
-    return quat.from_ros_xyzw(msg.x, msg.y, msg.z, msg.w)
-
-
 def set_quaternion(msg, q) -> None:
     msg.x, msg.y, msg.z, msg.w = quat.to_ros_xyzw(q)
 
