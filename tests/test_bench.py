@@ -43,10 +43,11 @@ def check_schema(b: dict, sections) -> None:
         for key in ("realtime_processes", "realtime_processes_sched_fifo"):
             assert 0.0 <= fl[key]["late_fraction"] <= 1.0 and fl[key]["ticks"] > 0
             _keys(fl[key]["latency_us"], {"p50", "p99"})
-        for key in ("in_process_lockstep", "in_process_lockstep_record", "processes_lockstep"):
+        for key in ("in_process_lockstep", "in_process_lockstep_record", "processes_lockstep",
+                    "processes_lockstep_tuned", "vehicle_lockstep"):
             _keys(b["graph"][key], {"wall_s", "realtime_factor"})
             assert b["graph"][key]["realtime_factor"] > 0
-        for key in ("realtime", "realtime_sched_fifo"):
+        for key in ("realtime", "realtime_sched_fifo", "realtime_tuned", "realtime_vehicle", "realtime_vehicle_tuned"):
             rt = b["graph"][key]
             _keys(rt, {"deadline_miss_fraction_1khz", "deadline_miss_fraction_100hz", "cpu_percent_total",
                        "latency_us", "sched_fifo"})
@@ -54,6 +55,9 @@ def check_schema(b: dict, sections) -> None:
             assert 0.0 <= rt["deadline_miss_fraction_1khz"] <= 1.0
         assert b["graph"]["realtime"]["sched_fifo"] == "off"
         assert b["graph"]["realtime_sched_fifo"]["sched_fifo"] != "off"   # asked for: done or refused, said
+        assert b["graph"]["realtime"]["cpu_dma_latency"] == {"sim_node": "off", "inner_node": "off"}
+        for key in ("realtime_tuned", "realtime_vehicle_tuned", "processes_lockstep_tuned"):
+            assert "off" not in b["graph"][key]["cpu_dma_latency"].values(), key
     if "cold" in sections:
         _keys(b["cold_start_s"], {"cold", "warm"})
 

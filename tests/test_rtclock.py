@@ -5,7 +5,12 @@ import os
 import threading
 import time
 
-from tdcqp_core.rtclock import set_sched_fifo, set_sched_fifo_threads, set_timer_slack, wait_until
+import struct
+
+import pytest
+
+from tdcqp_core.rtclock import (CPU_DMA_LATENCY, CpuDmaLatency, set_sched_fifo, set_sched_fifo_threads,
+                                 set_timer_slack, wait_until)
 
 
 def test_wait_until_sleeps_once_to_the_deadline_and_never_polls(monkeypatch):
@@ -70,3 +75,39 @@ def test_sched_fifo_refused_or_granted_is_reported():
 def test_sched_fifo_threads_moves_only_the_named_threads():
     assert set_sched_fifo_threads(1, prefixes=("no-such-thread.",)) == []
     assert os.sched_getscheduler(0) == os.SCHED_OTHER
+
+
+def test_cpu_dma_latency_writes_one_native_s32_and_holds_it_until_closed(tmp_path):
+    """The PM QoS request's binary form (a native s32, as cyclictest writes it), held on an
+    open file; off writes nothing; a device it may not open is said, not raised."""
+    dev = tmp_path / "cpu_dma_latency"
+    dev.write_bytes(b"")
+    req = CpuDmaLatency(0, str(dev))
+    assert req.status == "0 us" and req._fd is not None
+    os.fstat(req._fd)                                # open while held
+    req.close()
+    req.close()                                      # twice: harmless
+    assert dev.read_bytes() == struct.pack("i", 0)
+    assert CpuDmaLatency(-1, str(dev)).status == "off"
+    assert CpuDmaLatency(20, str(tmp_path / "no-such-dir" / "dev")).status.startswith("refused")
+
+
+@pytest.mark.skipif(not (os.geteuid() == 0 and os.path.exists(CPU_DMA_LATENCY)),
+                    reason="needs root and /dev/cpu_dma_latency")
+def test_the_kernel_takes_the_cpu_dma_latency_request_while_held_and_drops_it_on_close():
+    """Reading the device gives the machine's current target (the least request held): at most
+    ours while held."""
+    def target() -> int:
+        fd = os.open(CPU_DMA_LATENCY, os.O_RDONLY)
+        try:
+            return struct.unpack("i", os.read(fd, 4))[0]
+        finally:
+            os.close(fd)
+    before = target()
+    req = CpuDmaLatency(7)
+    try:
+        assert req.status == "7 us" and target() <= 7
+    finally:
+        req.close()
+    if before > 7:                                   # nobody else asked for less: ours is gone
+        assert target() > 7

@@ -106,12 +106,14 @@ def test_a_realtime_run_ends_with_one_line_of_late_ticks_latency_and_cpu():
     from tdcqp_bringup.runner import realtime_line
     m = {"deadline_misses": 25, "deadline_miss_fraction": 0.0125, "latency_imu_cmd_us": {"p50": 310.0, "p99": 880.0},
          "cpu_percent_total": 92.5, "cpu_s": {"sim_node": 4.0, "inner_node": 6.0, "monitor": None}, "wall_s": 20.0,
-         "sched_fifo": "priority 50", "sched_fifo_inner": "priority 49"}
+         "sched_fifo": "priority 50", "sched_fifo_inner": "priority 49",
+         "cpu_dma_latency": {"sim_node": "0 us", "inner_node": "off"}}
     line = realtime_line(m)
     assert "\n" not in line
     for part in ("late 1 kHz ticks 25 (1.25 %)", "p50 310 / p99 880 us", "CPU 92 % of a core", "sim_node 20",
-                 "inner_node 30", "SCHED_FIFO sim priority 50, inner priority 49"):
+                 "inner_node 30", "SCHED_FIFO sim priority 50, inner priority 49", "cpu_dma_latency 0 us (sim_node)"):
         assert part in line, (part, line)
+    assert "inner_node)" not in line      # a request that is off is not mentioned
 
 
 def test_sim_node_realtime_clock_thread_runs_the_ticks_and_exits(tmp_path):

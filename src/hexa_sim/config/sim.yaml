@@ -100,6 +100,7 @@ sim_node:
     startup.wait_for_start: false     # also wait for a call of the ~/start service (a recorder is ready)
     clock_rate: 100.0                 # Hz of /clock (README "Time": 1 kHz cost 0.25 CPU-s per sim-s)
     cpu_affinity: -1                  # pin the process to this CPU (README "Time"; -1: off)
+    realtime.cpu_dma_latency: -1      # us; hold /dev/cpu_dma_latency at this while running (README "Time"; -1: off)
     realtime.sched_fifo_priority: 0   # realtime clock thread (and DDS receive threads) under SCHED_FIFO at this priority (0: off)
     stamp_max_lead: 0.01              # s; a command or horizon stamped further ahead of the sim time is rejected
     stamp_max_age: 0.1                # s; a command or horizon stamped further behind the sim time is rejected

@@ -31,7 +31,7 @@ import functools
 import math
 from typing import Any
 
-from tdcqp_core.param_spec import CPU_AFFINITY, Field, Spec, node_parameters
+from tdcqp_core.param_spec import CPU_AFFINITY, CPU_DMA_LATENCY, Field, Spec, node_parameters
 
 #: keys a ROS node always has that are not simulator parameters
 _ROS_KEYS = {"use_sim_time", "start_type_description_service"}
@@ -283,6 +283,7 @@ NODE_FIELDS = (
     Field("clock_rate", "float", "rate of /clock (the physics rate divided by a whole number); every use_sim_time "
           "node takes each /clock message, the 1 kHz topics carry their own stamps", "Hz", 0.0, 1e5, lo_open=True),
     CPU_AFFINITY,
+    CPU_DMA_LATENCY,
     Field("realtime.sched_fifo_priority", "int", "realtime: run the clock thread and Fast DDS's "
           "shared-memory receive threads under SCHED_FIFO at this priority (1-99; needs CAP_SYS_NICE or root; "
           "0 = off, normal scheduling)", "", 0, 99),

@@ -47,7 +47,7 @@ from tdcqp_core.lockstep import SimGate, horizon_lead
 from tdcqp_core.rtclock import set_cpu_affinity, set_sched_fifo, set_sched_fifo_threads, set_timer_slack, wait_until
 from tdcqp_core.samples import RECENT_TICKS, Samples
 from tdcqp_core.time_windows import in_windows
-from tdcqp_core.ros.node_util import (WRITER_DEPTH, reliable_qos, LiveParameters, RejectCounter, declare_spec,
+from tdcqp_core.ros.node_util import (WRITER_DEPTH, hold_cpu_dma_latency, reliable_qos, LiveParameters, RejectCounter, declare_spec,
                                   run_node, take_all, watch_graph)
 from tdcqp_core.stamp_guard import StampGuard
 from tdcqp_core.vehicle import load_vehicle
@@ -84,6 +84,7 @@ class SimNode(Node):
         self.clock_every = max(1, rosio.tick_of(1.0 / node_p["clock_rate"], self.dt))
         self.lockstep = node_p["clock_mode"] == "lockstep"
         self.cpu_affinity = set_cpu_affinity(node_p["cpu_affinity"])   # the clock thread inherits it
+        self.cpu_dma_latency = hold_cpu_dma_latency(self, node_p["realtime.cpu_dma_latency"])
 
         self.pub_clock = self.create_publisher(ClockMsg, "/clock", reliable_qos(WRITER_DEPTH))
         self.pub_imu = self.create_publisher(Imu, "imu", reliable_qos(WRITER_DEPTH))
@@ -327,11 +328,9 @@ class SimNode(Node):
         if self._cpu_start is None:
             self._cpu_start = time.process_time()
         w0 = time.perf_counter()
-        # realtime: the tick's second part (HexaSim.finish_step) after the IMU sample is out
-        out = self.sim.step(self.cmd) if self.lockstep else self.sim.step_imu(self.cmd)
+        # the tick's second part (HexaSim.finish_step) after the IMU sample is out
+        out = self.sim.step_imu(self.cmd)
         self._step_s = time.perf_counter() - w0
-        if self.lockstep:
-            self._step_wall.append(self._step_s)
         self.k += 1
         self.ticks_stepped += 1
         self._last_progress = time.monotonic()
@@ -357,16 +356,13 @@ class SimNode(Node):
                 self.published["imu"] += 1
             return
         self.gate.sent(None)
-        if self.lockstep:
-            self._publish_others(out)
-            self._publish_imu(out)    # last: the inner loop steps on it, the others are there by then
-        else:
-            self._publish_imu(out)    # first: the tick's deadline runs from here; the others can wait
+        self._publish_imu(out)    # first: the inner loop steps on it while the rest of the tick is made
+        if not self.lockstep:
             self._imu_out.append(time.monotonic() - self._tick_due)
-            w0 = time.perf_counter()
-            self.sim.finish_step(out)     # mocap, rotor speeds, ground truth, crash detection
-            self._step_wall.append(self._step_s + time.perf_counter() - w0)
-            self._publish_others(out)
+        w0 = time.perf_counter()
+        self.sim.finish_step(out)     # mocap, rotor speeds, ground truth, crash detection
+        self._step_wall.append(self._step_s + time.perf_counter() - w0)
+        self._publish_others(out)
 
     def _publish_others(self, out) -> None:
         t = self.k * self.dt
@@ -420,6 +416,7 @@ class SimNode(Node):
             self._rt_thread.join(timeout=1.0)
         if not self.lockstep:
             self._cmd_node.destroy_node()
+        self.cpu_dma_latency.close()
         super().destroy_node()
 
     @property
@@ -462,7 +459,8 @@ class SimNode(Node):
             "horizon_ticks_not_awaited": self.gate.horizon_ticks_not_awaited,
             "faults_injected": dict(self.faults_injected),
             "step_us_p50": float(np.percentile(steps, 50)) if steps.size else 0.0,
-            "sched_fifo": self.sched_fifo, "cpu_affinity": self.cpu_affinity, "cpu_s": cpu,
+            "sched_fifo": self.sched_fifo, "cpu_affinity": self.cpu_affinity,
+            "cpu_dma_latency": self.cpu_dma_latency.status, "cpu_s": cpu,
             **({} if self.lockstep else {**latency_summary(self._latency.values(n)),
                                          **wake_summary(self._wake_late.values(n), self._imu_out.values(n)),
                                          "timer_slack_ns": self.timer_slack_ns}),

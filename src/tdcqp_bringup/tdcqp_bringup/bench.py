@@ -20,6 +20,10 @@ Prints a table (each target met / missed with the figure) and writes DIR/bench.j
   graph.realtime_sched_fifo     likewise, the sim's clock thread and the inner loop under
                                 SCHED_FIFO (SCHED_FIFO_PRIORITY; `sched_fifo` says what the OS allowed)
   graph.realtime_vehicle        likewise, the vehicle process and the NMPC pinned (--vehicle-process --pin)
+  graph.realtime_tuned, graph.realtime_vehicle_tuned, graph.processes_lockstep_tuned
+                                likewise, with SCHED_FIFO (realtime) and idle CPUs polling
+                                (--cpu-dma-latency CPU_DMA_LATENCY_US; `cpu_dma_latency` says what the
+                                OS allowed)
   cold_start_s                  {cold, warm}: `tdcqp run` launch -> first mpc/horizon, with the
                                 NMPC's generated-code cache empty / filled
   machine, date                 and the load other processes put on the machine meanwhile
@@ -55,6 +59,8 @@ INNER_MODES = ("tdc", "tdcqp", "indi")
 NMPC_NS = (10, 20, 40)
 #: the second realtime run: the sim's clock thread and the inner loop under SCHED_FIFO (tdcqp run --sched-fifo)
 SCHED_FIFO_PRIORITY = 40
+#: the "tuned" runs: idle CPUs poll instead of halting while the graph runs (tdcqp run --cpu-dma-latency 0)
+CPU_DMA_LATENCY_US = 0
 
 
 def _quiet(*args, **kwargs) -> None:
@@ -627,24 +633,32 @@ def bench_graph(sizes: Sizes, out: Path, log=print) -> dict:
     meter = LoadMeter().start()
     res["floor"] = bench_floor(sizes.floor_seconds, log)
     res["floor"]["load"] = meter.stop()
-    for key, in_process, record, vehicle in (("in_process_lockstep", True, False, False),
-                                             ("in_process_lockstep_record", True, True, False),
-                                             ("processes_lockstep", False, False, False),
-                                             ("vehicle_lockstep", False, False, True)):
-        cfg = RunConfig("S1", inner="tdcqp", clock="lockstep", duration=sizes.graph_duration, pin=vehicle)
+    for key, in_process, record, vehicle, dma in (("in_process_lockstep", True, False, False, -1),
+                                                  ("in_process_lockstep_record", True, True, False, -1),
+                                                  ("processes_lockstep", False, False, False, -1),
+                                                  ("processes_lockstep_tuned", False, False, False, CPU_DMA_LATENCY_US),
+                                                  ("vehicle_lockstep", False, False, True, -1)):
+        cfg = RunConfig("S1", inner="tdcqp", clock="lockstep", duration=sizes.graph_duration, pin=vehicle,
+                        cpu_dma_latency=dma)
         meter = LoadMeter().start()
         m = run(cfg, out / key, in_process=in_process, record=record, log=_quiet, vehicle_process=vehicle)
         r = _graph_summary(m)
         r["load"] = meter.stop()   # the nodes are waited-for children: their CPU is counted as ours
+        r["cpu_dma_latency"] = m.get("cpu_dma_latency")
         res[key] = r
         log(f"  graph {key:20s} {r['duration_s']:.1f} s sim in {r['wall_s']:.1f} s wall: realtime factor "
             f"{r['realtime_factor'] or 0:.2f}, {r['cpu_percent_total'] or 0:.0f} % of a core, {r['end_state']}")
-    # realtime, separate processes, with the probe listening: normal scheduling, then the 1 kHz
-    # path's two threads under SCHED_FIFO (tdcqp run --sched-fifo), then the vehicle process pinned
-    for key, prio, vehicle in (("realtime", 0, False), ("realtime_sched_fifo", SCHED_FIFO_PRIORITY, False),
-                               ("realtime_vehicle", 0, True)):
+    # realtime, recording, with the probe listening: separate processes under normal scheduling,
+    # the 1 kHz path's two threads under SCHED_FIFO (tdcqp run --sched-fifo), both tuned (SCHED_FIFO
+    # and --cpu-dma-latency); then the vehicle process pinned, plain and tuned
+    fifo = SCHED_FIFO_PRIORITY
+    for key, prio, dma, vehicle in (("realtime", 0, -1, False), ("realtime_sched_fifo", fifo, -1, False),
+                                    ("realtime_tuned", fifo, CPU_DMA_LATENCY_US, False),
+                                    ("realtime_vehicle", 0, -1, True),
+                                    ("realtime_vehicle_tuned", fifo, CPU_DMA_LATENCY_US, True)):
         res[key] = _bench_realtime(RunConfig("S1", inner="tdcqp", clock="realtime", duration=sizes.graph_duration,
-                                             sched_fifo=prio, pin=vehicle), out / key, log, vehicle_process=vehicle)
+                                             sched_fifo=prio, cpu_dma_latency=dma, pin=vehicle), out / key, log,
+                                   vehicle_process=vehicle)
     return res
 
 
@@ -684,6 +698,7 @@ def _bench_realtime(cfg, out: Path, log=print, vehicle_process: bool = False) ->
         + (f"p50 {lat['p50']:.0f} / p99 {lat['p99']:.0f} us" if lat.get("p50") is not None else "n/a")
         + f", {r['end_state']}" + (f" at {r['crash_time_s']:.1f} s" if r.get("crashed") else ""))
     r["sched_fifo"] = m.get("sched_fifo")
+    r["cpu_dma_latency"] = m.get("cpu_dma_latency")
     return r
 
 
@@ -837,6 +852,8 @@ def table_rows(b: dict) -> list[tuple[str, str, str, str]]:
                                     TARGETS["rtf_record"]),
                                    ("processes_lockstep", "graph, separate processes, lockstep",
                                     TARGETS["rtf_processes"]),
+                                   ("processes_lockstep_tuned", f"graph, separate processes, lockstep, "
+                                    f"cpu_dma_latency {CPU_DMA_LATENCY_US}", TARGETS["rtf_processes"]),
                                    ("vehicle_lockstep", "graph, vehicle process (sim + inner) + NMPC, pinned, lockstep",
                                     TARGETS["rtf_processes"])):
             r = g.get(key)
@@ -861,7 +878,11 @@ def table_rows(b: dict) -> list[tuple[str, str, str, str]]:
                          _verdict(None if us.get("p99") is None else us["p99"] <= TARGETS["graph_inner_p99"])))
         for key, how in (("realtime", "separate processes"),
                          ("realtime_sched_fifo", f"separate processes, SCHED_FIFO {SCHED_FIFO_PRIORITY}"),
-                         ("realtime_vehicle", "vehicle process (sim + inner) + NMPC, pinned")):
+                         ("realtime_tuned", f"separate processes, SCHED_FIFO {SCHED_FIFO_PRIORITY}, "
+                                            f"cpu_dma_latency {CPU_DMA_LATENCY_US}"),
+                         ("realtime_vehicle", "vehicle process (sim + inner) + NMPC, pinned"),
+                         ("realtime_vehicle_tuned", f"vehicle process + NMPC, pinned, SCHED_FIFO "
+                                                    f"{SCHED_FIFO_PRIORITY}, cpu_dma_latency {CPU_DMA_LATENCY_US}")):
             r = g.get(key)
             if not r:
                 continue

@@ -75,7 +75,7 @@ def cmd_run(a) -> int:
     from tdcqp_bringup.runner import RunFailed, run
     try:
         cfg = RunConfig(a.scenario, inner=a.inner, seed=a.seed, clock=a.clock, duration=a.duration,
-                        sched_fifo=a.sched_fifo, pin=a.pin,
+                        sched_fifo=a.sched_fifo, cpu_dma_latency=a.cpu_dma_latency, pin=a.pin,
                         namespace=a.namespace or "", faults=tuple(a.fault or ()))
         if a.hosts == "two" and twohosts.PLAN_ENV not in os.environ:
             if a.in_process:
@@ -214,6 +214,10 @@ def add_run_parser(sub) -> None:
     r.add_argument("--sched-fifo", type=int, default=0, metavar="PRIORITY",
                    help="the simulator's clock thread and the inner loop under SCHED_FIFO at this priority "
                         "(1-99, needs root or CAP_SYS_NICE; 0 = off, the default; README \"Time\")")
+    r.add_argument("--cpu-dma-latency", type=int, default=-1, metavar="US",
+                   help="the simulator and the inner loop hold /dev/cpu_dma_latency at this while they run: "
+                        "no CPU enters an idle state slower to leave (0: idle CPUs poll; machine-wide, needs "
+                        "root; -1 = off, the default; README \"Time\")")
     r.add_argument("--in-process", action="store_true", help="spin every node in one executor")
     r.add_argument("--vehicle-process", action="store_true",
                    help="sim_node and inner_node composed in one process (`ros2 run tdcqp_bringup vehicle`), "

@@ -135,7 +135,7 @@ def report_bag(bag: Path, out: Path) -> dict:
     cfg = RunConfig(str(scen), inner=run["inner"], seed=run["seed"], clock=run["clock"],
                     duration=run["duration"], namespace=run.get("namespace", ""),
                     faults=tuple(run.get("faults", ())), sched_fifo=int(run.get("sched_fifo", 0)),
-                    pin=bool(run.get("pin", False)))
+                    cpu_dma_latency=int(run.get("cpu_dma_latency", -1)), pin=bool(run.get("pin", False)))
     m = metrics_from_data(cfg, data, None, Path(bag))
     m["scenario"] = run["scenario"]
     # the faults and what they triggered, from the recorded topics and the nodes' last reports

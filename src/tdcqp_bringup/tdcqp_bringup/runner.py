@@ -426,7 +426,9 @@ def realtime_line(m: dict) -> str:
             + (f" ({100 * frac:.2f} %)" if frac is not None else "")
             + (f", latency imu->rotor_speed_cmd p50 {lat['p50']:.0f} / p99 {lat['p99']:.0f} us" if lat else "")
             + (f", CPU {cpu:.0f} % of a core ({per})" if cpu is not None else "")
-            + f", SCHED_FIFO sim {m.get('sched_fifo') or 'off'}, inner {m.get('sched_fifo_inner') or 'off'}")
+            + f", SCHED_FIFO sim {m.get('sched_fifo') or 'off'}, inner {m.get('sched_fifo_inner') or 'off'}"
+            + "".join(f", cpu_dma_latency {v} ({k})" for k, v in (m.get("cpu_dma_latency") or {}).items()
+                      if v and v != "off"))
 
 
 def inner_tick_metrics(report: dict | None) -> dict | None:
@@ -468,6 +470,8 @@ def make_metrics(cfg: RunConfig, result: dict, bag: Path | None) -> dict:
                  diagnostics.NMPC: result.get("node_summaries", {}).get("nmpc_node")}
     m["cpu_affinity"] = {node: (summaries[key] or reports.get(key) or {}).get("cpu_affinity")
                          for key, node in diagnostics.NODE_OF.items()}
+    m["cpu_dma_latency"] = {node: (summaries[key] or reports.get(key) or {}).get("cpu_dma_latency")
+                            for key, node in diagnostics.NODE_OF.items() if node != "nmpc_node"}
     # rejoins the NMPC started (README "The NMPC lost at speed"): its own summary, else its last /diagnostics
     m["nmpc_rejoins"] = diagnostics.count(diagnostics.report(summaries[diagnostics.NMPC]) or reports.get(diagnostics.NMPC),
                                           "rejoins")

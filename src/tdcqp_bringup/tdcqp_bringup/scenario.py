@@ -13,6 +13,7 @@ from pathlib import Path
 import yaml
 
 from tdcqp_core.config import ros_parameters, share_file
+from tdcqp_core.param_spec import CPU_DMA_LATENCY
 from tdcqp_core.trajectories import trajectory_from_dict
 from tdcqp_bringup.faults import Fault, node_overrides, parse_fault
 
@@ -68,6 +69,7 @@ class RunConfig:
     namespace: str = ""
     faults: tuple = ()                  # Fault or 'NAME@T[:DURATION]' (tdcqp_bringup.faults)
     sched_fifo: int = 0                 # SCHED_FIFO priority of the sim's clock thread and the inner loop (0: off)
+    cpu_dma_latency: int = -1           # us, the sim's and the inner loop's PM QoS request (-1: off)
     pin: bool = False                   # the 1 kHz pair on the last CPU, the NMPC on the one before (cpu_placement)
     placement: dict | None = dataclasses.field(default=None, repr=False, compare=False)  # cpu_placement(), if pin
 
@@ -83,6 +85,8 @@ class RunConfig:
             raise ValueError(f"seed {self.seed}; allowed: 0 .. 2^31-1")
         if not 0 <= self.sched_fifo <= 99:
             raise ValueError(f"sched_fifo {self.sched_fifo}; allowed: 0 (off) .. 99")
+        if not -1 <= self.cpu_dma_latency <= CPU_DMA_LATENCY.hi:
+            raise ValueError(f"cpu_dma_latency {self.cpu_dma_latency}; allowed: -1 (off) .. {CPU_DMA_LATENCY.hi} us")
         self.scenario_file = scenario_path(self.scenario)
         if self.pin and self.placement is None:
             self.placement = cpu_placement()   # once: the launcher is then pinned itself
@@ -137,6 +141,9 @@ class RunConfig:
         if self.sched_fifo:   # the 1 kHz path's two threads (README "Time"); the NMPC stays at normal priority
             for node in ("sim_node", "inner_node"):
                 out[f"/**/{node}"]["ros__parameters"]["realtime.sched_fifo_priority"] = int(self.sched_fifo)
+        if self.cpu_dma_latency >= 0:   # the same two (machine-wide, README "Time")
+            for node in ("sim_node", "inner_node"):
+                out[f"/**/{node}"]["ros__parameters"][CPU_DMA_LATENCY.name] = int(self.cpu_dma_latency)
         if self.pin:
             for node in NODES:
                 out[f"/**/{node}"]["ros__parameters"]["cpu_affinity"] = self.placement[node]
@@ -148,7 +155,8 @@ class RunConfig:
         """custom_data of a recorded bag: enough to rebuild this RunConfig (tdcqp report)."""
         return {"tdcqp.run": json.dumps({"scenario": self.scenario, "inner": self.inner, "seed": self.seed,
                                          "clock": self.clock, "duration": self.duration,
-                                         "namespace": self.namespace, "sched_fifo": self.sched_fifo, "pin": self.pin,
+                                         "namespace": self.namespace, "sched_fifo": self.sched_fifo,
+                                         "cpu_dma_latency": self.cpu_dma_latency, "pin": self.pin,
                                          "faults": [f.spec for f in self.faults]}),
                 "tdcqp.scenario_yaml": self.scenario_file.read_text()}
 

@@ -124,6 +124,11 @@ class Field:
 CPU_AFFINITY = Field("cpu_affinity", "int", "pin every thread of this process to this CPU (os.sched_setaffinity; "
                      "README \"Time\"; in one process the node built last decides; -1 = off)", "", -1, 1023)
 
+#: the 1 kHz nodes' PM QoS request (tdcqp_core.rtclock.CpuDmaLatency): machine-wide while held
+CPU_DMA_LATENCY = Field("realtime.cpu_dma_latency", "int", "while the node runs, hold a PM QoS request on "
+                        "/dev/cpu_dma_latency: no CPU of the machine enters an idle state slower than this to "
+                        "leave (0 = idle CPUs poll; needs root; README \"Time\"; -1 = off)", "us", -1, 10**6)
+
 
 class Spec:
     """The parameters of one node, in order; `check` validates a flat dict."""
@@ -188,4 +193,4 @@ def _plain(value: Any) -> str:
 
 plain = _plain
 
-__all__ = ["Field", "Spec", "TYPES", "READ_ONLY_REASON", "plain", "node_parameters"]
+__all__ = ["CPU_AFFINITY", "CPU_DMA_LATENCY", "Field", "Spec", "TYPES", "READ_ONLY_REASON", "plain", "node_parameters"]

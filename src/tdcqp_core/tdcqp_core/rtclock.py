@@ -8,11 +8,18 @@ wake-up the kernel may defer by the thread's timer slack (50 µs by default): `s
 lowers it (SCHED_FIFO threads have none).  Measured on this 2-core VM, loaded by other jobs
 (load average ~4), wake-up after 1 ms sleeps, p50 / p99: default slack 97 / 952 µs, slack 1 µs
 45 / 192 µs, SCHED_FIFO 50 / 183 µs (the VM's timer floor, not the slack).
+
+`CpuDmaLatency` holds a PM QoS request on /dev/cpu_dma_latency (as cyclictest does): while any
+process holds one of N µs, no CPU of the machine enters an idle state that takes longer than
+N µs to leave (0: idle CPUs poll instead of halting).  On this KVM guest a halted vCPU is slow
+to wake and comes back with cold caches (README "Benchmarks", session 7).  It is machine-wide
+and costs the host a busy vCPU while held, so it is a parameter, default off.
 """
 from __future__ import annotations
 
 import ctypes
 import os
+import struct
 import time
 
 _PR_SET_TIMERSLACK, _PR_GET_TIMERSLACK = 29, 30
@@ -100,3 +107,36 @@ def set_sched_fifo_threads(priority: int, prefixes=("dds.shm.",), pid: int | str
         if port.isdigit() and not set_sched_fifo(priority, int(tid)).startswith("refused"):
             moved.append(name)
     return moved
+
+
+CPU_DMA_LATENCY = "/dev/cpu_dma_latency"
+
+
+class CpuDmaLatency:
+    """A PM QoS request on `path` (/dev/cpu_dma_latency) for `us` µs, held until `close()`
+    or the process ends (the kernel drops it with the file); `us` < 0: none.  `status` says
+    what happened, for the metrics: "off", "N us", or "refused (...)" (the device is root's)."""
+
+    def __init__(self, us: int, path: str = CPU_DMA_LATENCY):
+        self._fd = None
+        if us < 0:
+            self.status = "off"
+            return
+        try:
+            fd = os.open(path, os.O_WRONLY)
+        except OSError as e:
+            self.status = f"refused ({e})"
+            return
+        try:
+            os.write(fd, struct.pack("i", int(us)))   # the binary form: a native s32
+        except OSError as e:
+            os.close(fd)
+            self.status = f"refused ({e})"
+            return
+        self._fd = fd
+        self.status = f"{int(us)} us"
+
+    def close(self) -> None:
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None

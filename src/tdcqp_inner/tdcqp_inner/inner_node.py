@@ -40,7 +40,7 @@ from tdcqp_core.samples import RECENT_TICKS, Samples
 from tdcqp_core.rtclock import set_cpu_affinity, set_sched_fifo, set_sched_fifo_threads
 from tdcqp_core.lockstep import FusionDelay, InnerGate, horizon_lead
 from tdcqp_core.time_windows import in_windows
-from tdcqp_core.ros.node_util import (WRITER_DEPTH, reliable_qos, LiveParameters, RejectCounter, declare_spec,
+from tdcqp_core.ros.node_util import (WRITER_DEPTH, hold_cpu_dma_latency, reliable_qos, LiveParameters, RejectCounter, declare_spec,
                                   run_node, watch_graph)
 from tdcqp_core.stamp_guard import JumpGuard, StampGuard
 from tdcqp_core.vehicle import load_vehicle
@@ -57,6 +57,7 @@ class InnerNode(Node):
         self.p = node_p = node_values(values)
         self.fault_cmd_nan, self.fault_qp_fail = node_p["fault.cmd_nan"], node_p["fault.qp_fail"]
         self.cpu_affinity = set_cpu_affinity(node_p["cpu_affinity"])
+        self.cpu_dma_latency = hold_cpu_dma_latency(self, node_p["realtime.cpu_dma_latency"])
         self.sched_fifo = "off"
         if node_p["realtime.sched_fifo_priority"] > 0:
             # the thread building the node is the one that spins it (run_node) and runs the ticks
@@ -337,7 +338,8 @@ class InnerNode(Node):
         c = self._compute.values(recent) * 1e6
         return {"mode": self.params.inner_mode, "ticks": self.ticks, "qp_failures": self.qp_failures,
                 "published": dict(self.published),
-                "hover_ticks": self.hover_ticks, "cpu_affinity": self.cpu_affinity, "sched_fifo": self.sched_fifo, "rejected": dict(self.rejects.counts),
+                "hover_ticks": self.hover_ticks, "cpu_affinity": self.cpu_affinity, "sched_fifo": self.sched_fifo,
+                "cpu_dma_latency": self.cpu_dma_latency.status, "rejected": dict(self.rejects.counts),
                 "graph": dict(self.graph.counts), "parameters": dict(self.live.counts),
                 "loop": dict(self.loop.counters), "estimator": dict(self.loop.estimator.counters),
                 "mocap_lost": self.loop.mocap_lost, "faults_injected": dict(self.faults_injected),
@@ -360,6 +362,10 @@ class InnerNode(Node):
                                                     if self.loop.mocap_lost else "")
         self.pub_diag.publish(diagnostics.diagnostic_array(self, self.get_clock().now().to_msg(), diagnostics.INNER,
                                                            level, msg, s))
+
+    def destroy_node(self):
+        self.cpu_dma_latency.close()
+        super().destroy_node()
 
 
 def main(args=None) -> int:

@@ -16,7 +16,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 
-from tdcqp_core.param_spec import CPU_AFFINITY, Field, Spec, node_parameters
+from tdcqp_core.param_spec import CPU_AFFINITY, CPU_DMA_LATENCY, Field, Spec, node_parameters
 
 MODES = ("none", "tdc", "tdcqp", "indi")
 QP_INITIAL_GUESSES = ("cold", "warm")
@@ -123,6 +123,7 @@ SPEC = Spec([
           "10 consistent samples confirm the jump (one far-future stamp would lock the loop out)", "s",
           0.0, 1e3, lo_open=True),
     CPU_AFFINITY,
+    CPU_DMA_LATENCY,
     Field("realtime.sched_fifo_priority", "int", "run the thread that runs the ticks (the executor's) and Fast "
           "DDS's shared-memory receive threads under SCHED_FIFO at this priority (1-99; needs CAP_SYS_NICE or "
           "root; in one process every node's callbacks share that thread; 0 = off, normal scheduling)", "", 0, 99),
@@ -142,7 +143,7 @@ SPEC = Spec([
 #: parameters of the node itself (not of InnerParams)
 NODE_NAMES = ("mocap_fusion_delay", "lockstep", "lockstep.horizon_gaps", "lockstep.nmpc_period",
               "lockstep.horizon_timeout", "horizon_max_lead", "horizon_max_age", "horizon_max_offset", "mocap_max_lead", "imu_max_jump",
-              "publish_status", "status_rate", "cpu_affinity", "realtime.sched_fifo_priority", "metrics.window", "frame_id.world",
+              "publish_status", "status_rate", "cpu_affinity", "realtime.cpu_dma_latency", "realtime.sched_fifo_priority", "metrics.window", "frame_id.world",
               "frame_id.body", "fault.cmd_nan", "fault.qp_fail")
 PARAMETER_NAMES = tuple(n for n in SPEC.names() if n not in NODE_NAMES)
 

@@ -263,6 +263,18 @@ def watch_graph(node, topics) -> GraphWatch:
     return GraphWatch(node, topics)
 
 
+def hold_cpu_dma_latency(node, us: int):
+    """The node's realtime.cpu_dma_latency request (tdcqp_core.rtclock.CpuDmaLatency), logged
+    unless off; a refused one is a warning (the node runs on without it).  Close it on destroy."""
+    from tdcqp_core.rtclock import CpuDmaLatency
+    req = CpuDmaLatency(us)
+    if req.status.startswith("refused"):
+        node.get_logger().warning(f"realtime.cpu_dma_latency {us} us: {req.status}; running without it")
+    elif req.status != "off":
+        node.get_logger().info(f"realtime.cpu_dma_latency: {req.status} (machine-wide while this node runs)")
+    return req
+
+
 def make_executor(kind: str | None = None, context=None):
     """The executor for tdcqp's nodes: 'events' (rclpy.experimental.EventsExecutor),
     'single' (SingleThreadedExecutor) or 'multi' (MultiThreadedExecutor, for comparison);
