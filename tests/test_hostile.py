@@ -517,6 +517,47 @@ def test_inner_status_goes_at_status_rate(ctx):
         node.destroy_node()
 
 
+def test_realtime_sim_steps_a_tick_once_its_command_is_in_and_publishes_it_when_due(ctx):
+    """Realtime (sim_node._realtime_tick): the command answering the last IMU sample is taken
+    as soon as it comes and the next tick is stepped on it then, before its due time; its IMU
+    sample goes out at the due time, not before.  Without a command by the due time the tick
+    is a deadline miss, stepped then on the last command (the motors keep it)."""
+    import time
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from hexa_sim.sim_node import STATE_RUNNING, SimNode
+    from tdcqp_msgs.msg import RotorSpeeds
+    node = make_node(SimNode, ctx, clock_mode="realtime")
+    pub_node = rclpy.create_node("fake_inner", context=ctx)
+    pub = pub_node.create_publisher(RotorSpeeds, "rotor_speed_cmd", QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+    imu_sent = []
+    publish_imu = node.pub_imu.publish
+    node.pub_imu.publish = lambda raw: (imu_sent.append(time.monotonic()), publish_imu(raw))
+    try:
+        t_end = time.monotonic() + 10.0
+        while pub.get_subscription_count() < 1 and time.monotonic() < t_end:
+            time.sleep(0.01)
+        node.state = STATE_RUNNING
+        node._step_and_publish()                        # the first tick: its IMU sample out
+        j = node.gate.awaited
+        assert j is not None and node.ticks_stepped == 1
+        cmd = RotorSpeeds()
+        cmd.header.stamp.nanosec = j * 1_000_000        # its answer (dt 1 ms)
+        cmd.speeds = [600.0] * 6
+        pub.publish(cmd)
+        due = time.monotonic() + 0.3
+        node._realtime_tick(due)
+        assert node.early_steps == 1 and node.deadline_misses == 0 and node.ticks_stepped == 2
+        assert node.cmd.tolist() == [600.0] * 6 and node.gate.awaited == j + 1
+        assert len(imu_sent) == 2 and imu_sent[-1] >= due
+        node._realtime_tick(time.monotonic() + 0.01)    # nobody answers tick 2
+        assert node.early_steps == 1 and node.deadline_misses == 1 and node.ticks_stepped == 3
+        assert node.cmd.tolist() == [600.0] * 6 and len(imu_sent) == 3
+    finally:
+        node.state = "finished"
+        pub_node.destroy_node()
+        node.destroy_node()
+
+
 def test_cpu_affinity_pins_every_thread_of_the_process():
     """In a child process (pinning this one would slow every later test)."""
     import subprocess

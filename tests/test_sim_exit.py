@@ -111,9 +111,10 @@ def test_a_realtime_run_ends_with_one_line_of_late_ticks_latency_and_cpu():
     line = realtime_line(m)
     assert "\n" not in line
     for part in ("late 1 kHz ticks 25 (1.25 %)", "p50 310 / p99 880 us", "CPU 92 % of a core", "sim_node 20",
-                 "inner_node 30", "SCHED_FIFO sim priority 50, inner priority 49", "cpu_dma_latency 0 us (sim_node)"):
+                 "inner_node 30", "SCHED_FIFO sim priority 50, inner priority 49", "cpu_dma_latency sim 0 us, inner off"):
         assert part in line, (part, line)
-    assert "inner_node)" not in line      # a request that is off is not mentioned
+    m["cpu_dma_latency"] = {"sim_node": "off", "inner_node": "off"}
+    assert "cpu_dma_latency" not in realtime_line(m)     # none held: not mentioned
 
 
 def test_sim_node_realtime_clock_thread_runs_the_ticks_and_exits(tmp_path):

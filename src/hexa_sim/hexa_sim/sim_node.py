@@ -37,6 +37,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu
@@ -65,6 +66,9 @@ EXIT_CODES = {STATE_FINISHED: 0, STATE_CRASHED: 1, STATE_FAILED: 3}
 
 #: s, sys.setswitchinterval of a realtime sim_node (tick 1 ms)
 SWITCH_INTERVAL = 2e-4
+#: s, realtime: the wait for a tick's command ends this long before the next tick's due time, to
+#: which the clock thread then sleeps precisely (a command that comes in between is taken then)
+EARLY_STEP_MARGIN = 1e-4
 
 
 class SimNode(Node):
@@ -107,6 +111,7 @@ class SimNode(Node):
                                                use_global_arguments=False)
             self._cmd_sub = self._cmd_node.create_subscription(
                 RotorSpeeds, self.resolve_topic_name("rotor_speed_cmd"), lambda raw: None, reliable_qos(), raw=True)
+            self._cmd_wait = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, self.context.handle)   # the clock thread's wait for it
         self._imu_encoder = cdr.ImuEncoder(node_p["frame_id.imu"],
                                            orientation_covariance=[-1.0] + [0.0] * 8)  # no orientation (REP 145)
         self._pose_encoder = cdr.PoseStampedEncoder(node_p["frame_id.world"])
@@ -134,6 +139,7 @@ class SimNode(Node):
         self.gate = SimGate(self.nmpc_every, self.dt, node_p["lockstep.wait_for_horizon"], self.horizon_gaps,
                             lead=horizon_lead(node_p["lockstep.horizon_latency"], self.dt))
         self.deadline_misses = 0
+        self.early_steps = 0                         # realtime: ticks stepped before their due time (_realtime_tick)
         self.faults_injected = {"imu_nan": 0, "mocap_dropout": 0}
         self.ticks_stepped = 0
         self.state = STATE_WAITING
@@ -298,9 +304,8 @@ class SimNode(Node):
             self._rt_thread.start()
 
     def _realtime_loop(self) -> None:
-        """Tick k at wall time start + k dt: sleep to it (never spin: tdcqp_core.rtclock), take
-        the commands that came, step.  A tick whose command has not come by then is a deadline
-        miss.  Late ticks are stepped at once (sim time keeps up with the wall clock)."""
+        """Tick k at wall time start + k dt (`_realtime_tick`); late ticks are stepped at once
+        (sim time keeps up with the wall clock)."""
         prio = int(self.p["realtime.sched_fifo_priority"])
         self.timer_slack_ns = set_timer_slack(1000)
         if prio > 0:
@@ -311,12 +316,51 @@ class SimNode(Node):
         self._step_and_publish()
         while self.state == STATE_RUNNING and not self._clock_stop and self.context.ok():
             t_next += self.dt
-            self._wake_late.append(wait_until(t_next))
-            self._tick_due = t_next
+            self._realtime_tick(t_next)
+
+    def _realtime_tick(self, due: float) -> None:
+        """The tick due at `due` (time.monotonic).  The command answering the last IMU sample
+        usually comes well before: the tick's physics is stepped as soon as it is here
+        (`early_steps`), and its samples are published at the due time (sleeping to it: never
+        spin, tdcqp_core.rtclock), so the IMU sample leaves on time, not a step later.  A command
+        that has not come by the due time is a deadline miss: the tick is stepped then, on the
+        commands taken by then (the last one wins).  Either way the step applies the command for
+        the tick if it came in time, else the newest one."""
+        early = None
+        while not self._answered() and self._wait_for_command(due - EARLY_STEP_MARGIN):
             self._take_commands()
-            if self.gate.awaited is not None and self.gate.cmd_tick < self.gate.awaited:
+        if self._answered():
+            early = self._step_early()
+            self.early_steps += 1
+        self._wake_late.append(wait_until(due))
+        self._tick_due = due
+        if early is None:
+            self._take_commands()
+            if not self._answered():
                 self.deadline_misses += 1
-            self._step_and_publish()
+        self._step_and_publish(early)
+
+    def _step_early(self):
+        """The whole step of the next tick, before its due time (the IMU sample waits for it)."""
+        w0 = time.perf_counter()
+        out = self.sim.step_imu(self.cmd)
+        self.sim.finish_step(out)
+        self._step_s = time.perf_counter() - w0
+        return out
+
+    def _answered(self) -> bool:
+        """Has the command for the IMU sample last sent come?"""
+        return self.gate.awaited is None or self.gate.cmd_tick >= self.gate.awaited
+
+    def _wait_for_command(self, until: float) -> bool:
+        """Wait until a command is queued or `until` (time.monotonic); False once `until` has passed."""
+        rest = until - time.monotonic()
+        if rest <= 0.0:
+            return False
+        self._cmd_wait.clear_entities()
+        self._cmd_wait.add_subscription(self._cmd_sub.handle)
+        self._cmd_wait.wait(int(rest * 1e9))
+        return True
 
     def _take_commands(self) -> None:
         """Every command queued since the last tick, in arrival order (the last one wins)."""
@@ -324,13 +368,14 @@ class SimNode(Node):
             self._on_cmd(raw, info.get("received_timestamp"))
 
     # --- stepping -----------------------------------------------------------
-    def _step_and_publish(self) -> None:
+    def _step_and_publish(self, out=None) -> None:
+        """Step the next tick (`out`: stepped already, HexaSim.step_imu's outputs) and publish it."""
         if self._cpu_start is None:
             self._cpu_start = time.process_time()
-        w0 = time.perf_counter()
-        # the tick's second part (HexaSim.finish_step) after the IMU sample is out
-        out = self.sim.step_imu(self.cmd)
-        self._step_s = time.perf_counter() - w0
+        if out is None:     # the tick's second part (HexaSim.finish_step) after the IMU sample is out
+            w0 = time.perf_counter()
+            out = self.sim.step_imu(self.cmd)
+            self._step_s = time.perf_counter() - w0
         self.k += 1
         self.ticks_stepped += 1
         self._last_progress = time.monotonic()
@@ -430,7 +475,7 @@ class SimNode(Node):
         s = self.summary()
         line = (f"{s['state']} at t={s['sim_time']:.3f} s: {s['ticks']} ticks in {s['wall_time']:.1f} s wall "
                 f"({s['realtime_factor']:.2f}x real time), {s['deadline_misses']} deadline misses, "
-                + ("" if self.lockstep else f"latency imu->cmd p50 {s['latency_us_p50']:.0f} / p99 "
+                + ("" if self.lockstep else f"{s['early_steps']} stepped early, latency imu->cmd p50 {s['latency_us_p50']:.0f} / p99 "
                                             f"{s['latency_us_p99']:.0f} us, woke after the tick's due time p50 "
                                             f"{s['wake_late_us_p50']:.0f} / p99 {s['wake_late_us_p99']:.0f} us, "
                                             f"IMU out p50 {s['imu_out_us_p50']:.0f} / p99 {s['imu_out_us_p99']:.0f} us, ") +
@@ -453,7 +498,7 @@ class SimNode(Node):
             "crashed": self.state == STATE_CRASHED,
             "crash_time": self.sim.crash_time if self.sim.crashed else None,
             "crash_reason": self.sim.crash_reason if self.sim.crashed else "",
-            "deadline_misses": self.deadline_misses, "ticks": self.ticks_stepped,
+            "deadline_misses": self.deadline_misses, "ticks": self.ticks_stepped, "early_steps": self.early_steps,
             "rejected": dict(self.rejects.counts),
             "graph": dict(self.graph.counts), "parameters": dict(self.live.counts),
             "horizon_ticks_not_awaited": self.gate.horizon_ticks_not_awaited,

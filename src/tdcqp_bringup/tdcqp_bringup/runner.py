@@ -420,6 +420,7 @@ def _stop_processes(procs: dict, timeout: float = 10.0, spin=lambda: time.sleep(
 def realtime_line(m: dict) -> str:
     """The one line a realtime run ends with: late ticks, latency, CPU."""
     frac, lat, cpu = m.get("deadline_miss_fraction"), m.get("latency_imu_cmd_us") or {}, m.get("cpu_percent_total")
+    dma = m.get("cpu_dma_latency") or {}
     per = ", ".join(f"{k} {100 * v / m['wall_s']:.0f}" for k, v in (m.get("cpu_s") or {}).items()
                     if v is not None and m.get("wall_s"))
     return (f"realtime: late 1 kHz ticks {m['deadline_misses']}"
@@ -427,8 +428,8 @@ def realtime_line(m: dict) -> str:
             + (f", latency imu->rotor_speed_cmd p50 {lat['p50']:.0f} / p99 {lat['p99']:.0f} us" if lat else "")
             + (f", CPU {cpu:.0f} % of a core ({per})" if cpu is not None else "")
             + f", SCHED_FIFO sim {m.get('sched_fifo') or 'off'}, inner {m.get('sched_fifo_inner') or 'off'}"
-            + "".join(f", cpu_dma_latency {v} ({k})" for k, v in (m.get("cpu_dma_latency") or {}).items()
-                      if v and v != "off"))
+            + (f", cpu_dma_latency sim {dma.get('sim_node') or 'off'}, inner {dma.get('inner_node') or 'off'}"
+               if any(v not in (None, "off") for v in dma.values()) else ""))
 
 
 def inner_tick_metrics(report: dict | None) -> dict | None:
