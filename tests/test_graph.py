@@ -109,14 +109,14 @@ def test_recorded_bag_reads_back_with_the_mcap_reader(tmp_path):
 
 def test_separate_processes(tmp_path):
     import os
-    from tdcqp_core.rtclock import CPU_DMA_LATENCY
+    from tdcqp_core.rtclock import CPU_DMA_LATENCY_DEVICE
     with pytest.raises(ValueError, match="cpu_dma_latency -2"):
         RunConfig("hover", cpu_dma_latency=-2)
     # the 1 kHz pair's PM QoS request (tdcqp run --cpu-dma-latency) reaches both nodes, and what
     # the kernel did is in the metrics (granted to root, else refused and the run goes on)
     m = run(RunConfig("hover", inner="tdcqp", duration=3.0, cpu_dma_latency=0), tmp_path, in_process=False)
     assert m["end_state"] == "finished" and not m["failed_nodes"], m
-    granted = os.geteuid() == 0 and os.path.exists(CPU_DMA_LATENCY)
+    granted = os.geteuid() == 0 and os.path.exists(CPU_DMA_LATENCY_DEVICE)
     for node in ("sim_node", "inner_node"):
         status = m["cpu_dma_latency"][node]
         assert status == "0 us" if granted else status.startswith("refused"), m["cpu_dma_latency"]

@@ -9,7 +9,7 @@ import struct
 
 import pytest
 
-from tdcqp_core.rtclock import (CPU_DMA_LATENCY, CpuDmaLatency, set_sched_fifo, set_sched_fifo_threads,
+from tdcqp_core.rtclock import (CPU_DMA_LATENCY_DEVICE, CpuDmaLatency, set_sched_fifo, set_sched_fifo_threads,
                                  set_timer_slack, wait_until)
 
 
@@ -92,13 +92,13 @@ def test_cpu_dma_latency_writes_one_native_s32_and_holds_it_until_closed(tmp_pat
     assert CpuDmaLatency(20, str(tmp_path / "no-such-dir" / "dev")).status.startswith("refused")
 
 
-@pytest.mark.skipif(not (os.geteuid() == 0 and os.path.exists(CPU_DMA_LATENCY)),
+@pytest.mark.skipif(not (os.geteuid() == 0 and os.path.exists(CPU_DMA_LATENCY_DEVICE)),
                     reason="needs root and /dev/cpu_dma_latency")
 def test_the_kernel_takes_the_cpu_dma_latency_request_while_held_and_drops_it_on_close():
     """Reading the device gives the machine's current target (the least request held): at most
     ours while held."""
     def target() -> int:
-        fd = os.open(CPU_DMA_LATENCY, os.O_RDONLY)
+        fd = os.open(CPU_DMA_LATENCY_DEVICE, os.O_RDONLY)
         try:
             return struct.unpack("i", os.read(fd, 4))[0]
         finally:

@@ -109,7 +109,7 @@ def set_sched_fifo_threads(priority: int, prefixes=("dds.shm.",), pid: int | str
     return moved
 
 
-CPU_DMA_LATENCY = "/dev/cpu_dma_latency"
+CPU_DMA_LATENCY_DEVICE = "/dev/cpu_dma_latency"
 
 
 class CpuDmaLatency:
@@ -117,7 +117,7 @@ class CpuDmaLatency:
     or the process ends (the kernel drops it with the file); `us` < 0: none.  `status` says
     what happened, for the metrics: "off", "N us", or "refused (...)" (the device is root's)."""
 
-    def __init__(self, us: int, path: str = CPU_DMA_LATENCY):
+    def __init__(self, us: int, path: str = CPU_DMA_LATENCY_DEVICE):
         self._fd = None
         if us < 0:
             self.status = "off"
