@@ -465,14 +465,14 @@ def make_metrics(cfg: RunConfig, result: dict, bag: Path | None) -> dict:
     published = {}
     for summary in [result.get("sim") or {}, *result.get("node_summaries", {}).values()]:
         published.update(summary.get("published", {}))
-    # cpu_affinity of each node (README "Time"): its own summary in-process, else its last /diagnostics
+    # what each node reported (README "Time"): its own summary in-process, else its last /diagnostics
     reports = data.node_reports()
     summaries = {diagnostics.SIM: result.get("sim"), diagnostics.INNER: inner_summary,
                  diagnostics.NMPC: result.get("node_summaries", {}).get("nmpc_node")}
-    m["cpu_affinity"] = {node: (summaries[key] or reports.get(key) or {}).get("cpu_affinity")
-                         for key, node in diagnostics.NODE_OF.items()}
-    m["cpu_dma_latency"] = {node: (summaries[key] or reports.get(key) or {}).get("cpu_dma_latency")
-                            for key, node in diagnostics.NODE_OF.items() if node != "nmpc_node"}
+    last = {node: summaries[key] or reports.get(key) or {} for key, node in diagnostics.NODE_OF.items()}
+    m["cpu_affinity"] = {node: s.get("cpu_affinity") for node, s in last.items()}
+    # and the PM QoS request of the two nodes that have one (realtime.cpu_dma_latency)
+    m["cpu_dma_latency"] = {node: last[node].get("cpu_dma_latency") for node in ("sim_node", "inner_node")}
     # rejoins the NMPC started (README "The NMPC lost at speed"): its own summary, else its last /diagnostics
     m["nmpc_rejoins"] = diagnostics.count(diagnostics.report(summaries[diagnostics.NMPC]) or reports.get(diagnostics.NMPC),
                                           "rejoins")
