@@ -145,6 +145,29 @@ def test_a_future_stamped_imu_sample_or_mocap_sample_does_not_lock_out_the_loop(
         node.destroy_node()
 
 
+def test_a_mocap_sample_is_fused_after_the_command_before_its_fusion_tick(ctx):
+    """A mocap sample stamped t is for the first tick >= t + mocap_fusion_delay (7 ms): that
+    tick's command is the first to differ from a twin's that never got the sample, and the
+    sample is fused once the command of the tick before is out (off the IMU -> command path)."""
+    nodes = [flying_inner(ctx, 300), flying_inner(ctx, 300)]
+    try:
+        t_s = 0.3035                                       # between two of fly()'s 200 Hz samples
+        feed_mocap(nodes[0], t_s, p=(0.02, 0.0, 1.0))       # 2 cm off: a correction the law sees
+        due = round((t_s + 0.007) / DT + 0.5)              # tick 311, the first at or after t + 7 ms
+        cmds, extra_fused = ([], []), []
+        for _ in range(due - 300 + 2):
+            for i, node in enumerate(nodes):
+                fly(node, 1)
+                cmds[i].append((node.tick, node._cmd_msg))
+            extra_fused.append(nodes[0].loop.estimator.counters["mocap"] - nodes[1].loop.estimator.counters["mocap"])
+        same = [k for (k, a), (_, b) in zip(*cmds) if a == b]
+        assert same == list(range(301, due)), same        # up to the tick before its fusion tick
+        assert extra_fused.index(1) == due - 1 - 301       # fused in that tick, after its command
+    finally:
+        for node in nodes:
+            node.destroy_node()
+
+
 def test_malformed_serialized_input_is_rejected_and_counted(ctx):
     """inner_node takes imu, mocap/pose and mpc/horizon serialized (raw=True) and decodes them
     itself: bytes that are not the message (empty, another encapsulation, truncated, another

@@ -67,7 +67,7 @@ inner_node:
     estimator_attitude_noise: 0.002    # rad, mocap attitude noise per axis
     estimator_history: 0.1         # s, late mocap samples up to this age are fused
     # --- node: fusion timing, input guards, frames, fault injection -----------------
-    mocap_fusion_delay: 0.007      # s; a mocap sample stamped t is fused at the first tick >= t + this
+    mocap_fusion_delay: 0.007      # s; a mocap sample stamped t is first used at the first tick >= t + this
     lockstep: true                 # sim_node runs in lockstep: the tick after an NMPC tick waits for its horizon
     lockstep.horizon_gaps: []      # [start, end, ...] s: sim_node's (the NMPC is known to be silent)
     lockstep.nmpc_period: 0.01     # s: sim_node's

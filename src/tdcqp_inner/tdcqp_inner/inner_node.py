@@ -245,8 +245,8 @@ class InnerNode(Node):
             self._apply_live(self.live.take())
         w0 = time.perf_counter()
         self.loop.on_imu(t, f, w)
-        for sample in self._fusion.due(t):
-            self.loop.on_mocap(*sample)
+        if self._last_tick is None or tick != self._last_tick + 1:
+            self._fuse_mocap(t)    # the first tick, or after a gap: what is due now (else fused last tick)
         if self.fault_qp_fail:
             self.loop.inject_qp_failure = inject = in_windows(t, self.fault_qp_fail)
             self.faults_injected["qp_fail"] += inject
@@ -273,6 +273,15 @@ class InnerNode(Node):
             self._publish(self.pub_odom, "odometry", self._odom_msg)
         if self.p["publish_status"] and tick % self.status_every == 0:
             self._publish_status(sec, nanosec, out)
+        self._fuse_mocap(t + self.dt)
+
+    def _fuse_mocap(self, t_next: float) -> None:
+        """Fuse the mocap samples due at the tick of time t_next (FusionDelay), after this
+        tick's command is out: the next command is the first to use them either way, and the
+        fusion (the correction carried over ~7 stored estimates: +30 us in the running graph
+        on each mocap tick) stays off the IMU -> command path."""
+        for sample in self._fusion.due(t_next):
+            self.loop.on_mocap(*sample)
 
     def _count_tick(self, t: float, out, speeds: list) -> None:
         """One tick into the run's metrics: the same tests runner.metrics_from_data applies to

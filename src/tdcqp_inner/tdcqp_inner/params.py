@@ -102,8 +102,9 @@ SPEC = Spec([
     Field("estimator_attitude_noise", "float", "mocap attitude noise per axis", "rad", 0.0, 3.0, lo_open=True),
     Field("estimator_history", "float", "late mocap samples up to this age are fused", "s", 0.0, 10.0),
     # --- node (inner_node itself, not the loop) ----------------------------------
-    Field("mocap_fusion_delay", "float", "a mocap sample stamped t is fused at the first tick >= t + this "
-          "(lockstep runs repeatable; must exceed the mocap latency)", "s", 0.0, 10.0),
+    Field("mocap_fusion_delay", "float", "a mocap sample stamped t is first used by the command of the first "
+          "tick >= t + this, fused once the command of the tick before is out (lockstep runs repeatable; "
+          "must exceed the mocap latency)", "s", 0.0, 10.0),
     Field("lockstep", "bool", "true when sim_node's clock_mode is lockstep: the tick after an NMPC tick waits "
           "until the horizon the simulator waited for has arrived here too (repeatable separate-process runs)"),
     Field("lockstep.horizon_gaps", "float[]", "sim_node's lockstep.horizon_gaps: [start, end, ...] s of sim time "
