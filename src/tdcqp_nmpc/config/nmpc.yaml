@@ -19,8 +19,8 @@ nmpc_node:
     solver.mode: rti                               # rti (one Gauss-Newton SQP step) | converged
     solver.rate_hz: 100.0                          # call rate of the node
     solver.qp_solver: hpipm                        # RTI QP solver: hpipm | qrqp | osqp
-    solver.hpipm_mode: speed_abs                   # speed_abs | speed | balance | robust (speed_abs: no
-                                                   # residuals computed, ~0.1 ms less per solve; README)
+    solver.hpipm_mode: speed                       # speed_abs | speed | balance | robust (speed_abs: ~0.1 ms
+                                                   # faster, not kept: package README "Measured")
     solver.qp_max_iter: 50                         # QP interior-point iterations
     solver.qp_tol: 1.0e-6                          # QP residual tolerance (speed_abs: of complementarity only)
     solver.initial_iterations: 5                   # SQP steps on the first call / after a reset
