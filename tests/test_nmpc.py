@@ -290,6 +290,22 @@ def test_rejoin_reference_starts_at_the_state_is_consistent_bounded_and_ends_on_
     assert np.all(np.linalg.norm(P - Pd, axis=1) <= bound + 1e-9)
 
 
+@pytest.mark.parametrize("t_s, p0, v0", [(10.4, (0.1, 1.2, 0.9), (0.0, -1.5, 0.3)),
+                                         (12.0, (0.0, 1.24, 1.02), (-0.02, 1.13, -0.02))])
+def test_the_rejoin_time_does_not_hang_on_rounding(t_s, p0, v0):
+    """h's braking alone adds exactly rejoin.accel at the start, so for every long T the added
+    acceleration is the bound itself: compared exactly, states 1e-13 apart chose T = 4.4 or
+    10 s (t_max) by rounding (S1 after a 1.5 s stall: a 10 s rejoin, e_p RMS y 0.84 m instead
+    of 0.63 m with the 5.3 s one)."""
+    from tdcqp_nmpc.rejoin import Rejoin, RejoinLimits
+    traj = chirp_trajectory(**S1_CHIRP)
+    lim = RejoinLimits(gap=0.1, window=3.0, distance=0.5, speed=1.0, accel=1.5, t_min=2.0, t_max=10.0)
+    rejoins = [Rejoin(traj, t_s, p0, np.array(v0) * (1.0 + k * 1e-13), lim) for k in range(40)]
+    Ts = {round(r.T, 6) for r in rejoins}
+    assert len(Ts) == 1 and 2.0 < Ts.pop() < 9.0
+    assert max(r.max_added_accel for r in rejoins) <= 1.5 * (1.0 + 1e-9)
+
+
 def _from_rest_behind_the_chirp(params, seconds):
     """An NMPC (re)started at 10.4 s with the vehicle at rest where S1's chirp was 0.4 s before
     (where the failsafe stops it), the chirp at its fastest (2.5 m/s): NMPC + nominal plant

@@ -63,6 +63,10 @@ import dataclasses
 import numpy as np
 
 
+#: relative slack of the added-acceleration bound when T is chosen (rounding only)
+ADDED_ACCEL_RTOL = 1e-9
+
+
 @dataclasses.dataclass(frozen=True)
 class RejoinLimits:
     gap: float        # s: a rejoin may start only after no solve for longer than this (or during one)
@@ -95,13 +99,17 @@ class Rejoin:
         self._t_stop_offset = 4.0 * self.speed_offset / limits.accel     # at accel / 2: half left to beta
         self.follows = follows
         lo, hi = limits.t_min, limits.t_max
-        if self._added(lo, samples) > limits.accel:
-            if self._added(hi, samples) > limits.accel:
+        # h's braking alone adds exactly `accel` at tau = 0 (h'' = -2 v_0 / T_h), so the bracket's
+        # maximum is `accel` itself for every long enough T: compared exactly, rounding decided
+        # between the shortest T and t_max (4.4 or 10 s for states 1e-13 apart)
+        bound = limits.accel * (1.0 + ADDED_ACCEL_RTOL)
+        if self._added(lo, samples) > bound:
+            if self._added(hi, samples) > bound:
                 lo = hi
             else:
                 for _ in range(25):
                     mid = 0.5 * (lo + hi)
-                    lo, hi = (lo, mid) if self._added(mid, samples) <= limits.accel else (mid, hi)
+                    lo, hi = (lo, mid) if self._added(mid, samples) <= bound else (mid, hi)
                 lo = hi
         self.T = lo
         self.max_added_accel = self._added(self.T, samples)
