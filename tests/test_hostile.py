@@ -153,7 +153,7 @@ def test_a_mocap_sample_is_fused_after_the_command_before_its_fusion_tick(ctx):
     try:
         t_s = 0.3035                                       # between two of fly()'s 200 Hz samples
         feed_mocap(nodes[0], t_s, p=(0.02, 0.0, 1.0))       # 2 cm off: a correction the law sees
-        due = round((t_s + 0.007) / DT + 0.5)              # tick 311, the first at or after t + 7 ms
+        due = math.ceil(round((t_s + 0.007) / DT, 6))      # tick 311, the first at or after t + 7 ms
         cmds, extra_fused = ([], []), []
         for _ in range(due - 300 + 2):
             for i, node in enumerate(nodes):
