@@ -262,13 +262,18 @@ class SimNode(Node):
             self._present_since = now
         return now - self._present_since >= self.p["startup.settle"]
 
+    def start_lockstep(self) -> None:
+        """The run starts: tick 1 from the reset state, idle motors (the watchdog, once the
+        controllers are present; the direct engine, at once)."""
+        self.state = STATE_RUNNING
+        self._wall_start = time.monotonic()
+        self._step_and_publish()
+
     def _lockstep_watchdog(self) -> None:
         now = time.monotonic()
         if self.state == STATE_WAITING:
             if self._may_start(now):
-                self.state = STATE_RUNNING
-                self._wall_start = now
-                self._step_and_publish()  # tick 1 from the reset state, idle motors
+                self.start_lockstep()
             elif now - self._wall_start > self.p["startup.timeout"]:
                 waiting_for = ("a call of ~/start (startup.wait_for_start)"
                                if self.p["startup.wait_for_start"] and not self._start_requested

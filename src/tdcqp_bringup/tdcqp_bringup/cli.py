@@ -1,7 +1,7 @@
 """tdcqp: the launcher.
 
   tdcqp run --scenario S1..S4|hover|FILE --inner none|tdc|tdcqp|indi [--duration T]
-            [--seed N] [--clock lockstep|realtime] [--in-process] [--record]
+            [--seed N] [--clock lockstep|realtime] [--engine graph|direct] [--in-process] [--record]
             [--fault NAME@T[:DURATION] ...] --out DIR
   tdcqp demo [--out DIR]          the paper's headline scenario (S4) with the three controllers
   tdcqp table2 [--out DIR]        Table II: four scenarios x three controllers, figures like Fig. 3-5
@@ -28,6 +28,7 @@ from pathlib import Path
 
 from tdcqp_bringup.faults import FAULTS
 from tdcqp_bringup.report import TITLES as CONTROLLER_TITLES
+from tdcqp_bringup.runner import ENGINES
 from tdcqp_bringup.scenario import CLOCK_MODES, INNER_MODES, RunConfig
 
 PAPER_CONTROLLERS = ("none", "tdc", "tdcqp")
@@ -82,8 +83,10 @@ def cmd_run(a) -> int:
                 raise ValueError("--hosts two runs the NMPC on another host: separate processes (no --in-process)")
             check_faults(cfg.faults, cfg.sim_duration(), False, cfg.inner, two_hosts=True)
             return twohosts.launch_on_two_hosts(_launcher() + a.argv, Path(a.out), a.link_mtu, a.link_rate)
+        if a.engine == "direct" and (a.in_process or a.hosts == "two"):
+            raise ValueError("--engine direct has no processes or hosts: not with --in-process or --hosts two")
         m = run(cfg, Path(a.out), in_process=a.in_process, record=a.record, executor=a.executor,
-                vehicle_process=a.vehicle_process)
+                vehicle_process=a.vehicle_process, engine=a.engine)
     except (ValueError, RunFailed, twohosts.HostsError) as e:
         print(f"tdcqp run: {e}", file=sys.stderr)
         return 2
@@ -115,10 +118,10 @@ def _launcher() -> list[str]:
     return [sys.executable, "-m", "tdcqp_bringup.cli"]
 
 
-def run_matrix(scenarios, controllers, out: Path, jobs: int = 2, extra=()) -> dict:
+def run_matrix(scenarios, controllers, out: Path, jobs: int = 2, extra=(), engine: str = "direct") -> dict:
     """Every (scenario, controller) pair, one process each, `jobs` at a time, each on a ROS
     domain no other run of the matrix uses meanwhile (ROS_DOMAIN_ID + k, else 100 + k, k < jobs)
-    so that parallel runs do not hear each other."""
+    so that parallel runs do not hear each other.  `engine`: direct, or graph (in one process)."""
     # the longest flights first (S2's 37 s before the 30 s ones): the last to start are short
     # and the two workers end together
     length = {s: RunConfig(s).sim_duration() for s in scenarios}
@@ -138,7 +141,8 @@ def run_matrix(scenarios, controllers, out: Path, jobs: int = 2, extra=()) -> di
         d = out / f"{s}_{c}"
         domain_id = free_domains.get()
         env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id))
-        cmd = _launcher() + ["run", "--scenario", s, "--inner", c, "--in-process", "--out", str(d), *extra]
+        how = ["--engine", "direct"] if engine == "direct" else ["--in-process"]
+        cmd = _launcher() + ["run", "--scenario", s, "--inner", c, *how, "--out", str(d), *extra]
         try:
             with open(out / f"{s}_{c}.log", "w") as logf:
                 subprocess.run(cmd, stdout=logf, stderr=subprocess.STDOUT, env=env)
@@ -188,7 +192,7 @@ def cmd_report(a) -> int:
 def cmd_matrix(a, scenarios) -> int:
     out = Path(a.out)
     t0 = time.monotonic()
-    results = run_matrix(scenarios, PAPER_CONTROLLERS, out, jobs=a.jobs)
+    results = run_matrix(scenarios, PAPER_CONTROLLERS, out, jobs=a.jobs, engine=a.engine)
     md = table_markdown(results, scenarios, PAPER_CONTROLLERS)
     wall = time.monotonic() - t0
     figures = write_figures(results, scenarios, out)
@@ -218,6 +222,9 @@ def add_run_parser(sub) -> None:
                    help="the simulator and the inner loop hold /dev/cpu_dma_latency at this while they run: "
                         "no CPU enters an idle state slower to leave (0: idle CPUs poll; machine-wide, needs "
                         "root; -1 = off, the default; README \"Time\")")
+    r.add_argument("--engine", default="graph", choices=ENGINES,
+                   help="graph: the ROS 2 graph (default); direct: the same nodes in lockstep without DDS "
+                        "(the same flight, several times faster; no realtime, nmpc_kill or link_down)")
     r.add_argument("--in-process", action="store_true", help="spin every node in one executor")
     r.add_argument("--vehicle-process", action="store_true",
                    help="sim_node and inner_node composed in one process (`ros2 run tdcqp_bringup vehicle`), "
@@ -241,11 +248,14 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="tdcqp", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
     add_run_parser(sub)
-    for name, default, helptext in (("demo", "out/demo", "the headline scenario S4 with NMPC, TDC, TDC-QP"),
-                                    ("table2", "out/table2", "Table II: S1..S4 x NMPC, TDC, TDC-QP")):
+    for name, default, engine, helptext in (
+            ("demo", "out/demo", "graph", "the headline scenario S4 with NMPC, TDC, TDC-QP"),
+            ("table2", "out/table2", "direct", "Table II: S1..S4 x NMPC, TDC, TDC-QP")):
         p = sub.add_parser(name, help=helptext)
         p.add_argument("--out", default=default)
         p.add_argument("--jobs", type=int, default=2, help="runs at once (default 2: one per core)")
+        p.add_argument("--engine", default=engine, choices=ENGINES,
+                       help=f"direct: the nodes without DDS; graph: the ROS 2 graph in one process (default {engine})")
     rp = sub.add_parser("report", help="metrics.json and figure from a bag recorded with tdcqp run --record")
     rp.add_argument("bag")
     rp.add_argument("--out", required=True)

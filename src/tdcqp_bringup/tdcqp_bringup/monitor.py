@@ -352,6 +352,11 @@ class RunMonitor(Node):
                 n += 1
         return n
 
+    def taken_callbacks(self) -> dict:
+        """{topic (relative name): callback(raw, info)} of every topic this monitor takes, as
+        poll() calls them: for a transport other than DDS (tdcqp_bringup.direct)."""
+        return {name: self._make_cb(name) for name in self.subscriptions_by_topic}
+
     def unmatched_topics(self) -> list[str]:
         """Topics taken whose publishers this monitor has not matched yet; a run starts only
         when this is empty (startup.wait_for_start), so no message is missed for late discovery."""

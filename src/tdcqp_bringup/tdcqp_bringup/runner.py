@@ -36,6 +36,10 @@ EXECUTABLES = {"sim_node": ("hexa_sim", "sim_node"), "nmpc_node": ("tdcqp_nmpc",
 VEHICLE_EXECUTABLES = {"vehicle": ("tdcqp_bringup", "vehicle"), "nmpc_node": ("tdcqp_nmpc", "nmpc_node")}
 
 
+#: how a run is carried: the ROS 2 graph, or its nodes without DDS (tdcqp_bringup.direct)
+ENGINES = ("graph", "direct")
+
+
 class RunFailed(RuntimeError):
     pass
 
@@ -90,9 +94,16 @@ def _ros_args(cfg: RunConfig, overrides: Path) -> list[str]:
 
 def run(cfg: RunConfig, out_dir: Path, in_process: bool = False, record: bool = False,
         wall_timeout: float | None = None, executor: str | None = None, log=print,
-        vehicle_process: bool = False) -> dict:
+        vehicle_process: bool = False, engine: str = "graph") -> dict:
     """Run one scenario to its end (duration, crash, Ctrl-C); write and return metrics.json.
-    `vehicle_process`: sim_node and inner_node in one process (VEHICLE_EXECUTABLES)."""
+    `vehicle_process`: sim_node and inner_node in one process (VEHICLE_EXECUTABLES).
+    `engine`: "graph" (the ROS 2 graph: one process or several) or "direct" (the same nodes
+    without DDS, tdcqp_bringup.direct)."""
+    if engine not in ENGINES:
+        raise ValueError(f"engine {engine!r}; allowed: {', '.join(ENGINES)}")
+    direct = engine == "direct"
+    if direct and (vehicle_process or executor):
+        raise ValueError("--vehicle-process and --executor choose how the graph runs: not with --engine direct")
     if in_process and (vehicle_process or cfg.pin):
         raise ValueError("vehicle_process and pin place separate processes: not with in_process")
     out_dir = Path(out_dir)
@@ -101,7 +112,10 @@ def run(cfg: RunConfig, out_dir: Path, in_process: bool = False, record: bool = 
     if record and bag.exists():
         raise RunFailed(f"{bag} exists already; choose another --out")
     duration = cfg.sim_duration()
-    check_faults(cfg.faults, duration, in_process, cfg.inner, two_hosts=PLAN_ENV in os.environ)
+    if direct:
+        from tdcqp_bringup.direct import check_direct
+        check_direct(cfg)
+    check_faults(cfg.faults, duration, in_process or direct, cfg.inner, two_hosts=PLAN_ENV in os.environ)
     # the simulator starts once the inner loop (and the monitor, if it takes imu) listens to imu
     from tdcqp_bringup.monitor import taken_topics
     overrides = cfg.write_overrides(out_dir / "run_params.yaml",
@@ -110,11 +124,14 @@ def run(cfg: RunConfig, out_dir: Path, in_process: bool = False, record: bool = 
     wall_timeout = wall_timeout or max(120.0, 20.0 * duration + 60.0)
     log(f"run: scenario {cfg.scenario} ({cfg.scenario_file.name}), inner {cfg.inner}, clock {cfg.clock}, "
         f"seed {cfg.seed}, {duration:.1f} s, "
-        + ("in-process" if in_process else "processes: vehicle (sim + inner), nmpc" if vehicle_process else "processes")
+        + ("direct engine" if direct else "in-process" if in_process else "processes: vehicle (sim + inner), nmpc" if vehicle_process else "processes")
         + (", pinned" if cfg.pin else "")
         + (", recording" if record else "") + (f", faults {' '.join(f.spec for f in cfg.faults)}" if cfg.faults else ""))
     with StopSignals(log) as stop:
-        if in_process:
+        if direct:
+            from tdcqp_bringup.direct import run_direct
+            result = run_direct(cfg, overrides, bag if record else None, wall_timeout, stop)
+        elif in_process:
             result = _run_in_process(cfg, overrides, bag if record else None, wall_timeout, executor, stop)
         else:
             result = _run_processes(cfg, overrides, bag if record else None, wall_timeout, executor, out_dir, log,
@@ -491,6 +508,7 @@ def make_metrics(cfg: RunConfig, result: dict, bag: Path | None) -> dict:
     cpu = result.get("cpu_s") or {"process": time.process_time() - result.get("cpu_start", 0.0)}
     m["cpu_s"] = cpu
     m["two_hosts"] = result.get("two_hosts")
+    m["engine"] = result.get("engine", "graph")
     m["cpu_percent_total"] = 100.0 * sum(v for v in cpu.values() if v) / m["wall_s"] if m["wall_s"] else None
     return m
 
