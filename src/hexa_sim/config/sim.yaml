@@ -109,3 +109,4 @@ sim_node:
     frame_id.imu: imu_link
     fault.imu_nan: []                 # [start, end, ...] s: IMU samples carry NaN (fault injection)
     fault.mocap_dropout: []           # [start, end, ...] s: no mocap/pose (fault injection)
+    fault.rotor_loss: []              # [T, I, FRACTION, ...]: rotor I (1..n) keeps 1 - FRACTION of thrust and drag from T

@@ -137,8 +137,12 @@ def build_mjcf(vehicle: Vehicle, frame, payloads=(), dt: float = 0.001, integrat
             ]
         lines.append('  </tendon>')
     lines.append('  <actuator>')
+    per_rotor = vehicle.rotor_thrust_scale is not None or vehicle.rotor_drag_scale is not None
+    t_scale, d_scale = vehicle.rotor_scales()
     for i in range(vehicle.n_rotors):
-        gear = [0.0, 0.0, 1.0, 0.0, 0.0, -vehicle.spin[i] * ratio]
+        # with per-rotor scales the actuator's control is t_i c_f w^2: the torque arm d_i/t_i c_tau/c_f
+        r_i = ratio * float(d_scale[i]) / float(t_scale[i]) if per_rotor else ratio
+        gear = [0.0, 0.0, 1.0, 0.0, 0.0, -vehicle.spin[i] * r_i]
         lines.append(f'    <general name="thrust{i + 1}" site="rotor{i + 1}" gear="{_v(gear)}"/>')
     lines += [
         '  </actuator>',

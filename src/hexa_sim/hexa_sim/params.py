@@ -233,8 +233,8 @@ _MISMATCH: dict[str, tuple] = {
     "mass_scale": ("float", 0.2, 5.0, None),
     "inertia_scale": ("vec", 0.2, 5.0, 3),
     "com_offset": ("vec", -0.2, 0.2, 3),
-    "thrust_coefficient_scale": ("float", 0.2, 5.0, None),
-    "drag_coefficient_scale": ("float", 0.2, 5.0, None),
+    "thrust_coefficient_scale": ("vecs", 0.2, 5.0, None),   # 1 value (all rotors) or one per rotor
+    "drag_coefficient_scale": ("vecs", 0.2, 5.0, None),
     "tilt_deg": ("vec", -30.0, 30.0, None),     # 1 entry (all rotors) or one per rotor
     "time_constant_scale": ("float", 0.1, 10.0, None),
 }
@@ -294,6 +294,8 @@ NODE_FIELDS = (
           "([] = off)", "s"),
     Field("fault.mocap_dropout", "float[]", "fault injection: [start, end, ...] s of sim time without mocap/pose "
           "([] = off)", "s"),
+    Field("fault.rotor_loss", "float[]", "fault injection: [T, I, FRACTION, ...]: from T s of sim time on, rotor I "
+          "(1..n, the paper's numbering) keeps 1 - FRACTION of its thrust and drag (a chipped propeller; [] = off)"),
 )
 NODE_NAMES = tuple(f.name for f in NODE_FIELDS)
 _DOC = "simulator parameter (hexa_sim.params; unit and meaning: config/sim.yaml)"
@@ -304,6 +306,9 @@ def _field(name: str, kind: str, lo, hi, length) -> Field:
         return Field(name, "str", _DOC, choices=tuple(lo))
     if kind == "vec":
         return Field(name, "float[]", _DOC, lo=lo, hi=hi, size=length, min_size=1 if length is None else 0)
+    if kind == "vecs":      # a list, or one number for every entry (taken as a list of one)
+        return Field(name, "float[]", _DOC + "; one value for every rotor or one per rotor", lo=lo, hi=hi,
+                     min_size=1, scalar_ok=True)
     return Field(name, kind, _DOC, lo=lo, hi=hi)
 
 
@@ -368,7 +373,9 @@ def sim_params_from_dict(d: dict, allow_unknown: bool = False) -> SimParams:
     mismatch: dict[str, Any] = {}
     for key, (kind, _lo, _hi, _length) in _MISMATCH.items():
         x = v[f"mismatch.{key}"]
-        x = list(x) if kind == "vec" else x
+        x = list(x) if kind in ("vec", "vecs") else x
+        if kind == "vecs" and len(x) == 1:
+            x = x[0]
         if x != _MISMATCH_IDENTITY[key]:
             mismatch[key] = x
     if "tilt_deg" in mismatch and len(mismatch["tilt_deg"]) == 1:
@@ -401,8 +408,25 @@ def sim_params_from_dict(d: dict, allow_unknown: bool = False) -> SimParams:
 def node_values(d: dict) -> dict:
     """sim_node's own parameters (NODE_NAMES) of sim.yaml < d, checked; time windows as
     ((start, end), ...)."""
-    return node_parameters(checked_values(d), NODE_NAMES,
-                           ("lockstep.horizon_gaps", "fault.imu_nan", "fault.mocap_dropout"))
+    values = checked_values(d)
+    out = node_parameters(values, NODE_NAMES, ("lockstep.horizon_gaps", "fault.imu_nan", "fault.mocap_dropout"))
+    out["fault.rotor_loss"] = rotor_losses(values["fault.rotor_loss"])
+    return out
+
+
+def rotor_losses(flat) -> tuple:
+    """fault.rotor_loss [T, I, FRACTION, ...] -> ((T, I, FRACTION), ...), each checked: T >= 0 s, I a whole
+    number >= 1, FRACTION in [0, 1] (the rotor count is checked against the vehicle by HexaSim)."""
+    flat = list(flat)
+    if len(flat) % 3:
+        _fail("fault.rotor_loss", flat, "needs triples [T, I, FRACTION, ...]")
+    out = []
+    for k in range(0, len(flat), 3):
+        t, i, f = flat[k:k + 3]
+        if not (t >= 0.0 and float(i).is_integer() and i >= 1 and 0.0 <= f <= 1.0):
+            _fail("fault.rotor_loss", flat, f"triple {k // 3 + 1}: need T >= 0 s, I in 1..n, FRACTION in [0, 1]")
+        out.append((float(t), int(i), float(f)))
+    return tuple(out)
 
 
 def sim_params_to_dict(p: SimParams) -> dict:
@@ -413,7 +437,7 @@ def sim_params_to_dict(p: SimParams) -> dict:
         out[name] = [float(x) for x in v] if kind == "vec" else v
     for key in _MISMATCH:
         v = p.mismatch.get(key, _MISMATCH_IDENTITY[key])
-        if key == "tilt_deg" and not isinstance(v, (list, tuple)):
+        if _MISMATCH[key][0] in ("vec", "vecs") and not isinstance(v, (list, tuple)):
             v = [v]
         out[f"mismatch.{key}"] = [float(x) for x in v] if isinstance(v, (list, tuple)) else float(v)
     out["payload.count"] = len(p.payloads)

@@ -121,6 +121,13 @@ class HexaSim:
         self.n_rotors = vt.n_rotors
         self.G_true = vt.allocation_matrix()
         self.cf = vt.thrust_coefficient
+        # per-rotor thrust coefficients t_i c_f (a per-rotor mismatch or a damaged rotor); None: c_f for all
+        self._cf_rotor0 = None if vt.rotor_thrust_scale is None else [self.cf * float(t) for t in vt.rotor_thrust_scale]
+        self._cf_rotor = self._cf_rotor0
+        self._G_base = self.G_true.copy()       # G of the undamaged true vehicle
+        self._damage = np.ones(self.n_rotors)   # fraction of thrust and drag each rotor keeps (damage_rotor)
+        self._losses: list = []                 # scheduled rotor losses (t, index, fraction), sorted by t
+        self._losses_due: list = []             # of them, the ones not applied yet in this run
         self.speed_min, self.speed_max = vt.speed_min, vt.speed_max
         # per-tick gains of the two first-order branches (spin-up / spin-down)
         self.motor_alpha_up = 1.0 - math.exp(-self.dt / vt.time_constant)
@@ -201,6 +208,11 @@ class HexaSim:
         m, d = self.model, self.data
         if seed is not None:
             self.seed = int(seed)
+        self._losses_due = list(self._losses)
+        if self._damage.min() < 1.0:          # undamaged again (damage_rotor)
+            self._damage = np.ones(self.n_rotors)
+            self._cf_rotor = None if self._cf_rotor0 is None else list(self._cf_rotor0)
+            self.G_true = self._G_base.copy()
         mujoco.mj_resetData(m, d)
         st = p.start
         if position is None:
@@ -223,7 +235,10 @@ class HexaSim:
         self.w[:] = np.clip(np.broadcast_to(np.asarray(rotor_speeds, float), (self.n_rotors,)),
                             self.speed_min, self.speed_max)
         np.multiply(self.w, self.w, out=self._ctrl)
-        self._ctrl *= self.cf
+        if self._cf_rotor is None:
+            self._ctrl *= self.cf
+        else:
+            self._ctrl *= self._cf_rotor
 
         ss = np.random.SeedSequence(self.seed)
         r_imu, r_mocap, r_rotor, r_wind = (np.random.default_rng(s) for s in ss.spawn(4))
@@ -269,6 +284,9 @@ class HexaSim:
             if k1 % self._gt_period == 0:
                 out.ground_truth = self._ground_truth(out.time)
             return out
+        while self._losses_due and self._losses_due[0][0] <= k * self.dt + 1e-9:   # a rotor damaged from t_k on
+            _, i, frac = self._losses_due.pop(0)
+            self.damage_rotor(i, frac)
         cmd = rotor_speed_cmd_rad_s
         if type(cmd) is not np.ndarray or cmd.dtype != np.float64:
             cmd = np.asarray(cmd, dtype=float)
@@ -300,8 +318,12 @@ class HexaSim:
             w.append(wi + dw)
         self.w[:] = w
         # 2. rotor thrusts gamma = c_f w^2 -> site actuators; wind/drag on the CoM
-        cf = self.cf
-        self._ctrl[:] = [wi * wi * cf for wi in w]
+        cfr = self._cf_rotor
+        if cfr is None:
+            cf = self.cf
+            self._ctrl[:] = [wi * wi * cf for wi in w]
+        else:
+            self._ctrl[:] = [wi * wi * c for wi, c in zip(w, cfr)]
         imu = self.imu
         if imu.vibration:
             imu.advance_rotors(self.w)
@@ -435,6 +457,31 @@ class HexaSim:
     def payload_positions(self) -> np.ndarray:
         """(n_payloads, 3) world positions of the payload masses."""
         return np.array([self.data.qpos[a:a + 3] for a in self._payload_qadr]).reshape(-1, 3)
+
+    def schedule_rotor_loss(self, t: float, index: int, fraction: float) -> None:
+        """From sim time t on (the first tick k with t_k >= t), rotor `index` (0-based) loses
+        `fraction` of its thrust and drag (damage_rotor); kept over reset(), applied again in each run."""
+        if not 0 <= index < self.n_rotors:
+            raise ValueError(f"rotor loss: rotor {index + 1}; allowed: 1 .. {self.n_rotors}")
+        if not 0.0 <= fraction <= 1.0:
+            raise ValueError(f"rotor loss: fraction {fraction}; allowed: [0, 1]")
+        self._losses = sorted(self._losses + [(float(t), int(index), float(fraction))])
+        self._losses_due = [x for x in self._losses if x[0] > self._tick * self.dt - 1e-9]
+
+    def damage_rotor(self, index: int, fraction: float) -> None:
+        """Rotor `index` (0-based) loses `fraction` of its thrust and drag from now on (a chipped
+        propeller: c_f and c_tau of that rotor times 1 - fraction, on top of earlier damage).  The
+        drag-to-thrust ratio of the rotor is unchanged, so its MuJoCo gear is; its control and
+        its column of G_true scale by the fraction kept."""
+        if not 0 <= index < self.n_rotors:
+            raise ValueError(f"damage_rotor: rotor index {index}; allowed: 0 .. {self.n_rotors - 1}")
+        if not 0.0 <= fraction <= 1.0:
+            raise ValueError(f"damage_rotor: fraction {fraction}; allowed: [0, 1]")
+        self._cf_rotor = [self.cf] * self.n_rotors if self._cf_rotor is None else list(self._cf_rotor)
+        keep = 1.0 - float(fraction)
+        self._cf_rotor[index] *= keep
+        self._damage[index] *= keep
+        self.G_true = self._G_base * self._damage[None, :]
 
     def wrench_body(self) -> np.ndarray:
         """Total rotor wrench [f(3); tau(3)] about the true CoM, body frame: c_f G_true w^{o2}."""

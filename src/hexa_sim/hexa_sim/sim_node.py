@@ -22,7 +22,8 @@ nobody publishes mpc/horizon any more and stops waiting for horizons (logged, co
 
 Fault injection (README "Faults and bad input"; default off; [start, end, ...] s):
 fault.imu_nan publishes IMU samples full of NaN (a broken sensor driver); fault.mocap_dropout
-publishes no motion capture (the markers are lost).
+publishes no motion capture (the markers are lost); fault.rotor_loss [T, I, FRACTION, ...] takes
+FRACTION of rotor I's thrust and drag away from sim time T on (a chipped propeller).
 """
 from __future__ import annotations
 
@@ -81,6 +82,8 @@ class SimNode(Node):
         self.params = sim_params_from_dict(values)
         nominal = load_vehicle(node_p["vehicle_file"] or None)
         self.sim = HexaSim(nominal, self.params, seed=self.params.seed)
+        for t_loss, rotor, fraction in node_p["fault.rotor_loss"]:   # a damaged rotor from t_loss on
+            self.sim.schedule_rotor_loss(t_loss, rotor - 1, fraction)
         self.sim.reset()
         self.n_rotors = nominal.n_rotors
         self.dt = self.params.physics.dt

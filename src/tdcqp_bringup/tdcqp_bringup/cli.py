@@ -29,9 +29,11 @@ from pathlib import Path
 from tdcqp_bringup.faults import FAULTS
 from tdcqp_bringup.report import TITLES as CONTROLLER_TITLES
 from tdcqp_bringup.runner import ENGINES
-from tdcqp_bringup.scenario import CLOCK_MODES, INNER_MODES, RunConfig
+from tdcqp_bringup.scenario import CLOCK_MODES, INNER_MODES, PROFILES, RunConfig, split_controller
 
 PAPER_CONTROLLERS = ("none", "tdc", "tdcqp")
+#: Table II's columns: the paper's three, then TDC-QP with the robust profile
+TABLE2_CONTROLLERS = PAPER_CONTROLLERS + ("tdcqp:robust",)
 
 
 def _fmt_vec(v, digits):
@@ -77,7 +79,7 @@ def cmd_run(a) -> int:
     try:
         cfg = RunConfig(a.scenario, inner=a.inner, seed=a.seed, clock=a.clock, duration=a.duration,
                         sched_fifo=a.sched_fifo, cpu_dma_latency=a.cpu_dma_latency, pin=a.pin,
-                        namespace=a.namespace or "", faults=tuple(a.fault or ()))
+                        namespace=a.namespace or "", faults=tuple(a.fault or ()), profile=a.profile)
         if a.hosts == "two" and twohosts.PLAN_ENV not in os.environ:
             if a.in_process:
                 raise ValueError("--hosts two runs the NMPC on another host: separate processes (no --in-process)")
@@ -138,13 +140,16 @@ def run_matrix(scenarios, controllers, out: Path, jobs: int = 2, extra=(), engin
 
     def one(pair):
         s, c = pair
-        d = out / f"{s}_{c}"
+        d = out / f"{s}_{_dirname(c)}"
         domain_id = free_domains.get()
         env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id))
         how = ["--engine", "direct"] if engine == "direct" else ["--in-process"]
-        cmd = _launcher() + ["run", "--scenario", s, "--inner", c, *how, "--out", str(d), *extra]
+        mode, profile = split_controller(c)
+        cmd = _launcher() + ["run", "--scenario", s, "--inner", mode, *how, "--out", str(d), *extra]
+        if profile:
+            cmd += ["--profile", profile]
         try:
-            with open(out / f"{s}_{c}.log", "w") as logf:
+            with open(out / f"{s}_{_dirname(c)}.log", "w") as logf:
                 subprocess.run(cmd, stdout=logf, stderr=subprocess.STDOUT, env=env)
         finally:
             free_domains.put(domain_id)
@@ -161,6 +166,11 @@ def run_matrix(scenarios, controllers, out: Path, jobs: int = 2, extra=(), engin
     return results
 
 
+def _dirname(controller: str) -> str:
+    """A run's directory name part: tdcqp:robust -> tdcqp_robust."""
+    return controller.replace(":", "_")
+
+
 def write_figures(results: dict, scenarios, out: Path) -> list[Path]:
     """One figure like Fig. 3-5 per scenario, from each run's timeseries.npz."""
     import numpy as np
@@ -169,7 +179,7 @@ def write_figures(results: dict, scenarios, out: Path) -> list[Path]:
     for s in scenarios:
         runs = {}
         for (s2, c), m in results.items():
-            f = out / f"{s}_{c}" / "timeseries.npz"
+            f = out / f"{s}_{_dirname(c)}" / "timeseries.npz"
             if s2 == s and m and f.exists():
                 runs[c] = {"ts": dict(np.load(f)), "metrics": m}
         if runs:
@@ -192,8 +202,9 @@ def cmd_report(a) -> int:
 def cmd_matrix(a, scenarios) -> int:
     out = Path(a.out)
     t0 = time.monotonic()
-    results = run_matrix(scenarios, PAPER_CONTROLLERS, out, jobs=a.jobs, engine=a.engine)
-    md = table_markdown(results, scenarios, PAPER_CONTROLLERS)
+    controllers = TABLE2_CONTROLLERS if a.cmd == "table2" else PAPER_CONTROLLERS
+    results = run_matrix(scenarios, controllers, out, jobs=a.jobs, engine=a.engine)
+    md = table_markdown(results, scenarios, controllers)
     wall = time.monotonic() - t0
     figures = write_figures(results, scenarios, out)
     (out / "table2.md").write_text(md + f"\nWall time: {wall:.0f} s for {len(results)} runs.\n")
@@ -212,6 +223,9 @@ def add_run_parser(sub) -> None:
     r = sub.add_parser("run", help="run one scenario with one inner loop")
     r.add_argument("--scenario", required=True, help="S1..S4, hover, or a scenario YAML file")
     r.add_argument("--inner", default="tdcqp", choices=INNER_MODES)
+    r.add_argument("--profile", default=None, choices=PROFILES,
+                   help="inner_node's and nmpc_node's profile: paper (the paper's law, the packages' default) or "
+                        "robust (the options beyond it; src/tdcqp_inner/README.md \"Profiles\")")
     r.add_argument("--duration", type=float, default=None, help="s of sim time (default: the whole trajectory)")
     r.add_argument("--seed", type=int, default=0)
     r.add_argument("--clock", default="lockstep", choices=CLOCK_MODES)

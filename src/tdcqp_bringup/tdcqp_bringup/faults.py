@@ -15,6 +15,8 @@ simulator does not wait for horizons while the NMPC is stalled or dead:
   horizon_bad_size@T:D  nmpc_node: horizons one state short   (fault.horizon_bad_size)
   cmd_nan@T:D           inner_node: rotor_speed_cmd of NaN instead of the command   (fault.cmd_nan)
   qp_fail@T:D           inner_node: the QP reports failure   (fault.qp_fail)
+  rotor_loss@T:I:F      sim_node: from T on, rotor I (1..n) keeps 1 - F of its thrust and drag (a chipped
+                        propeller; F in [0, 1])   (fault.rotor_loss)
   link_down@T:D         the launcher: the link between the two hosts of `--hosts two` goes down
                         at sim time T for D s of WALL time (in lockstep sim time stands still
                         meanwhile: the simulator waits for a horizon that cannot arrive)
@@ -43,6 +45,7 @@ FAULTS = {
     "horizon_bad_size": ("nmpc_node", "fault.horizon_bad_size", 0.01, "horizons are one state short"),
     "cmd_nan": ("inner_node", "fault.cmd_nan", 0.001, "rotor_speed_cmd carries NaN"),
     "qp_fail": ("inner_node", "fault.qp_fail", 0.001, "the QP reports failure"),
+    "rotor_loss": ("sim_node", "fault.rotor_loss", None, "a rotor loses part of its thrust and drag"),
     # applied by the launcher, not a node (tdcqp_bringup.twohosts): DURATION in s of wall time
     "link_down": ("link", None, 0.5, "the link between the two hosts is down (tdcqp run --hosts two)"),
 }
@@ -53,7 +56,9 @@ _SPEC = re.compile(r"^([a-z_]+)@([^:]+)(?::(.+))?$")
 class Fault:
     name: str
     t: float            # s of sim time
-    duration: float     # s (0 for nmpc_kill)
+    duration: float     # s (0 for nmpc_kill and rotor_loss)
+    rotor: int = 0      # rotor_loss: the rotor, 1..n
+    fraction: float = 0.0   # rotor_loss: the fraction of its thrust and drag it loses
 
     @property
     def end(self) -> float:
@@ -61,6 +66,8 @@ class Fault:
 
     @property
     def spec(self) -> str:
+        if self.name == "rotor_loss":
+            return f"{self.name}@{self.t:g}:{self.rotor}:{self.fraction:g}"
         return f"{self.name}@{self.t:g}" + (f":{self.duration:g}" if FAULTS[self.name][2] is not None else "")
 
 
@@ -79,6 +86,19 @@ def parse_fault(spec: str) -> Fault:
         raise ValueError(f"fault {spec!r}: T = {t_text!r} is not a number of seconds") from None
     if not (math.isfinite(t) and t >= 0.0):
         raise ValueError(f"fault {spec!r}: T = {t_text}; allowed: >= 0 s")
+    if name == "rotor_loss":
+        parts = (d_text or "").split(":")
+        try:
+            rotor, fraction = int(parts[0]), float(parts[1])
+            if len(parts) != 2:
+                raise ValueError
+        except (ValueError, IndexError):
+            raise ValueError(f"fault {spec!r}: expected rotor_loss@T:I:FRACTION (rotor I = 1..n, FRACTION in [0, 1])"
+                             ) from None
+        if not (rotor >= 1 and 0.0 <= fraction <= 1.0):
+            raise ValueError(f"fault {spec!r}: rotor {rotor}, fraction {fraction:g}; allowed: rotor >= 1, "
+                             f"fraction in [0, 1]")
+        return Fault(name, t, 0.0, rotor, fraction)
     default = FAULTS[name][2]
     if default is None:
         if d_text is not None:
@@ -118,6 +138,9 @@ def node_overrides(faults, sim_duration: float) -> dict:
     for f in sorted(faults, key=lambda f: f.t):
         node, param, _, _ = FAULTS[f.name]
         if node == "link":
+            continue
+        if f.name == "rotor_loss":
+            out[node].setdefault(param, []).extend([float(f.t), float(f.rotor), float(f.fraction)])
             continue
         if f.name == "nmpc_kill":
             out[node][param] = float(f.t)
@@ -223,6 +246,14 @@ def summarize(faults, data, reports: dict, failed_nodes=(), crashed: bool = Fals
             trig["injected_in_run"] = _count(inner, "faults_injected.cmd_nan")
             trig["nonfinite_on_wire"] = int(np.sum(~cmd_ok & _in(cmd_t, a, b)))
             trig["rejected_in_run"] = _count(sim, "rejected.rotor_speed_cmd")
+        elif f.name == "rotor_loss":
+            trig["rotor"] = f.rotor
+            trig["fraction"] = f.fraction
+            if trajectory is not None and truth_t.size:
+                k = truth_t >= a - 1e-6
+                if k.any():
+                    P, _, _ = trajectory.sample_array(truth_t[k])
+                    trig["max_position_error_after_m"] = float(np.max(np.linalg.norm(truth_p[k] - P, axis=1)))
         elif f.name == "qp_fail":
             trig["injected_in_run"] = _count(inner, "faults_injected.qp_fail")
             trig["qp_failed_ticks"] = int(np.sum((qp == 3) & _in(st_t, a, b)))

@@ -18,7 +18,9 @@ from tdcqp_core.vehicle import load_vehicle
 from tdcqp_bringup.scenario import INNER_MODES
 
 #: column titles of Table II and the figures
-TITLES = {"none": "NMPC", "tdc": "NMPC+TDC no QP", "tdcqp": "NMPC+TDC-QP", "indi": "NMPC+INDI"}
+TITLES = {"none": "NMPC", "tdc": "NMPC+TDC no QP", "tdcqp": "NMPC+TDC-QP", "indi": "NMPC+INDI",
+          "tdcqp:robust": "NMPC+TDC-QP robust", "tdc:robust": "NMPC+TDC robust", "indi:robust": "NMPC+INDI robust",
+          "none:robust": "NMPC robust"}
 
 
 def _spans(mask: np.ndarray, t: np.ndarray):
@@ -135,7 +137,8 @@ def report_bag(bag: Path, out: Path) -> dict:
     cfg = RunConfig(str(scen), inner=run["inner"], seed=run["seed"], clock=run["clock"],
                     duration=run["duration"], namespace=run.get("namespace", ""),
                     faults=tuple(run.get("faults", ())), sched_fifo=int(run.get("sched_fifo", 0)),
-                    cpu_dma_latency=int(run.get("cpu_dma_latency", -1)), pin=bool(run.get("pin", False)))
+                    cpu_dma_latency=int(run.get("cpu_dma_latency", -1)), pin=bool(run.get("pin", False)),
+                    profile=run.get("profile"))
     m = metrics_from_data(cfg, data, None, Path(bag))
     m["scenario"] = run["scenario"]
     # the faults and what they triggered, from the recorded topics and the nodes' last reports

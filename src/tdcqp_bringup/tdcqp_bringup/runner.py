@@ -557,7 +557,9 @@ def metrics_from_data(cfg: RunConfig, m, wall_start: float | None, bag: Path | N
     sim_time = float(sim_status.get("sim_time", 0.0))
     ticks = int(sim_status.get("ticks", 0))
     return {
-        "scenario": cfg.scenario, "inner": cfg.inner, "seed": cfg.seed, "clock": cfg.clock,
+        "scenario": cfg.scenario, "inner": cfg.inner,
+        "profile": cfg.node_parameters("inner_node").get("profile", "paper"),
+        "seed": cfg.seed, "clock": cfg.clock,
         "duration_s": sim_time,
         "crashed": crashed, "crash_time_s": crash_time,
         "crash_reason": sim_status.get("crash_reason") or None,

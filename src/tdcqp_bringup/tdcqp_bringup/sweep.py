@@ -53,7 +53,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from tdcqp_bringup.scenario import INNER_MODES, NODES, scenario_path
+from tdcqp_bringup.scenario import NODES, scenario_path, split_controller
 
 OPS = ("set", "scale", "add")
 Z95 = 1.959963984540054
@@ -100,8 +100,10 @@ def check_spec(spec: dict) -> dict:
     spec.setdefault("axes", {})
     scenario_path(str(spec["base"]))  # raises ValueError naming what is allowed
     for c in spec["controllers"]:
-        if c not in INNER_MODES:
-            raise SpecError(f"controller {c!r}; allowed: {', '.join(INNER_MODES)}")
+        try:
+            split_controller(c)
+        except ValueError as e:
+            raise SpecError(str(e)) from None
     if not (isinstance(spec["samples"], int) and spec["samples"] >= 1):
         raise SpecError(f"samples = {spec['samples']!r}; allowed: an integer >= 1")
     for k in spec["set"]:
@@ -266,9 +268,12 @@ def fly(f: dict, out_root: str, domains: tuple[int, int]) -> dict:
            "sample": f["sample"], "seed": f["seed"], **{f"draw.{k}": v for k, v in f["draws"].items()},
            "domain": domain, "host": os.uname().nodename}
     try:
-        cfg = RunConfig(str(scen), inner=f["controller"], seed=int(f["seed"]), duration=f["duration"])
+        mode, profile = split_controller(f["controller"])
+        cfg = RunConfig(str(scen), inner=mode, seed=int(f["seed"]), duration=f["duration"], profile=profile)
+        engine = os.environ.get("TDCQP_SWEEP_ENGINE", "direct")
         with open(d / "run.log", "w") as logf, _output_to(logf):
-            m = run(cfg, d, in_process=True, log=lambda s: print(s, file=logf, flush=True))
+            m = run(cfg, d, in_process=engine != "direct", engine=engine,
+                    log=lambda s: print(s, file=logf, flush=True))
     except Exception as e:  # noqa: BLE001  a flight that cannot run is a row saying why, not a dead sweep
         row.update(end_state="error", error=f"{type(e).__name__}: {e}", wall_s=time.monotonic() - t0)
         return row

@@ -23,3 +23,7 @@ rotors:
   speed_max: 471.24             # rad/s (75 Hz): hover needs ~47 % of max thrust
   time_constant: 0.025          # s, first-order rotor-speed response, spin-up (ESC drives)
   time_constant_down: 0.042     # s, spin-down (mostly drag, little active braking): plausible, not measured
+  # the ESC as the controllers know it (their actuator model, tdcqp_core.actuator; the simulator's
+  # ESC is sim_node esc.*): estimates, not measured (src/hexa_sim/README.md "Realism" gives the same ones)
+  command_delay: 0.002          # s, command transport to the motors: PWM / bus update + the ESC's loop
+  max_acceleration: 4000.0      # rad/s^2, |dw/dt| limit: motor torque / rotor + propeller inertia

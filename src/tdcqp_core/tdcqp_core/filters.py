@@ -52,13 +52,16 @@ class FeedbackFilter:
 
     `y` is the last output (6 + n); `ready` False makes the next step start from the steady
     state of its own sample (no start transient), as after a non-finite value.
+
+    tau None: no lag (alpha = 1, y_lag' = u exactly): the input channels take an estimate of the
+    applied input made elsewhere (tdcqp_core.actuator.ActuatorModel), through the same low-pass.
     """
 
-    def __init__(self, cutoff_hz: float, tau: float, rate: float, n: int):
+    def __init__(self, cutoff_hz: float, tau: float | None, rate: float, n: int):
         dt = 1.0 / rate
         b, a = butterworth2_coefficients(cutoff_hz, dt)
         self.b, self.a = b, a
-        self.alpha = lag_coefficient(tau, dt)
+        self.alpha = 1.0 if tau is None else lag_coefficient(tau, dt)
         self.rate = rate
         self.n = n
         N = self._N = 6 + n

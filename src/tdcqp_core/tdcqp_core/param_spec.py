@@ -39,6 +39,7 @@ class Field:
     size: int | None = None          # arrays: exactly this many entries
     min_size: int = 0                # arrays: at least this many entries
     live: bool = False               # may be set while the node runs
+    scalar_ok: bool = False          # arrays: one number is taken as a list of one entry
 
     def __post_init__(self):
         assert self.type in TYPES, (self.name, self.type)
@@ -103,6 +104,8 @@ class Field:
                 self._fail(value, f"parameter '{self.name}' must be a string, got {_plain(value)}")
             x = value
         else:
+            if self.scalar_ok and isinstance(value, (int, float)) and not isinstance(value, bool):
+                value = [value]
             if isinstance(value, (str, bytes)) or not isinstance(value, (list, tuple)) and not hasattr(value, "tolist"):
                 self._fail(value, f"parameter '{self.name}' must be a list, got {_plain(value)}")
             items = list(value.tolist() if hasattr(value, "tolist") else value)

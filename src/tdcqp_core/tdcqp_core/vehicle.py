@@ -35,6 +35,11 @@ class Vehicle:
     speed_max: float               # rad/s
     time_constant: float           # s, rotor-speed spin-up (actively driven by the ESC)
     time_constant_down: float      # s, rotor-speed spin-down (mostly aerodynamic drag: slower)
+    command_delay: float = 0.0     # s, command transport to the motors (bus + ESC loop); 0: not stated
+    max_acceleration: float = 0.0  # rad/s^2, the ESC's slew limit |dw/dt|; 0: not stated
+    # per-rotor multipliers of c_f and c_tau (a damaged or mismatched propeller); None: all 1
+    rotor_thrust_scale: np.ndarray | None = None
+    rotor_drag_scale: np.ndarray | None = None
 
     @property
     def n_rotors(self) -> int:
@@ -60,13 +65,25 @@ class Vehicle:
 
         Column i is [z_i; p_i x z_i - s_i (c_tau / c_f) z_i]: thrust along the
         tilted axis and its moment, plus the drag reaction torque opposing the
-        rotor's spin s_i.
+        rotor's spin s_i.  With per-rotor scales t_i, d_i of c_f and c_tau (a true
+        vehicle only, `perturbed`) column i is [t_i z_i; t_i p_i x z_i - s_i d_i (c_tau / c_f) z_i].
         """
         z = self.thrust_axes()
         p = self.rotor_positions()
         ratio = self.drag_coefficient / self.thrust_coefficient
-        torque = np.cross(p, z) - (self.spin * ratio)[:, None] * z
-        return np.vstack([z.T, torque.T])
+        if self.rotor_thrust_scale is None and self.rotor_drag_scale is None:
+            torque = np.cross(p, z) - (self.spin * ratio)[:, None] * z
+            return np.vstack([z.T, torque.T])
+        t, d = self.rotor_scales()
+        torque = t[:, None] * np.cross(p, z) - (self.spin * ratio * d)[:, None] * z
+        return np.vstack([(t[:, None] * z).T, torque.T])
+
+    def rotor_scales(self) -> tuple[np.ndarray, np.ndarray]:
+        """(t, d): the per-rotor multipliers of c_f and c_tau (ones where none are set)."""
+        one = np.ones(self.n_rotors)
+        t = one if self.rotor_thrust_scale is None else np.asarray(self.rotor_thrust_scale, float)
+        d = one if self.rotor_drag_scale is None else np.asarray(self.rotor_drag_scale, float)
+        return t, d
 
     # --- controller units (Hz^2, see tdcqp_core.units) --------------------
     @property
@@ -100,7 +117,8 @@ class Vehicle:
         """This vehicle with an explicit mismatch applied (the true vehicle of a scenario).
 
         Keys (all optional): mass_scale, inertia_scale (scalar or 3), com_offset
-        (m, added), thrust_coefficient_scale, drag_coefficient_scale,
+        (m, added), thrust_coefficient_scale, drag_coefficient_scale (each one value, which
+        scales c_f / c_tau, or n values, one per rotor: rotor_thrust_scale / rotor_drag_scale),
         tilt_deg (added to every rotor's tilt, scalar or n), time_constant_scale (scales
         both time_constant and time_constant_down).
         """
@@ -113,17 +131,30 @@ class Vehicle:
             raise ValueError(f"unknown mismatch keys {sorted(unknown)}; allowed: {sorted(known)}")
         inertia_scale = np.broadcast_to(np.asarray(mismatch.get("inertia_scale", 1.0), float), (3,))
         s = np.sqrt(inertia_scale)
+        per_rotor = {}
+        scalar = {}
+        for key, field in (("thrust_coefficient_scale", "rotor_thrust_scale"),
+                           ("drag_coefficient_scale", "rotor_drag_scale")):
+            x = np.asarray(mismatch.get(key, 1.0), float)
+            if x.ndim == 0 or x.size == 1:
+                scalar[key] = float(x.reshape(-1)[0])
+            elif x.shape == (self.n_rotors,):
+                scalar[key] = 1.0
+                per_rotor[field] = x.copy()
+            else:
+                raise ValueError(f"mismatch {key}: one value or {self.n_rotors} (one per rotor), got {x.size}")
         return dataclasses.replace(
             self,
             mass=self.mass * float(mismatch.get("mass_scale", 1.0)),
             inertia=(s[:, None] * self.inertia * s[None, :]),
             com_offset=self.com_offset + np.asarray(mismatch.get("com_offset", [0, 0, 0]), float),
-            thrust_coefficient=self.thrust_coefficient * float(mismatch.get("thrust_coefficient_scale", 1.0)),
-            drag_coefficient=self.drag_coefficient * float(mismatch.get("drag_coefficient_scale", 1.0)),
+            thrust_coefficient=self.thrust_coefficient * scalar["thrust_coefficient_scale"],
+            drag_coefficient=self.drag_coefficient * scalar["drag_coefficient_scale"],
             tilt=self.tilt + np.deg2rad(np.broadcast_to(np.asarray(mismatch.get("tilt_deg", 0.0), float),
                                                          self.tilt.shape)),
             time_constant=self.time_constant * float(mismatch.get("time_constant_scale", 1.0)),
             time_constant_down=self.time_constant_down * float(mismatch.get("time_constant_scale", 1.0)),
+            **per_rotor,
         )
 
 
@@ -162,11 +193,17 @@ def vehicle_from_dict(d: dict, where: str = "<dict>") -> Vehicle:
         time_constant=float(_require(r, "time_constant", where)),
         # optional (older files have one time constant): default symmetric dynamics
         time_constant_down=float(r.get("time_constant_down", _require(r, "time_constant", where))),
+        # optional: the ESC as the controllers' actuator model knows it (0 = not stated)
+        command_delay=float(r.get("command_delay", 0.0)),
+        max_acceleration=float(r.get("max_acceleration", 0.0)),
     )
     for name in ("mass", "arm_length", "thrust_coefficient", "drag_coefficient", "time_constant",
                  "time_constant_down", "gravity"):
         if not getattr(v, name) > 0.0:
             raise ValueError(f"vehicle description {where}: {name} must be > 0, got {getattr(v, name)}")
+    if not (0.0 <= v.command_delay <= 0.1 and 0.0 <= v.max_acceleration <= 1e6):
+        raise ValueError(f"vehicle description {where}: need rotors.command_delay in [0, 0.1] s and "
+                         f"rotors.max_acceleration in [0, 1e6] rad/s^2")
     if not 0.0 <= v.speed_min < v.speed_max:
         raise ValueError(f"vehicle description {where}: need 0 <= speed_min < speed_max")
     if np.linalg.matrix_rank(v.allocation_matrix()) < 6:

@@ -7,6 +7,8 @@
 inner_node:
   ros__parameters:
     # --- loop ------------------------------------------------------------------
+    profile: paper                 # paper (Table I, Sec. IV exactly) | robust (u0_model actuator, lpf_cutoff 15,
+                                   # qp_slew_box): defaults of the options below; one set here or by -p wins
     inner_mode: tdcqp              # none | tdc (11) | tdcqp (14)-(18) | indi (13)
     rate: 1000.0                   # Hz, tick rate; the filters are designed for it
     vehicle_file: ""               # '' = tdcqp_core config/tilthex.yaml (the nominal model (2)); same name in every node
@@ -43,6 +45,9 @@ inner_node:
     u2: [1.0e-8, 1.0e-8, 1.0e-8, 1.0e-8, 1.0e-8, 1.0e-8]   # U_2 of (14a), one per rotor
     lpf_cutoff: 5.0                # Hz, f: 2nd-order Butterworth on every feedback signal
     actuator_time_constant: 0.02   # s, tau_1: A(z), estimate of u0
+    # --- beyond the paper (profile robust sets them; README "Profiles") -------------
+    u0_model: lag                  # lag: A(z) with tau_1 (the paper) | actuator: the nominal vehicle's rotors
+    qp_slew_box: false             # tdcqp: box (17) within what the ESC slew lets act (needs u0_model actuator)
     # --- input bounds (17) --------------------------------------------------------
     use_vehicle_u_bounds: true     # the nominal vehicle's speed_min^2 / speed_max^2 (as the NMPC)
     u_min: 400.0                   # Hz^2, only if use_vehicle_u_bounds is false (inside the vehicle's)

@@ -43,6 +43,7 @@ import numpy as np
 
 from tdcqp_core import quaternion as quat
 from tdcqp_core import units
+from tdcqp_core.actuator import ActuatorModel
 from tdcqp_core.filters import FeedbackFilter
 from tdcqp_core.horizon import STATUS_OK, Horizon
 from tdcqp_core.vehicle import Vehicle
@@ -124,7 +125,18 @@ class InnerLoop:
             gyro_noise=params.estimator_gyro_noise, gyro_bias_walk=params.estimator_gyro_bias_walk,
             accel_walk=params.estimator_accel_walk, position_noise=params.estimator_position_noise,
             attitude_noise=params.estimator_attitude_noise, history=params.estimator_history))
-        self.filter = FeedbackFilter(params.lpf_cutoff, params.actuator_time_constant, params.rate, n)
+        # u0 (Sec. IV-D): A(z) inside the filter (u0_model lag, the paper), or the nominal rotors'
+        # model on the sent command (u0_model actuator, tdcqp_core.actuator), then the same low-pass
+        self.actuator = None
+        if params.u0_model == "actuator":
+            self.actuator = ActuatorModel(vehicle_nominal, params.dt)
+            self.filter = FeedbackFilter(params.lpf_cutoff, None, params.rate, n)
+        else:
+            self.filter = FeedbackFilter(params.lpf_cutoff, params.actuator_time_constant, params.rate, n)
+        if params.qp_slew_box and not vehicle_nominal.max_acceleration > 0.0:
+            raise ValueError(f"parameter 'qp_slew_box' = true needs a slew limit: the nominal vehicle "
+                             f"'{vehicle_nominal.name}' states no rotors.max_acceleration")
+        self._slew_box = bool(params.qp_slew_box) and self.mode == "tdcqp"
         # the laws' constants (the kernels work on Python floats and a few numpy products)
         self._kp = tuple(self.k_p.tolist())
         self._kv = tuple(self.k_v.tolist())
@@ -258,7 +270,10 @@ class InnerLoop:
             self.mocap_lost = False
             msgs.append("motion capture back")
         # --- feedback signals, one low-pass (Sec. IV-D): x2dot_0 and u0
-        x2dot0, u0a, u0 = self.filter.step(est.a_world, est.omega, self._u_prev)
+        if self.actuator is None:
+            x2dot0, u0a, u0 = self.filter.step(est.a_world, est.omega, self._u_prev)
+        else:   # the nominal rotors driven by the command they were sent (inside the speed limits)
+            x2dot0, u0a, u0 = self.filter.step(est.a_world, est.omega, self.actuator.step(self._last_good_cmd.tolist()))
         # --- reference
         interp = self._interp
         age = t - interp.t0 if interp is not None else math.nan
@@ -275,6 +290,10 @@ class InnerLoop:
         if mode == "tdcqp":
             if self.inject_qp_failure:
                 r = self._qp_failure_injected()
+            elif self._slew_box:    # (17) within what the ESC slew lets act on the next tick
+                lo, hi = self.actuator.reachable()
+                umin, umax = self.u_min, self.u_max
+                r = self._tick_qp(R, x2dot0, nu, u0, _clip(lo, umin, umax), _clip(hi, umin, umax))
             else:
                 r = self._tick_qp(R, x2dot0, nu, u0)
             ul, qp_status, qp_it, dual, polished, method, qmsg = r
@@ -511,7 +530,7 @@ class InnerLoop:
     #: read-only while running (tdcqp_inner.params.SPEC).
     _LIVE_ATTRS = ("params", "mode", "u_min", "u_max", "u_min_vec", "u_max_vec", "_limit_tol", "u_hover",
                    "gbar", "q2", "u2", "k_p", "k_v", "k_q", "k_omega", "qp", "_kp", "_kv", "_kq", "_kw",
-                   "_inv_gbar", "_tick_qp")
+                   "_inv_gbar", "_tick_qp", "_slew_box")
 
     def apply_params(self, params: InnerParams, check_only: bool = False):
         """Use `params` from the next step() on (the start-up rules apply: ValueError if

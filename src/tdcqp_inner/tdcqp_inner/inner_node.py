@@ -47,13 +47,20 @@ from tdcqp_core.vehicle import load_vehicle
 from tdcqp_msgs.msg import InnerLoopStatus, MpcHorizon, RotorSpeeds
 
 from tdcqp_inner.inner_loop import InnerLoop
-from tdcqp_inner.params import SPEC, inner_params_from_dict, node_values, yaml_defaults
+from tdcqp_inner.params import SPEC, inner_params_from_dict, node_values, profile_defaults
+
+
+def _override(node, name: str):
+    """The value given for `name` at start-up (params file, -p), None if none."""
+    p = getattr(node, "_parameter_overrides", {}).get(name)
+    return None if p is None else p.value
 
 
 class InnerNode(Node):
     def __init__(self, **kwargs):
         super().__init__("inner_node", **kwargs)
-        values = declare_spec(self, SPEC, yaml_defaults())       # config/inner.yaml < params files < -p
+        # config/inner.yaml < its profile's values (PROFILES) < params files < -p
+        values = declare_spec(self, SPEC, profile_defaults(_override(self, "profile")))
         self.p = node_p = node_values(values)
         self.fault_cmd_nan, self.fault_qp_fail = node_p["fault.cmd_nan"], node_p["fault.qp_fail"]
         self.cpu_affinity = set_cpu_affinity(node_p["cpu_affinity"])

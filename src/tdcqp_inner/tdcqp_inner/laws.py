@@ -479,9 +479,11 @@ class TdcQp:
         self.u_min = float(u_min)
         self.u_max = float(u_max)
 
-    def __call__(self, R, x2dot0, nu, u0) -> tuple:
+    def __call__(self, R, x2dot0, nu, u0, lo=None, hi=None) -> tuple:
         """R: 9 floats (row-major), x2dot0, nu: 6 floats, u0: n floats.
 
+        lo, hi: n floats (Hz^2), per-rotor bounds on u = u0 + du inside [u_min, u_max] that
+        replace the box (17) (the ESC's slew bound, inner loop option qp_slew_box); None: (17).
         Returns (u* list, status, iterations, dual_residual, polished, method, message).
         """
         r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
@@ -508,8 +510,12 @@ class TdcQp:
         w[5] = c5 * (x2dot0[5] - nu[5])
         q = self._GT.dot(w)
         inv_s, umin, umax = self.inv_s, self.u_min, self.u_max
-        lz = [(umin - c) * inv_s for c in u0]
-        uz = [(umax - c) * inv_s for c in u0]
+        if lo is None:
+            lz = [(umin - c) * inv_s for c in u0]
+            uz = [(umax - c) * inv_s for c in u0]
+        else:
+            lz = [(a - c) * inv_s for a, c in zip(lo, u0)]
+            uz = [(b - c) * inv_s for b, c in zip(hi, u0)]
         z, status, it, _, dual, polished, method, msg = self.qp.solve_scaled(P, q, lz, uz)
         s = self.s
         return [c + s * zi for c, zi in zip(u0, z)], status, it, dual, polished, method, msg

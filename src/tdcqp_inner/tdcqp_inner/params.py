@@ -20,6 +20,17 @@ from tdcqp_core.param_spec import CPU_AFFINITY, CPU_DMA_LATENCY, Field, Spec, no
 
 MODES = ("none", "tdc", "tdcqp", "indi")
 QP_INITIAL_GUESSES = ("cold", "warm")
+U0_MODELS = ("lag", "actuator")
+
+#: `profile`: a named set of defaults for the options beyond the paper.  `paper` is Table I and
+#: the law of Sec. IV exactly (u0 from A(z) with tau_1, the 5 Hz low-pass, the box (17));
+#: `robust` keeps the time-delay estimate in step with the vehicle (src/tdcqp_inner/README.md
+#: "Profiles": what each part does and the flights that select it).  A value given explicitly
+#: (params file, -p) wins over the profile's.
+PROFILES = {
+    "paper": {},
+    "robust": {"u0_model": "actuator", "lpf_cutoff": 15.0, "qp_slew_box": True},
+}
 
 #: keys a ROS node always has that are not inner-loop parameters (accepted, ignored)
 _ROS_KEYS = {"use_sim_time", "start_type_description_service"}
@@ -27,6 +38,9 @@ _ROS_KEYS = {"use_sim_time", "start_type_description_service"}
 _INF = None   # unbounded above
 SPEC = Spec([
     # --- loop -------------------------------------------------------------
+    Field("profile", "str", "defaults of the options beyond the paper: paper (Table I and Sec. IV exactly), "
+          "robust (u0_model actuator, lpf_cutoff 15 Hz, qp_slew_box); an option set explicitly wins",
+          choices=tuple(PROFILES)),
     Field("inner_mode", "str", "the law: none (NMPC input), tdc (11), tdcqp (14)-(18), indi (13); "
           "switched bumplessly in flight", choices=MODES, live=True),
     Field("rate", "float", "tick rate; the filters are designed for it", "Hz", 0.0, 1e5, lo_open=True),
@@ -76,6 +90,14 @@ SPEC = Spec([
     Field("lpf_cutoff", "float", "f of Table I: 2nd-order Butterworth on every feedback signal", "Hz",
           0.0, _INF, lo_open=True),
     Field("actuator_time_constant", "float", "tau_1 of Table I: A(z)", "s", 0.0, 10.0, lo_open=True),
+    # --- beyond the paper (profile robust) ------------------------------------------
+    Field("u0_model", "str", "the estimate u0 of (9)-(11), (14) before the low-pass: lag = A(z), a first-order "
+          "lag tau_1 on the computed input (Sec. IV-D); actuator = the nominal vehicle's rotors on the sent "
+          "command: its command_delay, speed limits, spin-up / spin-down time constants and max_acceleration "
+          "(tdcqp_core.actuator)", choices=U0_MODELS),
+    Field("qp_slew_box", "bool", "tdcqp: the box (17) narrowed to the commands that still act on the next tick "
+          "under the nominal vehicle's ESC slew limit (rotor speed -+ max_acceleration x time constant; needs "
+          "u0_model actuator and a vehicle that states max_acceleration)"),
     # --- input bounds (17) ----------------------------------------------------
     Field("use_vehicle_u_bounds", "bool", "u_min/u_max from the nominal vehicle's speed limits", live=True),
     Field("u_min", "float", "lower input bound (17) if use_vehicle_u_bounds is false, inside the vehicle's",
@@ -153,6 +175,7 @@ PARAMETER_NAMES = tuple(n for n in SPEC.names() if n not in NODE_NAMES)
 class InnerParams:
     """All parameters of the inner loop (values: config/inner.yaml; meaning: SPEC)."""
 
+    profile: str
     inner_mode: str
     rate: float
     vehicle_file: str
@@ -185,6 +208,8 @@ class InnerParams:
     u2: tuple
     lpf_cutoff: float
     actuator_time_constant: float
+    u0_model: str
+    qp_slew_box: bool
     use_vehicle_u_bounds: bool
     u_min: float
     u_max: float
@@ -227,11 +252,20 @@ def yaml_defaults() -> dict:
     return dict(_yaml_defaults())
 
 
+def profile_defaults(profile: str | None = None) -> dict:
+    """inner.yaml < the profile's values (PROFILES): the defaults a node of that profile
+    declares (None: inner.yaml's own profile).  ValueError for an unknown profile."""
+    base = yaml_defaults()
+    name = SPEC["profile"].check(base["profile"] if profile is None else profile)
+    return {**base, **PROFILES[name], "profile": name}
+
+
 def checked_values(d: dict) -> dict:
-    """inner.yaml < d, every parameter of SPEC checked (unknown names are an error)."""
+    """inner.yaml < the profile's values < d, every parameter of SPEC checked (unknown names are
+    an error)."""
     if not isinstance(d, dict):
         raise ValueError(f"inner parameters must be a mapping, got {type(d).__name__}")
-    return SPEC.complete(yaml_defaults(), d, ignore=_ROS_KEYS)
+    return SPEC.complete(profile_defaults(d.get("profile")), d, ignore=_ROS_KEYS)
 
 
 def inner_params_from_dict(d: dict) -> InnerParams:
@@ -242,6 +276,9 @@ def inner_params_from_dict(d: dict) -> InnerParams:
     """
     v = checked_values(d)
     p = InnerParams(**{k: v[k] for k in PARAMETER_NAMES})
+    if p.qp_slew_box and p.u0_model != "actuator":
+        raise ValueError("parameter 'qp_slew_box' = true needs u0_model = actuator (the slew bound is taken "
+                         "around the actuator model's rotor speeds)")
     if not p.u_min < p.u_max:
         raise ValueError(f"parameters 'u_min' = {p.u_min} and 'u_max' = {p.u_max}: need 0 <= u_min < u_max [Hz^2]")
     nyquist = 0.5 * p.rate
@@ -272,5 +309,5 @@ def default_inner_params() -> InnerParams:
     return inner_params_from_dict({})
 
 
-__all__ = ["InnerParams", "MODES", "SPEC", "NODE_NAMES", "PARAMETER_NAMES", "inner_params_from_dict",
+__all__ = ["InnerParams", "MODES", "PROFILES", "U0_MODELS", "profile_defaults", "SPEC", "NODE_NAMES", "PARAMETER_NAMES", "inner_params_from_dict",
            "inner_params_to_dict", "default_inner_params", "node_values", "yaml_defaults", "checked_values"]

@@ -6,6 +6,7 @@
 # range and live / read-only: tdcqp_nmpc.params.SPEC (`ros2 param describe`).
 nmpc_node:
   ros__parameters:
+    profile: paper                                 # paper | robust: defaults of the options beyond the paper
     # --- OCP (3a)-(3d) --------------------------------------------------------
     weights.position: [250.0, 250.0, 250.0]        # Q_p
     weights.attitude: [10.0, 10.0, 10.0]           # Q_q, on the error vector of (4)

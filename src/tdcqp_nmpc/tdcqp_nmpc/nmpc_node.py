@@ -46,14 +46,16 @@ from tdcqp_core.trajectories import trajectory_from_dict
 from tdcqp_core.vehicle import load_vehicle
 from tdcqp_msgs.msg import MpcHorizon
 
-from tdcqp_nmpc.params import FAULT_WINDOWS, SPEC, nmpc_params_from_dict, node_values, yaml_defaults
+from tdcqp_nmpc.params import FAULT_WINDOWS, SPEC, nmpc_params_from_dict, node_values, profile_defaults
 from tdcqp_nmpc.solver import Nmpc, first_nodes
 
 
 class NmpcNode(Node):
     def __init__(self, **kwargs):
         super().__init__("nmpc_node", **kwargs)
-        values = declare_spec(self, SPEC, yaml_defaults())       # config/nmpc.yaml < params files < -p
+        # config/nmpc.yaml < its profile's values (PROFILES) < params files < -p
+        given = getattr(self, "_parameter_overrides", {}).get("profile")
+        values = declare_spec(self, SPEC, profile_defaults(None if given is None else given.value))
         node_p = node_values(values)
         self.faults = {name[len("fault."):]: node_p[name] for name in FAULT_WINDOWS}
         self.kill_at = node_p["fault.kill_at"]

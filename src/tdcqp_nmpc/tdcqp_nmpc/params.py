@@ -27,6 +27,11 @@ TRAJECTORY_FIELDS = (("type", "str"), ("height", "float"), ("origin", "float[]")
                      ("axis", "str"), ("radius_x", "float"), ("radius_y", "float"), ("period", "float"),
                      ("laps", "float"), ("ramp_duration", "float"))
 MODES = ("rti", "converged")
+#: `profile`: named defaults of the options beyond the paper (the inner loop's `profile` is the
+#: same name; `tdcqp run --profile P` sets both).  `paper`: Sec. III and Table I exactly.  `robust`:
+#: no option of the OCP is selected by the flights measured so far (src/tdcqp_inner/README.md
+#: "Profiles"): the same OCP; a value set explicitly wins over the profile's.
+PROFILES = {"paper": {}, "robust": {}}
 QP_SOLVERS = ("hpipm", "qrqp", "osqp")
 HPIPM_MODES = ("speed_abs", "speed", "balance", "robust")
 CONVERGED_SOLVERS = ("ipopt", "fatrop")
@@ -104,6 +109,8 @@ def _w(name, what, unit, size=3, lo_open=False, min_size=0):
 
 #: every parameter of nmpc_node (values: config/nmpc.yaml, the only defaults)
 SPEC = Spec([
+    Field("profile", "str", "defaults of the options beyond the paper: paper (Sec. III, Table I), robust "
+          "(the same OCP: no option of it selected); an option set explicitly wins", choices=tuple(PROFILES)),
     _w("position", "Q_p of (3a)", "1/m^2"),
     _w("attitude", "Q_q of (3a), on the error vector of (4)", ""),
     _w("velocity", "Q_v of (3a)", "s^2/m^2"),
@@ -181,7 +188,7 @@ _FIELDS = {
     "codegen.compiler": "compiler", "codegen.flags": "compiler_flags", "vehicle_file": "vehicle_file",
 }
 PARAMETER_NAMES = tuple(_FIELDS)
-NODE_NAMES = ("cpu_affinity", "trigger", "max_odometry_age", "odometry_max_lead", "frame_id.world",
+NODE_NAMES = ("profile", "cpu_affinity", "trigger", "max_odometry_age", "odometry_max_lead", "frame_id.world",
               "horizon.nodes_sent", "horizon.writer_depth", "fault.stall", "fault.kill_at",
               "fault.horizon_nan", "fault.horizon_bad_size")
 FAULT_WINDOWS = ("fault.stall", "fault.horizon_nan", "fault.horizon_bad_size")
@@ -199,12 +206,21 @@ def yaml_defaults() -> dict:
     return dict(_yaml_defaults())
 
 
+def profile_defaults(profile: str | None = None) -> dict:
+    """nmpc.yaml < the profile's values (PROFILES) (None: nmpc.yaml's own profile); ValueError
+    for an unknown profile."""
+    base = yaml_defaults()
+    name = SPEC["profile"].check(base["profile"] if profile is None else profile)
+    return {**base, **PROFILES[name], "profile": name}
+
+
 def nmpc_params_from_dict(d: dict, defaults: dict | None = None) -> NmpcParams:
-    """Validated NmpcParams from a flat dict: config/nmpc.yaml (or `defaults`) < d.
+    """Validated NmpcParams from a flat dict: config/nmpc.yaml < its profile's values (or
+    `defaults`) < d.
 
     Names outside SPEC are an error (typos), except the ROS node's own; a value is
     checked by its Field (message naming the parameter and what is allowed)."""
-    v = SPEC.complete(yaml_defaults() if defaults is None else defaults, d, ignore=_ROS_KEYS)
+    v = SPEC.complete(profile_defaults(d.get("profile")) if defaults is None else defaults, d, ignore=_ROS_KEYS)
     p = NmpcParams(**{field: v[name] for name, field in _FIELDS.items()})
     if p.compiler and not p.compiler.strip():
         raise ValueError(f"parameter 'codegen.compiler' = {p.compiler!r}; allowed: a compiler command, e.g. gcc")
@@ -214,7 +230,7 @@ def nmpc_params_from_dict(d: dict, defaults: dict | None = None) -> NmpcParams:
 def node_values(d: dict) -> dict:
     """The node's own parameters (NODE_NAMES) of nmpc.yaml < d, checked; fault windows as
     ((start, end), ...); trajectory.* as given (trajectory_from_dict checks them)."""
-    v = SPEC.complete(yaml_defaults(), d, ignore=_ROS_KEYS)
+    v = SPEC.complete(profile_defaults(d.get("profile")), d, ignore=_ROS_KEYS)
     out = node_parameters(v, NODE_NAMES, FAULT_WINDOWS)
     out["trajectory"] = {k: v[k] for k in v if k.startswith("trajectory.")}
     return out
@@ -238,4 +254,4 @@ def default_nmpc_params(path: str | Path | None = None) -> NmpcParams:
 
 
 __all__ = ["NmpcParams", "SPEC", "nmpc_params_from_dict", "default_nmpc_params", "to_dict", "PARAMETER_NAMES",
-           "NODE_NAMES", "node_values", "yaml_defaults"]
+           "NODE_NAMES", "node_values", "yaml_defaults", "PROFILES", "profile_defaults"]
