@@ -99,6 +99,10 @@ class Bus:
         self.run_until(lambda: not self.queue)
 
 
+#: the message info of a delivery without transport: sent and received at once
+NO_TRANSPORT = {"source_timestamp": 0, "received_timestamp": 0}
+
+
 def _info(raw: bytes) -> dict:
     """The message info of a delivery without transport: sent and received at once."""
     from tdcqp_core.ros import cdr
@@ -114,11 +118,12 @@ def run_direct(cfg, overrides, bag, wall_timeout: float, stop) -> dict:
     from hexa_sim.sim_node import STATE_RUNNING, SimNode
     from tdcqp_inner.inner_node import InnerNode
     from tdcqp_nmpc.nmpc_node import NmpcNode
+    from tdcqp_core.ros.node_util import init_undiscoverable
     from tdcqp_bringup.runner import _ros_args, _start_monitor
 
     check_direct(cfg)
     context = Context()
-    rclpy.init(args=["tdcqp"] + _ros_args(cfg, overrides), context=context)
+    init_undiscoverable(["tdcqp"] + _ros_args(cfg, overrides), context)   # DDS carries nothing here
     cpu_start = time.process_time()
     nodes = []
     interrupted = False
@@ -132,7 +137,7 @@ def run_direct(cfg, overrides, bag, wall_timeout: float, stop) -> dict:
             bus.attach_publishers(n)
             bus.attach_subscriptions(n)
         for name, cb in monitor.taken_callbacks().items():
-            bus.route(monitor.resolved[name], (lambda cb: lambda raw: cb(raw, _info(raw)))(cb))
+            bus.route(monitor.resolved[name], (lambda cb: lambda raw: cb(raw, NO_TRANSPORT))(cb))
         t_end = time.monotonic() + wall_timeout
         sim.start_lockstep()
         clock = time.monotonic

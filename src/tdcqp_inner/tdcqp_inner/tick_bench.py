@@ -39,6 +39,7 @@ def bench_callbacks(mode: str = "tdcqp", chirp=(0.2, 0.6, 20.0), mismatch=None, 
     from rclpy.serialization import deserialize_message, serialize_message
 
     from tdcqp_core.ros import cdr, rosio
+    from tdcqp_core.ros.node_util import init_undiscoverable
     from tdcqp_core.vehicle import load_vehicle
     from tdcqp_inner.inner_node import InnerNode
     from tdcqp_inner.synthetic import Chirp, Sensors, TruthPlant, feedforward_horizon
@@ -46,18 +47,10 @@ def bench_callbacks(mode: str = "tdcqp", chirp=(0.2, 0.6, 20.0), mismatch=None, 
 
     veh = load_vehicle()
     ctx = Context()
-    saved = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "OFF"       # read when the context's participant is made
-    try:
-        rclpy.init(args=[], context=ctx)
-        overrides = [Parameter("inner_mode", value=mode)]
-        overrides += [Parameter(k.replace("__", "."), value=v) for k, v in parameters.items()]
-        node = InnerNode(context=ctx, parameter_overrides=overrides)
-    finally:
-        if saved is None:
-            del os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"]
-        else:
-            os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = saved
+    init_undiscoverable([], ctx)
+    overrides = [Parameter("inner_mode", value=mode)]
+    overrides += [Parameter(k.replace("__", "."), value=v) for k, v in parameters.items()]
+    node = InnerNode(context=ctx, parameter_overrides=overrides)
     try:
         subs = {s.topic_name.lstrip("/"): s for s in node.subscriptions}
 

@@ -322,6 +322,24 @@ def spin_nodes(nodes, executor=None, until=lambda: False) -> None:
         executor.shutdown()
 
 
+def init_undiscoverable(args, context) -> None:
+    """rclpy.init of `context` with DDS discovery off (ROS_AUTOMATIC_DISCOVERY_RANGE=OFF, read
+    when the context's participant is made): its nodes match no one else's, whatever runs on
+    the same domain (a bench, the direct engine).  The environment is restored at once."""
+    import os
+
+    import rclpy
+    saved = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "OFF"
+    try:
+        rclpy.init(args=args, context=context)
+    finally:
+        if saved is None:
+            del os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"]
+        else:
+            os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = saved
+
+
 def run_node(node_class, name: str, args=None) -> int:
     """The `main` of a tdcqp node: init, build, spin until SIGINT/SIGTERM, clean shutdown
     (run_nodes with one node)."""
