@@ -1,6 +1,7 @@
 """tdcqp sweep SPEC.yaml --out DIR: Monte Carlo flights over mismatch, saturation and controller.
 
-Each flight is `tdcqp run --in-process` (runner.run, lockstep, the same metrics.json); the sweep
+Each flight is `tdcqp run --engine direct` (runner.run, lockstep, the same metrics.json; `--engine
+graph` flies the ROS 2 graph in one process instead, the same flight bit for bit); the sweep
 only writes the flight's scenario file (the base scenario with the flight's parameters set) and
 collects what the runner returns.  Flights run in local worker processes (one per core by
 default) or, with `--scheduler ADDRESS`, on a Dask distributed cluster: the same task function
@@ -254,7 +255,7 @@ def claim_domain(lo: int, hi: int) -> int:
     raise RuntimeError(f"no free ROS domain id in {lo}..{hi} (every one is held by another sweep worker)")
 
 
-def fly(f: dict, out_root: str, domains: tuple[int, int]) -> dict:
+def fly(f: dict, out_root: str, domains: tuple[int, int], engine: str = "direct") -> dict:
     """The task function (local workers and Dask alike): one flight -> one row of flights.csv."""
     from tdcqp_bringup.runner import run
     from tdcqp_bringup.scenario import RunConfig
@@ -268,7 +269,8 @@ def fly(f: dict, out_root: str, domains: tuple[int, int]) -> dict:
     try:
         cfg = RunConfig(str(scen), inner=f["controller"], seed=int(f["seed"]), duration=f["duration"])
         with open(d / "run.log", "w") as logf, _output_to(logf):
-            m = run(cfg, d, in_process=True, log=lambda s: print(s, file=logf, flush=True))
+            m = run(cfg, d, in_process=engine == "graph", engine=engine,
+                    log=lambda s: print(s, file=logf, flush=True))
     except Exception as e:  # noqa: BLE001  a flight that cannot run is a row saying why, not a dead sweep
         row.update(end_state="error", error=f"{type(e).__name__}: {e}", wall_s=time.monotonic() - t0)
         return row
@@ -379,7 +381,7 @@ def default_domains() -> tuple[int, int]:
 
 
 def run_sweep(spec: dict, out: Path, jobs: int | None = None, scheduler: str | None = None,
-              domains: tuple[int, int] | None = None, log=print) -> dict:
+              domains: tuple[int, int] | None = None, log=print, engine: str = "direct") -> dict:
     """Run every flight of `spec` not yet in OUT/flights.jsonl; write the outputs; return sweep.json."""
     from tdcqp_bringup.bench import LoadMeter, machine_info
     out = Path(out)
@@ -396,7 +398,7 @@ def run_sweep(spec: dict, out: Path, jobs: int | None = None, scheduler: str | N
     jobs = jobs or os.cpu_count() or 1
     where = f"Dask scheduler {scheduler}" if scheduler else f"{min(jobs, max(1, len(todo)))} local worker processes"
     log(f"sweep {spec['name']}: {len(all_flights)} flights, {len(all_flights) - len(todo)} already done, "
-        f"{len(todo)} to fly on {where} (ROS domains {domains[0]}..{domains[1]})")
+        f"{len(todo)} to fly on {where}, engine {engine} (ROS domains {domains[0]}..{domains[1]})")
     meter = LoadMeter().start()
     t0 = time.monotonic()
     n_new = [0]
@@ -425,7 +427,7 @@ def run_sweep(spec: dict, out: Path, jobs: int | None = None, scheduler: str | N
         if todo and scheduler:
             from distributed import Client, as_completed
             with Client(scheduler) as client:
-                futs = [client.submit(fly, f, str(out), domains, key=f"tdcqp-flight-{f['id']}", pure=False)
+                futs = [client.submit(fly, f, str(out), domains, engine, key=f"tdcqp-flight-{f['id']}", pure=False)
                         for f in todo]
                 for fut in as_completed(futs):
                     on_row(fut.result(), logf)
@@ -435,7 +437,7 @@ def run_sweep(spec: dict, out: Path, jobs: int | None = None, scheduler: str | N
             ctx = multiprocessing.get_context("spawn")
             with ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=ctx,
                                      initializer=_worker_init) as pool:
-                futs = [pool.submit(fly, f, str(out), domains) for f in todo]
+                futs = [pool.submit(fly, f, str(out), domains, engine) for f in todo]
                 try:
                     for fut in cf_completed(futs):
                         on_row(fut.result(), logf)
@@ -630,6 +632,8 @@ def add_parser(sub) -> None:
     p.add_argument("--scheduler", default=None, help="a Dask distributed scheduler address (tcp://HOST:PORT)")
     p.add_argument("--domains", default=None, help="ROS domain ids the workers may use, LO-HI "
                                                    "(default TDCQP_SWEEP_DOMAINS or ROS_DOMAIN_ID..+19)")
+    p.add_argument("--engine", default="direct", choices=("direct", "graph"),
+                   help="direct: the nodes without DDS (default); graph: the ROS 2 graph in one process")
     p.set_defaults(func=cmd_sweep)
 
 
@@ -649,7 +653,7 @@ def cmd_sweep(a) -> int:
         print(f"tdcqp sweep: {e}", file=sys.stderr)
         return 2
     try:
-        r = run_sweep(spec, Path(a.out), jobs=a.jobs, scheduler=a.scheduler, domains=domains)
+        r = run_sweep(spec, Path(a.out), jobs=a.jobs, scheduler=a.scheduler, domains=domains, engine=a.engine)
     except KeyboardInterrupt:
         return 130
     print((Path(a.out) / "summary.md").read_text())
