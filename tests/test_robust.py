@@ -26,6 +26,8 @@ import oracles
 VEH = load_vehicle()
 TWO_PI = 2.0 * math.pi
 ROBUST = inner_params_from_dict({"profile": "robust"})
+# every option beyond the paper at once (the robust profile and the two it does not select)
+ALL_OPTIONS = inner_params_from_dict({"profile": "robust", "u0_model": "actuator", "qp_slew_box": True})
 
 
 def u_of(w):
@@ -105,14 +107,15 @@ def test_profile_paper_is_table_one_and_robust_sets_its_options():
     # an option given explicitly wins over the profile's value
     assert inner_params_from_dict({"profile": "robust", "lpf_cutoff": 5.0}).lpf_cutoff == 5.0
     assert inner_params_from_dict(inner_params_to_dict(ROBUST)) == ROBUST
-    assert profile_defaults("robust")["u0_model"] == "actuator"
+    assert profile_defaults("robust")["gbar_adapt"] is True and profile_defaults("paper")["gbar_adapt"] is False
 
 
 @pytest.mark.parametrize("d, words", [
     ({"profile": "fast"}, ["'profile'", "paper, robust"]),
     ({"profile": 1}, ["'profile'", "string"]),
     ({"u0_model": "model"}, ["'u0_model'", "lag, actuator"]),
-    ({"qp_slew_box": True}, ["qp_slew_box", "u0_model"]),
+    ({"gbar_adapt_bounds": [1.1, 1.5]}, ["gbar_adapt_bounds", "lo <= 1"]),
+    ({"gbar_adapt_window": 0.0001}, ["gbar_adapt_window", "one tick"]),
 ])
 def test_profile_and_options_refused_with_what_is_allowed(d, words):
     with pytest.raises(ValueError) as e:
@@ -123,7 +126,7 @@ def test_profile_and_options_refused_with_what_is_allowed(d, words):
 
 def test_slew_box_needs_a_vehicle_that_states_its_slew():
     with pytest.raises(ValueError, match="max_acceleration"):
-        InnerLoop(dataclasses.replace(VEH, max_acceleration=0.0), ROBUST)
+        InnerLoop(dataclasses.replace(VEH, max_acceleration=0.0), ALL_OPTIONS)
 
 
 def test_nmpc_profile_declared_and_checked():
@@ -179,18 +182,28 @@ def test_paper_profile_tick_is_the_law_14_18_with_the_lag_filter():
     assert n_sat > 100
 
 
-def test_robust_profile_never_leaves_the_bounds_nor_the_slew_box():
-    """profile robust in a saturated flight: u inside [u_min, u_max] on every tick, inside the slew
-    bound around the modelled rotor speeds, and (14)-(18) of the oracle with that box; u0 is the
-    actuator model's input through the 15 Hz low-pass."""
-    loop = InnerLoop(VEH, ROBUST)
+def test_robust_profile_never_leaves_the_bounds():
+    loop, ticks = _saturated_flight(ROBUST, 2000)
+    assert sum(o.at_limit.any() for _, _, o in ticks) > 100
+    for _, _, o in ticks:
+        assert np.all(o.u >= VEH.u_min - 1e-9) and np.all(o.u <= VEH.u_max + 1e-9)
+        assert o.qp_status in (laws.QP_SOLVED, laws.QP_NOT_USED)
+
+
+def test_all_options_never_leave_the_bounds_nor_the_slew_box():
+    """Every option at once (u0 from the actuator model, the slew box, Gbar adapted) in a saturated
+    flight: u inside [u_min, u_max] on every tick, inside the slew bound around the modelled rotor
+    speeds, and (14)-(18) of the oracle with that box and the tick's Gbar; u0 is the actuator
+    model's input through the 15 Hz low-pass."""
+    ROBUST_ = ALL_OPTIONS
+    loop = InnerLoop(VEH, ROBUST_)
     plant = TruthPlant(VEH.perturbed({"mass_scale": 1.15}))
     sens = Sensors(plant, np.random.default_rng(5))
-    G, gbar = VEH.allocation_matrix(), np.array(ROBUST.effective_gbar())
-    qp = laws.BoxQp(6, VEH.u_max - VEH.u_min, laws.qp_scale(gbar, G, ROBUST.q2, ROBUST.u2))
+    G, gbar = VEH.allocation_matrix(), np.array(ROBUST_.effective_gbar())
+    qp = laws.BoxQp(6, VEH.u_max - VEH.u_min, laws.qp_scale(gbar, G, ROBUST_.q2, ROBUST_.u2))
     n_sat = n_slew = 0
     model = ActuatorModel(VEH, 1e-3)
-    filt = FeedbackFilter(ROBUST.lpf_cutoff, None, 1000.0, 6)
+    filt = FeedbackFilter(ROBUST_.lpf_cutoff, None, 1000.0, 6)
     last_cmd = [VEH.u_min] * 6
     boxes = []
     orig = loop._tick_qp
@@ -212,7 +225,7 @@ def test_robust_profile_never_leaves_the_bounds_nor_the_slew_box():
         n_sat += bool(out.at_limit.any())
         if k % 97 == 0:
             R = quat.to_rotation_matrix(loop.estimate().q)
-            H, g = oracles.qp_matrices(oracles.tdc_gain_matrix(gbar, R, G), loop.q2, loop.u2, out.acceleration,
+            H, g = oracles.qp_matrices(oracles.tdc_gain_matrix(loop.gbar, R, G), loop.q2, loop.u2, out.acceleration,
                                        out.nu)
             r = qp.solve(H, g, np.array(lo) - out.u0, np.array(hi) - out.u0)
             assert np.max(np.abs(out.u - (out.u0 + r.du))) < 1e-6 * VEH.u_max
@@ -347,3 +360,48 @@ def test_heavy_mismatch_flight_crashes_under_paper_and_flies_under_robust(tmp_pa
     assert robust["input_bound_violations"] == 0
     assert float(np.linalg.norm(robust["rms_position_m"])) < 0.05
     assert json.loads((tmp_path / "robust" / "metrics.json").read_text())["profile"] == "robust"
+
+
+# =========================================================================== Gbar kept near the plant
+def test_set_gbar_equals_a_law_built_with_that_gbar():
+    rng = np.random.default_rng(4)
+    G = VEH.allocation_matrix()
+    g1 = np.array(default_inner_params().effective_gbar())
+    g2 = g1 * np.array([0.7, 0.8, 0.9, 0.6, 0.65, 0.55])
+    P = default_inner_params()
+    a = laws.TdcQp(g1, G, P.q2, P.u2, VEH.u_min, VEH.u_max)
+    b = laws.TdcQp(g2, G, P.q2, P.u2, VEH.u_min, VEH.u_max)
+    a.set_gbar(g2)
+    for _ in range(50):
+        R = quat.rotation_matrix_floats(*quat.from_euler_rpy(*rng.uniform(-0.5, 0.5, 3)))
+        x2, nu = rng.normal(0, 3, 6).tolist(), rng.normal(0, 3, 6).tolist()
+        u0 = rng.uniform(VEH.u_min, VEH.u_max, 6).tolist()
+        ua, ub = a(R, x2, nu, u0)[0], b(R, x2, nu, u0)[0]
+        assert np.max(np.abs(np.array(ua) - ub)) < 1e-6 * VEH.u_max
+
+
+def test_effectiveness_estimate_finds_the_plant_gain_and_stays_bounded():
+    """A plant 17 % heavier with 11 % less thrust (force effectiveness 0.76 of nominal), a chirp
+    along y: the estimate of the y axis comes within 10 % of 0.76, every ratio stays in the
+    bounds, Gbar in use is Table I's times the ratio, and nothing moves while frozen."""
+    params = inner_params_from_dict({"lpf_cutoff": 15.0, "gbar_adapt": True})
+    loop = InnerLoop(VEH, params)
+    plant = TruthPlant(VEH.perturbed({"mass_scale": 1.17, "thrust_coefficient_scale": 0.89}))
+    sens = Sensors(plant, np.random.default_rng(1))
+    g0 = np.array(params.effective_gbar())
+    for k, t, out in fly(loop, VEH, plant, sens, Chirp(1.0, 0.6, 8.0), 6000):
+        r = loop._adapt.ratio
+        assert np.all(r >= 0.5) and np.all(r <= 1.5)
+        if k % 10 == 1:
+            assert np.array_equal(loop.gbar, g0 * r)
+    assert abs(loop._adapt.ratio[1] / (0.89 / 1.17) - 1.0) < 0.1
+    est = loop._adapt
+    s_before, n_before = est.S_vv.copy(), est.updates
+    est.step(np.ones(6), np.ones(6), update=False)
+    assert np.array_equal(est.S_vv, s_before) and est.updates == n_before
+    # the paper's profile never changes Gbar
+    loop_p = InnerLoop(VEH, default_inner_params())
+    plant_p = TruthPlant(VEH)
+    for _ in fly(loop_p, VEH, plant_p, Sensors(plant_p, np.random.default_rng(1)), Chirp(0.5, 0.4, 4.0), 300):
+        pass
+    assert np.array_equal(loop_p.gbar, np.array(default_inner_params().effective_gbar()))

@@ -7,8 +7,8 @@
 inner_node:
   ros__parameters:
     # --- loop ------------------------------------------------------------------
-    profile: paper                 # paper (Table I, Sec. IV exactly) | robust (u0_model actuator, lpf_cutoff 15,
-                                   # qp_slew_box): defaults of the options below; one set here or by -p wins
+    profile: paper                 # paper (Table I, Sec. IV exactly) | robust (lpf_cutoff 15, gbar_adapt):
+                                   # defaults of the options; one set here or by -p wins
     inner_mode: tdcqp              # none | tdc (11) | tdcqp (14)-(18) | indi (13)
     rate: 1000.0                   # Hz, tick rate; the filters are designed for it
     vehicle_file: ""               # '' = tdcqp_core config/tilthex.yaml (the nominal model (2)); same name in every node
@@ -47,7 +47,12 @@ inner_node:
     actuator_time_constant: 0.02   # s, tau_1: A(z), estimate of u0
     # --- beyond the paper (profile robust sets them; README "Profiles") -------------
     u0_model: lag                  # lag: A(z) with tau_1 (the paper) | actuator: the nominal vehicle's rotors
-    qp_slew_box: false             # tdcqp: box (17) within what the ESC slew lets act (needs u0_model actuator)
+    qp_slew_box: false             # tdcqp: box (17) within what the ESC slew lets act (the nominal vehicle's)
+    gbar_adapt: false              # Gbar scaled by an online estimate of the plant's effectiveness / the nominal
+    gbar_adapt_time: 2.0           # s, (0, 1000]: its forgetting time (slow against the loop)
+    gbar_adapt_window: 0.05        # s, (0, 1]: the changes are taken over this window
+    gbar_adapt_bounds: [0.5, 1.5]  # [lo, hi] of the estimate over the nominal effectiveness
+    gbar_adapt_excitation: 1.0     # m/s^2 | rad/s^2: excitation before an axis's estimate is used
     # --- input bounds (17) --------------------------------------------------------
     use_vehicle_u_bounds: true     # the nominal vehicle's speed_min^2 / speed_max^2 (as the NMPC)
     u_min: 400.0                   # Hz^2, only if use_vehicle_u_bounds is false (inside the vehicle's)

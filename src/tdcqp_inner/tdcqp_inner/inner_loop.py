@@ -48,6 +48,7 @@ from tdcqp_core.filters import FeedbackFilter
 from tdcqp_core.horizon import STATUS_OK, Horizon
 from tdcqp_core.vehicle import Vehicle
 from tdcqp_inner import failsafe, laws, reference
+from tdcqp_inner.effectiveness import EffectivenessEstimator
 from tdcqp_inner.estimator import EstimatedState, EstimatorParams, StateEstimator
 from tdcqp_inner.params import MODES, InnerParams
 from tdcqp_inner.reference import HorizonInterpolator, ModelInverse
@@ -126,16 +127,31 @@ class InnerLoop:
             accel_walk=params.estimator_accel_walk, position_noise=params.estimator_position_noise,
             attitude_noise=params.estimator_attitude_noise, history=params.estimator_history))
         # u0 (Sec. IV-D): A(z) inside the filter (u0_model lag, the paper), or the nominal rotors'
-        # model on the sent command (u0_model actuator, tdcqp_core.actuator), then the same low-pass
+        # model on the sent command (u0_model actuator, tdcqp_core.actuator), then the same low-pass;
+        # the model also runs for the slew box and the effectiveness estimate
         self.actuator = None
-        if params.u0_model == "actuator":
+        self._u0_model = params.u0_model == "actuator"
+        if self._u0_model or params.qp_slew_box or params.gbar_adapt:
             self.actuator = ActuatorModel(vehicle_nominal, params.dt)
+        if self._u0_model:
             self.filter = FeedbackFilter(params.lpf_cutoff, None, params.rate, n)
         else:
             self.filter = FeedbackFilter(params.lpf_cutoff, params.actuator_time_constant, params.rate, n)
         if params.qp_slew_box and not vehicle_nominal.max_acceleration > 0.0:
             raise ValueError(f"parameter 'qp_slew_box' = true needs a slew limit: the nominal vehicle "
                              f"'{vehicle_nominal.name}' states no rotors.max_acceleration")
+        # Gbar kept near the plant (gbar_adapt, tdcqp_inner.effectiveness)
+        self._gbar0 = self.gbar.copy()
+        self._adapt = self._ufilter = None
+        if params.gbar_adapt:
+            cf, J = self.cf_hat, vehicle_nominal.inertia
+            b_nom = [cf / vehicle_nominal.mass] * 3 + [cf / J[0, 0], cf / J[1, 1], cf / J[2, 2]]
+            self._adapt = EffectivenessEstimator(b_nom, max(1, int(round(params.gbar_adapt_window * params.rate))),
+                                                 params.gbar_adapt_time, params.dt, params.gbar_adapt_bounds,
+                                                 params.gbar_adapt_excitation)
+            if not self._u0_model:      # the model's input through the same low-pass, for the regression
+                self._ufilter = FeedbackFilter(params.lpf_cutoff, None, params.rate, n)
+            self._w_lim = (vehicle_nominal.speed_min * (1.0 + 1e-6), vehicle_nominal.speed_max * (1.0 - 1e-6))
         self._slew_box = bool(params.qp_slew_box) and self.mode == "tdcqp"
         # the laws' constants (the kernels work on Python floats and a few numpy products)
         self._kp = tuple(self.k_p.tolist())
@@ -273,7 +289,12 @@ class InnerLoop:
         if self.actuator is None:
             x2dot0, u0a, u0 = self.filter.step(est.a_world, est.omega, self._u_prev)
         else:   # the nominal rotors driven by the command they were sent (inside the speed limits)
-            x2dot0, u0a, u0 = self.filter.step(est.a_world, est.omega, self.actuator.step(self._last_good_cmd.tolist()))
+            u_model = self.actuator.step(self._last_good_cmd.tolist())
+            if self._u0_model:
+                x2dot0, u0a, u0 = self.filter.step(est.a_world, est.omega, u_model)
+            else:
+                x2dot0, u0a, u0 = self.filter.step(est.a_world, est.omega, self._u_prev)
+            u_f = u0 if self._u0_model or self._ufilter is None else self._ufilter.step(_ZERO3, _ZERO3, u_model)[2]
         # --- reference
         interp = self._interp
         age = t - interp.t0 if interp is not None else math.nan
@@ -285,6 +306,8 @@ class InnerLoop:
                           self._kp, self._kv, self._kq, self._kw)
         # --- law
         R = quat.rotation_matrix_floats(*est.q)
+        if self._adapt is not None:
+            self._adapt_gbar(R, x2dot0, u_f, holding)
         qp_status, qp_it, dual, polished, method = laws.QP_NOT_USED, 0, 0.0, False, ""
         mode = self.mode
         if mode == "tdcqp":
@@ -445,6 +468,25 @@ class InnerLoop:
             msgs.append("QP answer not usable: TDC (11) clipped to [u_min, u_max] applied")
         return ul, method
 
+    def _adapt_gbar(self, R, x2dot0, u_f, holding: bool) -> None:
+        """One tick of the effectiveness estimate (y = x2dot_0, v = Rbar Ghat u_f, frozen while a
+        modelled rotor is at a speed limit or the loop holds), and every 10 ticks Gbar of (7) =
+        Table I's times the estimate over the nominal effectiveness, per axis."""
+        lo, hi = self._w_lim
+        free = not holding and all(lo < w < hi for w in self.actuator.w)
+        f = self.G_hat.dot(u_f).tolist()
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
+        v = (r00 * f[0] + r01 * f[1] + r02 * f[2], r10 * f[0] + r11 * f[1] + r12 * f[2],
+             r20 * f[0] + r21 * f[1] + r22 * f[2], f[3], f[4], f[5])
+        ratio = self._adapt.step(x2dot0, v, free)
+        if self.counters["ticks"] % 10 == 0:
+            g = self._gbar0 * ratio
+            if not np.array_equal(g, self.gbar):
+                self.gbar = g
+                self._inv_gbar = tuple((1.0 / g).tolist())
+                if self._tick_qp is not None:
+                    self._tick_qp.set_gbar(g)
+
     # ------------------------------------------------------------------ failsafe
     def _start_brake(self, t: float, est, x2dot0, why: str = "") -> failsafe.BrakePlan:
         """A braking plan from the estimate (p, v, attitude, body rates) and the reference
@@ -530,7 +572,7 @@ class InnerLoop:
     #: read-only while running (tdcqp_inner.params.SPEC).
     _LIVE_ATTRS = ("params", "mode", "u_min", "u_max", "u_min_vec", "u_max_vec", "_limit_tol", "u_hover",
                    "gbar", "q2", "u2", "k_p", "k_v", "k_q", "k_omega", "qp", "_kp", "_kv", "_kq", "_kw",
-                   "_inv_gbar", "_tick_qp", "_slew_box")
+                   "_inv_gbar", "_tick_qp", "_slew_box", "_gbar0")
 
     def apply_params(self, params: InnerParams, check_only: bool = False):
         """Use `params` from the next step() on (the start-up rules apply: ValueError if
@@ -541,6 +583,8 @@ class InnerLoop:
                 setattr(self, name, getattr(fresh, name))
         return fresh
 
+
+_ZERO3 = (0.0, 0.0, 0.0)
 
 #: counter name of each QP method ('' none, 'proxqp+polish' -> qp_path_proxqp_polish), made once
 _QP_PATHS: dict = {}

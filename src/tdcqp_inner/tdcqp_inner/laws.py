@@ -456,28 +456,36 @@ class TdcQp:
         n = G_hat.shape[1]
         self.qp = qp = BoxQp(n, u_max - u_min, qp_scale(gbar, G_hat, q2, u2), settings)
         self.n = n
-        kH, kg = qp._kH, qp._kg
         self.s = qp.s
         self.inv_s = 1.0 / qp.s
-        Gf, Gtau = G_hat[:3], G_hat[3:]
-        C = kH * (Gtau.T @ ((q2[3:] * gbar[3:] ** 2)[:, None] * Gtau))
-        C[np.diag_indices(n)] += kH * u2
-        B = np.empty((n * n, 7))
-        for c, (a, b) in enumerate(((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))):
-            O = np.outer(Gf[a], Gf[b])
-            B[:, c] = (O if a == b else O + O.T).ravel()
-        B[:, 6] = C.ravel()
-        self._B = B
+        self._q2, self._u2, self._G_hat = q2, u2, G_hat
+        self._B = np.empty((n * n, 7))
         self._m = np.zeros(7)
         self._m[6] = 1.0
         self._Pflat = np.empty(n * n)
         self._P = self._Pflat.reshape(n, n)
-        self._d = tuple((kH * q2[:3] * gbar[:3] ** 2).tolist())
-        self._c = tuple((2.0 * kg * q2 * gbar).tolist())
         self._GT = np.ascontiguousarray(G_hat.T)
         self._w = np.empty(6)
         self.u_min = float(u_min)
         self.u_max = float(u_max)
+        self.set_gbar(gbar)
+
+    def set_gbar(self, gbar) -> None:
+        """Use diag(Gbar) = gbar (6) of (7) from the next call on (the QP's scaling stays the one of
+        the Gbar it was built with: it does not change the minimiser)."""
+        gbar = np.asarray(gbar, float)
+        q2, u2, G_hat, n = self._q2, self._u2, self._G_hat, self.n
+        kH, kg = self.qp._kH, self.qp._kg
+        Gf, Gtau = G_hat[:3], G_hat[3:]
+        C = kH * (Gtau.T @ ((q2[3:] * gbar[3:] ** 2)[:, None] * Gtau))
+        C[np.diag_indices(n)] += kH * u2
+        B = self._B
+        for c, (a, b) in enumerate(((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))):
+            O = np.outer(Gf[a], Gf[b])
+            B[:, c] = (O if a == b else O + O.T).ravel()
+        B[:, 6] = C.ravel()
+        self._d = tuple((kH * q2[:3] * gbar[:3] ** 2).tolist())
+        self._c = tuple((2.0 * kg * q2 * gbar).tolist())
 
     def __call__(self, R, x2dot0, nu, u0, lo=None, hi=None) -> tuple:
         """R: 9 floats (row-major), x2dot0, nu: 6 floats, u0: n floats.

@@ -29,7 +29,7 @@ U0_MODELS = ("lag", "actuator")
 #: (params file, -p) wins over the profile's.
 PROFILES = {
     "paper": {},
-    "robust": {"u0_model": "actuator", "lpf_cutoff": 15.0, "qp_slew_box": True},
+    "robust": {"lpf_cutoff": 15.0, "gbar_adapt": True},
 }
 
 #: keys a ROS node always has that are not inner-loop parameters (accepted, ignored)
@@ -39,7 +39,7 @@ _INF = None   # unbounded above
 SPEC = Spec([
     # --- loop -------------------------------------------------------------
     Field("profile", "str", "defaults of the options beyond the paper: paper (Table I and Sec. IV exactly), "
-          "robust (u0_model actuator, lpf_cutoff 15 Hz, qp_slew_box); an option set explicitly wins",
+          "robust (lpf_cutoff 15 Hz, gbar_adapt); an option set explicitly wins",
           choices=tuple(PROFILES)),
     Field("inner_mode", "str", "the law: none (NMPC input), tdc (11), tdcqp (14)-(18), indi (13); "
           "switched bumplessly in flight", choices=MODES, live=True),
@@ -97,7 +97,19 @@ SPEC = Spec([
           "(tdcqp_core.actuator)", choices=U0_MODELS),
     Field("qp_slew_box", "bool", "tdcqp: the box (17) narrowed to the commands that still act on the next tick "
           "under the nominal vehicle's ESC slew limit (rotor speed -+ max_acceleration x time constant; needs "
-          "u0_model actuator and a vehicle that states max_acceleration)"),
+          "a vehicle that states max_acceleration)"),
+    Field("gbar_adapt", "bool", "Gbar of (7) scaled per axis by an online estimate of the plant's control "
+          "effectiveness over the nominal one (tdcqp_inner.effectiveness: least squares of the filtered "
+          "acceleration's change on the filtered input's, frozen while a rotor is at a limit or the loop holds)"),
+    Field("gbar_adapt_time", "float", "gbar_adapt: forgetting time of the estimate", "s", 0.0, 1000.0,
+          lo_open=True),
+    Field("gbar_adapt_window", "float", "gbar_adapt: the changes are taken over this window", "s", 0.0, 1.0,
+          lo_open=True),
+    Field("gbar_adapt_bounds", "float[]", "gbar_adapt: [lo, hi] of the estimate over the nominal effectiveness",
+          "", 0.0, 100.0, lo_open=True, size=2),
+    Field("gbar_adapt_excitation", "float", "gbar_adapt: rms change of the acceleration over the window the input "
+          "must have caused (at the nominal gain) before an axis's estimate is used", "m/s^2 | rad/s^2",
+          0.0, 1000.0, lo_open=True),
     # --- input bounds (17) ----------------------------------------------------
     Field("use_vehicle_u_bounds", "bool", "u_min/u_max from the nominal vehicle's speed limits", live=True),
     Field("u_min", "float", "lower input bound (17) if use_vehicle_u_bounds is false, inside the vehicle's",
@@ -210,6 +222,11 @@ class InnerParams:
     actuator_time_constant: float
     u0_model: str
     qp_slew_box: bool
+    gbar_adapt: bool
+    gbar_adapt_time: float
+    gbar_adapt_window: float
+    gbar_adapt_bounds: tuple
+    gbar_adapt_excitation: float
     use_vehicle_u_bounds: bool
     u_min: float
     u_max: float
@@ -276,9 +293,11 @@ def inner_params_from_dict(d: dict) -> InnerParams:
     """
     v = checked_values(d)
     p = InnerParams(**{k: v[k] for k in PARAMETER_NAMES})
-    if p.qp_slew_box and p.u0_model != "actuator":
-        raise ValueError("parameter 'qp_slew_box' = true needs u0_model = actuator (the slew bound is taken "
-                         "around the actuator model's rotor speeds)")
+    if not 0.0 < p.gbar_adapt_bounds[0] <= 1.0 <= p.gbar_adapt_bounds[1]:
+        raise ValueError(f"parameter 'gbar_adapt_bounds' = {list(p.gbar_adapt_bounds)}: need 0 < lo <= 1 <= hi "
+                         f"(the nominal effectiveness inside)")
+    if not p.gbar_adapt_window * p.rate >= 1.0:
+        raise ValueError(f"parameter 'gbar_adapt_window' = {p.gbar_adapt_window} s: at least one tick (1 / rate)")
     if not p.u_min < p.u_max:
         raise ValueError(f"parameters 'u_min' = {p.u_min} and 'u_max' = {p.u_max}: need 0 <= u_min < u_max [Hz^2]")
     nyquist = 0.5 * p.rate
