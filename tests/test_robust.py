@@ -405,3 +405,21 @@ def test_effectiveness_estimate_finds_the_plant_gain_and_stays_bounded():
     for _ in fly(loop_p, VEH, plant_p, Sensors(plant_p, np.random.default_rng(1)), Chirp(0.5, 0.4, 4.0), 300):
         pass
     assert np.array_equal(loop_p.gbar, np.array(default_inner_params().effective_gbar()))
+
+
+def test_robustness_spec():
+    """config/sweeps/robustness.yaml: 4 mismatch levels x 3 f_m x 5 seeds x 5 controllers, the robust
+    TDC-QP among them, every controller on the same plants, rotor 1 30 % weaker in 'rotor30'."""
+    from pathlib import Path
+    from tdcqp_bringup import sweep
+    spec = sweep.load_spec(Path(__file__).resolve().parents[1] / "src/tdcqp_bringup/config/sweeps/robustness.yaml")
+    fl = sweep.flights(spec)
+    assert len(fl) == 4 * 3 * 5 * 5 and spec["samples"] >= 5
+    assert set(spec["controllers"]) == {"none", "tdc", "tdcqp", "tdcqp:robust", "indi"}
+    for k in range(0, len(fl), 5):
+        group = fl[k:k + 5]
+        assert len({json.dumps(f["params"], sort_keys=True) for f in group}) == 1
+        assert len({f["seed"] for f in group}) == 1
+    r30 = next(f for f in fl if f["cell"]["mismatch"] == "rotor30")
+    t = r30["params"]["sim_node"]["mismatch.thrust_coefficient_scale"]
+    assert t[0] == pytest.approx(0.7 * 0.97) and t[1:] == [0.97] * 5

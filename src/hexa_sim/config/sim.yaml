@@ -68,8 +68,8 @@ sim_node:
     mismatch.mass_scale: 1.0
     mismatch.inertia_scale: [1.0, 1.0, 1.0]
     mismatch.com_offset: [0.0, 0.0, 0.0]      # m, added to the CoM
-    mismatch.thrust_coefficient_scale: 1.0
-    mismatch.drag_coefficient_scale: 1.0
+    mismatch.thrust_coefficient_scale: 1.0    # c_f x this: 1 value (every rotor) or one per rotor
+    mismatch.drag_coefficient_scale: 1.0      # c_tau x this: 1 value or one per rotor
     mismatch.tilt_deg: [0.0]                  # deg added to every tilt: 1 entry or one per rotor
     mismatch.time_constant_scale: 1.0
 

@@ -40,7 +40,7 @@ def scenario_figure(scenario: str, runs: dict, trajectory, path: Path, vehicle=N
 
     vehicle = vehicle or load_vehicle()
     t0, t1 = trajectory.tracking_interval
-    cols = [c for c in INNER_MODES if c in runs]
+    cols = [c for c in INNER_MODES if c in runs] + [c for c in runs if c not in INNER_MODES]   # then mode:profile
     fig, axes = plt.subplots(3, len(cols), figsize=(5.2 * len(cols), 9.0), sharex=True, squeeze=False)
     colors = ["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown"]
     for j, c in enumerate(cols):
