@@ -208,10 +208,14 @@ def test_all_options_never_leave_the_bounds_nor_the_slew_box():
     boxes = []
     orig = loop._tick_qp
 
-    def spy(R, x2dot0, nu, u0, lo=None, hi=None):
-        boxes.append((lo, hi))
-        return orig(R, x2dot0, nu, u0, lo, hi)
-    loop._tick_qp = spy
+    class Spy:                      # the law, with the box of each call kept
+        def __call__(self, R, x2dot0, nu, u0, lo=None, hi=None):
+            boxes.append((lo, hi))
+            return orig(R, x2dot0, nu, u0, lo, hi)
+
+        def set_gbar(self, g):
+            orig.set_gbar(g)
+    loop._tick_qp = Spy()
     for k, t, out in fly(loop, VEH, plant, sens, Chirp(1.0, 2.4, 4.0), 2000):
         _, u0_ref, _ = filt.step([0.0] * 3, [0.0] * 3, model.step(last_cmd))
         last_cmd = np.clip(out.u, VEH.u_min, VEH.u_max).tolist()
