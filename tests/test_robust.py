@@ -339,14 +339,9 @@ HEAVY = {
 
 
 def _heavy_scenario(tmp_path):
-    import yaml
-    from tdcqp_bringup.scenario import scenario_path
-    data = yaml.safe_load(scenario_path("S1").read_text())
-    for node, params in HEAVY.items():
-        data.setdefault(f"/**/{node}", {}).setdefault("ros__parameters", {}).update(params)
-    f = tmp_path / "heavy.yaml"
-    f.write_text(yaml.safe_dump(data))
-    return f
+    from tdcqp_bringup import sweep
+    return sweep.write_scenario({"id": "heavy", "base": "S1", "params": HEAVY, "cell": {}, "sample": 0, "draws": {}},
+                                tmp_path / "heavy.yaml")
 
 
 def test_heavy_mismatch_flight_crashes_under_paper_and_flies_under_robust(tmp_path):
@@ -386,20 +381,21 @@ def test_set_gbar_equals_a_law_built_with_that_gbar():
 
 def test_effectiveness_estimate_finds_the_plant_gain_and_stays_bounded():
     """A plant 17 % heavier with 11 % less thrust (force effectiveness 0.76 of nominal), a chirp
-    along y: the estimate of the y axis comes within 10 % of 0.76, every ratio stays in the
-    bounds, Gbar in use is Table I's times the ratio, and nothing moves while frozen."""
-    params = inner_params_from_dict({"lpf_cutoff": 15.0, "gbar_adapt": True})
+    along y that does not saturate: the least-squares estimate of the y axis comes within 5 % of
+    0.76, every ratio in use stays in the bounds, Gbar in use is Table I's times the ratio, and
+    nothing moves while frozen."""
+    params = inner_params_from_dict({"profile": "robust", "gbar_adapt_excitation": 0.3})
     loop = InnerLoop(VEH, params)
     plant = TruthPlant(VEH.perturbed({"mass_scale": 1.17, "thrust_coefficient_scale": 0.89}))
     sens = Sensors(plant, np.random.default_rng(1))
     g0 = np.array(params.effective_gbar())
-    for k, t, out in fly(loop, VEH, plant, sens, Chirp(1.0, 0.6, 8.0), 6000):
+    for k, t, out in fly(loop, VEH, plant, sens, Chirp(0.5, 0.5, 8.0), 8000):
         r = loop._adapt.ratio
         assert np.all(r >= 0.5) and np.all(r <= 1.5)
-        if k % 10 == 1:
+        if loop.counters["ticks"] % 10 == 0:       # Gbar follows the estimate every 10 ticks
             assert np.array_equal(loop.gbar, g0 * r)
-    assert abs(loop._adapt.ratio[1] / (0.89 / 1.17) - 1.0) < 0.1
     est = loop._adapt
+    assert abs(est.S_yv[1] / est.S_vv[1] / est.b_nom[1] / (0.89 / 1.17) - 1.0) < 0.05
     s_before, n_before = est.S_vv.copy(), est.updates
     est.step(np.ones(6), np.ones(6), update=False)
     assert np.array_equal(est.S_vv, s_before) and est.updates == n_before
