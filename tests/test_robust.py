@@ -423,3 +423,24 @@ def test_robustness_spec():
     r30 = next(f for f in fl if f["cell"]["mismatch"] == "rotor30")
     t = r30["params"]["sim_node"]["mismatch.thrust_coefficient_scale"]
     assert t[0] == pytest.approx(0.7 * 0.97) and t[1:] == [0.97] * 5
+
+
+def test_record_internals_puts_every_ticks_loop_signals_in_the_timeseries(tmp_path):
+    from tdcqp_bringup.runner import run
+    from tdcqp_bringup.scenario import RunConfig
+    cfg = RunConfig("hover", inner="tdcqp", duration=1.0, record_internals=True)
+    assert cfg.overrides()["/**/inner_node"]["ros__parameters"]["status_rate"] == 1000.0
+    run(cfg, tmp_path, engine="direct", log=lambda s: None)
+    ts = np.load(tmp_path / "timeseries.npz")
+    n = len(ts["status_t"])
+    assert n >= 990 and np.all(np.diff(ts["status_t"]) > 0)
+    assert ts["status_nu"].shape == (n, 6) and ts["status_acceleration"].shape == (n, 6)
+    assert ts["status_u0"].shape == (n, 6) and ts["status_du"].shape == (n, 6)
+    assert "status_nu" not in np.load(_plain_run(tmp_path))
+
+
+def _plain_run(tmp_path):
+    from tdcqp_bringup.runner import run
+    from tdcqp_bringup.scenario import RunConfig
+    run(RunConfig("hover", inner="tdcqp", duration=0.3), tmp_path / "plain", engine="direct", log=lambda s: None)
+    return tmp_path / "plain" / "timeseries.npz"

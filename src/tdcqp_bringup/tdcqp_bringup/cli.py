@@ -79,7 +79,8 @@ def cmd_run(a) -> int:
     try:
         cfg = RunConfig(a.scenario, inner=a.inner, seed=a.seed, clock=a.clock, duration=a.duration,
                         sched_fifo=a.sched_fifo, cpu_dma_latency=a.cpu_dma_latency, pin=a.pin,
-                        namespace=a.namespace or "", faults=tuple(a.fault or ()), profile=a.profile)
+                        namespace=a.namespace or "", faults=tuple(a.fault or ()), profile=a.profile,
+                        record_internals=a.record_internals)
         if a.hosts == "two" and twohosts.PLAN_ENV not in os.environ:
             if a.in_process:
                 raise ValueError("--hosts two runs the NMPC on another host: separate processes (no --in-process)")
@@ -247,6 +248,9 @@ def add_run_parser(sub) -> None:
                    help="the simulator and the inner loop on the last CPU, the NMPC on the one before, the launcher "
                         "on the others (each node's cpu_affinity; README \"Processes\")")
     r.add_argument("--record", action="store_true", help="write a rosbag2 (MCAP) bag of every topic to OUT/bag")
+    r.add_argument("--record-internals", action="store_true",
+                   help="inner/status on every tick, and its nu, x2dot_0, u0, du (per tick, with their stamps) in "
+                        "OUT/timeseries.npz (status_t, status_nu, status_acceleration, status_u0, status_du)")
     r.add_argument("--namespace", default="", help="run the vehicle's graph under this namespace")
     r.add_argument("--executor", default=None, choices=("events", "single", "multi"))
     r.add_argument("--fault", action="append", metavar="NAME@T[:DURATION]", help=FAULT_HELP)

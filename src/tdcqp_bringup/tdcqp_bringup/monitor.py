@@ -175,6 +175,8 @@ class BagRecorder:
 
 _DECODED = ("cmd_t", "cmd_speeds", "status_t", "status_at_limit", "status_compute", "status_u_range",
             "status_holding", "status_age", "status_qp", "status_messages")
+#: the loop's internals per status message, kept with `internals` (tdcqp run --record-internals)
+_INTERNALS = ("nu", "acceleration", "u0", "du")
 
 
 def _decoded(name: str) -> property:
@@ -200,8 +202,10 @@ class RunData:
     #: read only for the fault summaries (tdcqp_bringup.faults): mocap, odometry, rotor speeds
     FAULT_TOPICS = ("mocap/pose", "odometry", "rotor_speeds")
 
-    def __init__(self, topics=tuple(GRAPH_TOPICS), faults: bool = True):
+    def __init__(self, topics=tuple(GRAPH_TOPICS), faults: bool = True, internals: bool = False):
         self.counts = {name: 0 for name in topics}   # messages taken, per topic taken
+        self.internals = internals      # keep nu, x2dot_0, u0, du of every inner/status (save: timeseries.npz)
+        self._internals = {k: [] for k in _INTERNALS}
         self.truth_t, self.truth_p, self.truth_q = [], [], []
         self._raw_cmd, self._raw_status = [], []   # serialized rotor_speed_cmd / inner/status, not yet decoded
         self._series = {k: [] for k in _DECODED}
@@ -258,6 +262,9 @@ class RunData:
             s["status_holding"].append(m["holding_hover"])
             s["status_age"].append(m["horizon_age"])
             s["status_qp"].append(m["qp_status"])
+            if self.internals:
+                for k in _INTERNALS:
+                    self._internals[k].append(np.asarray(m[k], float))
             if m["status_message"]:
                 s["status_messages"].append((t, m["status_message"]))
         return s
@@ -308,9 +315,14 @@ class RunData:
 
     def save(self, path: Path) -> None:
         """The time series of the figures, as .npz."""
+        extra = {}
+        if self.internals:      # the loop's internals per tick: status_t, status_nu, status_acceleration (x2dot_0), ...
+            self.decoded()
+            extra = {"status_t": np.asarray(self.status_t), "status_qp": np.asarray(self.status_qp),
+                     **{f"status_{k}": np.asarray(v) for k, v in self._internals.items()}}
         np.savez_compressed(path, truth_t=np.asarray(self.truth_t), truth_p=np.asarray(self.truth_p),
                             truth_q=np.asarray(self.truth_q), cmd_t=np.asarray(self.cmd_t),
-                            cmd_speeds=np.asarray(self.cmd_speeds))
+                            cmd_speeds=np.asarray(self.cmd_speeds), **extra)
 
 
 class RunMonitor(Node):
@@ -320,12 +332,12 @@ class RunMonitor(Node):
     keep what the fault summaries read."""
 
     def __init__(self, bag_path: Path | None = None, bag_metadata: dict | None = None, faults: bool = False,
-                 vehicle_process: bool = False, **kwargs):
+                 vehicle_process: bool = False, internals: bool = False, **kwargs):
         super().__init__("tdcqp_monitor", **kwargs)
         ns = self.get_namespace().rstrip("/")
         self.resolved = {name: (name if name.startswith("/") else f"{ns}/{name}") for name in GRAPH_TOPICS}
         self.topics = taken_topics(bag_path is not None, faults, vehicle_process)
-        self.data = RunData(self.topics, faults=faults)
+        self.data = RunData(self.topics, faults=faults, internals=internals)
         self.recorder = BagRecorder(bag_path, {self.resolved[n]: GRAPH_TOPICS[n][1] for n in GRAPH_TOPICS},
                                     bag_metadata) if bag_path else None
         self.wall_start = time.monotonic()

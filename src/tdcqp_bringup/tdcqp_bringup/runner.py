@@ -159,7 +159,8 @@ def _start_monitor(cfg: RunConfig, bag, context, vehicle_process: bool = False):
     if cfg.namespace:
         kw["namespace"] = cfg.namespace
     # not use_sim_time: its clock is the stamps it sees
-    return RunMonitor(bag, cfg.bag_metadata(), faults=bool(cfg.faults), vehicle_process=vehicle_process, **kw), kw
+    return RunMonitor(bag, cfg.bag_metadata(), faults=bool(cfg.faults), vehicle_process=vehicle_process,
+                      internals=cfg.record_internals, **kw), kw
 
 
 class _Starter:

@@ -84,6 +84,7 @@ class RunConfig:
     cpu_dma_latency: int = -1           # us, the sim's and the inner loop's PM QoS request (-1: off)
     pin: bool = False                   # the 1 kHz pair on the last CPU, the NMPC on the one before (cpu_placement)
     profile: str | None = None          # inner_node's and nmpc_node's `profile` (None: the scenario's / packages')
+    record_internals: bool = False      # inner/status on every tick, its nu, x2dot_0, u0, du into timeseries.npz
     placement: dict | None = dataclasses.field(default=None, repr=False, compare=False)  # cpu_placement(), if pin
 
     def __post_init__(self):
@@ -153,6 +154,9 @@ class RunConfig:
                 # the loop counts its saturated ticks where the metrics do (runner.saturated_fraction)
                 "metrics.window": [float(x) for x in self.trajectory().tracking_interval]}},
         }
+        if self.record_internals:      # every tick's status (the run's timeseries.npz keeps its internals)
+            from tdcqp_inner.params import yaml_defaults
+            out["/**/inner_node"]["ros__parameters"]["status_rate"] = float(yaml_defaults()["rate"])
         if self.profile is not None:   # the options beyond the paper, in both controllers
             for node in ("inner_node", "nmpc_node"):
                 out[f"/**/{node}"]["ros__parameters"]["profile"] = self.profile
