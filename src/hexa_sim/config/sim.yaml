@@ -103,6 +103,8 @@ sim_node:
     realtime.cpu_dma_latency: -1      # us; hold /dev/cpu_dma_latency at this while running (README "Time"; -1: off)
     realtime.sched_fifo_priority: 0   # realtime clock thread (and DDS receive threads) under SCHED_FIFO at this priority (0: off)
     stamp_max_lead: 0.01              # s; a command or horizon stamped further ahead of the sim time is rejected
+    esc.timeout: 0.1                  # s, realtime: no valid command this long -> esc.timeout_action (0 = off)
+    esc.timeout_action: stop          # stop (the motors stop until the next command) | hold
     stamp_max_age: 0.1                # s; a command or horizon stamped further behind the sim time is rejected
     frame_id.world: world
     frame_id.body: base_link

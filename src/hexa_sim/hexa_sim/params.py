@@ -287,6 +287,11 @@ NODE_FIELDS = (
     Field("realtime.sched_fifo_priority", "int", "realtime: run the clock thread and Fast DDS's "
           "shared-memory receive threads under SCHED_FIFO at this priority (1-99; needs CAP_SYS_NICE or root; "
           "0 = off, normal scheduling)", "", 0, 99),
+    Field("esc.timeout", "float", "realtime: the ESCs' command timeout (hexa_sim.esc_link): no valid "
+          "rotor_speed_cmd for this long and they take esc.timeout_action (lockstep waits for every command: "
+          "no timeout there; 0 = off, the last command holds forever)", "s", 0.0, 10.0),
+    Field("esc.timeout_action", "str", "what the ESCs do after esc.timeout: stop (the motors stop until the next "
+          "valid command, as most ESCs disarm) or hold (the last command stays)", choices=("stop", "hold")),
     Field("frame_id.world", "str", "frame of mocap/pose and ground_truth"),
     Field("frame_id.body", "str", "frame of the body"),
     Field("frame_id.imu", "str", "frame of the IMU"),

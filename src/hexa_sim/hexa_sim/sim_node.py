@@ -54,6 +54,7 @@ from tdcqp_core.stamp_guard import StampGuard
 from tdcqp_core.vehicle import load_vehicle
 from tdcqp_msgs.msg import MpcHorizon, RotorSpeeds
 
+from hexa_sim.esc_link import EscLink
 from hexa_sim.params import SPEC, node_values, sim_params_from_dict, yaml_defaults
 from hexa_sim.sim import HexaSim
 
@@ -134,7 +135,9 @@ class SimNode(Node):
             "rotor_speed_cmd": "the motors take every valid command, the last one received wins",
             "mpc/horizon": "lockstep waits for a horizon of each NMPC tick from any of them"})
         self.k = 0                                   # index of the tick last published (sim time k dt)
-        self.cmd = np.zeros(self.n_rotors)           # rad/s, applied until replaced
+        self.cmd = np.zeros(self.n_rotors)           # rad/s, applied until replaced (or the ESCs time out)
+        self.esc = EscLink(0.0 if self.lockstep else node_p["esc.timeout"], node_p["esc.timeout_action"],
+                           self.dt, self.n_rotors)
         # the lockstep protocol (tdcqp_core.lockstep): which stamps answer the tick last sent
         self.gate = SimGate(self.nmpc_every, self.dt, node_p["lockstep.wait_for_horizon"], self.horizon_gaps,
                             lead=horizon_lead(node_p["lockstep.horizon_latency"], self.dt))
@@ -211,6 +214,7 @@ class SimNode(Node):
             self.rejects.reject("rotor_speed_cmd", "need {} finite non-negative speeds, got {}", self.n_rotors, speeds)
         else:
             self.cmd = np.array(speeds, dtype=float)
+            self.esc.on_command(self.k)
         self.gate.on_command(tick)
 
     def _on_horizon(self, raw: bytes) -> None:
@@ -348,7 +352,7 @@ class SimNode(Node):
     def _step_early(self):
         """The whole step of the next tick, before its due time (the IMU sample waits for it)."""
         w0 = time.perf_counter()
-        out = self.sim.step_imu(self.cmd)
+        out = self.sim.step_imu(self.esc.motors(self.k, self.cmd))
         self.sim.finish_step(out)
         self._step_s = time.perf_counter() - w0
         return out
@@ -379,7 +383,7 @@ class SimNode(Node):
             self._cpu_start = time.process_time()
         if out is None:     # the tick's second part (HexaSim.finish_step) after the IMU sample is out
             w0 = time.perf_counter()
-            out = self.sim.step_imu(self.cmd)
+            out = self.sim.step_imu(self.esc.motors(self.k, self.cmd))
             self._step_s = time.perf_counter() - w0
         self.k += 1
         self.ticks_stepped += 1
@@ -483,7 +487,9 @@ class SimNode(Node):
                 + ("" if self.lockstep else f"{s['early_steps']} stepped early, latency imu->cmd p50 {s['latency_us_p50']:.0f} / p99 "
                                             f"{s['latency_us_p99']:.0f} us, woke after the tick's due time p50 "
                                             f"{s['wake_late_us_p50']:.0f} / p99 {s['wake_late_us_p99']:.0f} us, "
-                                            f"IMU out p50 {s['imu_out_us_p50']:.0f} / p99 {s['imu_out_us_p99']:.0f} us, ") +
+                                            f"IMU out p50 {s['imu_out_us_p50']:.0f} / p99 {s['imu_out_us_p99']:.0f} us, "
+                                            f"ESC timeouts {s['esc_timeouts']} (longest command gap "
+                                            f"{s['longest_command_gap_ms']:.0f} ms), ") +
                 f"rejected {sum(s['rejected'].values())}, published {s['published']}")
         return line + (f"; CRASH {s['crash_reason']}" if s["crashed"] else "")
 
@@ -507,7 +513,7 @@ class SimNode(Node):
             "rejected": dict(self.rejects.counts),
             "graph": dict(self.graph.counts), "parameters": dict(self.live.counts),
             "horizon_ticks_not_awaited": self.gate.horizon_ticks_not_awaited,
-            "faults_injected": dict(self.faults_injected),
+            "faults_injected": dict(self.faults_injected), **self.esc.counters,
             "step_us_p50": float(np.percentile(steps, 50)) if steps.size else 0.0,
             "sched_fifo": self.sched_fifo, "cpu_affinity": self.cpu_affinity,
             "cpu_dma_latency": self.cpu_dma_latency.status, "cpu_s": cpu,

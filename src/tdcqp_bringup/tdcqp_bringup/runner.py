@@ -446,7 +446,30 @@ def realtime_line(m: dict) -> str:
             + (f", CPU {cpu:.0f} % of a core ({per})" if cpu is not None else "")
             + f", SCHED_FIFO sim {m.get('sched_fifo') or 'off'}, inner {m.get('sched_fifo_inner') or 'off'}"
             + (f", cpu_dma_latency sim {dma.get('sim_node') or 'off'}, inner {dma.get('inner_node') or 'off'}"
-               if any(v not in (None, "off") for v in dma.values()) else ""))
+               if any(v not in (None, "off") for v in dma.values()) else "")
+            + (f"; STARVED: {', '.join(m['starved'])}" if m.get("starved") else "; kept up"))
+
+
+#: a realtime run with more late 1 kHz ticks than this was starved of CPU
+STARVED_LATE_FRACTION = 0.01
+
+
+def starvation(m: dict, sim: dict, inner: dict, faults: bool) -> list[str]:
+    """Why a realtime run counts as starved (the computer ran late), each reason a short
+    phrase; [] if it kept up: late 1 kHz ticks above STARVED_LATE_FRACTION, ESC timeouts
+    (no command for esc.timeout), horizons the inner loop had to follow past their time or
+    brake without (its late-horizon ticks, unless a fault was injected)."""
+    why = []
+    frac = m.get("deadline_miss_fraction")
+    if frac is not None and frac > STARVED_LATE_FRACTION:
+        why.append(f"{100 * frac:.1f} % of the 1 kHz ticks late")
+    if sim.get("esc_timeouts"):
+        why.append(f"{int(sim['esc_timeouts'])} ESC timeouts (longest command gap "
+                   f"{float(sim.get('longest_command_gap_ms', 0.0)):.0f} ms)")
+    late = diagnostics.count(inner, "loop.late_horizon_ticks") if inner else 0
+    if late and not faults:
+        why.append(f"{late} ticks on a late horizon")
+    return why
 
 
 def inner_tick_metrics(report: dict | None) -> dict | None:
@@ -509,6 +532,8 @@ def make_metrics(cfg: RunConfig, result: dict, bag: Path | None) -> dict:
     m["cpu_s"] = cpu
     m["two_hosts"] = result.get("two_hosts")
     m["engine"] = result.get("engine", "graph")
+    if cfg.clock == "realtime":
+        m["starved"] = starvation(m, data.sim_status or result.get("sim") or {}, inner, bool(cfg.faults))
     m["cpu_percent_total"] = 100.0 * sum(v for v in cpu.values() if v) / m["wall_s"] if m["wall_s"] else None
     return m
 

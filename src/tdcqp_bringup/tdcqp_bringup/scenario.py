@@ -138,9 +138,11 @@ class RunConfig:
                 # the loop counts its saturated ticks where the metrics do (runner.saturated_fraction)
                 "metrics.window": [float(x) for x in self.trajectory().tracking_interval]}},
         }
-        if self.sched_fifo:   # the 1 kHz path's two threads (README "Time"); the NMPC stays at normal priority
+        if self.sched_fifo:   # the 1 kHz path's two threads (README "Time"), and one step below them the
+            # NMPC's: at normal priority, load on the machine starved its horizons (late plans, a crash)
             for node in ("sim_node", "inner_node"):
                 out[f"/**/{node}"]["ros__parameters"]["realtime.sched_fifo_priority"] = int(self.sched_fifo)
+            out["/**/nmpc_node"]["ros__parameters"]["realtime.sched_fifo_priority"] = max(1, int(self.sched_fifo) - 1)
         if self.cpu_dma_latency >= 0:   # the same two (machine-wide, README "Time")
             for node in ("sim_node", "inner_node"):
                 out[f"/**/{node}"]["ros__parameters"][CPU_DMA_LATENCY.name] = int(self.cpu_dma_latency)

@@ -46,6 +46,7 @@ nmpc_node:
     vehicle_file: ""                               # "" = tdcqp_core/config/tilthex.yaml; same name in every node
     # --- node -----------------------------------------------------------------
     cpu_affinity: -1                               # pin the process to this CPU (README "Time"; -1: off)
+    realtime.sched_fifo_priority: 0                # the solving thread (and DDS receive threads) under SCHED_FIFO (0: off)
     trigger: odometry                              # odometry (lockstep) | timer (100 Hz on sim time, realtime)
     max_odometry_age: 0.05                         # s; an older estimate is not solved from (timer trigger)
     odometry_max_lead: 0.1                         # s; an estimate stamped further ahead of /clock is rejected

@@ -143,6 +143,10 @@ SPEC = Spec([
     Field("vehicle_file", "str", "nominal vehicle description YAML ('' = tdcqp_core config/tilthex.yaml)"),
     # --- the node ------------------------------------------------------------------
     CPU_AFFINITY,
+    Field("realtime.sched_fifo_priority", "int", "run the thread that solves (the executor's) and Fast DDS's "
+          "shared-memory receive threads under SCHED_FIFO at this priority (1-99; needs CAP_SYS_NICE or root; "
+          "tdcqp run --sched-fifo P sets P - 1, below the 1 kHz pair: normal-priority load on the machine then "
+          "cannot starve the horizons; 0 = off, normal scheduling)", "", 0, 99),
     Field("trigger", "str", "odometry: solve on each estimate on the NMPC grid (lockstep); timer: 100 Hz on sim "
           "time (realtime)", choices=("odometry", "timer")),
     Field("max_odometry_age", "float", "an older estimate is not solved from (timer trigger)", "s", 0.0, 10.0,
@@ -181,7 +185,7 @@ _FIELDS = {
     "codegen.compiler": "compiler", "codegen.flags": "compiler_flags", "vehicle_file": "vehicle_file",
 }
 PARAMETER_NAMES = tuple(_FIELDS)
-NODE_NAMES = ("cpu_affinity", "trigger", "max_odometry_age", "odometry_max_lead", "frame_id.world",
+NODE_NAMES = ("cpu_affinity", "realtime.sched_fifo_priority", "trigger", "max_odometry_age", "odometry_max_lead", "frame_id.world",
               "horizon.nodes_sent", "horizon.writer_depth", "fault.stall", "fault.kill_at",
               "fault.horizon_nan", "fault.horizon_bad_size")
 FAULT_WINDOWS = ("fault.stall", "fault.horizon_nan", "fault.horizon_bad_size")
