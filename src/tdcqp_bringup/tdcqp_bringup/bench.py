@@ -71,6 +71,7 @@ def _quiet(*args, **kwargs) -> None:
 TARGETS = {
     "nmpc_p50": 1.0, "nmpc_p99": 2.0,            # ms, RTI, N = 20
     "inner_p50": 50.0, "inner_p99": 150.0,       # us per tick
+    "rtf_direct": 6.0,                            # the direct engine, lockstep, x real time
     "rtf_in_process": 3.0,                        # in-process lockstep, x real time (issue 12)
     "rtf_record": 2.0,                            # ... recording
     "rtf_processes": 2.0,                         # separate processes, lockstep
@@ -633,6 +634,13 @@ def bench_graph(sizes: Sizes, out: Path, log=print) -> dict:
     meter = LoadMeter().start()
     res["floor"] = bench_floor(sizes.floor_seconds, log)
     res["floor"]["load"] = meter.stop()
+    # the direct engine first: the same flight without DDS (tdcqp_bringup.direct), what the control costs
+    cfg = RunConfig("S1", inner="tdcqp", clock="lockstep", duration=sizes.graph_duration)
+    meter = LoadMeter().start()
+    m = run(cfg, out / "direct_lockstep", engine="direct", log=_quiet)
+    res["direct_lockstep"] = dict(_graph_summary(m), load=meter.stop())
+    log(f"  direct engine        {m['duration_s']:.1f} s sim in {m['wall_s']:.1f} s wall: realtime factor "
+        f"{m['realtime_factor'] or 0:.2f}, {m['end_state']}")
     for key, in_process, record, vehicle, dma in (("in_process_lockstep", True, False, False, -1),
                                                   ("in_process_lockstep_record", True, True, False, -1),
                                                   ("processes_lockstep", False, False, False, -1),
@@ -846,7 +854,9 @@ def table_rows(b: dict) -> list[tuple[str, str, str, str]]:
         def of_floor(rtf, key):   # a graph's realtime factor against the floor's (1 round trip per tick)
             f = fl.get(key)
             return f" = {rtf / (f / 1000.0):.2f} of the floor's {f / 1000.0:.1f}x" if f and rtf else ""
-        for key, title, target in (("in_process_lockstep", "graph, in-process lockstep (S1, 20 s)",
+        for key, title, target in (("direct_lockstep", "direct engine, lockstep (S1, 20 s; no DDS)",
+                                    TARGETS["rtf_direct"]),
+                                   ("in_process_lockstep", "graph, in-process lockstep (S1, 20 s)",
                                     TARGETS["rtf_in_process"]),
                                    ("in_process_lockstep_record", "graph, in-process lockstep, recording",
                                     TARGETS["rtf_record"]),
@@ -859,14 +869,14 @@ def table_rows(b: dict) -> list[tuple[str, str, str, str]]:
             r = g.get(key)
             if not r:
                 continue
-            floor_key = "lockstep_in_process_round_trips_per_s" if "in_process" in key else \
+            floor_key = "lockstep_in_process_round_trips_per_s" if "in_process" in key or "direct" in key else \
                 "lockstep_processes_round_trips_per_s"
             rows.append((title, f"realtime factor {_f(r['realtime_factor'])}{of_floor(r['realtime_factor'], floor_key)}"
                          f" ({_f(r['wall_s'], '{:.1f}')} s wall, {_f(r['cpu_percent_total'], '{:.0f}')} % of a core, "
                          f"{_f(r.get('cpu_s_per_sim_s'), '{:.2f}')} CPU-s per sim-s)",
                          f">= {target:g}x real time", _verdict(None if r["realtime_factor"] is None
                                                               else r["realtime_factor"] >= target)))
-            if "in_process" in key:
+            if "in_process" in key or "direct" in key:
                 continue
             # inside the running graph, where the processes compete for the cores (issue 12)
             ns, us = r.get("nmpc_solve_ms") or {}, r.get("inner_compute_us") or {}
