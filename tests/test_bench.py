@@ -54,7 +54,8 @@ def check_schema(b: dict, sections) -> None:
             _keys(rt["latency_us"], {"p50", "p99"})
             assert 0.0 <= rt["deadline_miss_fraction_1khz"] <= 1.0
         assert b["graph"]["realtime"]["sched_fifo"] == "off"
-        assert b["graph"]["realtime_sched_fifo"]["sched_fifo"] != "off"   # asked for: done or refused, said
+        from capabilities import may_sched_fifo
+        assert b["graph"]["realtime_sched_fifo"]["sched_fifo"].startswith("priority" if may_sched_fifo() else "refused")
         assert b["graph"]["realtime"]["cpu_dma_latency"] == {"sim_node": "off", "inner_node": "off"}
         for key in ("realtime_tuned", "realtime_vehicle_tuned", "processes_lockstep_tuned"):
             assert "off" not in b["graph"][key]["cpu_dma_latency"].values(), key

@@ -1,6 +1,7 @@
 """The lockstep protocol (tdcqp_core.lockstep, DESIGN.md "Time"): the simulator's gate, the
 inner loop's gate and the mocap fusion delay on their own, then two separate-process runs of
 one seed on a saturating scenario with both cores busy, bit for bit (issue 15.6)."""
+import importlib.util
 import os
 import subprocess
 import sys
@@ -111,7 +112,7 @@ def test_fusion_delay_fuses_each_sample_at_the_first_tick_past_its_delay_and_cou
 
 
 # --- separate processes, both cores busy ----------------------------------------------
-@pytest.mark.skipif(pytest.importorskip("rclpy") is None, reason="needs rclpy")
+@pytest.mark.skipif(importlib.util.find_spec("rclpy") is None, reason="needs rclpy")
 def test_separate_process_lockstep_runs_of_one_seed_are_identical_under_load(tmp_path):
     """S4 with 45 % more mass (a rotor at its upper limit on ~170 of the 4000 ticks) as
     separate processes, twice, with two busy-loop processes taking both cores: the commands

@@ -186,6 +186,7 @@ def test_nmpc_latency_delays_the_horizon_by_d_ticks():
     q = np.array([1.0, 0.0, 0.0, 0.0])
     f = np.array([0.0, 0.0, VEH.gravity])
     cmds = {k: [] for k in loops}
+    ages = {k: [] for k in loops}
     for k in range(40):
         t = k * 1e-3
         for name, lp in loops.items():
@@ -196,10 +197,13 @@ def test_nmpc_latency_delays_the_horizon_by_d_ticks():
                 lp.on_horizon(feedforward_horizon(VEH, t, here))
             if k == 20 and name != "none":
                 lp.on_horizon(feedforward_horizon(VEH, t, there))
-            cmds[name].append(lp.step(t).command_rad_s.copy())
+            out = lp.step(t)
+            cmds[name].append(out.command_rad_s.copy())
+            ages[name].append(float(out.horizon_age))
     c = {k: np.array(v) for k, v in cmds.items()}
-    # before any latency matters the latent loop follows the first horizon from t0 + d too
-    assert np.array_equal(c["late"][:d], np.tile(c["late"][0], (d, 1))) or True
+    # the first horizon too is in use from t0 + d on only (before it: no horizon, no age)
+    assert not np.isfinite(ages["late"][:d]).any() and ages["late"][d] == pytest.approx(d * 1e-3)
+    assert ages["now"][0] == 0.0
     assert np.array_equal(c["late"][20:20 + d], c["none"][20:20 + d])      # the new horizon not yet in use
     assert not np.allclose(c["now"][20], c["none"][20])                    # no latency: used at once
     assert not np.allclose(c["late"][20 + d], c["none"][20 + d])           # d ticks later: in use

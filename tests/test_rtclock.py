@@ -8,6 +8,7 @@ import time
 import struct
 
 import pytest
+from capabilities import may_sched_fifo
 
 from tdcqp_core.rtclock import (CPU_DMA_LATENCY_DEVICE, CpuDmaLatency, set_sched_fifo, set_sched_fifo_threads,
                                  set_timer_slack, wait_until)
@@ -54,9 +55,10 @@ def test_timer_slack_is_set_for_the_calling_thread():
     assert got["slack"] in (1000, -1)     # -1: no prctl on this system
 
 
-def test_sched_fifo_refused_or_granted_is_reported():
-    """SCHED_FIFO needs CAP_SYS_NICE: either way the helper says what happened; a thread it
-    moved is put back to normal scheduling (never leave a test process under SCHED_FIFO)."""
+@pytest.mark.skipif(not may_sched_fifo(), reason="SCHED_FIFO not permitted here (needs CAP_SYS_NICE)")
+def test_sched_fifo_is_granted_and_reported_and_put_back():
+    """Where SCHED_FIFO may be had, set_sched_fifo takes it and says so; a thread it moved is put
+    back to normal scheduling (never leave a test process under SCHED_FIFO)."""
     out = {}
 
     def worker():
@@ -68,7 +70,7 @@ def test_sched_fifo_refused_or_granted_is_reported():
     th = threading.Thread(target=worker)
     th.start()
     th.join()
-    assert out["fifo"] == "priority 1" and out["policy"] == os.SCHED_FIFO or out["fifo"].startswith("refused")
+    assert out["fifo"] == "priority 1" and out["policy"] == os.SCHED_FIFO
     assert out["off"] == "off" and out["policy_after"] == os.SCHED_OTHER
 
 

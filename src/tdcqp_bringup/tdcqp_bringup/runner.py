@@ -132,16 +132,21 @@ def run(cfg: RunConfig, out_dir: Path, in_process: bool = False, record: bool = 
             from tdcqp_bringup.direct import run_direct
             result = run_direct(cfg, overrides, bag if record else None, wall_timeout, stop)
         elif in_process:
-            result = _run_in_process(cfg, overrides, bag if record else None, wall_timeout, executor, stop)
+            result = _run_in_process(cfg, out_dir, record, wall_timeout, executor, stop)
         else:
             result = _run_processes(cfg, overrides, bag if record else None, wall_timeout, executor, out_dir, log,
                                     stop, VEHICLE_EXECUTABLES if vehicle_process else EXECUTABLES)
     metrics = make_metrics(cfg, result, bag if record else None)
-    (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    write_outputs(out_dir, metrics, result["monitor"])
     if cfg.clock == "realtime":
         log(realtime_line(metrics))
-    result["monitor"].data.save(out_dir / "timeseries.npz")
     return metrics
+
+
+def write_outputs(out_dir: Path, metrics: dict, monitor) -> None:
+    """A run's files: OUT/metrics.json and OUT/timeseries.npz."""
+    (Path(out_dir) / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    monitor.data.save(Path(out_dir) / "timeseries.npz")
 
 
 # --- shared by both modes ---------------------------------------------------------
@@ -217,65 +222,14 @@ def _drain(executor, context, monitor, quiet: float = 0.3, limit: float = 15.0, 
 
 
 # --- in one process -------------------------------------------------------------
-def _run_in_process(cfg, overrides, bag, wall_timeout, executor_kind, stop):
-    import rclpy
-    from rclpy.context import Context
-    from tdcqp_core.ros.node_util import make_executor
-    from hexa_sim.sim_node import SimNode
-    from tdcqp_inner.inner_node import InnerNode
-    from tdcqp_nmpc.nmpc_node import NmpcNode
-
-    context = Context()
-    rclpy.init(args=["tdcqp"] + _ros_args(cfg, overrides), context=context)
-    cpu_start = time.process_time()
-    nodes, executor = [], None
-    interrupted = False
-    try:
-        monitor, kw = _start_monitor(cfg, bag, context)
-        nodes.append(monitor)
-        nodes += [NmpcNode(**kw), InnerNode(**kw), SimNode(**kw)]
-        executor = make_executor(executor_kind, context)
-        for n in nodes:
-            executor.add_node(n)
-        starter = _Starter(monitor, print)
-        t_end = time.monotonic() + wall_timeout
-        spin_once, clock = executor.spin_once, time.monotonic
-        next_poll = 0.0
-        try:
-            while True:
-                spin_once(timeout_sec=POLL_PERIOD)   # one event (the graph's) or POLL_PERIOD idle
-                now = clock()
-                if now < next_poll:
-                    continue
-                next_poll = now + POLL_PERIOD         # the rest only every POLL_PERIOD s
-                monitor.poll()
-                starter.poll()
-                if not context.ok() or monitor.done or now >= t_end or stop.stop:
-                    break
-        except KeyboardInterrupt:
-            interrupted = True
-        interrupted = interrupted or stop.stop
-        n_diagnostics = monitor.data.counts["/diagnostics"] + 1
-        nodes[2].publish_diagnostics()   # the inner loop's final counts, in the bag too (tdcqp report)
-
-        def published() -> dict:
-            out = {"/diagnostics": n_diagnostics}
-            for n in nodes[1:]:
-                out.update(n.published)
-            return out
-        _drain(executor, context, monitor, expected=published)
-        return {"monitor": monitor, "sim": nodes[-1].summary(), "interrupted": interrupted,
-                "cpu_start": cpu_start,
-                "node_summaries": {"inner_node": nodes[2].summary(), "nmpc_node": nodes[1].summary()},
-                "failed_nodes": []}
-    finally:
-        if nodes:
-            nodes[0].close()  # the monitor: close the bag
-        if executor is not None:
-            executor.shutdown()
-        for n in nodes:
-            n.destroy_node()
-        rclpy.shutdown(context=context)
+def _run_in_process(cfg, out_dir, record, wall_timeout, executor_kind, stop):
+    """The graph in one executor: tdcqp_bringup.testing.Flight, stepped to the run's end."""
+    from tdcqp_bringup.testing import Flight
+    with Flight(cfg=cfg, out=out_dir, record=record, executor=executor_kind, wall_timeout=wall_timeout,
+                stop=stop, watch=False, log=print) as flight:
+        flight.start(timeout=wall_timeout)
+        flight.run_to_end()
+        return flight.end()
 
 
 # --- separate processes -----------------------------------------------------------
