@@ -16,7 +16,7 @@ variants and the construction times are here only.
 
 the same closed loop (RTI, N = 20) with a wait of 0-20 ms after each solve, slept or spun (a
 loop on the clock: the CPU stays busy, touching no memory), the cases in turn, and each solve's CPU time (this
-thread's): in the running graph a solve comes 10 ms after the last one (issue 12: the solve is
+thread's): in the running graph a solve comes 10 ms after the last one (the solve is
 ~2x slower in the graph than back to back, on this 2-vCPU VM; the CPU time says that it is not
 preemption).
 """

@@ -2,7 +2,7 @@
 """Benchmark of sim_node's realtime tick without its wait: per tick the command of the awaited
 IMU sample goes through `SimNode._on_cmd` (CDR decode, stamp checks) and `_step_and_publish`
 (HexaSim.step_imu, IMU encode + publish, finish_step, the other topics), what the realtime
-clock thread does after it wakes (issue 12).  Publishers have no reader; no executor spins.
+clock thread does after it wakes.  Publishers have no reader; no executor spins.
 
     export ROS_DOMAIN_ID=<a domain no running graph uses>
     tools/run python bench/bench_sim_node.py [--scenario S1] [--ticks 8000] [--sleep]

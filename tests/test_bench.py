@@ -1,4 +1,4 @@
-"""tdcqp bench: the harness and the shape of bench.json (issue 8), never its timings."""
+"""tdcqp bench: the harness and the shape of bench.json, never its timings."""
 from __future__ import annotations
 
 import argparse

@@ -1,4 +1,4 @@
-"""The inner loop's failsafe when the NMPC is lost (issue 15.1; tdcqp_inner.failsafe): the
+"""The inner loop's failsafe when the NMPC is lost (tdcqp_inner.failsafe): the
 braking reference is consistent (v = dp/dt, a = dv/dt, q_dot = q (x) omega / 2, x2dot_ref =
 model (2) at u), respects its jerk and tilt limits, comes to rest at its stop point, and a
 closed loop that loses the NMPC at speed brakes, holds, and hands back.  ROS-free."""

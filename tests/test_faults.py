@@ -1,4 +1,4 @@
-"""Reliability (issue 9): every injected fault and every kind of bad input is a tested
+"""Reliability: every injected fault and every kind of bad input is a tested
 behaviour.  ROS-free unit tests of the pieces first (fault specs, interpolation along the
 horizon, the inner loop's stall / dropout / QP-failure handling), then the nodes'
 parameter checks, then whole graphs: one S1 flight with TDC-QP through every runtime
@@ -335,7 +335,7 @@ def test_s4_after_a_short_stall_at_the_turn_the_nmpc_rejoins_instead_of_a_steep_
     back 8 cm behind the chirp at its turn, where the NMPC's catch-up plan tilts 36 deg.  With
     rejoin.tilt (30 deg) the NMPC starts a rejoin that follows the mission instead, and the
     vehicle tilts at most 40 deg after the gap (47 deg with rejoin.tilt 0, 31 without a stall;
-    README "Two machines": in realtime across two hosts that catch-up once lost the yaw)."""
+    docs/two-machines.md "Measured": in realtime across two hosts that catch-up once lost the yaw)."""
     from tdcqp_bringup.runner import run
     from tdcqp_bringup.scenario import RunConfig
     m = run(RunConfig("S4", inner="tdcqp", duration=17.5, faults=("nmpc_stall@15.9:0.5",)), tmp_path, in_process=True)
@@ -370,11 +370,11 @@ def test_s1_qp_failure_and_mocap_dropout_are_handled_and_counted(s1):
 
 
 def test_s1_nmpc_lost_at_the_chirps_fastest_part_brakes_holds_and_hands_back(tmp_path):
-    """Issue 15.1: S1 with a 1.5 s stall at 15.9 s, where the chirp runs at 2 m/s and 4.7 m/s^2.
-    Before the failsafe the loop followed the last horizon to its end, latched a hover reference
-    level and at rest while the vehicle moved at 2.5 m/s (rotors saturated, yaw running away),
-    and the returning NMPC's plan (77 deg of tilt) took it over at once: tilt beyond 75 deg at
-    17.66 s, CRASH.  Now: 250 ticks on the last horizon (failsafe_follow_time), a braking
+    """S1 with a 1.5 s stall at 15.9 s, where the chirp runs at 2 m/s and 4.7 m/s^2.
+    Without the failsafe the loop follows the last horizon to its end, latches a hover reference
+    level and at rest while the vehicle moves at 2.5 m/s (rotors saturated, yaw running away),
+    and the returning NMPC's plan (77 deg of tilt) takes it over at once: tilt beyond 75 deg at
+    17.66 s, CRASH.  With it: 250 ticks on the last horizon (failsafe_follow_time), a braking
     reference to rest, hover at the stop point, and the hand-back only once the NMPC's horizons
     plan no more than failsafe_handback_tilt; no crash, tilt within the braking's limit."""
     from tdcqp_bringup.runner import run

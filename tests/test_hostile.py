@@ -1,4 +1,4 @@
-"""Hostile input of a ROS graph (issue 15.2) and runtime parameter sets (issue 15.3).
+"""Hostile input of a ROS graph and runtime parameter sets.
 
 The nodes are built in-process in a private rclpy context and their callbacks are fed
 messages directly (the stamps a `ros2 topic pub` would give; serialized for a subscription
@@ -77,10 +77,11 @@ def hover_horizon(t0, N=20, dt=0.05, p=(0.0, 0.0, 1.0)):
     return rosio.horizon_to_msg(h, MpcHorizon())
 
 
-# =========================================================================== 15.2 stamps
+# =========================================================================== stamps
 def test_a_future_stamped_horizon_is_rejected_and_does_not_lock_out_the_nmpc(ctx):
-    """Issue 15.2: one well-formed horizon stamped t0 = 100000 s made the inner loop drop every
-    real horizon after it as "older than the one in use" (horizon_age -99984 s), silently."""
+    """One well-formed horizon stamped t0 = 100000 s is rejected: followed, it would make the
+    inner loop drop every real horizon after it as "older than the one in use" (horizon_age
+    -99984 s), silently."""
     node = inner_node(ctx)
     try:
         for k in range(1, 11):
@@ -262,7 +263,7 @@ def test_second_publisher_and_clock_going_backwards_are_counted_and_said(ctx):
         node.destroy_node()
 
 
-# =========================================================================== 15.3 ros2 param set
+# =========================================================================== ros2 param set
 class ParamClient:
     """A real set_parameters service call to `node`, from a client node in the same process."""
 
@@ -428,7 +429,7 @@ def test_nmpc_weights_are_live_and_bad_ones_refused(ctx):
         node.destroy_node()
 
 
-# =========================================================================== 15.5 every trajectory type
+# =========================================================================== every trajectory type
 TRAJECTORIES = {
     "hover": {"trajectory.duration": 5.0},
     "step": {"trajectory.duration": 5.0, "trajectory.step_time": 1.0, "trajectory.step_offset": [0.0, 0.5, 0.0]},
@@ -446,8 +447,8 @@ def scenario_file(path, kind, extra):
 
 
 def test_every_trajectory_type_is_accepted_by_the_launcher():
-    """Issue 15.5: `tdcqp run` refused a figure-eight ("trajectory.duration is not a parameter of
-    a figure_eight trajectory": nmpc.yaml's names were checked strictly against the type)."""
+    """`tdcqp run` flies every trajectory type, a figure-eight too, although nmpc.yaml names
+    parameters (trajectory.duration) that a figure_eight trajectory does not have."""
     import tempfile
     from pathlib import Path
     from tdcqp_bringup.scenario import RunConfig

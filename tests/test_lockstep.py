@@ -1,6 +1,6 @@
 """The lockstep protocol (tdcqp_core.lockstep, DESIGN.md "Time"): the simulator's gate, the
 inner loop's gate and the mocap fusion delay on their own, then two separate-process runs of
-one seed on a saturating scenario with both cores busy, bit for bit (issue 15.6)."""
+one seed on a saturating scenario with both cores busy, bit for bit."""
 import os
 import subprocess
 import sys

@@ -412,7 +412,7 @@ def _back_after_following_the_last_horizon(params, behind, slower, t_back=9.41, 
 
 
 def test_after_a_gap_a_steep_plan_starts_a_rejoin_that_follows_the_mission(params):
-    """S4 after a 0.5 s outage (README "Two machines"): 8 cm behind and 0.26 m/s slower at the
+    """S4 after a 0.5 s outage (docs/two-machines.md "Measured"): 8 cm behind and 0.26 m/s slower at the
     chirp's turn, the NMPC plans > 30 deg of tilt to catch up (38 deg; the vehicle tilted 22);
     with rejoin.tilt 30 a rejoin starts that follows the mission and the plan stays below it.
     The rejoin's reference starts at the state, its V and A are P's derivatives, it adds at most

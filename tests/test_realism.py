@@ -1,4 +1,4 @@
-"""The realism of issue 14 against physics: IMU vibration at the rotor frequencies (a hovering
+"""The simulator's realism against physics: IMU vibration at the rotor frequencies (a hovering
 vehicle still averages +g), rotor drag (opposes the air velocity, linear in it), the ESC's slew
 limit, command transport delay and battery sag, and the NMPC latency d of the inner loop."""
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""tdcqp_core.rtclock: the realtime clock's wait (issue 12).  Nothing here checks a timing
+"""tdcqp_core.rtclock: the realtime clock's wait.  Nothing here checks a timing
 against a budget (the machine may be loaded): what is checked is that the wait sleeps, never
 spins, and what the scheduling helpers report."""
 import os
@@ -55,7 +55,7 @@ def test_timer_slack_is_set_for_the_calling_thread():
 
 
 def test_sched_fifo_refused_or_granted_is_reported():
-    """SCHED_FIFO needs CAP_SYS_NICE: either way the helper says what happened; a thread it
+    """SCHED_FIFO needs CAP_SYS_NICE: either way the function says what happened; a thread it
     moved is put back to normal scheduling (never leave a test process under SCHED_FIFO)."""
     out = {}
 

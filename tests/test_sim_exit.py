@@ -1,4 +1,4 @@
-"""The sim_node executable ends by itself when its run is over (issue 15.4): exit 0 when the
+"""The sim_node executable ends by itself when its run is over: exit 0 when the
 run finished, 1 when the vehicle crashed, the run's summary in its last log line, so that
 `ros2 launch` (OnProcessExit -> Shutdown) ends like `tdcqp run`.
 

@@ -1,4 +1,4 @@
-"""The simulator's per-tick arithmetic on Python floats (issue 12) against the numpy forms of the
+"""The simulator's per-tick arithmetic on Python floats against the numpy forms of the
 same equations it replaced, bit for bit: an element-wise + or * rounds once either way, so any
 change of the order of operations (or a lost term) shows here as a differing bit, long before a
 flight's metrics would move.  The numpy forms below are the oracle (slow: ~1 us per call)."""

@@ -144,4 +144,4 @@ def test_shipped_specs_load_and_name_existing_files(name):
                 if k.endswith(("vehicle_file", "vehicle.description")):
                     assert Path(v).is_file(), v
     if name == "default":
-        assert len(fl) == 54                                   # the <= 10 min budget of README "Many flights"
+        assert len(fl) == 54                                   # the <= 10 min budget of docs/sweeps.md "The default sweep"

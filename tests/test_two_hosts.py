@@ -1,4 +1,4 @@
-"""Two hosts (README "Two machines"): the NMPC in one network namespace, the simulator, the
+"""Two hosts (docs/two-machines.md): the NMPC in one network namespace, the simulator, the
 inner loop and the monitor in another, DDS over UDP across a veth pair.  The namespace tests
 need root and iproute2; they are skipped, with the reason, where namespaces cannot be made."""
 import json
@@ -110,7 +110,7 @@ def test_two_hosts_lockstep_flies_over_the_link_loses_nothing_and_repeats(tmp_pa
     assert n_h == m["published"]["mpc/horizon"] == 200
     horizon_bytes = 8 * (21 * 13 + 20 * 6)
     assert m["two_hosts"]["counters"]["ground"]["tx_bytes"] > n_h * horizon_bytes
-    for topic, n in m["published"].items():     # every topic the monitor took (not recording: README "Bags")
+    for topic, n in m["published"].items():     # every topic the monitor took (not recording: docs/metrics-and-bags.md "The run monitor")
         assert m["messages"].get(topic, n) == n, topic
     assert m["horizon_latency_ms"]["p50"] > 0.0           # DDS source -> reception, across the link
     for host in ("ground", "vehicle"):                    # no datagram dropped on either host

@@ -58,7 +58,7 @@ sim_node:
     wind.drag_coefficient: 0.3        # N s/m, linear air drag on the air-relative velocity
     wind.torque_std: 0.0              # N m per axis, random torque
 
-    # realism (issue 14; sources in src/hexa_sim/README.md "Realism"): off here, on in the scenarios
+    # realism (sources in src/hexa_sim/README.md "Realism"): off here, on in the scenarios
     esc.max_acceleration: 0.0         # rad/s^2, |dw/dt| limit of the ESC; 0 = none
     esc.command_delay: 0.0            # s, rotor_speed_cmd -> motor transport delay
     esc.battery_sag_per_minute: 0.0   # fraction of w_max lost per minute of flight
@@ -98,9 +98,9 @@ sim_node:
     startup.min_imu_subscribers: 1    # start once this many nodes listen to imu (inner loop, recorder...)
     startup.settle: 0.5               # s wall the controllers must have been present (discovery completes)
     startup.wait_for_start: false     # also wait for a call of the ~/start service (a recorder is ready)
-    clock_rate: 100.0                 # Hz of /clock (README "Time": 1 kHz cost 0.25 CPU-s per sim-s)
-    cpu_affinity: -1                  # pin the process to this CPU (README "Time"; -1: off)
-    realtime.cpu_dma_latency: -1      # us; hold /dev/cpu_dma_latency at this while running (README "Time"; -1: off)
+    clock_rate: 100.0                 # Hz of /clock (docs/time-and-lockstep.md "Rates": 1 kHz cost 0.25 CPU-s per sim-s)
+    cpu_affinity: -1                  # pin the process to this CPU (docs/realtime.md "Pinning"; -1: off)
+    realtime.cpu_dma_latency: -1      # us; hold /dev/cpu_dma_latency at this while running (docs/realtime.md "cpu_dma_latency"; -1: off)
     realtime.sched_fifo_priority: 0   # realtime clock thread (and DDS receive threads) under SCHED_FIFO at this priority (0: off)
     stamp_max_lead: 0.01              # s; a command or horizon stamped further ahead of the sim time is rejected
     stamp_max_age: 0.1                # s; a command or horizon stamped further behind the sim time is rejected

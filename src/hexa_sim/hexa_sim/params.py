@@ -129,7 +129,7 @@ class Payload:
     radius: float = 0.03        # m, of the sphere (collision with the ground)
 
 
-# --------------------------------------------------------------------------- realism (issue 14)
+# --------------------------------------------------------------------------- realism
 # ESC and aerodynamic effects a real multirotor has and the first model lacked; off (0.0) in
 # config/sim.yaml, on in the scenarios.  Values and sources: src/hexa_sim/README.md "Realism".
 @dataclasses.dataclass(frozen=True)
@@ -220,7 +220,7 @@ _SCHEMA: dict[str, tuple] = {
     "wind.torque_std": ("wind", "torque_std", "float", 0.0, 10.0, None),
 }
 
-# realism (issue 14): ESC and rotor drag
+# realism: ESC and rotor drag
 _SCHEMA.update({
     "esc.max_acceleration": ("esc", "max_acceleration", "float", 0.0, 1e6, None),
     "esc.command_delay": ("esc", "command_delay", "float", 0.0, 0.1, None),

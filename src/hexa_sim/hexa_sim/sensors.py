@@ -12,7 +12,7 @@ Per-tick arithmetic on 3- and 6-vectors runs on Python floats, element by elemen
 order of the equations below (each + and * one IEEE rounding, as numpy's would be: the
 same bits); numpy only where a sum over an axis is (the vibration's product), whose
 rounding is the BLAS kernel's.  A numpy call on six numbers costs ~1 us, several times
-that in the running graph (issue 12); the samples are float sequences.
+that in the running graph; the samples are float sequences.
 
 IMU (1 kHz), for body specific force f = R^T (a + g e_z) and rate omega:
     f_meas     = f + b_a + sigma_a n_a + vib_a          b_a += sigma_ba sqrt(T) n

@@ -24,7 +24,7 @@ One tick k -> k+1 (t_k = k dt):
      state at t_{k+1} and are handed out after their latency.
   5. crash detection (crash.py).
 
-Realism (issue 14; each off at 0.0, see README "Realism"): `esc.command_delay` holds each
+Realism (each off at 0.0, see src/hexa_sim/README.md "Realism"): `esc.command_delay` holds each
 command back ceil(delay / dt) ticks before the motors see it; `esc.battery_sag_per_minute`
 lowers the top speed linearly over the flight, w_max(t) = w_max (1 - s t / 60 s);
 `esc.max_acceleration` caps |w_{k+1} - w_k| at a_max dt after the lag;
@@ -36,7 +36,7 @@ main unmodelled aerodynamic force of multirotors at these speeds.  After a crash
 The tick's arithmetic on 3- and 6-vectors runs on Python floats in the order of the
 equations (the same IEEE roundings numpy's element-wise calls make, so the same bits); the
 matrix products stay numpy's (their rounding is the BLAS kernel's).  A numpy call on six
-numbers costs ~1 us hot, several times that in the running graph (issue 12).
+numbers costs ~1 us hot, several times that in the running graph (docs/benchmarks.md).
 
 Poses are of the body's geometric frame (rotor-plane centre, where the mocap markers
 and the IMU are); with the nominal com_offset = 0 it is the CoM the controllers assume.
@@ -89,7 +89,7 @@ def _rotor_drag_maps(hubs: np.ndarray, hubs_about_com: np.ndarray, axes: np.ndar
     """Per rotor i the 6 x 6 map of [u; omega] (u = R^T v_air, body frame) to its drag wrench
     over -k w_i: the in-plane air velocity P_i (u - [h_i]x omega), P_i = I - z_i z_i^T, and its
     torque arm [c_i]x; flattened to (n, 36) so that sum_i w_i T_i is one product per tick
-    (np.cross on the (n, 3) hubs cost ~2/3 of a realistic step: issue 12)."""
+    (np.cross on the (n, 3) hubs cost ~2/3 of a realistic step)."""
     maps = []
     for h, c, z in zip(hubs, hubs_about_com, axes):
         P = np.eye(3) - np.outer(z, z)
@@ -149,7 +149,7 @@ class HexaSim:
                                              m.geom("ground").id)
 
         self.w = np.zeros(self.n_rotors)          # true rotor speeds, rad/s
-        # realism (issue 14): ESC slew limit, command transport delay, battery sag, rotor drag
+        # realism: ESC slew limit, command transport delay, battery sag, rotor drag
         esc = self.params.esc
         self._slew = esc.max_acceleration * self.dt if esc.max_acceleration > 0.0 else 0.0
         self._cmd_delay_ticks = int(math.ceil(esc.command_delay / self.dt - 1e-9)) if esc.command_delay > 0 else 0

@@ -20,7 +20,7 @@ not wait for horizons, because the NMPC is known to be silent there (an injected
 or a kill: end = past the run).  Should an NMPC die unannounced, the watchdog sees that
 nobody publishes mpc/horizon any more and stops waiting for horizons (logged, counted).
 
-Fault injection (README "Faults and bad input"; default off; [start, end, ...] s):
+Fault injection (docs/faults-and-failsafes.md "Faults"; default off; [start, end, ...] s):
 fault.imu_nan publishes IMU samples full of NaN (a broken sensor driver); fault.mocap_dropout
 publishes no motion capture (the markers are lost).
 """
@@ -118,7 +118,7 @@ class SimNode(Node):
         self._rotors_encoder = cdr.RotorSpeedsEncoder(node_p["frame_id.body"], self.n_rotors)
         self._truth_encoder = cdr.OdometryEncoder(node_p["frame_id.world"], node_p["frame_id.body"])
         if self.lockstep:   # only lockstep waits for horizons: in realtime the
-            # subscription would only cost a copy of every horizon (across a link: README "Two machines");
+            # subscription would only cost a copy of every horizon (across a link: docs/two-machines.md);
             # serialized: lockstep needs its stamp only (rclpy's message object of a 3.4 kB horizon cost
             # ~50 us per horizon); the inner loop checks the rest
             self.create_subscription(MpcHorizon, "mpc/horizon", self._on_horizon, reliable_qos(), raw=True)
@@ -126,7 +126,7 @@ class SimNode(Node):
         self.create_service(Trigger, "~/start", self._on_start)
 
         self.rejects = RejectCounter(self.get_logger())
-        # the stamps of what answers a tick (commands, horizons) against the sim time (issue 15.2); every parameter is read-only while running
+        # the stamps of what answers a tick (commands, horizons) against the sim time (docs/faults-and-failsafes.md "Hostile stamps and publishers"); every parameter is read-only while running
         self._cmd_guard = StampGuard(node_p["stamp_max_lead"], node_p["stamp_max_age"], monotonic=False)
         self._horizon_guard = StampGuard(node_p["stamp_max_lead"], node_p["stamp_max_age"], monotonic=False)
         self.live = LiveParameters(self, SPEC, values, lambda values: None)

@@ -10,7 +10,7 @@ finished (exit 0) or crashed (exit 1), its summary in its last log line, and its
 shuts the whole graph down (OnProcessExit -> Shutdown).
 
 vehicle_process:=true runs sim_node and inner_node composed in one process (`tdcqp_bringup
-vehicle`, as `tdcqp run --vehicle-process`; README "Processes"): their parameters go in one
+vehicle`, as `tdcqp run --vehicle-process`; docs/realtime.md "Processes"): their parameters go in one
 params file with a block per node, since a parameter without a node name would reach both.
 """
 import os

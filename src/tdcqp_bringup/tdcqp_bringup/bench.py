@@ -3,7 +3,7 @@
     tdcqp bench --out DIR [--quick] [--sections nmpc,inner,sim,graph,cold]
 
 Prints a table (each target met / missed with the figure) and writes DIR/bench.json
-(DIR/bench.md: the same table) with the keys of issue 8:
+(DIR/bench.md: the same table) with these keys:
 
   nmpc.rti, nmpc.converged      {p50, p99, max} ms per solve() call, N = 20, over a 20 s
                                 closed-loop chirp (nominal plant), plus by_N {10, 20, 40}
@@ -67,11 +67,11 @@ def _quiet(*args, **kwargs) -> None:
     """The runs' log: the bench prints its own lines."""
 
 
-#: (json path, field, op, limit, label): the targets of issue 8 (2-core machine)
+#: (json path, field, op, limit, label): the targets (2-core machine; docs/benchmarks.md "Targets")
 TARGETS = {
     "nmpc_p50": 1.0, "nmpc_p99": 2.0,            # ms, RTI, N = 20
     "inner_p50": 50.0, "inner_p99": 150.0,       # us per tick
-    "rtf_in_process": 3.0,                        # in-process lockstep, x real time (issue 12)
+    "rtf_in_process": 3.0,                        # in-process lockstep, x real time
     "rtf_record": 2.0,                            # ... recording
     "rtf_processes": 2.0,                         # separate processes, lockstep
     "graph_nmpc_p99": 2.0,                        # ms, NMPC solve inside a lockstep graph of processes
@@ -868,7 +868,7 @@ def table_rows(b: dict) -> list[tuple[str, str, str, str]]:
                                                               else r["realtime_factor"] >= target)))
             if "in_process" in key:
                 continue
-            # inside the running graph, where the processes compete for the cores (issue 12)
+            # inside the running graph, where the processes compete for the cores
             ns, us = r.get("nmpc_solve_ms") or {}, r.get("inner_compute_us") or {}
             rows.append(("... NMPC solve inside this graph", f"median {_f(ns.get('p50'))} / p99 {_f(ns.get('p99'))} ms",
                          f"p99 <= {TARGETS['graph_nmpc_p99']:g} ms",

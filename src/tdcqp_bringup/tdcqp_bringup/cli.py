@@ -205,7 +205,7 @@ def cmd_matrix(a, scenarios) -> int:
 
 
 FAULT_HELP = ("inject a fault (repeatable): NAME@T[:DURATION], T and DURATION in s of sim time; NAME one of "
-              + ", ".join(FAULTS) + " (README \"Faults and bad input\")")
+              + ", ".join(FAULTS) + " (docs/faults-and-failsafes.md)")
 
 
 def add_run_parser(sub) -> None:
@@ -217,27 +217,27 @@ def add_run_parser(sub) -> None:
     r.add_argument("--clock", default="lockstep", choices=CLOCK_MODES)
     r.add_argument("--sched-fifo", type=int, default=0, metavar="PRIORITY",
                    help="the simulator's clock thread and the inner loop under SCHED_FIFO at this priority "
-                        "(1-99, needs root or CAP_SYS_NICE; 0 = off, the default; README \"Time\")")
+                        "(1-99, needs root or CAP_SYS_NICE; 0 = off, the default; docs/realtime.md)")
     r.add_argument("--cpu-dma-latency", type=int, default=-1, metavar="US",
                    help="the simulator and the inner loop hold /dev/cpu_dma_latency at this while they run: "
                         "no CPU enters an idle state slower to leave (0: idle CPUs poll; machine-wide, needs "
-                        "root; -1 = off, the default; README \"Time\")")
+                        "root; -1 = off, the default; docs/realtime.md)")
     r.add_argument("--engine", default="graph", choices=ENGINES,
                    help="graph: the ROS 2 graph (default); direct: the same nodes in lockstep without DDS "
                         "(the same flight, several times faster; no realtime, nmpc_kill or link_down)")
     r.add_argument("--in-process", action="store_true", help="spin every node in one executor")
     r.add_argument("--vehicle-process", action="store_true",
                    help="sim_node and inner_node composed in one process (`ros2 run tdcqp_bringup vehicle`), "
-                        "the NMPC in its own (README \"Processes\")")
+                        "the NMPC in its own (docs/realtime.md)")
     r.add_argument("--pin", action="store_true",
                    help="the simulator and the inner loop on the last CPU, the NMPC on the one before, the launcher "
-                        "on the others (each node's cpu_affinity; README \"Processes\")")
+                        "on the others (each node's cpu_affinity; docs/realtime.md)")
     r.add_argument("--record", action="store_true", help="write a rosbag2 (MCAP) bag of every topic to OUT/bag")
     r.add_argument("--namespace", default="", help="run the vehicle's graph under this namespace")
     r.add_argument("--executor", default=None, choices=("events", "single", "multi"))
     r.add_argument("--fault", action="append", metavar="NAME@T[:DURATION]", help=FAULT_HELP)
     r.add_argument("--hosts", default="one", choices=("one", "two"),
-                   help="two: the NMPC on a second host, DDS over UDP across a veth link (README \"Two machines\")")
+                   help="two: the NMPC on a second host, DDS over UDP across a veth link (docs/two-machines.md)")
     r.add_argument("--link-mtu", type=int, default=1500, help="--hosts two: the link's MTU in bytes")
     r.add_argument("--link-rate", type=float, default=None, help="--hosts two: the link's rate limit in kbit/s (tbf)")
     r.add_argument("--out", required=True)
@@ -262,13 +262,14 @@ def main(argv=None) -> int:
     from tdcqp_bringup import bench
     bench.add_parser(sub)
     dp = sub.add_parser("dds-profile", help="a Fast DDS profile for one of two hosts: UDP on ADDRESS, "
-                                            "unicast discovery to the peers, no multicast (README \"Two machines\")")
+                                            "unicast discovery to the peers, no multicast (docs/two-machines.md)")
     dp.add_argument("--address", required=True, help="this host's address on the link")
     dp.add_argument("--peer", action="append", required=True, help="the other host's address (repeatable)")
     dp.add_argument("--out", required=True, help="the profile file to write")
     dp.set_defaults(func=cmd_dds_profile)
     from tdcqp_bringup import sweep
     sweep.add_parser(sub)
+    from tdcqp_bringup import paramdoc; paramdoc.add_parser(sub)
     argv = sys.argv[1:] if argv is None else list(argv)
     a = ap.parse_args(argv)
     a.argv = argv

@@ -1,4 +1,4 @@
-"""Fault injection for `tdcqp run --fault NAME@T[:DURATION]` (README "Faults and bad input").
+"""Fault injection for `tdcqp run --fault NAME@T[:DURATION]` (docs/faults-and-failsafes.md).
 
 A fault is injected by parameters of the node concerned (its `fault.*` parameters, default
 off, usable with `ros2 run ... -p fault.stall:=[12.0,12.5]` too), so that a lockstep run with

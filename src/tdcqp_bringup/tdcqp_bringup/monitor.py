@@ -6,13 +6,13 @@ through the `rosbags` library, custom message definitions included so the bag
 is self-describing) when asked, keeps what the metrics need, and sees the
 simulator's end-of-run status on /diagnostics.
 
-Cost (issue 12): the monitor does the least per message.
+Cost: the monitor does the least per message.
 - It takes only what the run needs: every topic of the graph when recording (the bag holds
   every message) or when a fault is injected (the fault summaries read mocap, odometry,
   rotor speeds, imu); otherwise METRIC_TOPICS, so imu, mocap/pose, rotor_speeds, odometry
   and reference have their consumer as their only reader (one delivery less per message
   for their publisher; their counts are the nodes' own, `published` in metrics.json).  With
-  the vehicle process (README "Processes") not rotor_speed_cmd either (VEHICLE_METRIC_TOPICS):
+  the vehicle process (docs/realtime.md "Processes") not rotor_speed_cmd either (VEHICLE_METRIC_TOPICS):
   the command then never leaves that process (measured: its CPU -13 %, S1 lockstep, one pair
   under load), and its
   bound check is the inner loop's own count (runner.metrics_from_data).

@@ -32,7 +32,7 @@ from tdcqp_bringup.twohosts import NODE_HOST, PLAN_ENV, LinkSchedule, TwoHosts
 #: the processes of a run: name -> (package, executable), one per node ...
 EXECUTABLES = {"sim_node": ("hexa_sim", "sim_node"), "nmpc_node": ("tdcqp_nmpc", "nmpc_node"),
                "inner_node": ("tdcqp_inner", "inner_node")}
-#: ... or, with vehicle_process, the 1 kHz pair composed in one (README "Processes")
+#: ... or, with vehicle_process, the 1 kHz pair composed in one (docs/realtime.md "Processes")
 VEHICLE_EXECUTABLES = {"vehicle": ("tdcqp_bringup", "vehicle"), "nmpc_node": ("tdcqp_nmpc", "nmpc_node")}
 
 
@@ -482,7 +482,7 @@ def make_metrics(cfg: RunConfig, result: dict, bag: Path | None) -> dict:
     published = {}
     for summary in [result.get("sim") or {}, *result.get("node_summaries", {}).values()]:
         published.update(summary.get("published", {}))
-    # what each node reported (README "Time"): its own summary in-process, else its last /diagnostics
+    # what each node reported (docs/time-and-lockstep.md "Rates"): its own summary in-process, else its last /diagnostics
     reports = data.node_reports()
     summaries = {diagnostics.SIM: result.get("sim"), diagnostics.INNER: inner_summary,
                  diagnostics.NMPC: result.get("node_summaries", {}).get("nmpc_node")}
@@ -490,7 +490,7 @@ def make_metrics(cfg: RunConfig, result: dict, bag: Path | None) -> dict:
     m["cpu_affinity"] = {node: s.get("cpu_affinity") for node, s in last.items()}
     # and the PM QoS request of the two nodes that have one (realtime.cpu_dma_latency)
     m["cpu_dma_latency"] = {node: last[node].get("cpu_dma_latency") for node in ("sim_node", "inner_node")}
-    # rejoins the NMPC started (README "The NMPC lost at speed"): its own summary, else its last /diagnostics
+    # rejoins the NMPC started (docs/faults-and-failsafes.md "The rejoin"): its own summary, else its last /diagnostics
     m["nmpc_rejoins"] = diagnostics.count(diagnostics.report(summaries[diagnostics.NMPC]) or reports.get(diagnostics.NMPC),
                                           "rejoins")
     if cfg.faults:
@@ -502,7 +502,7 @@ def make_metrics(cfg: RunConfig, result: dict, bag: Path | None) -> dict:
         m["faults"] = []
     # publisher-side counts: the nodes' own (in-process), else their last /diagnostics
     m["published"] = published or result["monitor"].data.published_counts() or None
-    # which QP path answered how many ticks (issue 14): the inner loop's own counters, else its last /diagnostics
+    # which QP path answered how many ticks: the inner loop's own counters, else its last /diagnostics
     inner = diagnostics.report(inner_summary) or result["monitor"].data.node_reports().get(diagnostics.INNER, {})
     m["qp_paths"] = {k.split("qp_path_")[1]: int(v) for k, v in inner.items() if "qp_path_" in k} or None
     cpu = result.get("cpu_s") or {"process": time.process_time() - result.get("cpu_start", 0.0)}
@@ -515,7 +515,7 @@ def make_metrics(cfg: RunConfig, result: dict, bag: Path | None) -> dict:
 
 def metrics_from_data(cfg: RunConfig, m, wall_start: float | None, bag: Path | None,
                       interrupted: bool = False, failed_nodes=(), inner_report: dict | None = None) -> dict:
-    """metrics.json (README "metrics.json") from a run's data.
+    """metrics.json (docs/metrics-and-bags.md "metrics.json") from a run's data.
 
     The per-tick figures of the inner loop (saturated_fraction, input_bound_violations,
     hover_hold_s, horizon_age_ms, inner_compute_us) come from inner/status when it went at

@@ -138,10 +138,10 @@ class RunConfig:
                 # the loop counts its saturated ticks where the metrics do (runner.saturated_fraction)
                 "metrics.window": [float(x) for x in self.trajectory().tracking_interval]}},
         }
-        if self.sched_fifo:   # the 1 kHz path's two threads (README "Time"); the NMPC stays at normal priority
+        if self.sched_fifo:   # the 1 kHz path's two threads (docs/realtime.md "SCHED_FIFO"); the NMPC stays at normal priority
             for node in ("sim_node", "inner_node"):
                 out[f"/**/{node}"]["ros__parameters"]["realtime.sched_fifo_priority"] = int(self.sched_fifo)
-        if self.cpu_dma_latency >= 0:   # the same two (machine-wide, README "Time")
+        if self.cpu_dma_latency >= 0:   # the same two (machine-wide, docs/realtime.md "cpu_dma_latency")
             for node in ("sim_node", "inner_node"):
                 out[f"/**/{node}"]["ros__parameters"][CPU_DMA_LATENCY.name] = int(self.cpu_dma_latency)
         if self.pin:

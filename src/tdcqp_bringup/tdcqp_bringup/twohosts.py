@@ -1,6 +1,6 @@
 """Two hosts on one machine: the NMPC on a "ground" host, the simulator, the inner loop and
 the run monitor on a "vehicle" host, two Linux network namespaces joined by a veth pair,
-DDS over UDP between them (README "Two machines").  ROS-free: it runs `ip` and `tc`.
+DDS over UDP between them (docs/two-machines.md).  ROS-free: it runs `ip` and `tc`.
 
 What a user does between two real machines, and what this emulates:
 - discovery without multicast: ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (no multicast) and
@@ -8,7 +8,7 @@ What a user does between two real machines, and what this emulates:
 - no shared memory across the link: on two machines Fast DDS cannot use it; here both
   namespaces see the same /dev/shm, so the ground host's participants get a UDP-only
   profile (config/fastdds_udp.xml) and every byte between the hosts crosses the veth;
-- link faults (issue 16; `tc` here has tbf but no netem): the link down for a while
+- link faults (`tc` here has tbf but no netem): the link down for a while
   (`ip link set DEV down` on both ends), a bandwidth limit (tbf on both ends), a small MTU.
 
 Namespaces are named tdcqp-<pid>-ground / tdcqp-<pid>-vehicle, the addresses are the

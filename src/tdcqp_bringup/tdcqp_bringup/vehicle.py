@@ -6,7 +6,7 @@ FILE holds a block per node (`sim_node:` / `inner_node:`, or `/**/sim_node:` ...
 parameter given without a node name (`-p name:=value`) reaches both nodes, and the one
 that does not know it stops with "unknown parameter".
 
-Why (issue 12, README "Processes"): the 1 kHz pair imu -> rotor_speed_cmd stays inside the
+Why (docs/realtime.md "Processes"): the 1 kHz pair imu -> rotor_speed_cmd stays inside the
 process (Fast DDS intra-process delivery: no shared-memory hand-over, no wake-up of a
 transport thread in another process), where separate processes pay a cross-process
 round trip and two schedulers' worth of wake-ups on every tick.  The topics, their types and

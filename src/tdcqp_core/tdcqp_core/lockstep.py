@@ -14,7 +14,7 @@ Ticks are indices on the simulator's grid (t_k = k dt); NMPC ticks are the multi
   horizon stamped t_g that let the simulator step past NMPC tick g reaches the inner loop on
   a DDS delivery of its own, and the IMU sample of tick g + lead + 1 may come first.  Ticked
   at once, that tick would use the old horizon on a loaded machine and the previous one on an
-  idle one: separate-process runs of one seed differed (issue 15.6).  So tick j waits until
+  idle one: separate-process runs of one seed differed.  So tick j waits until
   the horizon the simulator had before it sent IMU j has arrived (or a wall timeout, logged
   and counted, or the NMPC is known to be silent there).
 - `FusionDelay` (inner loop): a motion-capture sample stamped t is fused at the first tick

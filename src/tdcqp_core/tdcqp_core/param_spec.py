@@ -122,12 +122,12 @@ class Field:
 
 #: the parameter every node has: its process's threads on one CPU (tdcqp_core.rtclock.set_cpu_affinity)
 CPU_AFFINITY = Field("cpu_affinity", "int", "pin every thread of this process to this CPU (os.sched_setaffinity; "
-                     "README \"Time\"; in one process the node built last decides; -1 = off)", "", -1, 1023)
+                     "docs/realtime.md \"Pinning\"; in one process the node built last decides; -1 = off)", "", -1, 1023)
 
 #: the 1 kHz nodes' PM QoS request (tdcqp_core.rtclock.CpuDmaLatency): machine-wide while held
 CPU_DMA_LATENCY = Field("realtime.cpu_dma_latency", "int", "while the node runs, hold a PM QoS request on "
                         "/dev/cpu_dma_latency: no CPU of the machine enters an idle state slower than this to "
-                        "leave (0 = idle CPUs poll; needs root; README \"Time\"; -1 = off)", "us", -1, 10**6)
+                        "leave (0 = idle CPUs poll; needs root; docs/realtime.md \"cpu_dma_latency\"; -1 = off)", "us", -1, 10**6)
 
 
 class Spec:

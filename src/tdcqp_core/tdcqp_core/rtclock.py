@@ -1,6 +1,6 @@
 """A realtime clock for Python threads: a precise wait and optional SCHED_FIFO (ROS-free).
 
-The wait sleeps to the deadline and never spins (issue 12): a thread that polls with
+The wait sleeps to the deadline and never spins: a thread that polls with
 `time.sleep(0)` keeps the GIL (CPython hands it over only when its holder blocks, or after
 the 5 ms switch interval), so the process's other threads starve, and under SCHED_FIFO it
 would starve the whole machine.  `time.sleep` is clock_nanosleep on CLOCK_MONOTONIC, whose
@@ -12,7 +12,7 @@ lowers it (SCHED_FIFO threads have none).  Measured on this 2-core VM, loaded by
 `CpuDmaLatency` holds a PM QoS request on /dev/cpu_dma_latency (as cyclictest does): while any
 process holds one of N µs, no CPU of the machine enters an idle state that takes longer than
 N µs to leave (0: idle CPUs poll instead of halting).  On this KVM guest a halted vCPU is slow
-to wake and comes back with cold caches (README "Benchmarks", session 7).  It is machine-wide
+to wake and comes back with cold caches (docs/realtime.md "cpu_dma_latency").  It is machine-wide
 and costs the host a busy vCPU while held, so it is a parameter, default off.
 """
 from __future__ import annotations

@@ -7,7 +7,7 @@ the paper runs in Telekyb3, whose components command propeller speeds in Hz
 (as we understand them; not checked against the sources here), and nothing else
 in the paper fixes the unit.
 
-What does *not* support it (issue 14): the vehicle's c_f = 2.0e-3 N/Hz^2 and
+What does *not* support it: the vehicle's c_f = 2.0e-3 N/Hz^2 and
 inertia were chosen so that Table I's Gbar of (7) approximates c_f M^-1 in Hz^2
 (g_fz = 6e-4 is 0.92 c_f/m, g_tau = 0.03 is 1.05 c_f/J_xx; src/hexa_sim/README.md),
 so quoting those ratios as evidence for Hz^2 is circular.  Nor does the TDE

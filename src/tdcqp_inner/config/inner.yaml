@@ -77,11 +77,11 @@ inner_node:
     horizon_max_offset: 1.0        # m; a horizon whose node 0 is further from the estimate is rejected
     mocap_max_lead: 0.05           # s; a mocap sample stamped further ahead of the last IMU tick is rejected
     imu_max_jump: 0.1              # s; a later IMU sample is rejected until 10 consistent ones confirm the jump
-    cpu_affinity: -1               # pin the process to this CPU (README "Time"; -1: off)
-    realtime.cpu_dma_latency: -1   # us; hold /dev/cpu_dma_latency at this while running (README "Time"; -1: off)
+    cpu_affinity: -1               # pin the process to this CPU (docs/realtime.md "Pinning"; -1: off)
+    realtime.cpu_dma_latency: -1   # us; hold /dev/cpu_dma_latency at this while running (docs/realtime.md "cpu_dma_latency"; -1: off)
     realtime.sched_fifo_priority: 0  # the ticks' thread (and DDS receive threads) under SCHED_FIFO at this priority (0: off)
     publish_status: true           # inner/status at status_rate
-    status_rate: 100.0             # Hz; 1000 = every tick (README "Time": 1 kHz cost ... CPU-s per sim-s)
+    status_rate: 100.0             # Hz; 1000 = every tick (docs/time-and-lockstep.md "Rates": 1 kHz cost ... CPU-s per sim-s)
     metrics.window: []             # [start, end] s: saturated ticks counted here (tdcqp run: the tracking interval)
     frame_id.world: world
     frame_id.body: base_link

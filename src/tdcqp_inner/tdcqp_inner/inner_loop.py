@@ -164,7 +164,7 @@ class InnerLoop:
         self._imu_time = 0.0
         self._pending: list[str] = []
         self.mocap_lost = False   # no motion capture for mocap_timeout: IMU-only estimate (reported)
-        self._latency = float(params.horizon_latency)   # NMPC latency d, s (issue 14)
+        self._latency = float(params.horizon_latency)   # NMPC latency d, s
         self._delayed: collections.deque = collections.deque()   # (horizon, its interpolator or None)
         #: set by the caller for the ticks of an injected QP failure (fault qp_fail)
         self.inject_qp_failure = False
@@ -195,7 +195,7 @@ class InnerLoop:
 
     def on_horizon(self, h: Horizon) -> bool:
         """Use h from now on (if valid and not older than the current one); with an NMPC latency
-        d = params.horizon_latency > 0, from the first tick t >= h.t0 + d on (issue 14)."""
+        d = params.horizon_latency > 0, from the first tick t >= h.t0 + d on."""
         if self._latency > 0.0 and math.isfinite(h.t0):   # NMPC latency: queued, applied in step()
             # its interpolator made now, not in the tick that applies it (before that tick's command);
             # an invalid horizon is rejected when it is due, as without the latency
@@ -280,7 +280,7 @@ class InnerLoop:
             ul, qp_status, qp_it, dual, polished, method, qmsg = r
             if qp_status != laws.QP_SOLVED or not polished:
                 ul, method = self._qp_not_solved(R, x2dot0, nu, u0a, r, msgs)
-            path = _QP_PATHS.get(method)            # which QP path answered (issue 14)
+            path = _QP_PATHS.get(method)            # which QP path answered
             if path is None:
                 path = _QP_PATHS[method] = "qp_path_" + (method or "none").replace("+", "_")
             self.counters[path] = self.counters.get(path, 0) + 1

@@ -4,17 +4,17 @@ Subscribes imu, mocap/pose, mpc/horizon; publishes rotor_speed_cmd, odometry
 (the estimate the NMPC starts from), inner/status (at status_rate) and /diagnostics.
 One tick per IMU sample (1 kHz, stamped by the simulator's clock): the law
 runs in the IMU callback, the command carries the IMU's stamp and goes out first; what can
-wait (odometry, inner/status, the per-tick metrics, bookkeeping) comes after it (issue 12).
+wait (odometry, inner/status, the per-tick metrics, bookkeeping) comes after it (docs/realtime.md "The realtime tick").
 
 The run's per-tick metrics (saturated ticks in metrics.window, input-bound violations,
 hover hold, horizon age and compute time percentiles) are counted here on every tick and
 reported in the summary (/diagnostics, key prefix `metrics.`), so that inner/status need
-not go at 1 kHz for them (README "Time").
+not go at 1 kHz for them (docs/time-and-lockstep.md "Rates").
 
 Everything received is checked at this boundary; a malformed message is
 rejected with a throttled log line and a counter, and never reaches a law.
 
-Fault injection (README "Faults and bad input"; default off), windows in s of sim time
+Fault injection (docs/faults-and-failsafes.md "Faults"; default off), windows in s of sim time
 [start, end, ...]: fault.cmd_nan publishes NaN rotor speeds instead of the command (a
 corrupted link: the simulator must reject them); fault.qp_fail makes the QP report
 failure on those ticks (InnerLoop.inject_qp_failure: the TDC fallback runs).
@@ -73,7 +73,7 @@ class InnerNode(Node):
         self.odom_every = max(1, rosio.tick_of(1.0 / self.params.odometry_rate, self.dt))
         self._odom_tick = None  # tick of the last odometry published
         self.status_every = max(1, rosio.tick_of(1.0 / node_p["status_rate"], self.dt))
-        # the run's per-tick metrics, counted where the data is (README "Time")
+        # the run's per-tick metrics, counted where the data is (docs/time-and-lockstep.md "Rates")
         self._u_sq_lo, self._u_sq_hi = input_bounds_sq(self.vehicle)   # (rad/s)^2, as metrics_from_data
         self._cmd_lo, self._cmd_hi = command_bounds(self.vehicle)        # rad/s, the published command's
         self.tick_metrics = {"window_ticks": 0, "saturated_ticks": 0, "input_bound_violations": 0,
@@ -96,7 +96,7 @@ class InnerNode(Node):
         self.gate = InnerGate(max(1, rosio.tick_of(node_p["lockstep.nmpc_period"], self.dt)), self.dt, node_p["lockstep"],
                               node_p["lockstep.horizon_gaps"], node_p["lockstep.horizon_timeout"],
                               lead=horizon_lead(self.params.horizon_latency, self.dt))  # as the simulator's
-        # a horizon's stamp against the loop's clock (its latest IMU tick): issue 15.2
+        # a horizon's stamp against the loop's clock (its latest IMU tick): docs/faults-and-failsafes.md "Hostile stamps and publishers"
         self._horizon_guard = StampGuard(node_p["horizon_max_lead"], node_p["horizon_max_age"])
         self._mocap_guard = StampGuard(node_p["mocap_max_lead"], math.inf, monotonic=False)
         self._imu_guard = JumpGuard(node_p["imu_max_jump"])

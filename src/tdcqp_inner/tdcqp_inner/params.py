@@ -36,7 +36,7 @@ SPEC = Spec([
           0.0, 10.0, live=True),
     Field("mocap_timeout", "float", "without a mocap sample fused: IMU-only estimate", "s", 0.0, 10.0, live=True),
     Field("horizon_latency", "float", "NMPC latency d: a horizon stamped t0 applies from the first tick at "
-          "t0 + d on (issue 14; 0 = the next tick)", "s", 0.0, 0.5),
+          "t0 + d on (0 = the next tick)", "s", 0.0, 0.5),
     Field("idle_before_first_horizon", "bool", "rotors at u_min until the first horizon"),
     # --- failsafe: the NMPC lost (tdcqp_inner.failsafe: brake, then hold) ----------
     Field("failsafe_follow_time", "float", "a late horizon is followed this long past node 1 + horizon_timeout "
@@ -130,7 +130,7 @@ SPEC = Spec([
           "root; in one process every node's callbacks share that thread; 0 = off, normal scheduling)", "", 0, 99),
     Field("publish_status", "bool", "inner/status at status_rate", live=True),
     Field("status_rate", "float", "rate of inner/status (the tick rate divided by a whole number; the run's "
-          "per-tick metrics come from the loop's own counters, README \"Time\")", "Hz", 0.0, 1e5, lo_open=True),
+          "per-tick metrics come from the loop's own counters, docs/time-and-lockstep.md \"Rates\")", "Hz", 0.0, 1e5, lo_open=True),
     Field("metrics.window", "float[]", "[start, end] s of sim time in which the loop counts its saturated "
           "ticks for the run's saturated_fraction (tdcqp run: the trajectory's tracking interval; [] = none)",
           "s"),

@@ -1,4 +1,4 @@
-"""The inner node's whole callback per tick, serialized bytes in to serialized bytes out (issue 12).
+"""The inner node's whole callback per tick, serialized bytes in to serialized bytes out.
 
 `tdcqp bench --sections inner` times InnerLoop alone (on_imu + step); in the graph a tick
 also pays for the IMU's decoding, the checks at the node's boundary, the command's encoding

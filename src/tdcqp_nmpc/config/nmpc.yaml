@@ -20,7 +20,7 @@ nmpc_node:
     solver.rate_hz: 100.0                          # call rate of the node
     solver.qp_solver: hpipm                        # RTI QP solver: hpipm | qrqp | osqp
     solver.hpipm_mode: speed                       # speed_abs | speed | balance | robust (speed_abs: ~0.1 ms
-                                                   # faster, not kept: package README "Measured")
+                                                   # faster, not kept: docs/benchmarks.md "Design notes")
     solver.qp_max_iter: 50                         # QP interior-point iterations
     solver.qp_tol: 1.0e-6                          # QP residual tolerance (speed_abs: of complementarity only)
     solver.initial_iterations: 5                   # SQP steps on the first call / after a reset
@@ -45,12 +45,12 @@ nmpc_node:
     # --- nominal vehicle (the model (2) the NMPC believes in) -----------------
     vehicle_file: ""                               # "" = tdcqp_core/config/tilthex.yaml; same name in every node
     # --- node -----------------------------------------------------------------
-    cpu_affinity: -1                               # pin the process to this CPU (README "Time"; -1: off)
+    cpu_affinity: -1                               # pin the process to this CPU (docs/realtime.md "Pinning"; -1: off)
     trigger: odometry                              # odometry (lockstep) | timer (100 Hz on sim time, realtime)
     max_odometry_age: 0.05                         # s; an older estimate is not solved from (timer trigger)
     odometry_max_lead: 0.1                         # s; an estimate stamped further ahead of /clock is rejected
     frame_id.world: world
-    horizon.nodes_sent: 0                          # nodes 0..K-1 of the horizon published (0: all N + 1; README "Two machines")
+    horizon.nodes_sent: 0                          # nodes 0..K-1 of the horizon published (0: all N + 1; docs/two-machines.md "A thin link")
     horizon.writer_depth: 0                        # KEEP_LAST depth of the mpc/horizon writer (0: node_util.WRITER_DEPTH)
     fault.stall: []                                # [start, end, ...] s: no solve, no horizon (fault injection)
     fault.kill_at: -1.0                            # s: the process kills itself at this sim time (< 0: off)

@@ -10,10 +10,10 @@ trigger:
             run is repeatable);
   timer     a 100 Hz timer on sim time solves from the latest estimate (realtime).
 A failed solve still publishes a bounded horizon with its status set, and is counted.
-On a thin link (README "Two machines"): horizon.nodes_sent publishes nodes 0..K-1 only,
+On a thin link (docs/two-machines.md "A thin link"): horizon.nodes_sent publishes nodes 0..K-1 only,
 horizon.writer_depth bounds the writer's queue (stale horizons dropped, not queued).
 
-Fault injection (README "Faults and bad input"; default off; windows [start, end, ...] in
+Fault injection (docs/faults-and-failsafes.md "Faults"; default off; windows [start, end, ...] in
 s of sim time, tested against the stamp of the state solved from):
   fault.stall             no solve, no horizon (the NMPC hangs) in the windows;
   fault.kill_at           at the first estimate stamped >= this the process kills itself
@@ -114,7 +114,7 @@ class NmpcNode(Node):
             return
         if self._sim_time:
             why = self._odom_guard.check(t, self.get_clock().now().nanoseconds * 1e-9)
-            if why is not None:   # a stamp from the future would stop every later solve (issue 15.2)
+            if why is not None:   # a stamp from the future would stop every later solve (docs/faults-and-failsafes.md)
                 self.rejects.reject("odometry", why)
                 return
         self._t_x, self._x = t, x

@@ -4,8 +4,8 @@ The NMPC's cost (3a) weighs p - p_d with Q_p = 250: started from a state far fro
 reference (after the inner loop's failsafe braked to a stop and held while p_d(t) ran on),
 RTI plans the steepest catch-up its input bounds allow (on the nominal model, at rest 0.4 s
 of chirp behind S1's at its fastest: 57 deg of tilt in the plan; in the S1 flight after a
-1.5 s stall, 43-77 deg), which the inner loop's hand-back gate refuses for good (README "The
-NMPC lost at speed").  So when, within `window` of a gap in the solves longer than `gap` (the
+1.5 s stall, 43-77 deg), which the inner loop's hand-back gate refuses for good (docs/faults-and-failsafes.md
+"The NMPC lost at speed").  So when, within `window` of a gap in the solves longer than `gap` (the
 NMPC stalled or was cut off by the link; the failsafe may still be braking when it returns)
 or of a first solve later than `window` into the flight (an NMPC restarted in flight; not one
 started with the flight, whose first estimate may lie anywhere), the estimate is more than

@@ -624,7 +624,7 @@ class Nmpc:
 
 def first_nodes(h: Horizon, k: int) -> Horizon:
     """h with nodes 0..k-1 only (k >= 2; 0 or k > N: h itself): what nmpc_node publishes with
-    horizon.nodes_sent on a thin link (README "Two machines")."""
+    horizon.nodes_sent on a thin link (docs/two-machines.md "A thin link")."""
     if not k or k >= h.states.shape[0]:
         return h
     k = max(2, int(k))

@@ -21,7 +21,7 @@
 #   - turbulence: air bouncing against the walls of an indoor arena.
 /**/sim_node:
   ros__parameters:
-    # realism (issue 14; sources and the estimates behind them: src/hexa_sim/README.md "Realism")
+    # realism (sources and the estimates behind them: src/hexa_sim/README.md "Realism")
     imu.vibration_accel_amplitude: 2.0     # m/s^2 at w_max, rotor imbalance at 1/rev
     imu.vibration_gyro_amplitude: 0.05     # rad/s at w_max
     imu.accel_bias: [0.05, -0.04, 0.08]    # m/s^2, turn-on bias (then the random walk)
@@ -58,4 +58,4 @@
     trajectory.height: 1.0             # z_bar, m
 /**/inner_node:
   ros__parameters:
-    horizon_latency: 0.003             # s, NMPC latency d (realism, issue 14): the graph's solve p99 rounded up
+    horizon_latency: 0.003             # s, NMPC latency d (realism): the graph's solve p99 rounded up

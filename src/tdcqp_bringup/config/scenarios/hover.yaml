@@ -8,7 +8,7 @@
     trajectory.height: 1.0             # m
 /**/sim_node:
   ros__parameters:
-    # realism (issue 14; sources and the estimates behind them: src/hexa_sim/README.md "Realism")
+    # realism (sources and the estimates behind them: src/hexa_sim/README.md "Realism")
     imu.vibration_accel_amplitude: 2.0     # m/s^2 at w_max, rotor imbalance at 1/rev
     imu.vibration_gyro_amplitude: 0.05     # rad/s at w_max
     imu.accel_bias: [0.05, -0.04, 0.08]    # m/s^2, turn-on bias (then the random walk)
@@ -19,4 +19,4 @@
     aero.rotor_drag_coefficient: 3.0e-4    # N s/(m rad/s), per rotor
 /**/inner_node:
   ros__parameters:
-    horizon_latency: 0.003             # s, NMPC latency d (realism, issue 14): the graph's solve p99 rounded up
+    horizon_latency: 0.003             # s, NMPC latency d (realism): the graph's solve p99 rounded up

@@ -1,7 +1,7 @@
 # tdcqp sweep default: how does each inner loop's crash rate, and its tracking error against
 # NMPC alone, grow with saturation and with model mismatch?
 #
-#   tdcqp sweep default --out out/sweep        (README "Many flights: tdcqp sweep")
+#   tdcqp sweep default --out out/sweep        (docs/sweeps.md)
 #
 # Saturation: the chirp's peak frequency f_m (S1 is 0.40 Hz, no saturation by design; S2 is
 # 0.52 Hz and saturates; 0.60 Hz asks A (2 pi f_m)^2 = 14.2 m/s^2 of lateral acceleration).

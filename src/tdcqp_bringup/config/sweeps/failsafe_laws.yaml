@@ -1,5 +1,5 @@
 # tdcqp sweep failsafe_laws: TDC and INDI (no input constraints) losing the NMPC for 1.5 s at
-# the chirp's fast part of S1 (README "The NMPC lost at speed": session 3 measured 6 of 10 and
+# the chirp's fast part of S1 (docs/faults-and-failsafes.md "The NMPC lost at speed": without the rejoin, 6 of 10 and
 # 3 of 10 flights surviving, kills and 1.5 s stalls together):
 #
 #   tdcqp sweep failsafe_laws --out out/sweep_failsafe_laws

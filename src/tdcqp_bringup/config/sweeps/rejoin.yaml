@@ -1,5 +1,5 @@
 # tdcqp sweep rejoin: the NMPC lost for 1.5 s at the chirp's fast part of S1, with and without
-# the NMPC's rejoin (tdcqp_nmpc/rejoin.py; README "The NMPC lost at speed"):
+# the NMPC's rejoin (tdcqp_nmpc/rejoin.py; docs/faults-and-failsafes.md "The rejoin"):
 #
 #   tdcqp sweep rejoin --out out/sweep_rejoin
 #

@@ -5,10 +5,10 @@ sensor_msgs/Imu that was measured here at ~25 us per publish and ~60 us per type
 callback, against ~7 us and ~11 us with serialized bytes (`publisher.publish(bytes)`,
 `create_subscription(..., raw=True)`).  At 1 kHz per topic, with four such topics in a
 tick, that is the difference between a graph that keeps up with real time and one that
-does not (README "Measured figures").  So the hot topics (imu, rotor_speed_cmd,
+does not (docs/architecture.md "The 1 kHz codecs").  So the hot topics (imu, rotor_speed_cmd,
 inner/status, /clock; mocap/pose, rotor_speeds, ground_truth, odometry; the NMPC's mpc/horizon
 and reference, and its odometry in: their message objects cost ~3-5x the bytes, measured in
-README "Measured figures") are written and read here with `struct`, in the wire format of
+docs/architecture.md "The 1 kHz codecs") are written and read here with `struct`, in the wire format of
 ROS 2's DDS middlewares: plain CDR, little endian (encapsulation 00 01 00 00), each
 primitive aligned to its size counted from the end of the 4-byte encapsulation header.
 tests/test_cdr.py checks every codec byte for byte against rclpy's own serialisation.

@@ -279,7 +279,7 @@ def make_executor(kind: str | None = None, context=None):
     """The executor for tdcqp's nodes: 'events' (rclpy.experimental.EventsExecutor),
     'single' (SingleThreadedExecutor) or 'multi' (MultiThreadedExecutor, for comparison);
     default from $TDCQP_EXECUTOR, else events.
-    See README "Executors" for the measurement behind the default."""
+    See docs/architecture.md "Executors" for the measurement behind the default."""
     import os
     import rclpy.executors
     kind = kind or os.environ.get("TDCQP_EXECUTOR", "events")

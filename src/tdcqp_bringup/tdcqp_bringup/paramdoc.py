@@ -1,0 +1,137 @@
+"""docs/parameters.md from the nodes' parameter specs: `tdcqp params --markdown`.
+
+One table per node (sim_node, nmpc_node, inner_node), one row per parameter of its
+`SPEC` (tdcqp_core.param_spec): name, type, default (the package's config/*.yaml, the only
+place that holds defaults), unit, range or choices, live or read-only, description.
+The simulator's physics parameters carry no description of their own in hexa_sim.params;
+their unit and meaning are the comment beside them in config/sim.yaml, which is taken here.
+tests/test_docs.py fails when docs/parameters.md differs from what this prints.
+"""
+from __future__ import annotations
+
+import re
+
+from tdcqp_core.param_spec import Field, plain
+
+#: (node, package, its params module's import path, config file, what it is)
+NODES = (
+    ("sim_node", "hexa_sim", "hexa_sim.params", "config/sim.yaml",
+     "the MuJoCo simulator; every parameter is read-only while it runs (the physics is set up once)"),
+    ("nmpc_node", "tdcqp_nmpc", "tdcqp_nmpc.params", "config/nmpc.yaml", "the NMPC outer loop"),
+    ("inner_node", "tdcqp_inner", "tdcqp_inner.params", "config/inner.yaml", "the inner loop"),
+)
+
+_COMMENT = re.compile(r"^\s+([A-Za-z0-9_.]+):[^#]*#\s*(.*?)\s*$")
+_UNITS = {"s", "Hz", "m", "m/s", "m/s^2", "rad/s", "rad/s^2", "rad", "deg", "kg", "us", "N m", "N s/m",
+          "m/s^2/sqrt(s)", "rad/s/sqrt(s)", "N s/(m rad/s)", "s wall", "Hz of /clock"}
+
+
+def _yaml_comments(package: str, relpath: str) -> dict[str, str]:
+    """name -> the comment beside it in the package's params file."""
+    from tdcqp_core.config import share_file
+    out = {}
+    for line in share_file(package, relpath).read_text().splitlines():
+        m = _COMMENT.match(line)
+        if m:
+            out[m.group(1)] = m.group(2)
+    return out
+
+
+def _split_unit(comment: str) -> tuple[str, str]:
+    """'m/s^2 per sample (white)' -> ('m/s^2', 'per sample (white)'); no unit -> ('', comment)."""
+    for unit in sorted(_UNITS, key=len, reverse=True):
+        if comment == unit or comment.startswith((unit + " ", unit + ",", unit + ";")):
+            rest = comment[len(unit):].lstrip(" ,;")
+            return unit, rest
+    return "", comment
+
+
+def _cell(text: str) -> str:
+    return str(text).replace("|", "\\|").replace("\n", " ")
+
+
+def _default(value) -> str:
+    if isinstance(value, str):
+        return f'`"{value}"`' if value == "" else f"`{value}`"
+    if isinstance(value, bool):
+        return f"`{str(value).lower()}`"
+    return f"`{plain(value)}`"
+
+
+def _range(f: Field) -> str:
+    if f.type in ("str", "str[]") and not f.choices:
+        return ""
+    if f.type == "bool":
+        return ""
+    allowed = f.allowed()
+    if f.size is not None:
+        allowed += f"; {f.size} entries"
+    elif f.min_size:
+        allowed += f"; at least {f.min_size} entries"
+    return allowed
+
+
+def node_rows(module_name: str, package: str, config: str) -> list[tuple]:
+    import importlib
+    mod = importlib.import_module(module_name)
+    defaults = mod.yaml_defaults()
+    comments = _yaml_comments(package, config)
+    rows = []
+    for f in mod.SPEC:
+        description, unit = f.description, f.unit
+        if not description or "unit and meaning: config/sim.yaml" in description:
+            unit_c, description = _split_unit(comments.get(f.name, ""))
+            unit = unit or unit_c
+        rows.append((f.name, f.type, _default(defaults[f.name]) if f.name in defaults else "",
+                     unit, _range(f), "live" if f.live else "read-only", description))
+    return rows
+
+
+def markdown() -> str:
+    lines = [
+        "# Parameters",
+        "",
+        "Every parameter of the three nodes, generated from their parameter specs",
+        "(`hexa_sim.params.SPEC`, `tdcqp_nmpc.params.SPEC`, `tdcqp_inner.params.SPEC`, built from",
+        "`tdcqp_core.param_spec.Field`) by `tdcqp params --markdown > docs/parameters.md`; do not edit",
+        "by hand (tests/test_docs.py fails when this page differs from what the command prints).",
+        "",
+        "Defaults are the packages' config files (the only place that holds them); a scenario file",
+        "(`src/tdcqp_bringup/config/scenarios/*.yaml`) overrides some. *live* parameters may be set",
+        "while the node runs (`ros2 param set`, validated by the same rules and applied at the next tick",
+        "or solve); every other one is refused then: \"read-only while running: restart the node\".",
+        "`ros2 param describe` prints the same type, unit, range and live flag. Ranges are closed",
+        "`[lo, hi]` unless written `(lo, hi]`; a list's range applies to every entry. Time windows",
+        "(`fault.*`, `lockstep.horizon_gaps`) are `[start, end, ...]` in s of sim time.",
+        "See [faults-and-failsafes.md](faults-and-failsafes.md#live-parameters) for the rules.",
+    ]
+    for node, package, module, config, what in NODES:
+        rows = node_rows(module, package, config)
+        lines += ["", f"## {node}", "",
+                  f"`ros2 run {package} {node}`: {what}. Defaults: `src/{package}/{config}`.", "",
+                  "| name | type | default | unit | range / choices | set | description |",
+                  "|---|---|---|---|---|---|---|"]
+        for name, type_, default, unit, rng, live, description in rows:
+            lines.append("| " + " | ".join(_cell(c) for c in (f"`{name}`", type_, default, unit, rng, live,
+                                                              description)) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def cmd_params(args) -> int:
+    if args.markdown:
+        print(markdown(), end="")
+        return 0
+    for node, package, module, config, _what in NODES:
+        for name, type_, default, unit, rng, live, _d in node_rows(module, package, config):
+            print(f"{node} {name} {type_} {default.strip('`')} {unit} {rng} {live}".rstrip())
+    return 0
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("params", help="every node's parameters with type, default, unit, range, live or not "
+                                      "(--markdown: docs/parameters.md)")
+    p.add_argument("--markdown", action="store_true", help="the page docs/parameters.md")
+    p.set_defaults(func=cmd_params)
+
+
+__all__ = ["markdown", "node_rows", "add_parser", "cmd_params", "NODES"]
