@@ -1,6 +1,6 @@
 """tdcqp_core.rtclock: the realtime clock's wait.  Nothing here checks a timing
 against a budget (the machine may be loaded): what is checked is that the wait sleeps, never
-spins, and what the scheduling helpers report."""
+spins, and what the scheduling functions report."""
 import os
 import threading
 import time

@@ -98,7 +98,7 @@ def test_step_jumps_by_the_offset():
     assert np.allclose(traj.sample(2.0).v, 0)
 
 
-def test_helpers_without_takeoff_hold_end_point():
+def test_trajectory_functions_without_takeoff_hold_end_point():
     traj = chirp_trajectory(1.0, 0.4, 20.0)
     assert traj.phase(0.0) == "tracking" and traj.tracking_interval == (0.0, 20.0)
     assert np.allclose(traj.sample(25.0).p, traj.sample(20.0).p)

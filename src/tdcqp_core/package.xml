@@ -3,7 +3,7 @@
 <package format="3">
   <name>tdcqp_core</name>
   <version>0.1.0</version>
-  <description>ROS-free library of tdcqp: vehicle description and allocation matrix, quaternion helpers, nominal model (2), filters, reference trajectories, tracking metrics.</description>
+  <description>ROS-free library of tdcqp: vehicle description and allocation matrix, quaternion functions, nominal model (2), filters, reference trajectories, tracking metrics.</description>
   <maintainer email="dev@tdcqp.org">tdcqp developers</maintainer>
   <license>BSD-3-Clause</license>
 

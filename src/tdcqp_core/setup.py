@@ -26,7 +26,7 @@ setup(
     zip_safe=True,
     maintainer='tdcqp developers',
     maintainer_email='dev@tdcqp.org',
-    description='ROS-free library of tdcqp: vehicle description and allocation matrix, quaternion helpers, nominal model (2), filters, reference trajectories, tracking metrics.',
+    description='ROS-free library of tdcqp: vehicle description and allocation matrix, quaternion functions, nominal model (2), filters, reference trajectories, tracking metrics.',
     license='BSD-3-Clause',
     entry_points={
         'console_scripts': [

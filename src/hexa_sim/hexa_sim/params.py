@@ -331,7 +331,7 @@ def yaml_defaults() -> dict:
     return dict(_yaml_defaults())
 
 
-# --------------------------------------------------------------------------- validation helpers
+# --------------------------------------------------------------------------- validation functions
 def _fail(name: str, value: Any, allowed: str) -> None:
     raise ValueError(f"sim parameter '{name}' = {value!r}: {allowed}")
 

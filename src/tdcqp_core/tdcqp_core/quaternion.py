@@ -1,4 +1,4 @@
-"""Quaternion and SO(3) helpers: the one place for the convention.
+"""Quaternion and SO(3) functions: the one place for the convention.
 
 Inside the core a unit quaternion is a numpy array [w, x, y, z] (Hamilton
 product, as in the paper's (1a)); it rotates body (FLU) vectors into the world

@@ -239,7 +239,7 @@ def _yaw_profile(psi0: float, r0: float, yaw_accel: float):
     return StopProfile(psi0, r0, 0.0, yaw_accel, 10.0 * yaw_accel)
 
 
-# --------------------------------------------------------------------------- attitude helpers
+# --------------------------------------------------------------------------- attitude functions
 # quaternions as (4, K) arrays: tdcqp_core.quaternion's multiply / to_rotation_matrix work on them
 def _thrust_attitude(a: np.ndarray, psi: np.ndarray, g: float) -> np.ndarray:
     """(4, K): body z along a + g e_z, ZYX yaw psi.  With z' = Rz(-psi) z_b =

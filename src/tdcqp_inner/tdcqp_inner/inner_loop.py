@@ -475,7 +475,7 @@ class InnerLoop:
             msgs.append(f"failsafe: braking saturated: a rotor at a bound for {self._sat_ticks * self.dt * 1e3:.0f} ms "
                         f"(failsafe_saturation_time {self.params.failsafe_saturation_time:g} s)")
 
-    # ------------------------------------------------------------------ helpers
+    # ------------------------------------------------------------------ internal functions
     def _fallback(self, ref_u, msgs: list) -> np.ndarray:
         if np.all(np.isfinite(self._last_good_cmd)):
             msgs.append("non-finite value in the law: last good command held")

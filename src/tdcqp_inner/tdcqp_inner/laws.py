@@ -22,7 +22,7 @@ Notation (paper Sec. IV):
 ProxQP minimises 1/2 x^T P x + q^T x, so (15) is passed as P = 2 H, q = g.
 
 `Ghat` is the allocation matrix of the nominal vehicle (Vehicle.allocation_matrix(),
-no c_f): Gbar absorbs c_f/m and c_f J^-1 (gbar_fz = 6e-4 vs c_f/m = 3.3e-4 N/Hz^2/kg).
+no c_f): Gbar absorbs c_f/m and c_f J^-1 (gbar_fz = 6e-4 vs c_f/m = 6.6e-4 N/Hz^2/kg).
 """
 from __future__ import annotations
 

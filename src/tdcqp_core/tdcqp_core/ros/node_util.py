@@ -1,4 +1,4 @@
-"""Small helpers shared by the nodes (rclpy): parameters declared from a
+"""Small functions shared by the nodes (rclpy): parameters declared from a
 tdcqp_core.param_spec.Spec with descriptors and an on-set callback, throttled
 rejection counters (the /diagnostics status: tdcqp_core.ros.diagnostics).
 

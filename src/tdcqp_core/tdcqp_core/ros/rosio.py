@@ -1,7 +1,7 @@
 """The ROS boundary: message <-> core conversions, in one place.
 
 Only nodes import this module (it imports message packages and, for the
-parameter helpers, rclpy); the algorithms never do.  Quaternions: messages
+parameter functions, rclpy); the algorithms never do.  Quaternions: messages
 x, y, z, w <-> core [w, x, y, z] via tdcqp_core.quaternion; inputs: messages
 carry squared rotor speeds in (rad/s)^2, the core Hz^2 (tdcqp_core.units).
 """
