@@ -296,22 +296,85 @@ NODE_FIELDS = (
           "([] = off)", "s"),
 )
 NODE_NAMES = tuple(f.name for f in NODE_FIELDS)
-_DOC = "simulator parameter (hexa_sim.params; unit and meaning: config/sim.yaml)"
+#: unit and meaning of each simulator parameter (the descriptor's text; values: config/sim.yaml)
+_MEANING: dict[str, tuple[str, str]] = {
+    'seed': ('', 'seed of every noise generator (sensors, turbulence, vibration phases): the same seed, the same flight'),
+    'noise_enabled': ('', 'false: every sensor exact, no turbulence'),
+    'physics.dt': ('s', 'one tick = one mj_step'),
+    'physics.integrator': ('', 'MuJoCo integrator: euler (semi-implicit) | implicitfast | rk4 (~30 us/step)'),
+    'physics.gravity': ('m/s^2', "0.0 = the vehicle's gravity (9.81)"),
+    'imu.rate': ('Hz', 'IMU sample rate'),
+    'imu.latency': ('s', 'IMU delivery delay; effective latency is max(latency, dt)'),
+    'imu.accel_noise_std': ('m/s^2', 'accelerometer white noise per sample'),
+    'imu.gyro_noise_std': ('rad/s', 'gyro white noise per sample'),
+    'imu.accel_bias': ('m/s^2', 'initial accelerometer bias'),
+    'imu.gyro_bias': ('rad/s', 'initial gyro bias'),
+    'imu.accel_bias_random_walk': ('m/s^2/sqrt(s)', 'accelerometer bias random walk'),
+    'imu.gyro_bias_random_walk': ('rad/s/sqrt(s)', 'gyro bias random walk'),
+    'imu.vibration_accel_amplitude': ('m/s^2', 'accelerometer vibration at max rotor speed (rotor imbalance, 1/rev)'),
+    'imu.vibration_gyro_amplitude': ('rad/s', 'gyro vibration at max rotor speed'),
+    'mocap.rate': ('Hz', 'motion-capture sample rate'),
+    'mocap.latency': ('s', 'motion-capture delivery delay'),
+    'mocap.position_noise_std': ('m', 'motion-capture position noise per axis'),
+    'mocap.attitude_noise_std': ('rad', 'motion-capture attitude noise per axis (rotation vector)'),
+    'rotor_sensor.rate': ('Hz', 'rotor-speed telemetry rate (ESC telemetry)'),
+    'rotor_sensor.latency': ('s', 'rotor-speed telemetry delay'),
+    'rotor_sensor.noise_std': ('rad/s', 'rotor-speed telemetry noise'),
+    'ground_truth.rate': ('Hz', 'ground_truth rate (metrics only, never control)'),
+    'crash.max_tilt_deg': ('deg', 'a tilt beyond this is a crash'),
+    'crash.max_touchdown_speed': ('m/s', 'a ground contact after take-off faster than this downward is a crash'),
+    'crash.takeoff_clearance': ('m', 'feet this far above the ground = airborne'),
+    'crash.max_distance': ('m', 'farther from the origin is a crash (divergence)'),
+    'crash.max_speed': ('m/s', 'faster is a crash (divergence)'),
+    'crash.max_angular_rate': ('rad/s', 'a faster rotation is a crash (divergence)'),
+    'start.x': ('m', 'start position x (world)'),
+    'start.y': ('m', 'start position y (world)'),
+    'start.height': ('m', 'start height of the feet above the ground; 0.0 = standing on it'),
+    'start.yaw_deg': ('deg', 'start yaw'),
+    'start.rotors_at_hover': ('', 'start with the rotors at hover speed, else at idle (speed_min)'),
+    'frame.gear_height': ('m', 'body origin above the feet'),
+    'frame.gear_radius': ('m', 'feet from the centre'),
+    'frame.propeller_radius': ('m', 'propeller radius (visual only)'),
+    'wind.velocity': ('m/s', 'mean wind (world)'),
+    'wind.turbulence_std': ('m/s', 'turbulence per axis (Gauss-Markov)'),
+    'wind.turbulence_time_constant': ('s', 'turbulence time constant'),
+    'wind.drag_coefficient': ('N s/m', 'linear air drag on the air-relative velocity'),
+    'wind.torque_std': ('N m', 'random torque per axis'),
+    'esc.max_acceleration': ('rad/s^2', '|dw/dt| limit of the ESC; 0 = none'),
+    'esc.command_delay': ('s', 'rotor_speed_cmd -> motor transport delay'),
+    'esc.battery_sag_per_minute': ('1/min', 'fraction of w_max lost per minute of flight'),
+    'aero.rotor_drag_coefficient': ('N s/(m rad/s)', 'per rotor, opposes the in-plane air velocity'),
+    'mismatch.mass_scale': ('', 'true mass = nominal x this'),
+    'mismatch.inertia_scale': ('', 'true inertia = nominal x this, per axis'),
+    'mismatch.com_offset': ('m', 'added to the CoM'),
+    'mismatch.thrust_coefficient_scale': ('', 'true c_f = nominal x this'),
+    'mismatch.drag_coefficient_scale': ('', 'true c_tau = nominal x this'),
+    'mismatch.tilt_deg': ('deg', 'added to every rotor tilt: 1 entry or one per rotor'),
+    'mismatch.time_constant_scale': ('', 'true motor time constants = nominal x this'),
+    'payload.mass': ('kg', 'pendulum payload masses (the first payload.count used)'),
+    'payload.rope_length': ('m', "rope length, anchor to the mass's centre"),
+    'payload.anchor_x': ('m', 'rope anchor x, body frame'),
+    'payload.anchor_y': ('m', 'rope anchor y, body frame'),
+    'payload.anchor_z': ('m', 'rope anchor z, body frame'),
+    'payload.radius': ('m', 'payload sphere radius'),
+}
 
 
 def _field(name: str, kind: str, lo, hi, length) -> Field:
+    unit, doc = _MEANING[name]
     if kind == "str":
-        return Field(name, "str", _DOC, choices=tuple(lo))
+        return Field(name, "str", doc, unit, choices=tuple(lo))
     if kind == "vec":
-        return Field(name, "float[]", _DOC, lo=lo, hi=hi, size=length, min_size=1 if length is None else 0)
-    return Field(name, kind, _DOC, lo=lo, hi=hi)
+        return Field(name, "float[]", doc, unit, lo=lo, hi=hi, size=length, min_size=1 if length is None else 0)
+    return Field(name, kind, doc, unit, lo=lo, hi=hi)
 
 
 #: every parameter of sim_node; all read-only while running (the physics is set up once)
 SPEC = Spec([_field(name, kind, lo, hi, length) for name, (_g, _f, kind, lo, hi, length) in _SCHEMA.items()]
             + [_field(f"mismatch.{k}", kind, lo, hi, length) for k, (kind, lo, hi, length) in _MISMATCH.items()]
             + [Field("payload.count", "int", "how many entries of the payload.* lists are used", "", 0, _MAX_PAYLOADS)]
-            + [Field(name, "float[]", _DOC, lo=lo, hi=hi) for name, (lo, hi) in _PAYLOAD_LISTS.items()]
+            + [Field(name, "float[]", _MEANING[name][1], _MEANING[name][0], lo=lo, hi=hi)
+               for name, (lo, hi) in _PAYLOAD_LISTS.items()]
             + list(NODE_FIELDS))
 
 

@@ -3,8 +3,8 @@
 One table per node (sim_node, nmpc_node, inner_node), one row per parameter of its
 `SPEC` (tdcqp_core.param_spec): name, type, default (the package's config/*.yaml, the only
 place that holds defaults), unit, range or choices, live or read-only, description.
-The simulator's physics parameters carry no description of their own in hexa_sim.params;
-their unit and meaning are the comment beside them in config/sim.yaml, which is taken here.
+A parameter whose Field has no description or unit takes them from the comment beside it in
+its package's config file.
 tests/test_docs.py fails when docs/parameters.md differs from what this prints.
 """
 from __future__ import annotations
@@ -79,7 +79,7 @@ def node_rows(module_name: str, package: str, config: str) -> list[tuple]:
     rows = []
     for f in mod.SPEC:
         description, unit = f.description, f.unit
-        if not description or "unit and meaning: config/sim.yaml" in description:
+        if not description:
             unit_c, description = _split_unit(comments.get(f.name, ""))
             unit = unit or unit_c
         rows.append((f.name, f.type, _default(defaults[f.name]) if f.name in defaults else "",
