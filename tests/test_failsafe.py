@@ -252,7 +252,7 @@ def test_horizons_back_after_a_short_gap_pass_the_hand_back_gate():
     50 deg (more than failsafe_handback_tilt and than the horizon followed through the gap, by
     failsafe.GAP_TILT_MARGIN) are
     not taken: the loop brakes and holds (counted in gap_handbacks_refused); level ones are
-    taken at once.  Before, any fresh horizon was taken on its first tick."""
+    taken at once (without the gate any fresh horizon would be taken on its first tick)."""
     loop, rows = fly_lost(4.5, 3.0, t_back=3.5, horizon=lambda h: tilted(h) if h.t0 >= 3.5 else h)
     assert loop.counters["gap_handbacks_refused"] == 1 and loop.counters["brakes"] == 1
     assert loop.counters["handbacks"] == 0

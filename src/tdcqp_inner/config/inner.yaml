@@ -48,7 +48,7 @@ inner_node:
     u_min: 400.0                   # Hz^2, only if use_vehicle_u_bounds is false (inside the vehicle's)
     u_max: 11025.0                 # Hz^2, idem
     # --- QP: ProxQP dense, box constraints; see src/tdcqp_inner/README.md ----------
-    qp_eps_abs: 1.0e-4             # on the scaled problem (du = s z, s = (u_max - u_min)/2); polish makes it exact (README: measured)
+    qp_eps_abs: 1.0e-4             # on the scaled problem (du = s z, s = (u_max - u_min)/2); polish makes it exact (measured: docs/benchmarks.md "Design notes")
     qp_eps_rel: 0.0
     qp_max_iter: 50
     qp_initial_guess: cold         # cold | warm (warm start drifts over a flight: measured)

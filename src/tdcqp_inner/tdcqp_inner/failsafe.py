@@ -398,7 +398,8 @@ class BrakePlan:
 #: rad: after a gap shorter than failsafe_follow_time, a fresh horizon up to this much steeper than
 #: failsafe_handback_tilt and than the horizon followed through the gap is taken at once (S4 after
 #: a 0.5 s stall at 15.9 s returns planning 36 deg and flies it, 0.14 m off; braking for it cost
-#: 1.26 m); the 60-80 deg plans of an NMPC catching up from far (README) are refused
+#: 1.26 m); the 60-80 deg plans of an NMPC catching up from far are refused
+#: (docs/faults-and-failsafes.md "The NMPC lost at speed")
 GAP_TILT_MARGIN = math.radians(15.0)
 
 
