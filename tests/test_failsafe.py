@@ -1,4 +1,4 @@
-"""The inner loop's failsafe when the NMPC is lost (issue 15.1; tdcqp_inner.failsafe): the
+"""The inner loop's failsafe when the NMPC is lost (tdcqp_inner.failsafe): the
 braking reference is consistent (v = dp/dt, a = dv/dt, q_dot = q (x) omega / 2, x2dot_ref =
 model (2) at u), respects its jerk and tilt limits, comes to rest at its stop point, and a
 closed loop that loses the NMPC at speed brakes, holds, and hands back.  ROS-free."""
@@ -252,7 +252,7 @@ def test_horizons_back_after_a_short_gap_pass_the_hand_back_gate():
     50 deg (more than failsafe_handback_tilt and than the horizon followed through the gap, by
     failsafe.GAP_TILT_MARGIN) are
     not taken: the loop brakes and holds (counted in gap_handbacks_refused); level ones are
-    taken at once.  Before, any fresh horizon was taken on its first tick."""
+    taken at once (without the gate any fresh horizon would be taken on its first tick)."""
     loop, rows = fly_lost(4.5, 3.0, t_back=3.5, horizon=lambda h: tilted(h) if h.t0 >= 3.5 else h)
     assert loop.counters["gap_handbacks_refused"] == 1 and loop.counters["brakes"] == 1
     assert loop.counters["handbacks"] == 0
