@@ -383,7 +383,7 @@ def default_domains() -> tuple[int, int]:
 def run_sweep(spec: dict, out: Path, jobs: int | None = None, scheduler: str | None = None,
               domains: tuple[int, int] | None = None, log=print, engine: str = "direct") -> dict:
     """Run every flight of `spec` not yet in OUT/flights.jsonl; write the outputs; return sweep.json."""
-    from tdcqp_bringup.bench import LoadMeter, machine_info
+    from tdcqp_bringup.hostload import LoadMeter, machine_info
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     spec_file = out / "spec.yaml"
