@@ -37,11 +37,11 @@ from tdcqp_core import units
 from tdcqp_core.ros import cdr, diagnostics, rosio
 from tdcqp_core.metrics import command_bounds, input_bounds_sq
 from tdcqp_core.samples import RECENT_TICKS, Samples
-from tdcqp_core.rtclock import set_cpu_affinity, set_sched_fifo, set_sched_fifo_threads
+from tdcqp_core.rtclock import set_cpu_affinity
 from tdcqp_core.lockstep import FusionDelay, InnerGate, horizon_lead
 from tdcqp_core.time_windows import in_windows
 from tdcqp_core.ros.node_util import (WRITER_DEPTH, hold_cpu_dma_latency, reliable_qos, LiveParameters, RejectCounter, declare_spec,
-                                  run_node, watch_graph)
+                                  run_node, take_sched_fifo, watch_graph)
 from tdcqp_core.stamp_guard import JumpGuard, StampGuard
 from tdcqp_core.vehicle import load_vehicle
 from tdcqp_msgs.msg import InnerLoopStatus, MpcHorizon, RotorSpeeds
@@ -58,13 +58,7 @@ class InnerNode(Node):
         self.fault_cmd_nan, self.fault_qp_fail = node_p["fault.cmd_nan"], node_p["fault.qp_fail"]
         self.cpu_affinity = set_cpu_affinity(node_p["cpu_affinity"])
         self.cpu_dma_latency = hold_cpu_dma_latency(self, node_p["realtime.cpu_dma_latency"])
-        self.sched_fifo = "off"
-        if node_p["realtime.sched_fifo_priority"] > 0:
-            # the thread building the node is the one that spins it (run_node) and runs the ticks
-            prio = node_p["realtime.sched_fifo_priority"]
-            self.sched_fifo = set_sched_fifo(prio)
-            dds = set_sched_fifo_threads(prio)
-            self.get_logger().info(f"ticks' thread: SCHED_FIFO {self.sched_fifo}; also {', '.join(dds) or 'no DDS thread'}")
+        self.sched_fifo = take_sched_fifo(self, node_p["realtime.sched_fifo_priority"], "ticks' thread")
         self.params = inner_params_from_dict(values)
         self.vehicle = load_vehicle(self.params.vehicle_file or None)
         self.loop = InnerLoop(self.vehicle, self.params)

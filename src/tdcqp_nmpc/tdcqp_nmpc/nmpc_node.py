@@ -39,8 +39,8 @@ from tdcqp_core.ros import cdr, diagnostics, rosio
 from tdcqp_core.horizon import STATUS_OK
 from tdcqp_core.time_windows import in_windows
 from tdcqp_core.ros.node_util import (WRITER_DEPTH, reliable_qos, LiveParameters, RejectCounter, declare_spec,
-                                  run_node, watch_graph)
-from tdcqp_core.rtclock import set_cpu_affinity, set_sched_fifo, set_sched_fifo_threads
+                                  run_node, take_sched_fifo, watch_graph)
+from tdcqp_core.rtclock import set_cpu_affinity
 from tdcqp_core.stamp_guard import StampGuard
 from tdcqp_core.trajectories import trajectory_from_dict
 from tdcqp_core.vehicle import load_vehicle
@@ -60,13 +60,7 @@ class NmpcNode(Node):
         self.params = nmpc_params_from_dict(values)
         self.p = dict(node_p, period=1.0 / self.params.rate_hz)
         self.cpu_affinity = set_cpu_affinity(node_p["cpu_affinity"])
-        self.sched_fifo = "off"
-        if node_p["realtime.sched_fifo_priority"] > 0:
-            # the thread building the node is the one that spins it (run_node) and solves
-            prio = node_p["realtime.sched_fifo_priority"]
-            self.sched_fifo = set_sched_fifo(prio)
-            dds = set_sched_fifo_threads(prio)
-            self.get_logger().info(f"solving thread: SCHED_FIFO {self.sched_fifo}; also {', '.join(dds) or 'no DDS thread'}")
+        self.sched_fifo = take_sched_fifo(self, node_p["realtime.sched_fifo_priority"], "solving thread")
         self.vehicle = load_vehicle(self.params.vehicle_file or None)
         self.trajectory = trajectory_from_dict(node_p["trajectory"], strict=False)
         self.nmpc = Nmpc(self.vehicle, self.params)

@@ -275,6 +275,19 @@ def hold_cpu_dma_latency(node, us: int):
     return req
 
 
+def take_sched_fifo(node, priority: int, thread: str) -> str:
+    """The node's realtime.sched_fifo_priority: the calling thread (the one that builds the node
+    spins it, run_node) and Fast DDS's receive threads under SCHED_FIFO, logged; its status
+    ("off", "priority P" or "refused: ...").  `thread` says what that thread does, for the log."""
+    from tdcqp_core.rtclock import set_sched_fifo, set_sched_fifo_threads
+    if priority <= 0:
+        return "off"
+    status = set_sched_fifo(priority)
+    dds = set_sched_fifo_threads(priority)
+    node.get_logger().info(f"{thread}: SCHED_FIFO {status}; also {', '.join(dds) or 'no DDS thread'}")
+    return status
+
+
 def make_executor(kind: str | None = None, context=None):
     """The executor for tdcqp's nodes: 'events' (rclpy.experimental.EventsExecutor),
     'single' (SingleThreadedExecutor) or 'multi' (MultiThreadedExecutor, for comparison);
