@@ -3,7 +3,7 @@
 
     tools/run python bench/bench_inner.py [--qp-ticks 20000]      (the installed packages)
 
-The QPs (15)-(17) of a saturated flight (tdcqp bench's, tdcqp_bringup.bench.INNER_FLIGHTS)
+The QPs (15)-(17) of a saturated flight (tdcqp bench's, tdcqp_bench.bench.INNER_FLIGHTS)
 are recorded and re-solved by ProxQP with several settings; prints iterations (first / last
 10 % of the run), max error against the exact solution (active-set, verified KKT) and solve
 time.  The compute time per tick of each mode, unsaturated and saturated, with and without
@@ -17,14 +17,14 @@ import time
 import numpy as np
 from proxsuite import proxqp
 
-from tdcqp_bringup.bench import fly_inner_raw
+from tdcqp_bench.bench import fly_inner_raw
 from tdcqp_core.vehicle import load_vehicle
 from tdcqp_inner import laws
 from tdcqp_inner.params import default_inner_params
 
 
 def record_qps(seconds: float, **overrides):
-    """tdcqp bench's saturated flight (tdcqp_bringup.bench.fly_inner_raw), recording (H, g, lo, hi)
+    """tdcqp bench's saturated flight (tdcqp_bench.bench.fly_inner_raw), recording (H, g, lo, hi)
     of every QP the loop poses (it poses the scaled form); and whether the flight crashed."""
     problems = []
 

@@ -26,7 +26,7 @@ import time
 
 import numpy as np
 
-from tdcqp_bringup.bench import nmpc_closed_loop
+from tdcqp_bench.bench import nmpc_closed_loop
 from tdcqp_core.model import NominalModel
 from tdcqp_core.trajectories import chirp_trajectory
 from tdcqp_core.vehicle import load_vehicle
@@ -35,7 +35,7 @@ from tdcqp_nmpc.solver import Nmpc
 
 
 def run(nmpc, seconds, model, traj):
-    """tdcqp bench's closed loop (tdcqp_bringup.bench.nmpc_closed_loop): solve times [ms], rms, viol, fails."""
+    """tdcqp bench's closed loop (tdcqp_bench.bench.nmpc_closed_loop): solve times [ms], rms, viol, fails."""
     r = nmpc_closed_loop(nmpc, seconds, model, traj)
     return r["ms"], r["rms_position_error_m"], r["bound_violation_hz2"], r["not_ok"]
 

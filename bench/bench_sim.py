@@ -17,12 +17,12 @@ import mujoco
 import numpy as np
 
 from hexa_sim.params import Payload, default_sim_params
-from tdcqp_bringup.bench import sim_step_times
+from tdcqp_bench.bench import sim_step_times
 from tdcqp_core.vehicle import load_vehicle
 
 
 def bench(name: str, vehicle, params, ticks: int) -> None:
-    """One configuration, timed by tdcqp bench's loop (tdcqp_bringup.bench.sim_step_times)."""
+    """One configuration, timed by tdcqp bench's loop (tdcqp_bench.bench.sim_step_times)."""
     us, bare, crashed = sim_step_times(vehicle, params, ticks)
     print(f"{name:<44s} median {np.median(us):6.1f} us   p99 {np.percentile(us, 99):6.1f} us   "
           f"max {us.max():7.1f} us   (bare mj_step {bare:5.1f} us){'  CRASHED' if crashed else ''}")

@@ -8,7 +8,7 @@ clock thread does after it wakes.  Publishers have no reader; no executor spins.
     tools/run python bench/bench_sim_node.py [--scenario S1] [--ticks 8000] [--sleep]
 
 The commands are the inner loop's (TDC) in `tdcqp_inner.synthetic.fly` flying HexaSim with the
-scenario's simulator parameters from hover at 2 m (tdcqp_bringup.bench._SimPlant), replayed
+scenario's simulator parameters from hover at 2 m (tdcqp_bench.bench._SimPlant), replayed
 into the node's simulator from the same start.  --sleep: a 1 ms sleep before each tick, as in
 the graph (cold caches).  Prints figures; it is not a test.
 """
@@ -25,7 +25,7 @@ import rclpy
 from hexa_sim.params import sim_params_from_dict
 from hexa_sim.sim import HexaSim
 from hexa_sim.sim_node import STATE_RUNNING, SimNode
-from tdcqp_bringup.bench import _SimPlant
+from tdcqp_bench.bench import _SimPlant
 from tdcqp_bringup.scenario import scenario_path
 from tdcqp_core.config import ros_parameters
 from tdcqp_core.ros import cdr

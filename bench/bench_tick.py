@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """The inner node's Python work per 1 kHz tick, IMU bytes in -> command bytes published and what
-follows (tdcqp_inner.tick_bench.bench_callbacks), on the flights of `tdcqp bench --sections inner`.
+follows (tdcqp_bench.tick_bench.bench_callbacks), on the flights of `tdcqp bench --sections inner`.
 
     tools/run python bench/bench_tick.py [--seconds 6] [--repeat 3] [--modes tdc,tdcqp,indi]
 
@@ -13,8 +13,8 @@ from __future__ import annotations
 import argparse
 import os
 
-from tdcqp_bringup.bench import INNER_FLIGHTS
-from tdcqp_inner.tick_bench import bench_callbacks
+from tdcqp_bench.bench import INNER_FLIGHTS
+from tdcqp_bench.tick_bench import bench_callbacks
 
 
 def main() -> None:

@@ -6,6 +6,6 @@ import sys
 from pathlib import Path
 
 SRC = Path(__file__).resolve().parents[1] / "src"
-for pkg in ("tdcqp_core", "hexa_sim", "tdcqp_nmpc", "tdcqp_inner", "tdcqp_bringup"):
+for pkg in ("tdcqp_core", "hexa_sim", "tdcqp_nmpc", "tdcqp_inner", "tdcqp_bringup", "tdcqp_bench"):
     if importlib.util.find_spec(pkg) is None:
         sys.path.insert(0, str(SRC / pkg))

@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from tdcqp_bringup import bench
+from tdcqp_bench import bench
 
 STATS = {"p50", "p99", "max"}
 

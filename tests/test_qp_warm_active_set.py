@@ -62,7 +62,7 @@ def test_warm_active_set_equals_proxqp_polish_and_exact():
 
 
 def test_warm_active_set_in_the_loop_changes_no_command():
-    from tdcqp_bringup.bench import fly_inner_raw
+    from tdcqp_bench.bench import fly_inner_raw
 
     def setting(on):
         def hook(loop):

@@ -244,6 +244,19 @@ def add_run_parser(sub) -> None:
     r.set_defaults(func=cmd_run)
 
 
+#: entry-point group of the launcher's subcommands that other packages bring (tdcqp_bench: `bench`);
+#: each entry is a function add_parser(subparsers) that sets the subcommand's func
+PLUGIN_GROUP = "tdcqp.commands"
+
+
+def add_plugin_parsers(sub) -> None:
+    """The subcommands of the installed packages that register one under PLUGIN_GROUP (the
+    launcher imports none of them by name: `tdcqp bench` exists where tdcqp_bench is built)."""
+    from importlib.metadata import entry_points
+    for ep in sorted(entry_points(group=PLUGIN_GROUP), key=lambda e: e.name):
+        ep.load()(sub)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="tdcqp", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -259,8 +272,7 @@ def main(argv=None) -> int:
     rp = sub.add_parser("report", help="metrics.json and figure from a bag recorded with tdcqp run --record")
     rp.add_argument("bag")
     rp.add_argument("--out", required=True)
-    from tdcqp_bringup import bench
-    bench.add_parser(sub)
+    add_plugin_parsers(sub)
     dp = sub.add_parser("dds-profile", help="a Fast DDS profile for one of two hosts: UDP on ADDRESS, "
                                             "unicast discovery to the peers, no multicast (docs/two-machines.md)")
     dp.add_argument("--address", required=True, help="this host's address on the link")

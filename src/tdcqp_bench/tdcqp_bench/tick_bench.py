@@ -24,7 +24,7 @@ import numpy as np
 def bench_callbacks(mode: str = "tdcqp", chirp=(0.2, 0.6, 20.0), mismatch=None, seconds: float = 6.0,
                     seed: int = 0, **parameters) -> dict:
     """InnerNode of `mode` flying the repeated chirp (19) `chirp` = (amplitude m, peak frequency
-    Hz, duration s) (tdcqp_bringup.bench.INNER_FLIGHTS) on a TruthPlant perturbed by `mismatch`,
+    Hz, duration s) (tdcqp_bench.bench.INNER_FLIGHTS) on a TruthPlant perturbed by `mismatch`,
     `seconds` at 1 kHz; `parameters`: node parameter overrides ('.' in names as '__').
 
     Returns us per call {p50, p99, mean} (wall) of the IMU callback (one tick: IMU bytes in,

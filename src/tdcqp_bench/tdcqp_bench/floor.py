@@ -44,7 +44,7 @@ def _echo_node(context=None):
 
 
 def echo_main() -> int:
-    """`python -m tdcqp_bringup.floor --echo`: the other process of the ping-pong."""
+    """`python -m tdcqp_bench.floor --echo`: the other process of the ping-pong."""
     import rclpy
     from rclpy.signals import SignalHandlerOptions
     from tdcqp_core.ros.node_util import make_executor
@@ -188,7 +188,7 @@ def bench_floor(seconds: float = 3.0, log=print) -> dict:
         ex.remove_node(echo)
         echo.destroy_node()
         _spin_until(ex, lambda: pinger.pub.get_subscription_count() == 0, 5.0)
-        proc = subprocess.Popen([sys.executable, "-m", "tdcqp_bringup.floor", "--echo"],
+        proc = subprocess.Popen([sys.executable, "-m", "tdcqp_bench.floor", "--echo"],
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
         try:
             if not _spin_until(ex, lambda: pinger.pub.get_subscription_count() >= 1

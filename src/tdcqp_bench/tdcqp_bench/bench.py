@@ -437,7 +437,7 @@ class Probe:
         ready = Path(str(self.file) + ".ready")
         ready.unlink(missing_ok=True)
         pin = (lambda: os.sched_setaffinity(0, self.cpus)) if self.cpus else None
-        self.proc = subprocess.Popen([sys.executable, "-m", "tdcqp_bringup.bench", "--probe", str(self.file)],
+        self.proc = subprocess.Popen([sys.executable, "-m", "tdcqp_bench.bench", "--probe", str(self.file)],
                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
                                      preexec_fn=pin)
         t_end = time.monotonic() + 30.0
@@ -561,7 +561,7 @@ def bench_graph(sizes: Sizes, out: Path, log=print) -> dict:
     from tdcqp_bringup.scenario import RunConfig
     res = {"setup": f"S1 (chirp), TDC-QP, seed 0, {sizes.graph_duration:g} s of sim time, executor "
                     f"{os.environ.get('TDCQP_EXECUTOR', 'events')}"}
-    from tdcqp_bringup.floor import bench_floor
+    from tdcqp_bench.floor import bench_floor
     meter = LoadMeter().start()
     res["floor"] = bench_floor(sizes.floor_seconds, log)
     res["floor"]["load"] = meter.stop()
