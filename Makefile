@@ -24,7 +24,7 @@ demo: build
 	$(RUN) tdcqp demo --out $(OUT)/demo
 
 bench: build
-	$(RUN) tdcqp bench --out $(OUT)/bench
+	$(RUN) tdcqp bench --out $(OUT)/bench --docs docs/benchmarks.md
 
 clean:
 	rm -rf ros_ws/build ros_ws/install ros_ws/log

@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -201,3 +202,17 @@ def test_the_simulator_is_timed_on_the_flight_the_inner_loop_flew():
     for cmd in plant.commands:
         sim.step(cmd)
     assert all(np.array_equal(a, b) for a, b in zip(sim.state(), flown))
+
+
+def test_the_docs_table_is_replaced_not_appended(tmp_path):
+    page = tmp_path / "benchmarks.md"
+    page.write_text(f"# B\n\nbefore\n{bench.DOCS_BEGIN}\nold table\n{bench.DOCS_END}\nafter\n")
+    bench.write_docs_table(page, "| new | table |\n")
+    bench.write_docs_table(page, "| newer | table |\n")
+    assert page.read_text() == f"# B\n\nbefore\n{bench.DOCS_BEGIN}\n| newer | table |\n{bench.DOCS_END}\nafter\n"
+    (tmp_path / "none.md").write_text("# no markers\n")
+    with pytest.raises(ValueError, match="no block"):
+        bench.write_docs_table(tmp_path / "none.md", "| t |")
+    docs = Path(__file__).resolve().parents[1] / "docs" / "benchmarks.md"
+    text = docs.read_text()
+    assert text.count(bench.DOCS_BEGIN) == 1 and text.index(bench.DOCS_BEGIN) < text.index(bench.DOCS_END)

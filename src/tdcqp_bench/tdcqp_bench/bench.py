@@ -852,9 +852,12 @@ def table_rows(b: dict) -> list[tuple[str, str, str, str]]:
     return rows
 
 
-def table_markdown(b: dict) -> str:
+def table_markdown(b: dict, dated: bool = True) -> str:
+    """The bench's one table with its conditions (`dated`: with the date of the run, as bench.md
+    has it; the docs page keeps the machine and the load, not the day)."""
     m = b.get("machine", {})
-    head = (f"Measured {b.get('date', '?')} on {m.get('cores', '?')} cores ({m.get('cpu', '?')}, "
+    head = (("Measured " + (f"{b.get('date', '?')} " if dated else ""))
+            + f"on {m.get('cores', '?')} cores ({m.get('cpu', '?')}, "
             f"{m.get('memory_gib', '?')} GiB, {m.get('os', '?')}, Python {m.get('python', '?')}); "
             f"other processes used {_f(b.get('load', {}).get('others_cpu_percent'), '{:.0f}')} % of a core on average "
             f"during the run (load average {_f(b.get('load', {}).get('loadavg_1min'))}); "
@@ -925,6 +928,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", default="out/bench", help="directory for bench.json, bench.md and the graph runs")
     p.add_argument("--quick", action="store_true", help="tiny sample counts (checks the harness, not the budgets)")
+    p.add_argument("--docs", default=None, metavar="FILE",
+                   help="also put the table into FILE between its tdcqp bench --docs markers (make bench: "
+                        "docs/benchmarks.md), replacing the last one")
     p.add_argument("--sections", default=",".join(SECTIONS),
                    help=f"comma-separated subset of {','.join(SECTIONS)} (default: all)")
     p.set_defaults(func=cmd_bench)
@@ -939,7 +945,24 @@ def cmd_bench(args) -> int:
         return 2
     sizes = Sizes.quick() if args.quick else Sizes()
     b = run_bench(Path(args.out), sizes, sections, quick=args.quick)
+    if args.docs:
+        write_docs_table(Path(args.docs), table_markdown(b, dated=False))
+        print(f"the table replaced in {args.docs}")
     return 1 if b.get("errors") else 0
+
+
+#: the lines between which `tdcqp bench --docs FILE` puts its table (the rest of FILE is kept)
+DOCS_BEGIN, DOCS_END = "<!-- tdcqp bench --docs: begin -->", "<!-- tdcqp bench --docs: end -->"
+
+
+def write_docs_table(path: Path, table: str) -> None:
+    """Replace the block between DOCS_BEGIN and DOCS_END of `path` with `table` (one table of
+    the latest figures: replaced, never appended).  ValueError if the markers are missing."""
+    text = path.read_text()
+    a, b = text.find(DOCS_BEGIN), text.find(DOCS_END)
+    if a < 0 or b < a:
+        raise ValueError(f"{path}: no block {DOCS_BEGIN} ... {DOCS_END} to put the table in")
+    path.write_text(text[:a + len(DOCS_BEGIN)] + "\n" + table.rstrip() + "\n" + text[b:])
 
 
 def main(argv=None) -> int:
