@@ -16,7 +16,7 @@ variants and the construction times are here only.
 
 the same closed loop (RTI, N = 20) with a wait of 0-20 ms after each solve, slept or spun (a
 loop on the clock: the CPU stays busy, touching no memory), the cases in turn, and each solve's CPU time (this
-thread's): in the running graph a solve comes 10 ms after the last one (issue 12: the solve is
+thread's): in the running graph a solve comes 10 ms after the last one (the solve is
 ~2x slower in the graph than back to back, on this 2-vCPU VM; the CPU time says that it is not
 preemption).
 """
@@ -26,7 +26,7 @@ import time
 
 import numpy as np
 
-from tdcqp_bringup.bench import nmpc_closed_loop
+from tdcqp_bench.bench import nmpc_closed_loop
 from tdcqp_core.model import NominalModel
 from tdcqp_core.trajectories import chirp_trajectory
 from tdcqp_core.vehicle import load_vehicle
@@ -35,7 +35,7 @@ from tdcqp_nmpc.solver import Nmpc
 
 
 def run(nmpc, seconds, model, traj):
-    """tdcqp bench's closed loop (tdcqp_bringup.bench.nmpc_closed_loop): solve times [ms], rms, viol, fails."""
+    """tdcqp bench's closed loop (tdcqp_bench.bench.nmpc_closed_loop): solve times [ms], rms, viol, fails."""
     r = nmpc_closed_loop(nmpc, seconds, model, traj)
     return r["ms"], r["rms_position_error_m"], r["bound_violation_hz2"], r["not_ok"]
 

@@ -1,14 +1,15 @@
-"""tdcqp bench: the harness and the shape of bench.json (issue 8), never its timings."""
+"""tdcqp bench: the harness and the shape of bench.json, never its timings."""
 from __future__ import annotations
 
 import argparse
 import dataclasses
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from tdcqp_bringup import bench
+from tdcqp_bench import bench
 
 STATS = {"p50", "p99", "max"}
 
@@ -54,7 +55,8 @@ def check_schema(b: dict, sections) -> None:
             _keys(rt["latency_us"], {"p50", "p99"})
             assert 0.0 <= rt["deadline_miss_fraction_1khz"] <= 1.0
         assert b["graph"]["realtime"]["sched_fifo"] == "off"
-        assert b["graph"]["realtime_sched_fifo"]["sched_fifo"] != "off"   # asked for: done or refused, said
+        from capabilities import may_sched_fifo
+        assert b["graph"]["realtime_sched_fifo"]["sched_fifo"].startswith("priority" if may_sched_fifo() else "refused")
         assert b["graph"]["realtime"]["cpu_dma_latency"] == {"sim_node": "off", "inner_node": "off"}
         for key in ("realtime_tuned", "realtime_vehicle_tuned", "processes_lockstep_tuned"):
             assert "off" not in b["graph"][key]["cpu_dma_latency"].values(), key
@@ -200,3 +202,17 @@ def test_the_simulator_is_timed_on_the_flight_the_inner_loop_flew():
     for cmd in plant.commands:
         sim.step(cmd)
     assert all(np.array_equal(a, b) for a, b in zip(sim.state(), flown))
+
+
+def test_the_docs_table_is_replaced_not_appended(tmp_path):
+    page = tmp_path / "benchmarks.md"
+    page.write_text(f"# B\n\nbefore\n{bench.DOCS_BEGIN}\nold table\n{bench.DOCS_END}\nafter\n")
+    bench.write_docs_table(page, "| new | table |\n")
+    bench.write_docs_table(page, "| newer | table |\n")
+    assert page.read_text() == f"# B\n\nbefore\n{bench.DOCS_BEGIN}\n| newer | table |\n{bench.DOCS_END}\nafter\n"
+    (tmp_path / "none.md").write_text("# no markers\n")
+    with pytest.raises(ValueError, match="no block"):
+        bench.write_docs_table(tmp_path / "none.md", "| t |")
+    docs = Path(__file__).resolve().parents[1] / "docs" / "benchmarks.md"
+    text = docs.read_text()
+    assert text.count(bench.DOCS_BEGIN) == 1 and text.index(bench.DOCS_BEGIN) < text.index(bench.DOCS_END)

@@ -32,7 +32,7 @@ from tdcqp_bringup.twohosts import NODE_HOST, PLAN_ENV, LinkSchedule, TwoHosts
 #: the processes of a run: name -> (package, executable), one per node ...
 EXECUTABLES = {"sim_node": ("hexa_sim", "sim_node"), "nmpc_node": ("tdcqp_nmpc", "nmpc_node"),
                "inner_node": ("tdcqp_inner", "inner_node")}
-#: ... or, with vehicle_process, the 1 kHz pair composed in one (README "Processes")
+#: ... or, with vehicle_process, the 1 kHz pair composed in one (docs/realtime.md "Processes")
 VEHICLE_EXECUTABLES = {"vehicle": ("tdcqp_bringup", "vehicle"), "nmpc_node": ("tdcqp_nmpc", "nmpc_node")}
 
 
@@ -132,16 +132,21 @@ def run(cfg: RunConfig, out_dir: Path, in_process: bool = False, record: bool = 
             from tdcqp_bringup.direct import run_direct
             result = run_direct(cfg, overrides, bag if record else None, wall_timeout, stop)
         elif in_process:
-            result = _run_in_process(cfg, overrides, bag if record else None, wall_timeout, executor, stop)
+            result = _run_in_process(cfg, out_dir, record, wall_timeout, executor, stop)
         else:
             result = _run_processes(cfg, overrides, bag if record else None, wall_timeout, executor, out_dir, log,
                                     stop, VEHICLE_EXECUTABLES if vehicle_process else EXECUTABLES)
     metrics = make_metrics(cfg, result, bag if record else None)
-    (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    write_outputs(out_dir, metrics, result["monitor"])
     if cfg.clock == "realtime":
         log(realtime_line(metrics))
-    result["monitor"].data.save(out_dir / "timeseries.npz")
     return metrics
+
+
+def write_outputs(out_dir: Path, metrics: dict, monitor) -> None:
+    """A run's files: OUT/metrics.json and OUT/timeseries.npz."""
+    (Path(out_dir) / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    monitor.data.save(Path(out_dir) / "timeseries.npz")
 
 
 # --- shared by both modes ---------------------------------------------------------
@@ -218,65 +223,14 @@ def _drain(executor, context, monitor, quiet: float = 0.3, limit: float = 15.0, 
 
 
 # --- in one process -------------------------------------------------------------
-def _run_in_process(cfg, overrides, bag, wall_timeout, executor_kind, stop):
-    import rclpy
-    from rclpy.context import Context
-    from tdcqp_core.ros.node_util import make_executor
-    from hexa_sim.sim_node import SimNode
-    from tdcqp_inner.inner_node import InnerNode
-    from tdcqp_nmpc.nmpc_node import NmpcNode
-
-    context = Context()
-    rclpy.init(args=["tdcqp"] + _ros_args(cfg, overrides), context=context)
-    cpu_start = time.process_time()
-    nodes, executor = [], None
-    interrupted = False
-    try:
-        monitor, kw = _start_monitor(cfg, bag, context)
-        nodes.append(monitor)
-        nodes += [NmpcNode(**kw), InnerNode(**kw), SimNode(**kw)]
-        executor = make_executor(executor_kind, context)
-        for n in nodes:
-            executor.add_node(n)
-        starter = _Starter(monitor, print)
-        t_end = time.monotonic() + wall_timeout
-        spin_once, clock = executor.spin_once, time.monotonic
-        next_poll = 0.0
-        try:
-            while True:
-                spin_once(timeout_sec=POLL_PERIOD)   # one event (the graph's) or POLL_PERIOD idle
-                now = clock()
-                if now < next_poll:
-                    continue
-                next_poll = now + POLL_PERIOD         # the rest only every POLL_PERIOD s
-                monitor.poll()
-                starter.poll()
-                if not context.ok() or monitor.done or now >= t_end or stop.stop:
-                    break
-        except KeyboardInterrupt:
-            interrupted = True
-        interrupted = interrupted or stop.stop
-        n_diagnostics = monitor.data.counts["/diagnostics"] + 1
-        nodes[2].publish_diagnostics()   # the inner loop's final counts, in the bag too (tdcqp report)
-
-        def published() -> dict:
-            out = {"/diagnostics": n_diagnostics}
-            for n in nodes[1:]:
-                out.update(n.published)
-            return out
-        _drain(executor, context, monitor, expected=published)
-        return {"monitor": monitor, "sim": nodes[-1].summary(), "interrupted": interrupted,
-                "cpu_start": cpu_start,
-                "node_summaries": {"inner_node": nodes[2].summary(), "nmpc_node": nodes[1].summary()},
-                "failed_nodes": []}
-    finally:
-        if nodes:
-            nodes[0].close()  # the monitor: close the bag
-        if executor is not None:
-            executor.shutdown()
-        for n in nodes:
-            n.destroy_node()
-        rclpy.shutdown(context=context)
+def _run_in_process(cfg, out_dir, record, wall_timeout, executor_kind, stop):
+    """The graph in one executor: tdcqp_bringup.testing.Flight, stepped to the run's end."""
+    from tdcqp_bringup.testing import Flight
+    with Flight(cfg=cfg, out=out_dir, record=record, executor=executor_kind, wall_timeout=wall_timeout,
+                stop=stop, watch=False, log=print) as flight:
+        flight.start(timeout=wall_timeout)
+        flight.run_to_end()
+        return flight.end()
 
 
 # --- separate processes -----------------------------------------------------------
@@ -447,7 +401,30 @@ def realtime_line(m: dict) -> str:
             + (f", CPU {cpu:.0f} % of a core ({per})" if cpu is not None else "")
             + f", SCHED_FIFO sim {m.get('sched_fifo') or 'off'}, inner {m.get('sched_fifo_inner') or 'off'}"
             + (f", cpu_dma_latency sim {dma.get('sim_node') or 'off'}, inner {dma.get('inner_node') or 'off'}"
-               if any(v not in (None, "off") for v in dma.values()) else ""))
+               if any(v not in (None, "off") for v in dma.values()) else "")
+            + (f"; STARVED: {', '.join(m['starved'])}" if m.get("starved") else "; kept up"))
+
+
+#: a realtime run with more late 1 kHz ticks than this was starved of CPU
+STARVED_LATE_FRACTION = 0.01
+
+
+def starvation(m: dict, sim: dict, inner: dict, faults: bool) -> list[str]:
+    """Why a realtime run counts as starved (the computer ran late), each reason a short
+    phrase; [] if it kept up: late 1 kHz ticks above STARVED_LATE_FRACTION, ESC timeouts
+    (no command for esc.timeout), horizons the inner loop had to follow past their time or
+    brake without (its late-horizon ticks, unless a fault was injected)."""
+    why = []
+    frac = m.get("deadline_miss_fraction")
+    if frac is not None and frac > STARVED_LATE_FRACTION:
+        why.append(f"{100 * frac:.1f} % of the 1 kHz ticks late")
+    if sim.get("esc_timeouts"):
+        why.append(f"{int(sim['esc_timeouts'])} ESC timeouts (longest command gap "
+                   f"{float(sim.get('longest_command_gap_ms', 0.0)):.0f} ms)")
+    late = diagnostics.count(inner, "loop.late_horizon_ticks") if inner else 0
+    if late and not faults:
+        why.append(f"{late} ticks on a late horizon")
+    return why
 
 
 def inner_tick_metrics(report: dict | None) -> dict | None:
@@ -483,7 +460,7 @@ def make_metrics(cfg: RunConfig, result: dict, bag: Path | None) -> dict:
     published = {}
     for summary in [result.get("sim") or {}, *result.get("node_summaries", {}).values()]:
         published.update(summary.get("published", {}))
-    # what each node reported (README "Time"): its own summary in-process, else its last /diagnostics
+    # what each node reported (docs/time-and-lockstep.md "Rates"): its own summary in-process, else its last /diagnostics
     reports = data.node_reports()
     summaries = {diagnostics.SIM: result.get("sim"), diagnostics.INNER: inner_summary,
                  diagnostics.NMPC: result.get("node_summaries", {}).get("nmpc_node")}
@@ -491,7 +468,7 @@ def make_metrics(cfg: RunConfig, result: dict, bag: Path | None) -> dict:
     m["cpu_affinity"] = {node: s.get("cpu_affinity") for node, s in last.items()}
     # and the PM QoS request of the two nodes that have one (realtime.cpu_dma_latency)
     m["cpu_dma_latency"] = {node: last[node].get("cpu_dma_latency") for node in ("sim_node", "inner_node")}
-    # rejoins the NMPC started (README "The NMPC lost at speed"): its own summary, else its last /diagnostics
+    # rejoins the NMPC started (docs/faults-and-failsafes.md "The rejoin"): its own summary, else its last /diagnostics
     m["nmpc_rejoins"] = diagnostics.count(diagnostics.report(summaries[diagnostics.NMPC]) or reports.get(diagnostics.NMPC),
                                           "rejoins")
     if cfg.faults:
@@ -503,20 +480,22 @@ def make_metrics(cfg: RunConfig, result: dict, bag: Path | None) -> dict:
         m["faults"] = []
     # publisher-side counts: the nodes' own (in-process), else their last /diagnostics
     m["published"] = published or result["monitor"].data.published_counts() or None
-    # which QP path answered how many ticks (issue 14): the inner loop's own counters, else its last /diagnostics
+    # which QP path answered how many ticks: the inner loop's own counters, else its last /diagnostics
     inner = diagnostics.report(inner_summary) or result["monitor"].data.node_reports().get(diagnostics.INNER, {})
     m["qp_paths"] = {k.split("qp_path_")[1]: int(v) for k, v in inner.items() if "qp_path_" in k} or None
     cpu = result.get("cpu_s") or {"process": time.process_time() - result.get("cpu_start", 0.0)}
     m["cpu_s"] = cpu
     m["two_hosts"] = result.get("two_hosts")
     m["engine"] = result.get("engine", "graph")
+    if cfg.clock == "realtime":
+        m["starved"] = starvation(m, data.sim_status or result.get("sim") or {}, inner, bool(cfg.faults))
     m["cpu_percent_total"] = 100.0 * sum(v for v in cpu.values() if v) / m["wall_s"] if m["wall_s"] else None
     return m
 
 
 def metrics_from_data(cfg: RunConfig, m, wall_start: float | None, bag: Path | None,
                       interrupted: bool = False, failed_nodes=(), inner_report: dict | None = None) -> dict:
-    """metrics.json (README "metrics.json") from a run's data.
+    """metrics.json (docs/metrics-and-bags.md "metrics.json") from a run's data.
 
     The per-tick figures of the inner loop (saturated_fraction, input_bound_violations,
     hover_hold_s, horizon_age_ms, inner_compute_us) come from inner/status when it went at

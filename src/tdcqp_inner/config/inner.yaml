@@ -45,7 +45,7 @@ inner_node:
     u2: [1.0e-8, 1.0e-8, 1.0e-8, 1.0e-8, 1.0e-8, 1.0e-8]   # U_2 of (14a), one per rotor
     lpf_cutoff: 5.0                # Hz, f: 2nd-order Butterworth on every feedback signal
     actuator_time_constant: 0.02   # s, tau_1: A(z), estimate of u0
-    # --- beyond the paper (profile robust sets them; README "Profiles") -------------
+    # --- beyond the paper (profile robust sets some; docs/profiles.md) -----------
     u0_model: lag                  # lag: A(z) with tau_1 (the paper) | actuator: the nominal vehicle's rotors
     qp_slew_box: false             # tdcqp: box (17) within what the ESC slew lets act (the nominal vehicle's)
     gbar_adapt: false              # Gbar scaled by an online estimate of the plant's effectiveness / the nominal
@@ -58,7 +58,7 @@ inner_node:
     u_min: 400.0                   # Hz^2, only if use_vehicle_u_bounds is false (inside the vehicle's)
     u_max: 11025.0                 # Hz^2, idem
     # --- QP: ProxQP dense, box constraints; see src/tdcqp_inner/README.md ----------
-    qp_eps_abs: 1.0e-4             # on the scaled problem (du = s z, s = (u_max - u_min)/2); polish makes it exact (README: measured)
+    qp_eps_abs: 1.0e-4             # on the scaled problem (du = s z, s = (u_max - u_min)/2); polish makes it exact (measured: docs/benchmarks.md "Design notes")
     qp_eps_rel: 0.0
     qp_max_iter: 50
     qp_initial_guess: cold         # cold | warm (warm start drifts over a flight: measured)
@@ -87,11 +87,11 @@ inner_node:
     horizon_max_offset: 1.0        # m; a horizon whose node 0 is further from the estimate is rejected
     mocap_max_lead: 0.05           # s; a mocap sample stamped further ahead of the last IMU tick is rejected
     imu_max_jump: 0.1              # s; a later IMU sample is rejected until 10 consistent ones confirm the jump
-    cpu_affinity: -1               # pin the process to this CPU (README "Time"; -1: off)
-    realtime.cpu_dma_latency: -1   # us; hold /dev/cpu_dma_latency at this while running (README "Time"; -1: off)
+    cpu_affinity: -1               # pin the process to this CPU (docs/realtime.md "Pinning"; -1: off)
+    realtime.cpu_dma_latency: -1   # us; hold /dev/cpu_dma_latency at this while running (docs/realtime.md "cpu_dma_latency"; -1: off)
     realtime.sched_fifo_priority: 0  # the ticks' thread (and DDS receive threads) under SCHED_FIFO at this priority (0: off)
     publish_status: true           # inner/status at status_rate
-    status_rate: 100.0             # Hz; 1000 = every tick (README "Time": 1 kHz cost ... CPU-s per sim-s)
+    status_rate: 100.0             # Hz; 1000 = every tick (docs/time-and-lockstep.md "Rates": 1 kHz cost ... CPU-s per sim-s)
     metrics.window: []             # [start, end] s: saturated ticks counted here (tdcqp run: the tracking interval)
     frame_id.world: world
     frame_id.body: base_link

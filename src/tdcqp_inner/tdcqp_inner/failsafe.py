@@ -239,7 +239,7 @@ def _yaw_profile(psi0: float, r0: float, yaw_accel: float):
     return StopProfile(psi0, r0, 0.0, yaw_accel, 10.0 * yaw_accel)
 
 
-# --------------------------------------------------------------------------- attitude helpers
+# --------------------------------------------------------------------------- attitude functions
 # quaternions as (4, K) arrays: tdcqp_core.quaternion's multiply / to_rotation_matrix work on them
 def _thrust_attitude(a: np.ndarray, psi: np.ndarray, g: float) -> np.ndarray:
     """(4, K): body z along a + g e_z, ZYX yaw psi.  With z' = Rz(-psi) z_b =
@@ -398,7 +398,8 @@ class BrakePlan:
 #: rad: after a gap shorter than failsafe_follow_time, a fresh horizon up to this much steeper than
 #: failsafe_handback_tilt and than the horizon followed through the gap is taken at once (S4 after
 #: a 0.5 s stall at 15.9 s returns planning 36 deg and flies it, 0.14 m off; braking for it cost
-#: 1.26 m); the 60-80 deg plans of an NMPC catching up from far (README) are refused
+#: 1.26 m); the 60-80 deg plans of an NMPC catching up from far are refused
+#: (docs/faults-and-failsafes.md "The NMPC lost at speed")
 GAP_TILT_MARGIN = math.radians(15.0)
 
 

@@ -10,10 +10,10 @@ trigger:
             run is repeatable);
   timer     a 100 Hz timer on sim time solves from the latest estimate (realtime).
 A failed solve still publishes a bounded horizon with its status set, and is counted.
-On a thin link (README "Two machines"): horizon.nodes_sent publishes nodes 0..K-1 only,
+On a thin link (docs/two-machines.md "A thin link"): horizon.nodes_sent publishes nodes 0..K-1 only,
 horizon.writer_depth bounds the writer's queue (stale horizons dropped, not queued).
 
-Fault injection (README "Faults and bad input"; default off; windows [start, end, ...] in
+Fault injection (docs/faults-and-failsafes.md "Faults"; default off; windows [start, end, ...] in
 s of sim time, tested against the stamp of the state solved from):
   fault.stall             no solve, no horizon (the NMPC hangs) in the windows;
   fault.kill_at           at the first estimate stamped >= this the process kills itself
@@ -39,7 +39,7 @@ from tdcqp_core.ros import cdr, diagnostics, rosio
 from tdcqp_core.horizon import STATUS_OK
 from tdcqp_core.time_windows import in_windows
 from tdcqp_core.ros.node_util import (WRITER_DEPTH, reliable_qos, LiveParameters, RejectCounter, declare_spec,
-                                  run_node, watch_graph)
+                                  run_node, take_sched_fifo, watch_graph)
 from tdcqp_core.rtclock import set_cpu_affinity
 from tdcqp_core.stamp_guard import StampGuard
 from tdcqp_core.trajectories import trajectory_from_dict
@@ -62,6 +62,7 @@ class NmpcNode(Node):
         self.params = nmpc_params_from_dict(values)
         self.p = dict(node_p, period=1.0 / self.params.rate_hz)
         self.cpu_affinity = set_cpu_affinity(node_p["cpu_affinity"])
+        self.sched_fifo = take_sched_fifo(self, node_p["realtime.sched_fifo_priority"], "solving thread")
         self.vehicle = load_vehicle(self.params.vehicle_file or None)
         self.trajectory = trajectory_from_dict(node_p["trajectory"], strict=False)
         self.nmpc = Nmpc(self.vehicle, self.params)
@@ -116,7 +117,7 @@ class NmpcNode(Node):
             return
         if self._sim_time:
             why = self._odom_guard.check(t, self.get_clock().now().nanoseconds * 1e-9)
-            if why is not None:   # a stamp from the future would stop every later solve (issue 15.2)
+            if why is not None:   # a stamp from the future would stop every later solve (docs/faults-and-failsafes.md)
                 self.rejects.reject("odometry", why)
                 return
         self._t_x, self._x = t, x
@@ -202,7 +203,7 @@ class NmpcNode(Node):
                 "rejected": dict(self.rejects.counts),
                 "graph": dict(self.graph.counts), "parameters": dict(self.live.counts),
                 "published": dict(self.published), "faults_injected": dict(self.faults_injected),
-                "cpu_affinity": self.cpu_affinity,
+                "cpu_affinity": self.cpu_affinity, "sched_fifo": self.sched_fifo,
                 "solve_ms_p50": float(np.percentile(s, 50)) if s.size else 0.0,
                 "solve_ms_p99": float(np.percentile(s, 99)) if s.size else 0.0}
 

@@ -1,4 +1,4 @@
-"""Small helpers shared by the nodes (rclpy): parameters declared from a
+"""Small functions shared by the nodes (rclpy): parameters declared from a
 tdcqp_core.param_spec.Spec with descriptors and an on-set callback, throttled
 rejection counters (the /diagnostics status: tdcqp_core.ros.diagnostics).
 
@@ -275,11 +275,24 @@ def hold_cpu_dma_latency(node, us: int):
     return req
 
 
+def take_sched_fifo(node, priority: int, thread: str) -> str:
+    """The node's realtime.sched_fifo_priority: the calling thread (the one that builds the node
+    spins it, run_node) and Fast DDS's receive threads under SCHED_FIFO, logged; its status
+    ("off", "priority P" or "refused: ...").  `thread` says what that thread does, for the log."""
+    from tdcqp_core.rtclock import set_sched_fifo, set_sched_fifo_threads
+    if priority <= 0:
+        return "off"
+    status = set_sched_fifo(priority)
+    dds = set_sched_fifo_threads(priority)
+    node.get_logger().info(f"{thread}: SCHED_FIFO {status}; also {', '.join(dds) or 'no DDS thread'}")
+    return status
+
+
 def make_executor(kind: str | None = None, context=None):
     """The executor for tdcqp's nodes: 'events' (rclpy.experimental.EventsExecutor),
     'single' (SingleThreadedExecutor) or 'multi' (MultiThreadedExecutor, for comparison);
     default from $TDCQP_EXECUTOR, else events.
-    See README "Executors" for the measurement behind the default."""
+    See docs/architecture.md "Executors" for the measurement behind the default."""
     import os
     import rclpy.executors
     kind = kind or os.environ.get("TDCQP_EXECUTOR", "events")

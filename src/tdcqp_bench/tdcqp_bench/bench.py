@@ -3,7 +3,7 @@
     tdcqp bench --out DIR [--quick] [--sections nmpc,inner,sim,graph,cold]
 
 Prints a table (each target met / missed with the figure) and writes DIR/bench.json
-(DIR/bench.md: the same table) with the keys of issue 8:
+(DIR/bench.md: the same table) with these keys:
 
   nmpc.rti, nmpc.converged      {p50, p99, max} ms per solve() call, N = 20, over a 20 s
                                 closed-loop chirp (nominal plant), plus by_N {10, 20, 40}
@@ -44,7 +44,6 @@ import datetime
 import json
 import math
 import os
-import platform
 import signal
 import subprocess
 import sys
@@ -53,6 +52,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from tdcqp_bringup.hostload import LoadMeter, machine_info
 
 SECTIONS = ("nmpc", "inner", "sim", "graph", "cold")
 INNER_MODES = ("tdc", "tdcqp", "indi")
@@ -67,11 +68,12 @@ def _quiet(*args, **kwargs) -> None:
     """The runs' log: the bench prints its own lines."""
 
 
-#: (json path, field, op, limit, label): the targets of issue 8 (2-core machine)
+#: (json path, field, op, limit, label): the targets (2-core machine; docs/benchmarks.md "Targets")
 TARGETS = {
     "nmpc_p50": 1.0, "nmpc_p99": 2.0,            # ms, RTI, N = 20
     "inner_p50": 50.0, "inner_p99": 150.0,       # us per tick
-    "rtf_in_process": 3.0,                        # in-process lockstep, x real time (issue 12)
+    "rtf_direct": 6.0,                            # the direct engine, lockstep, x real time
+    "rtf_in_process": 3.0,                        # in-process lockstep, x real time
     "rtf_record": 2.0,                            # ... recording
     "rtf_processes": 2.0,                         # separate processes, lockstep
     "graph_nmpc_p99": 2.0,                        # ms, NMPC solve inside a lockstep graph of processes
@@ -118,76 +120,6 @@ def best_of(runs: list[dict]) -> dict:
     if len(runs) > 1:
         best["repeats"] = {"p50": [r["p50"] for r in runs], "p99": [r["p99"] for r in runs]}
     return best
-
-
-# ============================================================================ machine
-class LoadMeter:
-    """CPU used on the whole machine, by this process (+ its waited-for children) and by
-    everything else, between start() and stop(): the 'machine load' of a measurement."""
-
-    def __init__(self):
-        self.ncpu = os.cpu_count() or 1
-        self._t0 = None
-
-    @staticmethod
-    def _stat():
-        try:
-            f = Path("/proc/stat").read_text().splitlines()[0].split()[1:]
-            v = [int(x) for x in f]
-            idle = v[3] + (v[4] if len(v) > 4 else 0)
-            return sum(v[:8]), idle
-        except (OSError, ValueError, IndexError):
-            return None
-
-    def _own(self):
-        t = os.times()
-        return t.user + t.system + t.children_user + t.children_system
-
-    def start(self) -> "LoadMeter":
-        self._t0 = (time.monotonic(), self._stat(), self._own())
-        return self
-
-    def stop(self) -> dict:
-        """Our processes count once they have been waited for (runner.run waits for the nodes)."""
-        w0, s0, o0 = self._t0
-        wall = time.monotonic() - w0
-        s1, own = self._stat(), self._own() - o0
-        out = {"wall_s": round(wall, 2), "own_cpu_percent": round(100.0 * own / wall, 1) if wall > 0 else None}
-        if s0 and s1 and s1[0] > s0[0]:
-            busy = 1.0 - (s1[1] - s0[1]) / (s1[0] - s0[0])
-            machine = 100.0 * self.ncpu * busy
-            out["machine_cpu_percent"] = round(machine, 1)
-            out["others_cpu_percent"] = round(max(0.0, machine - out["own_cpu_percent"]), 1)
-        out["loadavg_1min"] = os.getloadavg()[0]
-        return out
-
-
-def machine_info() -> dict:
-    info = {"hostname": platform.node(), "cores": os.cpu_count(), "python": platform.python_version(),
-            "platform": platform.platform()}
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                info["cpu"] = line.split(":", 1)[1].strip()
-                break
-        for line in Path("/proc/meminfo").read_text().splitlines():
-            if line.startswith("MemTotal"):
-                info["memory_gib"] = round(int(line.split()[1]) / 2**20, 1)
-        for line in Path("/etc/os-release").read_text().splitlines():
-            if line.startswith("PRETTY_NAME="):
-                info["os"] = line.split("=", 1)[1].strip('"')
-    except OSError:
-        pass
-    versions = {}
-    for mod in ("numpy", "casadi", "proxsuite", "mujoco", "scipy"):
-        try:
-            versions[mod] = __import__(mod).__version__
-        except Exception:   # noqa: BLE001  (a missing module is reported, not fatal)
-            versions[mod] = None
-    info["versions"] = versions
-    info["rmw"] = os.environ.get("RMW_IMPLEMENTATION", "default (rmw_fastrtps_cpp)")
-    info["executor"] = os.environ.get("TDCQP_EXECUTOR", "events")
-    return info
 
 
 # ============================================================================ NMPC
@@ -505,7 +437,7 @@ class Probe:
         ready = Path(str(self.file) + ".ready")
         ready.unlink(missing_ok=True)
         pin = (lambda: os.sched_setaffinity(0, self.cpus)) if self.cpus else None
-        self.proc = subprocess.Popen([sys.executable, "-m", "tdcqp_bringup.bench", "--probe", str(self.file)],
+        self.proc = subprocess.Popen([sys.executable, "-m", "tdcqp_bench.bench", "--probe", str(self.file)],
                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
                                      preexec_fn=pin)
         t_end = time.monotonic() + 30.0
@@ -629,10 +561,17 @@ def bench_graph(sizes: Sizes, out: Path, log=print) -> dict:
     from tdcqp_bringup.scenario import RunConfig
     res = {"setup": f"S1 (chirp), TDC-QP, seed 0, {sizes.graph_duration:g} s of sim time, executor "
                     f"{os.environ.get('TDCQP_EXECUTOR', 'events')}"}
-    from tdcqp_bringup.floor import bench_floor
+    from tdcqp_bench.floor import bench_floor
     meter = LoadMeter().start()
     res["floor"] = bench_floor(sizes.floor_seconds, log)
     res["floor"]["load"] = meter.stop()
+    # the direct engine first: the same flight without DDS (tdcqp_bringup.direct), what the control costs
+    cfg = RunConfig("S1", inner="tdcqp", clock="lockstep", duration=sizes.graph_duration)
+    meter = LoadMeter().start()
+    m = run(cfg, out / "direct_lockstep", engine="direct", log=_quiet)
+    res["direct_lockstep"] = dict(_graph_summary(m), load=meter.stop())
+    log(f"  direct engine        {m['duration_s']:.1f} s sim in {m['wall_s']:.1f} s wall: realtime factor "
+        f"{m['realtime_factor'] or 0:.2f}, {m['end_state']}")
     for key, in_process, record, vehicle, dma in (("in_process_lockstep", True, False, False, -1),
                                                   ("in_process_lockstep_record", True, True, False, -1),
                                                   ("processes_lockstep", False, False, False, -1),
@@ -846,7 +785,9 @@ def table_rows(b: dict) -> list[tuple[str, str, str, str]]:
         def of_floor(rtf, key):   # a graph's realtime factor against the floor's (1 round trip per tick)
             f = fl.get(key)
             return f" = {rtf / (f / 1000.0):.2f} of the floor's {f / 1000.0:.1f}x" if f and rtf else ""
-        for key, title, target in (("in_process_lockstep", "graph, in-process lockstep (S1, 20 s)",
+        for key, title, target in (("direct_lockstep", "direct engine, lockstep (S1, 20 s; no DDS)",
+                                    TARGETS["rtf_direct"]),
+                                   ("in_process_lockstep", "graph, in-process lockstep (S1, 20 s)",
                                     TARGETS["rtf_in_process"]),
                                    ("in_process_lockstep_record", "graph, in-process lockstep, recording",
                                     TARGETS["rtf_record"]),
@@ -859,16 +800,16 @@ def table_rows(b: dict) -> list[tuple[str, str, str, str]]:
             r = g.get(key)
             if not r:
                 continue
-            floor_key = "lockstep_in_process_round_trips_per_s" if "in_process" in key else \
+            floor_key = "lockstep_in_process_round_trips_per_s" if "in_process" in key or "direct" in key else \
                 "lockstep_processes_round_trips_per_s"
             rows.append((title, f"realtime factor {_f(r['realtime_factor'])}{of_floor(r['realtime_factor'], floor_key)}"
                          f" ({_f(r['wall_s'], '{:.1f}')} s wall, {_f(r['cpu_percent_total'], '{:.0f}')} % of a core, "
                          f"{_f(r.get('cpu_s_per_sim_s'), '{:.2f}')} CPU-s per sim-s)",
                          f">= {target:g}x real time", _verdict(None if r["realtime_factor"] is None
                                                               else r["realtime_factor"] >= target)))
-            if "in_process" in key:
+            if "in_process" in key or "direct" in key:
                 continue
-            # inside the running graph, where the processes compete for the cores (issue 12)
+            # inside the running graph, where the processes compete for the cores
             ns, us = r.get("nmpc_solve_ms") or {}, r.get("inner_compute_us") or {}
             rows.append(("... NMPC solve inside this graph", f"median {_f(ns.get('p50'))} / p99 {_f(ns.get('p99'))} ms",
                          f"p99 <= {TARGETS['graph_nmpc_p99']:g} ms",
@@ -911,9 +852,12 @@ def table_rows(b: dict) -> list[tuple[str, str, str, str]]:
     return rows
 
 
-def table_markdown(b: dict) -> str:
+def table_markdown(b: dict, dated: bool = True) -> str:
+    """The bench's one table with its conditions (`dated`: with the date of the run, as bench.md
+    has it; the docs page keeps the machine and the load, not the day)."""
     m = b.get("machine", {})
-    head = (f"Measured {b.get('date', '?')} on {m.get('cores', '?')} cores ({m.get('cpu', '?')}, "
+    head = (("Measured " + (f"{b.get('date', '?')} " if dated else ""))
+            + f"on {m.get('cores', '?')} cores ({m.get('cpu', '?')}, "
             f"{m.get('memory_gib', '?')} GiB, {m.get('os', '?')}, Python {m.get('python', '?')}); "
             f"other processes used {_f(b.get('load', {}).get('others_cpu_percent'), '{:.0f}')} % of a core on average "
             f"during the run (load average {_f(b.get('load', {}).get('loadavg_1min'))}); "
@@ -984,6 +928,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", default="out/bench", help="directory for bench.json, bench.md and the graph runs")
     p.add_argument("--quick", action="store_true", help="tiny sample counts (checks the harness, not the budgets)")
+    p.add_argument("--docs", default=None, metavar="FILE",
+                   help="also put the table into FILE between its tdcqp bench --docs markers (make bench: "
+                        "docs/benchmarks.md), replacing the last one")
     p.add_argument("--sections", default=",".join(SECTIONS),
                    help=f"comma-separated subset of {','.join(SECTIONS)} (default: all)")
     p.set_defaults(func=cmd_bench)
@@ -998,7 +945,24 @@ def cmd_bench(args) -> int:
         return 2
     sizes = Sizes.quick() if args.quick else Sizes()
     b = run_bench(Path(args.out), sizes, sections, quick=args.quick)
+    if args.docs:
+        write_docs_table(Path(args.docs), table_markdown(b, dated=False))
+        print(f"the table replaced in {args.docs}")
     return 1 if b.get("errors") else 0
+
+
+#: the lines between which `tdcqp bench --docs FILE` puts its table (the rest of FILE is kept)
+DOCS_BEGIN, DOCS_END = "<!-- tdcqp bench --docs: begin -->", "<!-- tdcqp bench --docs: end -->"
+
+
+def write_docs_table(path: Path, table: str) -> None:
+    """Replace the block between DOCS_BEGIN and DOCS_END of `path` with `table` (one table of
+    the latest figures: replaced, never appended).  ValueError if the markers are missing."""
+    text = path.read_text()
+    a, b = text.find(DOCS_BEGIN), text.find(DOCS_END)
+    if a < 0 or b < a:
+        raise ValueError(f"{path}: no block {DOCS_BEGIN} ... {DOCS_END} to put the table in")
+    path.write_text(text[:a + len(DOCS_BEGIN)] + "\n" + table.rstrip() + "\n" + text[b:])
 
 
 def main(argv=None) -> int:

@@ -1,4 +1,4 @@
-"""The inner node's whole callback per tick, serialized bytes in to serialized bytes out (issue 12).
+"""The inner node's whole callback per tick, serialized bytes in to serialized bytes out.
 
 `tdcqp bench --sections inner` times InnerLoop alone (on_imu + step); in the graph a tick
 also pays for the IMU's decoding, the checks at the node's boundary, the command's encoding
@@ -24,7 +24,7 @@ import numpy as np
 def bench_callbacks(mode: str = "tdcqp", chirp=(0.2, 0.6, 20.0), mismatch=None, seconds: float = 6.0,
                     seed: int = 0, **parameters) -> dict:
     """InnerNode of `mode` flying the repeated chirp (19) `chirp` = (amplitude m, peak frequency
-    Hz, duration s) (tdcqp_bringup.bench.INNER_FLIGHTS) on a TruthPlant perturbed by `mismatch`,
+    Hz, duration s) (tdcqp_bench.bench.INNER_FLIGHTS) on a TruthPlant perturbed by `mismatch`,
     `seconds` at 1 kHz; `parameters`: node parameter overrides ('.' in names as '__').
 
     Returns us per call {p50, p99, mean} (wall) of the IMU callback (one tick: IMU bytes in,
