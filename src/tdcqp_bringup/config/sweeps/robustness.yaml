@@ -1,7 +1,7 @@
 # tdcqp sweep robustness: where does each inner loop lose the vehicle that NMPC alone keeps, and
 # does TDC-QP with the robust profile keep it everywhere NMPC alone does?
 #
-#   tdcqp sweep robustness --out out/sweep_robustness     (README "Many flights: tdcqp sweep")
+#   tdcqp sweep robustness --out out/sweep_robustness     (docs/sweeps.md "The robustness sweep")
 #
 # The grid of the default spec (saturation by the chirp's peak frequency f_m, mismatch levels
 # unknown to the controllers) with one more mismatch level and five seeds per cell:
