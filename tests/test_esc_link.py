@@ -1,5 +1,5 @@
 """The ESCs' command timeout (hexa_sim.esc_link) and the starvation verdict of a realtime run
-(runner.starvation)."""
+(run_metrics.starvation)."""
 import numpy as np
 import pytest
 
@@ -40,7 +40,7 @@ def test_an_unknown_action_is_refused():
 
 
 def test_a_realtime_run_that_ran_late_says_why():
-    from tdcqp_bringup.runner import starvation
+    from tdcqp_bringup.run_metrics import starvation
     assert starvation({"deadline_miss_fraction": 0.004}, {"esc_timeouts": 0}, {"loop.late_horizon_ticks": 0},
                       False) == []
     why = starvation({"deadline_miss_fraction": 0.2}, {"esc_timeouts": 2, "longest_command_gap_ms": 180.0},

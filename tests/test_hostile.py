@@ -477,11 +477,11 @@ def test_every_trajectory_type_flies_through_tdcqp_run_in_process(kind, tmp_path
 
 
 def test_the_loops_own_tick_counts_are_the_metrics_of_every_tick_status(ctx):
-    """inner/status at status_rate, the metrics from the loop's counts (runner.inner_tick_metrics):
+    """inner/status at status_rate, the metrics from the loop's counts (run_metrics.inner_tick_metrics):
     the same saturated_fraction, input-bound violations, hover hold and horizon age as the
-    metrics take from a status on every tick (runner.metrics_from_data)."""
+    metrics take from a status on every tick (run_metrics.metrics_from_data)."""
     from types import SimpleNamespace
-    from tdcqp_bringup.runner import inner_tick_metrics, saturated_fraction
+    from tdcqp_bringup.run_metrics import inner_tick_metrics, saturated_fraction
     from tdcqp_core.metrics import percentiles
     from tdcqp_core.ros import diagnostics
     window = (0.004, 0.25)     # idle rotors at u_min before the first horizon, then hover
@@ -509,7 +509,7 @@ def test_the_loops_own_tick_counts_are_the_metrics_of_every_tick_status(ctx):
 
 def test_the_loops_command_bound_count_is_the_metrics_count_of_the_command_stream(ctx):
     """command_bound_violations counted by the loop on the commands it publishes (the count of a
-    run whose command never leaves the vehicle process) is runner.metrics_from_data's count on
+    run whose command never leaves the vehicle process) is run_metrics.metrics_from_data's count on
     the rotor_speed_cmd stream: a tick with a speed beyond [speed_min, speed_max] (1e-9 speed_max
     slack) counts once; NaN (a corrupted command) is not a bound violation there either."""
     node = flying_inner(ctx, 20)
@@ -521,7 +521,7 @@ def test_the_loops_command_bound_count_is_the_metrics_count_of_the_command_strea
         before = node.tick_metrics["command_bound_violations"]
         for speeds in ticks:
             node._count_tick(0.0, out, speeds)
-        cmds, tol = np.array(ticks), 1e-9 * vmax        # runner.metrics_from_data's test on the stream
+        cmds, tol = np.array(ticks), 1e-9 * vmax        # run_metrics.metrics_from_data's test on the stream
         stream = int(np.sum(np.any((cmds < vmin - tol) | (cmds > vmax + tol), axis=1)))
         assert before == 0 and stream == 3
         assert node.tick_metrics["command_bound_violations"] == stream

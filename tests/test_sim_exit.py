@@ -103,7 +103,7 @@ def test_the_launch_file_shuts_the_graph_down_when_the_simulator_exits():
 
 
 def test_a_realtime_run_ends_with_one_line_of_late_ticks_latency_and_cpu():
-    from tdcqp_bringup.runner import realtime_line
+    from tdcqp_bringup.run_metrics import realtime_line
     m = {"deadline_misses": 25, "deadline_miss_fraction": 0.0125, "latency_imu_cmd_us": {"p50": 310.0, "p99": 880.0},
          "cpu_percent_total": 92.5, "cpu_s": {"sim_node": 4.0, "inner_node": 6.0, "monitor": None}, "wall_s": 20.0,
          "sched_fifo": "priority 50", "sched_fifo_inner": "priority 49",

@@ -111,7 +111,7 @@ def _info(raw: bytes) -> dict:
 
 
 def run_direct(cfg, overrides, bag, wall_timeout: float, stop) -> dict:
-    """One lockstep flight of `cfg` by the direct engine; the result dict runner.make_metrics
+    """One lockstep flight of `cfg` by the direct engine; the result dict run_metrics.make_metrics
     takes (as the graph in one process returns it)."""
     import rclpy
     from rclpy.context import Context

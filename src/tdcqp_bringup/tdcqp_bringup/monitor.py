@@ -15,7 +15,7 @@ Cost: the monitor does the least per message.
   the vehicle process (docs/realtime.md "Processes") not rotor_speed_cmd either (VEHICLE_METRIC_TOPICS):
   the command then never leaves that process (measured: its CPU -13 %, S1 lockstep, one pair
   under load), and its
-  bound check is the inner loop's own count (runner.metrics_from_data).
+  bound check is the inner loop's own count (run_metrics.metrics_from_data).
 - Its subscriptions sit on a node no executor spins: poll() takes what has queued, in one
   batch per call (the launcher calls it every few ms), instead of one executor wake-up and
   Python callback per message.

@@ -122,7 +122,7 @@ def data_from_bag(bag: Path):
 def report_bag(bag: Path, out: Path) -> dict:
     """metrics.json and the scenario figure of one recorded run, from the bag alone."""
     from tdcqp_bringup.faults import summarize
-    from tdcqp_bringup.runner import metrics_from_data
+    from tdcqp_bringup.run_metrics import metrics_from_data
     from tdcqp_bringup.scenario import RunConfig
 
     out.mkdir(parents=True, exist_ok=True)

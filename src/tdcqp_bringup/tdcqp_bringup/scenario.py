@@ -135,7 +135,7 @@ class RunConfig:
             "/**/nmpc_node": {"ros__parameters": {"use_sim_time": True, "trigger": "odometry" if lock else "timer"}},
             "/**/inner_node": {"ros__parameters": {
                 "use_sim_time": True, "inner_mode": self.inner, "lockstep": lock,
-                # the loop counts its saturated ticks where the metrics do (runner.saturated_fraction)
+                # the loop counts its saturated ticks where the metrics do (run_metrics.saturated_fraction)
                 "metrics.window": [float(x) for x in self.trajectory().tracking_interval]}},
         }
         if self.sched_fifo:   # the 1 kHz path's two threads (docs/realtime.md "SCHED_FIFO"), and one step below

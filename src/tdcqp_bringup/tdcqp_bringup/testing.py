@@ -202,8 +202,8 @@ class Flight:
     # --- ending --------------------------------------------------------------------
     def finish(self) -> dict:
         """End the run (if it has not ended), write metrics.json and timeseries.npz to `out`;
-        the metrics (runner.make_metrics: the dict `tdcqp run` writes)."""
-        from tdcqp_bringup.runner import make_metrics, write_outputs
+        the metrics (run_metrics.make_metrics: the dict `tdcqp run` writes)."""
+        from tdcqp_bringup.run_metrics import make_metrics, write_outputs
         if self.metrics is None:
             self.metrics = make_metrics(self.cfg, self.end(), self.bag)
             write_outputs(self.out, self.metrics, self.monitor)
@@ -211,7 +211,7 @@ class Flight:
 
     def end(self) -> dict:
         """Stop stepping, let every message of the run reach the monitor, close the bag; the
-        run's result (what runner.make_metrics takes)."""
+        run's result (what run_metrics.make_metrics takes)."""
         from tdcqp_bringup.runner import _drain
         if self.result is not None:
             return self.result

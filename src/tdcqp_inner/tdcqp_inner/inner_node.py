@@ -278,7 +278,7 @@ class InnerNode(Node):
             self.loop.on_mocap(*sample)
 
     def _count_tick(self, t: float, out, speeds: list) -> None:
-        """One tick into the run's metrics: the same tests runner.metrics_from_data applies to
+        """One tick into the run's metrics: the same tests run_metrics.metrics_from_data applies to
         every inner/status message (u = u0 + du in (rad/s)^2 against the vehicle's bounds) and
         to every rotor_speed_cmd (`speeds`, rad/s, as published: the count of a run whose command
         never leaves the vehicle process)."""
