@@ -151,7 +151,7 @@ class RunConfig:
             "/**/nmpc_node": {"ros__parameters": {"use_sim_time": True, "trigger": "odometry" if lock else "timer"}},
             "/**/inner_node": {"ros__parameters": {
                 "use_sim_time": True, "inner_mode": self.inner, "lockstep": lock,
-                # the loop counts its saturated ticks where the metrics do (runner.saturated_fraction)
+                # the loop counts its saturated ticks where the metrics do (run_metrics.saturated_fraction)
                 "metrics.window": [float(x) for x in self.trajectory().tracking_interval]}},
         }
         if self.record_internals:      # every tick's status (the run's timeseries.npz keeps its internals)
