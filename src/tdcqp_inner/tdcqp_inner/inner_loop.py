@@ -4,7 +4,9 @@ Per tick (`step(t)`, after `on_imu` for that tick):
 
 1. estimate (StateEstimator: IMU-propagated, mocap-corrected) p, q, v, omega, a_W;
 2. x2dot_0 and u0 from the feedback signals through one low-pass (Sec. IV-D,
-   tdcqp_core.filters.FeedbackFilter);
+   tdcqp_core.filters.FeedbackFilter); u0 by A(z) (u0_model lag, the paper) or by the nominal
+   rotors' model (u0_model actuator, tdcqp_core.actuator); with gbar_adapt, Gbar of (7) follows
+   the effectiveness estimate (tdcqp_inner.effectiveness; docs/profiles.md);
 3. reference: nodes 0/1 of the latest horizon interpolated at t, x2dot_ref by the nominal
    model (2) (reference.py); or, with the NMPC lost, the failsafe's braking reference (failsafe.py);
 4. nu of (12) (reference.nu); the law of `inner_mode` (laws.none, laws.tdc (11), laws.indi
