@@ -3,10 +3,16 @@
 # A ROS 2 params file: `ros2 run hexa_sim sim_node --ros-args --params-file S4.yaml`
 # (and likewise for nmpc_node) starts the scenario by hand; `tdcqp run --scenario S4`
 # starts the whole graph with it.  Keys /**/NODE match the node in any namespace.
+# Composed from parts/S4.yaml and parts/{realism,minimal_mismatch,chirp}.yaml by
+# `python -m tdcqp_bringup.scenario_parts`: edit the parts, not this file.
+#
+# The realism of every scenario: what a real vehicle's sensors, ESCs and rotors add to the
+# ideal model (sources and the estimates behind them: src/hexa_sim/README.md "Realism"), and
+# the NMPC's latency in the running graph.
 #
 # The minimal, unavoidable mismatch of a real robot (paper Sec. V-A: "minimal model
 # mismatches are always present ... because of air turbulences and imprecise
-# assembly"), the same in every scenario, from physical reasons:
+# assembly"), the same in every scenario of the paper, from physical reasons:
 #   - inertia 15-20 % above the nominal: "the inertia is one of the most uncertain
 #     parameters in MAVs, while the mass is easier to measure" (Sec. V-C 1), mass +1 %;
 #   - CoM a few mm off the geometric centre (battery placement);
@@ -19,9 +25,11 @@
 #   - thrust coefficient 3 % below the datasheet, drag 10 % above (propeller wear,
 #     air density), motors 20 % slower than the nominal time constant;
 #   - turbulence: air bouncing against the walls of an indoor arena.
+#
+# The paper's chirp (19) along y: A = 1 m at z_bar = 1 m; scenario 1's f_m = 0.40 Hz over
+# t_bar = 20 s (S2 sets its own f_m and t_bar).
 /**/sim_node:
   ros__parameters:
-    # realism (sources and the estimates behind them: src/hexa_sim/README.md "Realism")
     imu.vibration_accel_amplitude: 2.0     # m/s^2 at w_max, rotor imbalance at 1/rev
     imu.vibration_gyro_amplitude: 0.05     # rad/s at w_max
     imu.accel_bias: [0.05, -0.04, 0.08]    # m/s^2, turn-on bias (then the random walk)
