@@ -17,7 +17,7 @@ from tdcqp_core.filters import FeedbackFilter, butterworth2_coefficients, lag_co
 from tdcqp_core.horizon import Horizon
 from tdcqp_core.model import NominalModel
 from tdcqp_core.vehicle import load_vehicle
-from tdcqp_inner import laws
+from tdcqp_inner import boxqp, laws
 from tdcqp_inner.estimator import EstimatorParams, StateEstimator
 from tdcqp_inner.inner_loop import InnerLoop, InnerOutput
 from tdcqp_inner.params import default_inner_params, inner_params_from_dict, inner_params_to_dict
@@ -225,7 +225,7 @@ def test_polish_finds_exact_box_qp_minimiser():
         Pm = A.T @ A + 0.1 * np.eye(6)
         q = rng.standard_normal(6) * 5
         lo, hi = -np.ones(6), np.ones(6)
-        r = laws.polish_box_qp(Pm.tolist(), q.tolist(), lo.tolist(), hi.tolist(), [0.0] * 6, max_iter=50)
+        r = boxqp.polish_box_qp(Pm.tolist(), q.tolist(), lo.tolist(), hi.tolist(), [0.0] * 6, max_iter=50)
         ref = bvls(Pm / 2, q, lo, hi)
         if r is not None:
             assert np.max(np.abs(np.array(r[0]) - ref)) < 1e-8
@@ -525,10 +525,10 @@ def test_unrolled_spd_solvers_equal_loops_and_numpy():
             Pm = A @ A.T + 0.1 * np.eye(11)
             F = sorted(rng.choice(11, k, replace=False).tolist())
             b = rng.standard_normal(k).tolist()
-            x = laws._spd_solve(Pm.tolist(), F, b)
+            x = boxqp._spd_solve(Pm.tolist(), F, b)
             assert x == oracles.spd_solve_loops(Pm.tolist(), F, b)          # same operations, same order
             assert np.allclose(x, np.linalg.solve(Pm[np.ix_(F, F)], b), rtol=1e-10, atol=1e-12)
-    assert laws._spd_solve([[1.0, 2.0], [2.0, 1.0]], [0, 1], [1.0, 1.0]) is None   # not PD
+    assert boxqp._spd_solve([[1.0, 2.0], [2.0, 1.0]], [0, 1], [1.0, 1.0]) is None   # not PD
 
 
 def test_fast_reference_and_model_inverse_equal_array_forms():
