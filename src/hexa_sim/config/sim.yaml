@@ -104,6 +104,9 @@ sim_node:
     realtime.sched_fifo_priority: 0   # realtime clock thread (and DDS receive threads) under SCHED_FIFO at this priority (0: off)
     stamp_max_lead: 0.01              # s; a command or horizon stamped further ahead of the sim time is rejected
     stamp_max_age: 0.1                # s; a command or horizon stamped further behind the sim time is rejected
+    bound.rotor_speed_cmd: inner_node   # the motors take commands from this node only ('' = any publisher)
+    bound.mpc_horizon: nmpc_node        # lockstep waits for horizons (and announced gaps) of this node only
+    watchdog.command_timeout: 5.0       # s wall without a command from it: the run ends as lost (exit 4)
     frame_id.world: world
     frame_id.body: base_link
     frame_id.imu: imu_link

@@ -287,6 +287,11 @@ NODE_FIELDS = (
     Field("realtime.sched_fifo_priority", "int", "realtime: run the clock thread and Fast DDS's "
           "shared-memory receive threads under SCHED_FIFO at this priority (1-99; needs CAP_SYS_NICE or root; "
           "0 = off, normal scheduling)", "", 0, 99),
+    Field("bound.rotor_speed_cmd", "str", "the node whose rotor_speed_cmd (the motors) this node takes (its name; relative = in this node's namespace): messages from any other publisher are rejected before they are used, counted per sender (foreign_senders) and logged once with the sender's node name; '' = from any publisher"),
+    Field("bound.mpc_horizon", "str", "the node whose mpc/horizon and mpc/gaps (lockstep) this node takes (its name; relative = in this node's namespace): messages from any other publisher are rejected before they are used, counted per sender (foreign_senders) and logged once with the sender's node name; '' = from any publisher"),
+    Field("watchdog.command_timeout", "float", "wall time without any rotor_speed_cmd from the bound node (lockstep: "
+          "while a tick waits for one) after which the run ends as lost (exit 4); also when that node's publisher "
+          "has left the ROS graph", "s", 0.0, 1e4, lo_open=True),
     Field("frame_id.world", "str", "frame of mocap/pose and ground_truth"),
     Field("frame_id.body", "str", "frame of the body"),
     Field("frame_id.imu", "str", "frame of the IMU"),

@@ -41,6 +41,7 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu
+from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from tdcqp_core.ros import cdr, diagnostics, rosio
@@ -48,8 +49,8 @@ from tdcqp_core.lockstep import SimGate, horizon_lead
 from tdcqp_core.rtclock import set_cpu_affinity, set_sched_fifo, set_sched_fifo_threads, set_timer_slack, wait_until
 from tdcqp_core.samples import RECENT_TICKS, Samples
 from tdcqp_core.time_windows import in_windows
-from tdcqp_core.ros.node_util import (WRITER_DEPTH, hold_cpu_dma_latency, reliable_qos, LiveParameters, RejectCounter, declare_spec,
-                                  run_node, take_all, watch_graph)
+from tdcqp_core.ros.node_util import (WRITER_DEPTH, BoundSenders, RclTake, hold_cpu_dma_latency, reliable_qos, LiveParameters,
+                                  RejectCounter, declare_spec, run_node, watch_graph)
 from tdcqp_core.stamp_guard import StampGuard
 from tdcqp_core.vehicle import load_vehicle
 from tdcqp_msgs.msg import MpcHorizon, RotorSpeeds
@@ -57,11 +58,12 @@ from tdcqp_msgs.msg import MpcHorizon, RotorSpeeds
 from hexa_sim.params import SPEC, node_values, sim_params_from_dict, yaml_defaults
 from hexa_sim.sim import HexaSim
 
-STATE_WAITING, STATE_RUNNING, STATE_FINISHED, STATE_CRASHED, STATE_FAILED = (
-    "waiting", "running", "finished", "crashed", "failed")
+STATE_WAITING, STATE_RUNNING, STATE_FINISHED, STATE_CRASHED, STATE_FAILED, STATE_LOST = (
+    "waiting", "running", "finished", "crashed", "failed", "lost")
 #: exit status of the sim_node executable once the run has ended by itself (`ros2 run`,
-#: `ros2 launch`: the launch file shuts the graph down when the simulator exits)
-EXIT_CODES = {STATE_FINISHED: 0, STATE_CRASHED: 1, STATE_FAILED: 3}
+#: `ros2 launch`: the launch file shuts the graph down when the simulator exits); lost: the
+#: node whose commands move the motors died or went silent (watchdog.command_timeout)
+EXIT_CODES = {STATE_FINISHED: 0, STATE_CRASHED: 1, STATE_FAILED: 3, STATE_LOST: 4}
 
 
 #: s, sys.setswitchinterval of a realtime sim_node (tick 1 ms)
@@ -98,8 +100,11 @@ class SimNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", reliable_qos())
         # every topic of the tick goes as serialized CDR (tdcqp_core.ros.cdr: rclpy's message objects
         # cost more than the physics); the wire format is the same
+        # the motors obey one node (bound.rotor_speed_cmd), lockstep waits for one NMPC (bound.mpc_horizon)
+        self.senders = BoundSenders(self)
         if self.lockstep:
-            self.create_subscription(RotorSpeeds, "rotor_speed_cmd", self._on_cmd, reliable_qos(), raw=True)
+            self.senders.subscribe(RotorSpeeds, "rotor_speed_cmd", self._on_cmd, reliable_qos(),
+                                   node_p["bound.rotor_speed_cmd"])
         else:
             # realtime: the clock thread takes the commands itself, just before each step
             # (rclpy's executor thread would have to win the GIL from it every tick, and
@@ -112,6 +117,10 @@ class SimNode(Node):
             self._cmd_sub = self._cmd_node.create_subscription(
                 RotorSpeeds, self.resolve_topic_name("rotor_speed_cmd"), lambda raw: None, reliable_qos(), raw=True)
             self._cmd_wait = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, self.context.handle)   # the clock thread's wait for it
+            # taken with each command's publisher gid (RclTake), checked by from_bound_sender
+            self.senders.bind("rotor_speed_cmd", node_p["bound.rotor_speed_cmd"])
+            self._rcl_take = RclTake.get()
+            self._cmd_buf = self._rcl_take.buffer()
         self._imu_encoder = cdr.ImuEncoder(node_p["frame_id.imu"],
                                            orientation_covariance=[-1.0] + [0.0] * 8)  # no orientation (REP 145)
         self._pose_encoder = cdr.PoseStampedEncoder(node_p["frame_id.world"])
@@ -121,7 +130,11 @@ class SimNode(Node):
             # subscription would only cost a copy of every horizon (across a link: README "Two machines");
             # serialized: lockstep needs its stamp only (rclpy's message object of a 3.4 kB horizon cost
             # ~50 us per horizon); the inner loop checks the rest
-            self.create_subscription(MpcHorizon, "mpc/horizon", self._on_horizon, reliable_qos(), raw=True)
+            self.senders.subscribe(MpcHorizon, "mpc/horizon", self._on_horizon, reliable_qos(),
+                                   node_p["bound.mpc_horizon"])
+            # the NMPC announces where it will publish no horizon (its fault.stall, fault.kill_at)
+            self.senders.subscribe(Float64MultiArray, "mpc/gaps", self._on_gaps, reliable_qos(),
+                                   node_p["bound.mpc_horizon"])
         self._start_requested = False
         self.create_service(Trigger, "~/start", self._on_start)
 
@@ -143,11 +156,14 @@ class SimNode(Node):
         self.faults_injected = {"imu_nan": 0, "mocap_dropout": 0}
         self.ticks_stepped = 0
         self.state = STATE_WAITING
+        self.lost_reason = ""
         self.published = {t: 0 for t in ("/clock", "imu", "mocap/pose", "rotor_speeds", "ground_truth")}
         self._wall_start = time.monotonic()
         self._wall_end = None                        # when the run ended (finished, crashed, failed)
         self._cpu_start = self._cpu_end = None       # this process's CPU time at the start and end of the run
         self._last_progress = time.monotonic()
+        self._last_cmd_wall = None                   # time.monotonic() of the last command taken from the bound node
+        self._bound_absent_since = None              # the bound node's command publisher left the graph then
         self._last_outputs = None
         self._present_since = None
         self._step_wall = Samples()                  # s, the tick's HexaSim step (both parts in realtime)
@@ -162,6 +178,7 @@ class SimNode(Node):
         self._last_imu_msg = None                    # the IMU message last sent, serialized (re-sent by the watchdog)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._diag_timer = self.create_timer(1.0, self.publish_diagnostics, clock=steady)
+        self._cmd_watchdog = self.create_timer(0.25, self._command_watchdog, clock=steady)
         if self.lockstep:
             self._watchdog = self.create_timer(0.05, self._lockstep_watchdog, clock=steady)
         else:
@@ -180,7 +197,32 @@ class SimNode(Node):
             f"true mass {self.sim.vehicle_true.mass:.3f} kg ({len(self.params.payloads)} payloads)")
 
     # --- inputs -------------------------------------------------------------
+    def from_bound_sender(self, topic: str, raw: bytes, gid: bytes | None = None) -> bool:
+        """Did this rotor_speed_cmd / mpc/horizon / mpc/gaps message come from the node this
+        simulator is bound to (bound.*)?  The one place the sender is decided (BoundSenders: the
+        publisher's gid from DDS, its node name from the graph); every subscription callback asks
+        it first.  A transport that delivers only the bound nodes' messages (in memory) may
+        replace it by one that returns True."""
+        return self.senders.check(topic, raw) if gid is None else self.senders.check_gid(topic, gid)
+
+    def _on_gaps(self, raw: bytes) -> None:
+        """mpc/gaps: [start, end, ...] s of sim time in which the NMPC publishes no horizon."""
+        from rclpy.serialization import deserialize_message
+        try:
+            data = list(deserialize_message(raw, Float64MultiArray).data)
+        except Exception as e:   # noqa: BLE001 (a malformed message of any kind)
+            self.rejects.reject("mpc/gaps", f"malformed message: {e}")
+            return
+        if len(data) % 2 or not all(a < b for a, b in zip(data[::2], data[1::2])):
+            self.rejects.reject("mpc/gaps", "need [start, end, ...] with start < end, got {}", data)
+            return
+        self.gate.add_gaps(list(zip(data[::2], data[1::2])))
+        self.get_logger().info(f"lockstep: the NMPC announced no horizon in {data} s: not waiting for one there")
+        if self.lockstep:
+            self._lockstep_advance()
+
     def _on_cmd(self, raw: bytes, received_ns: int | None = None) -> None:
+        self._last_cmd_wall = time.monotonic()
         try:
             sec, nanosec, speeds = cdr.decode_rotor_speeds(raw)
         except ValueError as e:
@@ -236,7 +278,7 @@ class SimNode(Node):
     def _controllers_present(self) -> bool:
         if self.pub_imu.get_subscription_count() < self.p["startup.min_imu_subscribers"]:
             return False
-        if self.count_publishers("rotor_speed_cmd") < 1:
+        if not self.senders.bound_publisher_present("rotor_speed_cmd"):
             return False
         if self.p["lockstep.wait_for_horizon"] and self.count_publishers("mpc/horizon") < 1:
             return False
@@ -289,6 +331,32 @@ class SimNode(Node):
                                       f"(t={self.k * self.dt:.3f} s), re-sending")
             self._publish_outputs(self._last_outputs, imu_only=True)
             self._last_progress = now
+
+    def _command_watchdog(self) -> None:
+        """The run ends as lost (exit 4) when the node whose commands move the motors has left the
+        graph (for 0.5 s) or sent no command for watchdog.command_timeout s of wall time (lockstep:
+        while a tick waits for it).  Wall time decides only that the run is over, never a result."""
+        if self.state != STATE_RUNNING:
+            return
+        now = time.monotonic()
+        bound = self.senders.bound.get("rotor_speed_cmd") or "any node"
+        if self._last_cmd_wall is not None and not self.senders.bound_publisher_present("rotor_speed_cmd"):
+            self._bound_absent_since = self._bound_absent_since or now
+            if now - self._bound_absent_since >= 0.5:
+                return self._lose(f"{bound} has left the ROS graph: nobody commands the motors")
+        else:
+            self._bound_absent_since = None
+        timeout = self.p["watchdog.command_timeout"]
+        waiting = not self.lockstep or not self._answered()
+        if waiting and now - max(self._last_cmd_wall or 0.0, self._wall_start) > timeout:
+            self._lose(f"no rotor_speed_cmd from {bound} for {timeout:g} s of wall time")
+
+    def _lose(self, why: str) -> None:
+        self.state = STATE_LOST
+        self._wall_end = time.monotonic()
+        self.get_logger().error(f"LOST at t={self.k * self.dt:.3f} s: {why}; ending the run")
+        self.lost_reason = why
+        self.publish_diagnostics()
 
     # --- realtime -----------------------------------------------------------
     def _realtime_start(self) -> None:
@@ -364,8 +432,10 @@ class SimNode(Node):
 
     def _take_commands(self) -> None:
         """Every command queued since the last tick, in arrival order (the last one wins)."""
-        for raw, info in take_all(self._cmd_sub):
-            self._on_cmd(raw, info.get("received_timestamp"))
+        while (taken := self._rcl_take.take(self._cmd_sub.handle, *self._cmd_buf)) is not None:
+            raw, gid, received_ns = taken
+            if self.from_bound_sender("rotor_speed_cmd", raw, gid):
+                self._on_cmd(raw, received_ns)
 
     # --- stepping -----------------------------------------------------------
     def _step_and_publish(self, out=None) -> None:
@@ -461,6 +531,7 @@ class SimNode(Node):
             self._rt_thread.join(timeout=1.0)
         if not self.lockstep:
             self._cmd_node.destroy_node()
+        self.senders.destroy()
         self.cpu_dma_latency.close()
         super().destroy_node()
 
@@ -480,7 +551,8 @@ class SimNode(Node):
                                             f"{s['wake_late_us_p50']:.0f} / p99 {s['wake_late_us_p99']:.0f} us, "
                                             f"IMU out p50 {s['imu_out_us_p50']:.0f} / p99 {s['imu_out_us_p99']:.0f} us, ") +
                 f"rejected {sum(s['rejected'].values())}, published {s['published']}")
-        return line + (f"; CRASH {s['crash_reason']}" if s["crashed"] else "")
+        return (line + (f"; CRASH {s['crash_reason']}" if s["crashed"] else "")
+                + (f"; LOST {s['lost_reason']}" if s["lost_reason"] else ""))
 
     def summary(self) -> dict:
         wall = (self._wall_end or time.monotonic()) - self._wall_start
@@ -499,7 +571,8 @@ class SimNode(Node):
             "crash_time": self.sim.crash_time if self.sim.crashed else None,
             "crash_reason": self.sim.crash_reason if self.sim.crashed else "",
             "deadline_misses": self.deadline_misses, "ticks": self.ticks_stepped, "early_steps": self.early_steps,
-            "rejected": dict(self.rejects.counts),
+            "rejected": dict(self.rejects.counts), "foreign_senders": self.senders.summary(),
+            "lost_reason": self.lost_reason,
             "graph": dict(self.graph.counts), "parameters": dict(self.live.counts),
             "horizon_ticks_not_awaited": self.gate.horizon_ticks_not_awaited,
             "faults_injected": dict(self.faults_injected),
@@ -515,8 +588,9 @@ class SimNode(Node):
     def publish_diagnostics(self) -> None:
         self.graph.check()
         s = self.summary()
-        level = {STATE_CRASHED: 2, STATE_FAILED: 2}.get(self.state, 0)
-        msg = f"{self.state} at t={s['sim_time']:.3f} s" + (f": CRASH {s['crash_reason']}" if s["crashed"] else "")
+        level = {STATE_CRASHED: 2, STATE_FAILED: 2, STATE_LOST: 2}.get(self.state, 0)
+        msg = (f"{self.state} at t={s['sim_time']:.3f} s" + (f": CRASH {s['crash_reason']}" if s["crashed"] else "")
+               + (f": LOST {s['lost_reason']}" if s["lost_reason"] else ""))
         self.pub_diag.publish(diagnostics.diagnostic_array(self, rosio.sec_to_stamp(s["sim_time"]), diagnostics.SIM,
                                                            level, msg, s))
 

@@ -54,6 +54,10 @@ class SimGate:
     def sent(self, tick: int | None) -> None:
         self.awaited = tick
 
+    def add_gaps(self, windows) -> None:
+        """More horizon gaps ((start, end), ...): the NMPC announced them (mpc/gaps)."""
+        self.horizon_gaps = tuple(sorted(set(self.horizon_gaps) | {(float(a), float(b)) for a, b in windows}))
+
     def on_command(self, tick: int) -> None:
         self.cmd_tick = max(self.cmd_tick, tick)
 
@@ -123,6 +127,14 @@ class InnerGate:
         if self.horizon_gaps and in_windows(g * self.dt, self.horizon_gaps):
             return None
         return g
+
+    def add_gaps(self, windows) -> list:
+        """More horizon gaps ((start, end), ...), announced by the NMPC (mpc/gaps): a tick held for
+        a horizon in one of them runs now (returned, as on_horizon)."""
+        self.horizon_gaps = tuple(sorted(set(self.horizon_gaps) | {(float(a), float(b)) for a, b in windows}))
+        if self.pending is not None and self.horizon_needed(self.pending[0]) is None:
+            return self._release()
+        return []
 
     def on_horizon(self, tick: int) -> list:
         self.horizon_tick = max(self.horizon_tick, tick)

@@ -83,6 +83,7 @@ inner_node:
     publish_status: true           # inner/status at status_rate
     status_rate: 100.0             # Hz; 1000 = every tick (README "Time": 1 kHz cost ... CPU-s per sim-s)
     metrics.window: []             # [start, end] s: saturated ticks counted here (tdcqp run: the tracking interval)
+    bound.mpc_horizon: nmpc_node   # horizons (and announced gaps) from this node only ('' = any publisher)
     frame_id.world: world
     frame_id.body: base_link
     fault.cmd_nan: []              # [start, end, ...] s: publish NaN commands (fault injection)

@@ -32,6 +32,7 @@ from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import Imu
+from std_msgs.msg import Float64MultiArray
 
 from tdcqp_core import units
 from tdcqp_core.ros import cdr, diagnostics, rosio
@@ -40,8 +41,8 @@ from tdcqp_core.samples import RECENT_TICKS, Samples
 from tdcqp_core.rtclock import set_cpu_affinity, set_sched_fifo, set_sched_fifo_threads
 from tdcqp_core.lockstep import FusionDelay, InnerGate, horizon_lead
 from tdcqp_core.time_windows import in_windows
-from tdcqp_core.ros.node_util import (WRITER_DEPTH, hold_cpu_dma_latency, reliable_qos, LiveParameters, RejectCounter, declare_spec,
-                                  run_node, watch_graph)
+from tdcqp_core.ros.node_util import (WRITER_DEPTH, BoundSenders, hold_cpu_dma_latency, reliable_qos, LiveParameters,
+                                  RejectCounter, declare_spec, run_node, watch_graph)
 from tdcqp_core.stamp_guard import JumpGuard, StampGuard
 from tdcqp_core.vehicle import load_vehicle
 from tdcqp_msgs.msg import InnerLoopStatus, MpcHorizon, RotorSpeeds
@@ -89,7 +90,10 @@ class InnerNode(Node):
         # more than the law); the wire format is the same
         self.create_subscription(Imu, "imu", self._on_imu, reliable_qos(2), raw=True)
         self.create_subscription(PoseStamped, "mocap/pose", self._on_mocap, reliable_qos(100), raw=True)
-        self.create_subscription(MpcHorizon, "mpc/horizon", self._on_horizon, reliable_qos(), raw=True)
+        # horizons (and the gaps it announces) from one NMPC only (bound.mpc_horizon)
+        self.senders = BoundSenders(self)
+        self.senders.subscribe(MpcHorizon, "mpc/horizon", self._on_horizon, reliable_qos(), node_p["bound.mpc_horizon"])
+        self.senders.subscribe(Float64MultiArray, "mpc/gaps", self._on_gaps, reliable_qos(), node_p["bound.mpc_horizon"])
 
         self.rejects = RejectCounter(self.get_logger())
         self._fusion = FusionDelay(node_p["mocap_fusion_delay"])
@@ -164,6 +168,27 @@ class InnerNode(Node):
             run = []   # from the future: not the horizon the simulator waits for (rejected below)
         self._on_horizon_msg(msg)
         self._run(run)
+
+    def from_bound_sender(self, topic: str, raw: bytes) -> bool:
+        """Did this mpc/horizon or mpc/gaps message come from the NMPC this loop is bound to
+        (bound.mpc_horizon)?  The one place the sender is decided (BoundSenders); the subscription
+        callbacks ask it first.  A transport that delivers only the bound node's messages (in
+        memory) may replace it by one that returns True."""
+        return self.senders.check(topic, raw)
+
+    def _on_gaps(self, raw: bytes) -> None:
+        """mpc/gaps: [start, end, ...] s of sim time in which the NMPC publishes no horizon (its
+        stall, its kill): the lockstep gate does not hold a tick for a horizon there."""
+        from rclpy.serialization import deserialize_message
+        try:
+            data = list(deserialize_message(raw, Float64MultiArray).data)
+        except Exception as e:   # noqa: BLE001 (a malformed message of any kind)
+            self.rejects.reject("mpc/gaps", f"malformed message: {e}")
+            return
+        if len(data) % 2 or not all(a < b for a, b in zip(data[::2], data[1::2])):
+            self.rejects.reject("mpc/gaps", "need [start, end, ...] with start < end, got {}", data)
+            return
+        self._run(self.gate.add_gaps(list(zip(data[::2], data[1::2]))))
 
     def _gate_watchdog(self) -> None:
         """A tick held for a horizon: released after lockstep.horizon_timeout (logged, counted),
@@ -349,6 +374,7 @@ class InnerNode(Node):
                 "published": dict(self.published),
                 "hover_ticks": self.hover_ticks, "cpu_affinity": self.cpu_affinity, "sched_fifo": self.sched_fifo,
                 "cpu_dma_latency": self.cpu_dma_latency.status, "rejected": dict(self.rejects.counts),
+                "foreign_senders": self.senders.summary(),
                 "graph": dict(self.graph.counts), "parameters": dict(self.live.counts),
                 "loop": dict(self.loop.counters), "estimator": dict(self.loop.estimator.counters),
                 "mocap_lost": self.loop.mocap_lost, "faults_injected": dict(self.faults_injected),
@@ -373,6 +399,7 @@ class InnerNode(Node):
                                                            level, msg, s))
 
     def destroy_node(self):
+        self.senders.destroy()
         self.cpu_dma_latency.close()
         super().destroy_node()
 

@@ -134,6 +134,7 @@ SPEC = Spec([
     Field("metrics.window", "float[]", "[start, end] s of sim time in which the loop counts its saturated "
           "ticks for the run's saturated_fraction (tdcqp run: the trajectory's tracking interval; [] = none)",
           "s"),
+    Field("bound.mpc_horizon", "str", "the node whose mpc/horizon and mpc/gaps this node takes (its name; relative = in this node's namespace): messages from any other publisher are rejected before they are used, counted per sender (foreign_senders) and logged once with the sender's node name; '' = from any publisher"),
     Field("frame_id.world", "str", "frame of the odometry pose"),
     Field("frame_id.body", "str", "frame of the body (odometry twist, commands)"),
     Field("fault.cmd_nan", "float[]", "fault injection: [start, end, ...] s of sim time in which rotor_speed_cmd "
@@ -144,7 +145,7 @@ SPEC = Spec([
 #: parameters of the node itself (not of InnerParams)
 NODE_NAMES = ("mocap_fusion_delay", "lockstep", "lockstep.horizon_gaps", "lockstep.nmpc_period",
               "lockstep.horizon_timeout", "horizon_max_lead", "horizon_max_age", "horizon_max_offset", "mocap_max_lead", "imu_max_jump",
-              "publish_status", "status_rate", "cpu_affinity", "realtime.cpu_dma_latency", "realtime.sched_fifo_priority", "metrics.window", "frame_id.world",
+              "publish_status", "status_rate", "cpu_affinity", "realtime.cpu_dma_latency", "realtime.sched_fifo_priority", "metrics.window", "frame_id.world", "bound.mpc_horizon",
               "frame_id.body", "fault.cmd_nan", "fault.qp_fail")
 PARAMETER_NAMES = tuple(n for n in SPEC.names() if n not in NODE_NAMES)
 

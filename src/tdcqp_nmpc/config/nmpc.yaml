@@ -49,6 +49,7 @@ nmpc_node:
     trigger: odometry                              # odometry (lockstep) | timer (100 Hz on sim time, realtime)
     max_odometry_age: 0.05                         # s; an older estimate is not solved from (timer trigger)
     odometry_max_lead: 0.1                         # s; an estimate stamped further ahead of /clock is rejected
+    bound.odometry: inner_node                     # odometry from this node only ('' = any publisher)
     frame_id.world: world
     horizon.nodes_sent: 0                          # nodes 0..K-1 of the horizon published (0: all N + 1; README "Two machines")
     horizon.writer_depth: 0                        # KEEP_LAST depth of the mpc/horizon writer (0: node_util.WRITER_DEPTH)

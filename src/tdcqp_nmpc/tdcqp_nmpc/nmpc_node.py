@@ -34,12 +34,13 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
+from std_msgs.msg import Float64MultiArray
 
 from tdcqp_core.ros import cdr, diagnostics, rosio
 from tdcqp_core.horizon import STATUS_OK
 from tdcqp_core.time_windows import in_windows
-from tdcqp_core.ros.node_util import (WRITER_DEPTH, reliable_qos, LiveParameters, RejectCounter, declare_spec,
-                                  run_node, watch_graph)
+from tdcqp_core.ros.node_util import (WRITER_DEPTH, BoundSenders, reliable_qos, LiveParameters, RejectCounter,
+                                  declare_spec, run_node, watch_graph)
 from tdcqp_core.rtclock import set_cpu_affinity
 from tdcqp_core.stamp_guard import StampGuard
 from tdcqp_core.trajectories import trajectory_from_dict
@@ -73,7 +74,12 @@ class NmpcNode(Node):
         # odometry in, horizon and reference out as serialized CDR (tdcqp_core.ros.cdr: rclpy's
         # message objects cost ~40 us per odometry taken and ~70 us per message published); the
         # wire format is the same
-        self.create_subscription(Odometry, "odometry", self._on_odometry, reliable_qos(), raw=True)
+        # the gaps it will leave (fault.stall, fault.kill_at), announced as each begins, so that a lockstep
+        # graph does not wait for those horizons: the fault is set here only (README "Faults")
+        self.pub_gaps = self.create_publisher(Float64MultiArray, "mpc/gaps", reliable_qos())
+        # odometry from one inner loop only (bound.odometry)
+        self.senders = BoundSenders(self)
+        self.senders.subscribe(Odometry, "odometry", self._on_odometry, reliable_qos(), node_p["bound.odometry"])
         self._ref_encoder = cdr.OdometryEncoder(node_p["frame_id.world"], "reference")
         self.rejects = RejectCounter(self.get_logger())
         # ros2 param set: the weights (and max_odometry_age) live, checked by the start-up rules
@@ -91,6 +97,7 @@ class NmpcNode(Node):
         self.failed = 0
         self.solve_times = []
         self.faults_injected = {"stall": 0, "horizon_nan": 0, "horizon_bad_size": 0}
+        self.gaps_announced = 0
         self._stalled = False
         if any(self.faults.values()) or self.kill_at >= 0.0:
             self.get_logger().warning(f"fault injection armed: {dict((k, list(v)) for k, v in self.faults.items())}, "
@@ -100,6 +107,18 @@ class NmpcNode(Node):
         self.create_timer(1.0, self.publish_diagnostics)
         self.get_logger().info(f"nmpc_node ready: N={self.params.N}, dt={self.params.dt}, "
                                f"solver {self.params.mode}, trigger {node_p['trigger']}")
+
+    def from_bound_sender(self, topic: str, raw: bytes) -> bool:
+        """Did this odometry come from the inner loop this NMPC is bound to (bound.odometry)?  The
+        one place the sender is decided (BoundSenders); the subscription callback asks it first.  A
+        transport that delivers only the bound node's messages (in memory) may replace it by one
+        that returns True."""
+        return self.senders.check(topic, raw)
+
+    def _announce_gap(self, start: float, end: float) -> None:
+        """mpc/gaps [start, end]: no horizon in that window of sim time."""
+        self.pub_gaps.publish(Float64MultiArray(data=[float(start), float(end)]))
+        self.gaps_announced += 1
 
     def _on_odometry(self, raw: bytes) -> None:
         try:
@@ -144,6 +163,9 @@ class NmpcNode(Node):
     def _die(self, t: float) -> None:
         """fault.kill_at: the process ends as a crash would end it (no clean shutdown)."""
         self.get_logger().error(f"fault.kill_at = {self.kill_at} s reached (t = {t:.3f} s): killing this process")
+        from rclpy.duration import Duration
+        self._announce_gap(self.kill_at, 1e9)          # no horizon ever again
+        self.pub_gaps.wait_for_all_acked(Duration(seconds=1.0))
         os.kill(os.getpid(), signal.SIGKILL)
 
     def _build_live(self, values: dict):
@@ -159,6 +181,8 @@ class NmpcNode(Node):
         if self.faults["stall"] and in_windows(t, self.faults["stall"]):
             if not self._stalled:
                 self.get_logger().warning(f"fault.stall: no horizon from t = {t:.3f} s")
+                start, end = next((a, b) for a, b in self.faults["stall"] if in_windows(t, ((a, b),)))
+                self._announce_gap(start, end)
             self._stalled = True
             self._last_solved_tick = tick
             self.faults_injected["stall"] += 1
@@ -197,7 +221,8 @@ class NmpcNode(Node):
     def summary(self) -> dict:
         s = np.asarray(self.solve_times[-20000:]) * 1e3
         return {"solves": self.solves, "failed": self.failed, "rejoins": self.nmpc.rejoins,
-                "rejected": dict(self.rejects.counts),
+                "rejected": dict(self.rejects.counts), "foreign_senders": self.senders.summary(),
+                "gaps_announced": self.gaps_announced,
                 "graph": dict(self.graph.counts), "parameters": dict(self.live.counts),
                 "published": dict(self.published), "faults_injected": dict(self.faults_injected),
                 "cpu_affinity": self.cpu_affinity,
@@ -209,6 +234,10 @@ class NmpcNode(Node):
         s = self.summary()
         self.pub_diag.publish(diagnostics.diagnostic_array(self, self.get_clock().now().to_msg(), diagnostics.NMPC,
                                                            1 if self.failed else 0, f"{self.solves} solves", s))
+
+    def destroy_node(self):
+        self.senders.destroy()
+        super().destroy_node()
 
 
 def main(args=None) -> int:

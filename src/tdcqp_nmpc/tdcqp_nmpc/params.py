@@ -149,6 +149,7 @@ SPEC = Spec([
           live=True),
     Field("odometry_max_lead", "float", "an estimate stamped more than this ahead of /clock is rejected (use_sim_time)",
           "s", 0.0, 1e3, live=True),
+    Field("bound.odometry", "str", "the node whose odometry this node takes (its name; relative = in this node's namespace): messages from any other publisher are rejected before they are used, counted per sender (foreign_senders) and logged once with the sender's node name; '' = from any publisher"),
     Field("frame_id.world", "str", "frame of the horizon and the reference"),
     Field("horizon.nodes_sent", "int", "nodes 0..K-1 of the horizon published (a thin link: the inner loop uses "
           "nodes 0-1, its failsafe follows the rest while they cover t); 0 = all N + 1, else at least 2", "", 0, 1000),
@@ -181,7 +182,7 @@ _FIELDS = {
     "codegen.compiler": "compiler", "codegen.flags": "compiler_flags", "vehicle_file": "vehicle_file",
 }
 PARAMETER_NAMES = tuple(_FIELDS)
-NODE_NAMES = ("cpu_affinity", "trigger", "max_odometry_age", "odometry_max_lead", "frame_id.world",
+NODE_NAMES = ("cpu_affinity", "trigger", "max_odometry_age", "odometry_max_lead", "frame_id.world", "bound.odometry",
               "horizon.nodes_sent", "horizon.writer_depth", "fault.stall", "fault.kill_at",
               "fault.horizon_nan", "fault.horizon_bad_size")
 FAULT_WINDOWS = ("fault.stall", "fault.horizon_nan", "fault.horizon_bad_size")

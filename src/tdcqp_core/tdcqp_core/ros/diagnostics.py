@@ -27,9 +27,9 @@ SIM, INNER, NMPC = "hexa_sim", "tdcqp_inner", "tdcqp_nmpc"
 #: the node that publishes each status
 NODE_OF = {SIM: "sim_node", INNER: "inner_node", NMPC: "nmpc_node"}
 #: SIM's `state` once the run has ended (hexa_sim.sim_node.EXIT_CODES)
-END_STATES = ("finished", "crashed", "failed")
+END_STATES = ("finished", "crashed", "failed", "lost")
 #: keys whose value is text, never read as a number, bool or None
-TEXT_KEYS = frozenset({"state", "crash_reason", "sched_fifo", "cpu_affinity", "mode"})
+TEXT_KEYS = frozenset({"state", "crash_reason", "lost_reason", "sched_fifo", "cpu_affinity", "mode"})
 PUBLISHED = "published."
 METRICS = "metrics."
 

@@ -389,3 +389,233 @@ def take_all(subscription):
         take = subscription.handle.take_message
         while (taken := take(subscription.msg_type, True)) is not None:
             yield taken
+
+
+# --- who sent it: a control input bound to one publishing node ------------------------------
+class RclTake:
+    """rcl_take_serialized_message through ctypes: the serialized message *and* the publisher's
+    gid (rmw_message_info_t.publisher_gid), which rclpy 7.1's take_message drops (its message
+    info has the timestamps and sequence numbers only).  One per process (`get`)."""
+
+    _instance = None
+
+    def __init__(self):
+        import ctypes
+        import ctypes.util
+        import os
+        c = ctypes
+
+        class Allocator(c.Structure):
+            _fields_ = [("allocate", c.c_void_p), ("deallocate", c.c_void_p), ("reallocate", c.c_void_p),
+                        ("zero_allocate", c.c_void_p), ("state", c.c_void_p)]
+
+        class Uint8Array(c.Structure):          # rcl_serialized_message_t
+            _fields_ = [("buffer", c.POINTER(c.c_uint8)), ("buffer_length", c.c_size_t),
+                        ("buffer_capacity", c.c_size_t), ("allocator", Allocator)]
+
+        class Gid(c.Structure):                 # rmw_gid_t (RMW_GID_STORAGE_SIZE 16 in Jazzy)
+            _fields_ = [("implementation_identifier", c.c_char_p), ("data", c.c_uint8 * 16)]
+
+        class MessageInfo(c.Structure):         # rmw_message_info_t
+            _fields_ = [("source_timestamp", c.c_int64), ("received_timestamp", c.c_int64),
+                        ("publication_sequence_number", c.c_uint64), ("reception_sequence_number", c.c_uint64),
+                        ("publisher_gid", Gid), ("from_intra_process", c.c_bool)]
+
+        def load(name):
+            for d in filter(None, (os.environ.get("VIRTUAL_ENV"), os.environ.get("AMENT_PREFIX_PATH", "").split(":")[0],
+                                   "/opt/ros/jazzy")):
+                path = os.path.join(d, "lib", f"lib{name}.so")
+                if os.path.exists(path):
+                    return c.CDLL(path)
+            return c.CDLL(ctypes.util.find_library(name) or f"lib{name}.so")   # already loaded by rclpy
+
+        self.c = c
+        self.rcl, self.rcutils = load("rcl"), load("rcutils")
+        self.Uint8Array, self.MessageInfo, self.Allocator = Uint8Array, MessageInfo, Allocator
+        self.rcutils.rcutils_get_default_allocator.restype = Allocator
+        self.rcutils.rcutils_uint8_array_init.argtypes = [c.POINTER(Uint8Array), c.c_size_t, c.POINTER(Allocator)]
+        self.rcutils.rcutils_uint8_array_fini.argtypes = [c.POINTER(Uint8Array)]
+        self.rcl.rcl_take_serialized_message.argtypes = [c.c_void_p, c.POINTER(Uint8Array), c.POINTER(MessageInfo),
+                                                         c.c_void_p]
+
+    @classmethod
+    def get(cls) -> "RclTake":
+        if cls._instance is None:
+            cls._instance = cls()
+        return cls._instance
+
+    def buffer(self, capacity: int = 4096):
+        buf = self.Uint8Array()
+        alloc = self.rcutils.rcutils_get_default_allocator()
+        if self.rcutils.rcutils_uint8_array_init(self.c.byref(buf), capacity, self.c.byref(alloc)) != 0:
+            raise RuntimeError("rcutils_uint8_array_init failed")
+        return buf, self.MessageInfo()
+
+    def take(self, handle, buf, info):
+        """(bytes, gid bytes, received_timestamp ns) of the next message queued on `handle`
+        (an rclpy C++ Subscription), or None."""
+        with handle:
+            ret = self.rcl.rcl_take_serialized_message(handle.pointer, self.c.byref(buf), self.c.byref(info), None)
+        if ret != 0:        # RCL_RET_SUBSCRIPTION_TAKE_FAILED: nothing queued (any other: nothing taken either)
+            return None
+        return (self.c.string_at(buf.buffer, buf.buffer_length), bytes(info.publisher_gid.data),
+                int(info.received_timestamp))
+
+
+class SenderTap:
+    """A second reader of a topic, beside the node's own subscription, that takes each message
+    with its publisher's gid (`RclTake`).  It is an rcl subscription of the node that no
+    executor knows of (not in node.subscriptions): the executor takes the node's subscription
+    and calls its callback as usual; that callback asks `sender_of(raw)` for the gid of the
+    message with those bytes, which this reader got too (both readers receive every sample;
+    the tap's copy may come a moment later: it waits for it up to `wait` s)."""
+
+    def __init__(self, node, msg_type, topic: str, qos, wait: float = 0.2):
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+        self._take = RclTake.get()
+        with node.handle:
+            self.handle = _rclpy.Subscription(node.handle, msg_type, topic, qos.get_c_qos_profile())
+        self._buf, self._info = self._take.buffer()
+        self._wait_set = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, node.context.handle)
+        self.wait = wait
+        self._queue = []                  # (bytes, gid) taken and not yet asked for, oldest first
+
+    def _drain(self) -> None:
+        while (m := self._take.take(self.handle, self._buf, self._info)) is not None:
+            self._queue.append(m[:2])
+        if len(self._queue) > 1000:       # messages the node's own reader never delivered (it keeps fewer)
+            del self._queue[:-1000]
+
+    def sender_of(self, raw: bytes):
+        """The gid (16 bytes) of the publisher of the message `raw`, None if this reader has not
+        seen it within `wait` s.  Identical bytes from two publishers: the older copy's gid."""
+        raw = bytes(raw)
+        deadline = None
+        while True:
+            for i, (data, gid) in enumerate(self._queue):
+                if data == raw:
+                    del self._queue[:i + 1]   # the ones before it: delivered to the tap only
+                    return gid
+            self._drain()
+            if any(data == raw for data, _ in self._queue):
+                continue
+            now = time.monotonic()
+            deadline = deadline or now + self.wait
+            if now >= deadline:
+                return None
+            self._wait_set.clear_entities()
+            self._wait_set.add_subscription(self.handle)
+            self._wait_set.wait(int((deadline - now) * 1e9))
+
+    def destroy(self) -> None:
+        self.handle.destroy_when_not_in_use()
+        self._take.rcutils.rcutils_uint8_array_fini(self._take.c.byref(self._buf))
+
+
+def _node_fqn(namespace: str, name: str) -> str:
+    return f"{namespace.rstrip('/')}/{name}"
+
+
+class BoundSenders:
+    """Control inputs a node obeys only from one publishing node (README "Faults and bad input",
+    "one publisher per control topic").
+
+    `bind(topic, node_name)`: messages on `topic` are taken only from the publisher of the node
+    named `node_name` (relative: in this node's namespace; '' = from any publisher).  The gid of
+    each message's publisher comes from DDS (SenderTap, or `check_gid` for a reader the node
+    takes itself); it is resolved to a node name by the ROS graph (get_publishers_info_by_topic)
+    and the first gid of the bound node's name is kept: a second publisher of the same name is
+    refused too, until the first one has left the graph.  Any other sender is rejected before
+    the message reaches the node's handler: counted per sender (`counts`, in /diagnostics as
+    `foreign_senders.<topic>.<node>`) and logged once per sender with its node name."""
+
+    def __init__(self, node):
+        self.node = node
+        self.bound: dict[str, str] = {}         # topic -> fully qualified node name ('' = any)
+        self.taps: dict[str, SenderTap] = {}
+        self.gid: dict[str, bytes] = {}         # topic -> the bound publisher's gid, once seen
+        self._names: dict[bytes, str] = {}      # gid -> node name (resolved in the graph)
+        self.counts: dict[str, dict[str, int]] = {}
+        self._logged: set = set()
+
+    def resolve(self, node_name: str) -> str:
+        if not node_name or node_name.startswith("/"):
+            return node_name
+        return _node_fqn(self.node.get_namespace(), node_name)
+
+    def bind(self, topic: str, bound_to: str) -> None:
+        """Bind `topic` without a tap: the node takes it itself with the gid (RclTake) and asks
+        `check_gid`."""
+        self.bound[topic] = self.resolve(bound_to)
+
+    def subscribe(self, msg_type, topic: str, handler, qos, bound_to: str):
+        """The node's raw subscription of `topic` whose callback passes only what the bound node
+        sent: `node.from_bound_sender(topic, raw)` first (the node's one place for it), then
+        `handler(raw)`."""
+        self.bind(topic, bound_to)
+        if self.bound[topic]:
+            self.taps[topic] = SenderTap(self.node, msg_type, topic, qos)
+        def on_message(raw):
+            if self.node.from_bound_sender(topic, raw):
+                handler(raw)
+        return self.node.create_subscription(msg_type, topic, on_message, qos, raw=True)
+
+    def check(self, topic: str, raw) -> bool:
+        """Did `raw` on `topic` come from the bound node? (True if the topic is not bound)"""
+        tap = self.taps.get(topic)
+        if tap is None:
+            return True
+        return self.check_gid(topic, tap.sender_of(raw))
+
+    def check_gid(self, topic: str, gid) -> bool:
+        bound = self.bound.get(topic, "")
+        if not bound:
+            return True
+        if gid is not None and gid == self.gid.get(topic):
+            return True
+        name = self.name_of(topic, gid)
+        if name == bound:
+            locked = self.gid.get(topic)
+            if locked is None or not self._in_graph(topic, locked):
+                self.gid[topic] = gid          # the bound node's publisher, from now on
+                return True
+            name = f"{name} (a second publisher of that name)"
+        self._reject(topic, name)
+        return False
+
+    def name_of(self, topic: str, gid) -> str:
+        if gid is None:
+            return "an unidentified publisher"
+        name = self._names.get(gid)
+        if name is None:
+            for info in self.node.get_publishers_info_by_topic(self.node.resolve_topic_name(topic)):
+                self._names[bytes(info.endpoint_gid)[:16]] = _node_fqn(info.node_namespace, info.node_name)
+            name = self._names.get(gid)
+        return name or f"a publisher not (yet) in the ROS graph (gid {gid.hex()})"
+
+    def _in_graph(self, topic: str, gid: bytes) -> bool:
+        return any(bytes(i.endpoint_gid)[:16] == gid
+                   for i in self.node.get_publishers_info_by_topic(self.node.resolve_topic_name(topic)))
+
+    def bound_publisher_present(self, topic: str) -> bool:
+        """Is a publisher of the bound node on `topic` in the graph? (any publisher if unbound)"""
+        infos = self.node.get_publishers_info_by_topic(self.node.resolve_topic_name(topic))
+        bound = self.bound.get(topic, "")
+        return any(not bound or _node_fqn(i.node_namespace, i.node_name) == bound for i in infos)
+
+    def _reject(self, topic: str, sender: str) -> None:
+        per = self.counts.setdefault(topic, {})
+        per[sender] = per.get(sender, 0) + 1
+        if (topic, sender) not in self._logged:
+            self._logged.add((topic, sender))
+            self.node.get_logger().warning(
+                f"rejected {topic} from {sender}: this node takes {topic} from {self.bound[topic]} only "
+                f"(counted in foreign_senders.{topic}; logged once per sender)")
+
+    def summary(self) -> dict:
+        """{"<topic> from <sender>": messages rejected} (the node's summary key foreign_senders)."""
+        return {f"{topic} from {sender}": n for topic, per in self.counts.items() for sender, n in per.items()}
+
+    def destroy(self) -> None:
+        for tap in self.taps.values():
+            tap.destroy()
