@@ -96,7 +96,7 @@ def cmd_run(a) -> int:
     if m["failed_nodes"]:
         print(f"failed nodes: {', '.join(m['failed_nodes'])}")
     print(f"metrics: {Path(a.out) / 'metrics.json'}" + (f", bag: {m['bag']}" if m["bag"] else ""))
-    if unexpected_failures(m) or m["end_state"] in ("failed", "timeout"):
+    if unexpected_failures(m) or m["end_state"] in ("failed", "lost", "timeout"):
         return 2
     if m["crashed"]:
         return 1

@@ -6,9 +6,10 @@ metrics.json.
 Stopping: SIGINT (Ctrl-C) or SIGTERM to the launcher ends the run cleanly: every node is
 sent SIGINT (it publishes its final /diagnostics with its published-message counts), the
 monitor drains until the graph is quiet, the bag is closed, metrics.json is written with
-end_state "interrupted".  A node that dies during a run is reported in failed_nodes; the
-run goes on as long as the simulator and the inner loop live (a dead NMPC: the inner loop
-holds hover), else it ends.
+end_state "interrupted".  A node that dies during a run is reported in failed_nodes and
+ends the run (a lockstep graph would wait for it for ever; `tdcqp run` exits 2), except the
+NMPC killed by the run's own nmpc_kill fault: then the run goes on (the inner loop holds
+hover).
 """
 from __future__ import annotations
 
@@ -40,8 +41,6 @@ class RunFailed(RuntimeError):
     pass
 
 
-#: nodes without which a run cannot go on (the world, and the loop that flies the vehicle)
-ESSENTIAL_NODES = ("sim_node", "inner_node")
 #: sim_node's exit codes when the run ended by itself (hexa_sim.sim_node.EXIT_CODES: finished, crashed)
 SIM_ENDED_CODES = (0, 1)
 
@@ -287,7 +286,8 @@ def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, lo
     if hosts is not None:
         link = LinkSchedule(hosts, cfg.faults, log)
     sim, inner = process_of("sim_node", executables), process_of("inner_node", executables)
-    essential = {process_of(n, executables) for n in ESSENTIAL_NODES}
+    # a node the run kills itself (nmpc_kill) may die: the run goes on without it; any other loss ends it
+    expected_death = {"nmpc_node"} if any(f.name == "nmpc_kill" for f in cfg.faults) else set()
     affinity = os.sched_getaffinity(0)
     if cfg.pin:   # before any thread of rclpy's: they inherit it (restored at the end)
         os.sched_setaffinity(0, cfg.placement["launcher"])
@@ -337,11 +337,13 @@ def _run_processes(cfg, overrides, bag, wall_timeout, executor_kind, out_dir, lo
                         t_sim = monitor.sim_time_ns * 1e-9
                         started = cpu0 is not None
                         log(f"run: FAILED NODE {n} (exit {p.returncode}) at t = {t_sim:.3f} s"
-                            + ("" if n in essential else "; the run goes on without it" if started else
+                            + ("; the run goes on without it (the run's own nmpc_kill)" if n in expected_death
+                               and started else
                                f" before the run started (a bad parameter? {out_dir / (n + '.log')}): "
-                               "stopping the run"))
-                if any(f[0] in essential for f in failed) or (failed and cpu0 is None):
-                    break   # without the world or the loop, or a graph that never started whole
+                               "stopping the run" if not started else
+                               f": lost {n}, stopping the run (its log: {out_dir / (n + '.log')})"))
+                if any(f[0] not in expected_death for f in failed) or (failed and cpu0 is None):
+                    break   # a node lost (a lockstep graph would wait for it for ever), or a graph never whole
                 if sim_exited and time.monotonic() - sim_exited > 5.0:
                     code = procs[sim].returncode
                     log(f"run: FAILED NODE {sim} (exit {code}): sim_node's end-of-run /diagnostics never arrived")

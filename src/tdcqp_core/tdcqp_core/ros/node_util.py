@@ -146,9 +146,7 @@ class LiveParameters:
         from rcl_interfaces.msg import SetParametersResult
         changes = {}
         for p in params:
-            if p.name == "use_sim_time":
-                continue                      # rclpy's own; never set by tdcqp at runtime
-            f = self.spec.fields.get(p.name)
+            f = self.spec.fields.get(p.name)   # use_sim_time (rclpy's own) is not live: refused too
             if f is None or not f.live:
                 return self._refuse(f"parameter '{p.name}': {self._read_only}")
             value = p.value
@@ -472,6 +470,8 @@ class SenderTap:
 
     def __init__(self, node, msg_type, topic: str, qos, wait: float = 0.2):
         from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+        from rclpy.type_support import check_is_valid_msg_type
+        check_is_valid_msg_type(msg_type)     # imports its type support, as create_subscription does
         self._take = RclTake.get()
         with node.handle:
             self.handle = _rclpy.Subscription(node.handle, msg_type, topic, qos.get_c_qos_profile())
