@@ -317,3 +317,76 @@ def test_sim_node_ends_the_flight_as_lost_when_its_commands_stop(tmp_path):
 
 if __name__ == "__main__":     # the Intruder's process
     _intruder_main(sys.argv[1], float(sys.argv[2]), float(sys.argv[3]))
+
+
+# =========================================================================== a fault set in one place
+def test_a_stall_set_on_the_nmpc_alone_flies_s1_through_it_in_lockstep_as_the_launchers_fault(tmp_path, monkeypatch):
+    """`-p fault.stall:=[8.0,8.5]` on nmpc_node only (no lockstep.horizon_gaps on the others): the
+    NMPC announces the gap on mpc/gaps as it begins, the simulator and the inner loop do not wait
+    for those horizons; the flight is the one `tdcqp run --fault nmpc_stall@8:0.5` flies (which
+    also sets the gaps on the others), bit for bit, with no lockstep timeout."""
+    from tdcqp_bringup.scenario import RunConfig
+    monkeypatch.setenv("ROS_DOMAIN_ID", DOMAIN)
+    m_run, ref = _fly(tmp_path, "launcher", monkeypatch, duration=9.0, faults=("nmpc_stall@8:0.5",))
+    by_hand = {"nmpc_node": {"fault.stall": [8.0, 8.5]}}
+    base = RunConfig("S1", duration=9.0).overrides()
+    for node in ("sim_node", "inner_node"):       # the others are told nothing
+        assert "lockstep.horizon_gaps" not in base[f"/**/{node}"]["ros__parameters"]
+    m_hand, hand = _fly(tmp_path, "by_hand", monkeypatch, duration=9.0, extra=by_hand)
+    assert m_hand["end_state"] == "finished" and m_hand["duration_s"] == 9.0
+    assert _same_flight(ref, hand)
+    assert m_run["end_state"] == "finished"
+    wall = m_hand["wall_s"]
+    assert wall < 120.0, wall          # a deadlock would wait for the wall timeout (300 s here)
+
+
+# =========================================================================== read-only while flying
+def _nodes(ctx):
+    from rclpy.parameter import Parameter
+    from hexa_sim.sim_node import SimNode
+    from tdcqp_inner.inner_node import InnerNode
+    from tdcqp_nmpc.nmpc_node import NmpcNode
+    sim_time = [Parameter("use_sim_time", value=True)]
+    return [InnerNode(context=ctx, parameter_overrides=sim_time), NmpcNode(context=ctx, parameter_overrides=sim_time),
+            SimNode(context=ctx)]
+
+
+@pytest.fixture
+def ctx(monkeypatch):
+    from rclpy.context import Context
+    monkeypatch.setenv("ROS_DOMAIN_ID", DOMAIN)
+    c = Context()
+    rclpy.init(args=[], context=c)
+    yield c
+    rclpy.shutdown(context=c)
+
+
+def test_use_sim_time_and_every_read_only_parameter_are_refused_on_each_running_node(ctx):
+    """Through each node's set_parameters service (as `ros2 param set` calls it)."""
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+    from tdcqp_core.param_spec import READ_ONLY_REASON
+    from tdcqp_core.ros.node_util import make_executor
+    nodes = _nodes(ctx)
+    user = rclpy.create_node("ros2_param", context=ctx)
+    executor = make_executor("single", ctx)
+    for n in nodes + [user]:
+        executor.add_node(n)
+    read_only = {"inner_node": ("lockstep", True), "nmpc_node": ("trigger", "timer"), "sim_node": ("clock_mode", "realtime")}
+    try:
+        for node in nodes:
+            name = node.get_name()
+            client = AsyncParameterClient(user, name)
+            assert client.wait_for_services(timeout_sec=10.0)
+            before = node.get_parameter("use_sim_time").value
+            for pname, value in (("use_sim_time", not before), read_only[name]):
+                future = client.set_parameters([Parameter(pname, value=value)])
+                executor.spin_until_future_complete(future, timeout_sec=10.0)
+                result = future.result().results[0]
+                assert not result.successful and READ_ONLY_REASON in result.reason, (name, pname, result.reason)
+            assert node.get_parameter("use_sim_time").value == before
+            assert node.get_clock().ros_time_is_active == before, name      # the clock did not switch
+    finally:
+        executor.shutdown()
+        for n in nodes + [user]:
+            n.destroy_node()
