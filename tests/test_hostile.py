@@ -550,7 +550,8 @@ def test_realtime_sim_steps_a_tick_once_its_command_is_in_and_publishes_it_when_
     from hexa_sim.sim_node import STATE_RUNNING, SimNode
     from tdcqp_msgs.msg import RotorSpeeds
     node = make_node(SimNode, ctx, clock_mode="realtime")
-    pub_node = rclpy.create_node("fake_inner", context=ctx)
+    # stands in for the inner loop: the motors take commands from the node named inner_node only
+    pub_node = rclpy.create_node("inner_node", context=ctx)
     pub = pub_node.create_publisher(RotorSpeeds, "rotor_speed_cmd", QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
     imu_sent = []
     publish_imu = node.pub_imu.publish

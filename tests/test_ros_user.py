@@ -390,3 +390,37 @@ def test_use_sim_time_and_every_read_only_parameter_are_refused_on_each_running_
         executor.shutdown()
         for n in nodes + [user]:
             n.destroy_node()
+
+
+# =========================================================================== the launch file's arguments
+def test_launch_arguments_give_the_nodes_the_parameters_of_tdcqp_run_and_unknown_ones_are_an_error():
+    """tdcqp_bringup.launch_args, what launch/tdcqp.launch.py does with its arguments (ROS-free;
+    the launch file itself needs a full ROS 2 install: tests/test_sim_exit.py)."""
+    from tdcqp_bringup.launch_args import ARGUMENTS, exit_reason, node_parameters, write_params_file
+    from tdcqp_bringup.scenario import RunConfig
+    import yaml
+    args = {k: d for k, (d, _) in ARGUMENTS.items()}
+    scenario, p = node_parameters({**args, "scenario": "S1", "fault": "nmpc_stall@8:0.5, mocap_dropout@12:0.5"})
+    run = RunConfig("S1", faults=("nmpc_stall@8:0.5", "mocap_dropout@12:0.5")).overrides()
+    latency = RunConfig("S1").base_parameters("inner_node")["horizon_latency"]
+    assert latency > 0.0 and p["sim_node"]["lockstep.horizon_latency"] == latency   # the scenario's timing
+    assert p["nmpc_node"]["fault.stall"] == [8.0, 8.5] and p["sim_node"]["fault.mocap_dropout"] == [12.0, 12.5]
+    for node in ("nmpc_node", "inner_node"):
+        assert p[node] == run[f"/**/{node}"]["ros__parameters"], node
+    sim = dict(run["/**/sim_node"]["ros__parameters"], **{"startup.wait_for_start": False, "duration": 0.0,
+                                                           "startup.min_imu_subscribers": 1})
+    assert p["sim_node"] == sim                       # no run monitor: no ~/start, until Ctrl-C
+    path = write_params_file(p)
+    try:
+        assert yaml.safe_load(open(path))["/**/sim_node"]["ros__parameters"] == p["sim_node"]
+    finally:
+        os.unlink(path)
+    for bad, words in (({"fualt": "nmpc_stall@8:0.5"}, ["unknown launch argument", "fualt", "fault"]),
+                       ({"inner": "bogus"}, ["bogus", "tdcqp"]), ({"fault": "nmpc_hang@1"}, ["nmpc_hang"]),
+                       ({"fault": "nmpc_stall@99:1", "duration": "10"}, ["before the end"])):
+        with pytest.raises(ValueError) as e:
+            node_parameters({**args, **bad})
+        assert all(w in str(e.value) for w in words), str(e.value)
+    assert "inner_node exited with code 2 (a bad parameter): the graph cannot fly without it" in exit_reason(
+        "inner_node", 2)
+    assert exit_reason("sim_node", 0) == "sim_node exited with code 0 (the run finished); shutting the graph down"

@@ -35,7 +35,7 @@ def _fly(tmp_path, speed: float, extra: list[str]):
     log = tmp_path / "sim_node.log"
     context = Context()
     rclpy.init(context=context, domain_id=int(DOMAIN))
-    node = rclpy.create_node("fake_inner", context=context)
+    node = rclpy.create_node("inner_node", context=context)   # the node the motors obey (bound.rotor_speed_cmd)
     qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
     pub = node.create_publisher(RotorSpeeds, "rotor_speed_cmd", qos)
     answered = []
@@ -84,7 +84,7 @@ def test_sim_node_exits_1_when_the_vehicle_crashed(tmp_path):
     assert len(answered) < 300
 
 
-def test_the_launch_file_shuts_the_graph_down_when_the_simulator_exits():
+def test_the_launch_file_shuts_the_graph_down_when_any_node_exits():
     launch = pytest.importorskip("launch")
     pytest.importorskip("launch_ros")
     from launch.event_handlers import OnProcessExit
@@ -99,7 +99,9 @@ def test_the_launch_file_shuts_the_graph_down_when_the_simulator_exits():
             ctx.launch_configurations[a.name] = a.default_value[0].perform(ctx)
     entities = mod._nodes(ctx)
     handlers = [e for e in entities if isinstance(e, launch.actions.RegisterEventHandler)]
-    assert len(handlers) == 1 and isinstance(handlers[0].event_handler, OnProcessExit)
+    nodes = [e for e in entities if type(e).__name__ == "Node"]
+    # every node's exit shuts the graph down (tests/test_ros_user.py: the launch's arguments)
+    assert sum(isinstance(h.event_handler, OnProcessExit) for h in handlers) == len(nodes) == 3
 
 
 def test_a_realtime_run_ends_with_one_line_of_late_ticks_latency_and_cpu():

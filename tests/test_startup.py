@@ -35,7 +35,7 @@ def test_sim_holds_tick0_until_start_is_called():
         sim = SimNode(context=context, parameter_overrides=[
             Parameter("startup.wait_for_start", value=True), Parameter("startup.settle", value=0.1),
             Parameter("clock_mode", value="lockstep")])
-        peer = rclpy.create_node("fake_controllers", context=context)
+        peer = rclpy.create_node("inner_node", context=context)   # the controllers (the motors obey inner_node)
         peer.create_publisher(RotorSpeeds, "rotor_speed_cmd", 10)   # the controllers are "present"
         peer.create_publisher(MpcHorizon, "mpc/horizon", 10)
         imu = []

@@ -1,71 +1,67 @@
 """ros2 launch tdcqp_bringup tdcqp.launch.py scenario:=S4 inner:=tdcqp [clock:=lockstep] [seed:=0]
-[duration:=0.0] [namespace:=hexa] [vehicle_process:=false]
+[duration:=0.0] [namespace:=hexa] [vehicle_process:=false] [fault:=nmpc_stall@8:0.5,mocap_dropout@12:0.5]
 
-The graph of `tdcqp run` (same arguments) for a full ROS 2 Jazzy install: sim_node,
-nmpc_node and inner_node with the scenario's params file.  Recording: `ros2 bag record -a
--s mcap`; metrics and figures from it: `tdcqp report BAG`.
+The graph of `tdcqp run` (same arguments, same per-node parameters: tdcqp_bringup.launch_args)
+for a full ROS 2 Jazzy install: sim_node, nmpc_node and inner_node with the scenario's params
+file and then one of the launch's own (removed when the launch shuts down).  Recording: `ros2
+bag record -a -s mcap`; metrics and figures from it: `tdcqp report BAG`.  An unknown argument
+is an error.
 
-With duration > 0 the launch ends like `tdcqp run`: sim_node exits when the run has
-finished (exit 0) or crashed (exit 1), its summary in its last log line, and its exit
-shuts the whole graph down (OnProcessExit -> Shutdown).
+Any node's exit shuts the whole graph down (OnProcessExit -> Shutdown), with a line saying
+which node exited, with what code and why: with duration > 0 sim_node exits when the run has
+finished (0) or crashed (1), its summary in its last log line; a node that dies or refuses its
+parameters (inner:=bogus: exit 2 at once) ends the launch at once.
 
 vehicle_process:=true runs sim_node and inner_node composed in one process (`tdcqp_bringup
-vehicle`, as `tdcqp run --vehicle-process`; README "Processes"): their parameters go in one
-params file with a block per node, since a parameter without a node name would reach both.
+vehicle`, as `tdcqp run --vehicle-process`; README "Processes").
 """
 import os
-import tempfile
 
-import yaml
-
-from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler
-from launch.event_handlers import OnProcessExit
+from launch.actions import DeclareLaunchArgument, EmitEvent, LogInfo, OpaqueFunction, RegisterEventHandler
+from launch.event_handlers import OnProcessExit, OnShutdown
 from launch.events import Shutdown
-from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+
+from tdcqp_bringup.launch_args import ARGUMENTS, exit_reason, node_parameters, write_params_file
+
+
+def _remove(path):
+    try:
+        os.unlink(path)
+    except FileNotFoundError:
+        pass
+
+
+def _on_exit(name):
+    def handler(event, context):
+        why = exit_reason(name, event.returncode)
+        return [LogInfo(msg=f"tdcqp: {why}"), EmitEvent(event=Shutdown(reason=why))]
+    return handler
 
 
 def _nodes(context):
-    arg = lambda name: LaunchConfiguration(name).perform(context)  # noqa: E731
-    scenario = arg("scenario")
-    if not scenario.endswith((".yaml", ".yml")):
-        scenario = os.path.join(get_package_share_directory("tdcqp_bringup"), "config", "scenarios", f"{scenario}.yaml")
-    lockstep = arg("clock") == "lockstep"
-    ns = arg("namespace")
-    common = dict(namespace=ns, output="screen", emulate_tty=True)
-    sim_params = {"clock_mode": arg("clock"), "seed": int(arg("seed")), "duration": float(arg("duration"))}
-    inner_params = {"use_sim_time": True, "inner_mode": arg("inner"), "lockstep": lockstep}
-    if arg("vehicle_process").lower() in ("true", "1"):
-        with tempfile.NamedTemporaryFile("w", prefix="tdcqp_vehicle_", suffix=".yaml", delete=False) as f:
-            yaml.safe_dump({"/**/sim_node": {"ros__parameters": sim_params},
-                            "/**/inner_node": {"ros__parameters": inner_params}}, f)
-        sim = Node(package="tdcqp_bringup", executable="vehicle", parameters=[scenario, f.name], **common)
-        vehicle = [sim]
+    args = dict(context.launch_configurations)
+    scenario, params = node_parameters(args)          # ValueError: unknown or bad argument
+    path = write_params_file(params)
+    files = [str(scenario), path]
+    common = dict(namespace=args.get("namespace", ""), output="screen", emulate_tty=True)
+    if args.get("vehicle_process", "false").lower() in ("true", "1"):
+        processes = {"vehicle": Node(package="tdcqp_bringup", executable="vehicle", parameters=files, **common)}
     else:
-        sim = Node(package="hexa_sim", executable="sim_node", name="sim_node",
-                   parameters=[scenario, sim_params], **common)
-        vehicle = [sim, Node(package="tdcqp_inner", executable="inner_node", name="inner_node",
-                             parameters=[scenario, inner_params], **common)]
-    return vehicle + [
-        Node(package="tdcqp_nmpc", executable="nmpc_node", name="nmpc_node",
-             parameters=[scenario, {"use_sim_time": True, "trigger": "odometry" if lockstep else "timer"}], **common),
-        # the simulator's exit (run finished or crashed, or the node died) ends the launch
-        RegisterEventHandler(OnProcessExit(target_action=sim, on_exit=[
-            EmitEvent(event=Shutdown(reason="sim_node exited: the run is over"))])),
-    ]
+        processes = {"sim_node": Node(package="hexa_sim", executable="sim_node", name="sim_node",
+                                      parameters=files, **common),
+                     "inner_node": Node(package="tdcqp_inner", executable="inner_node", name="inner_node",
+                                        parameters=files, **common)}
+    processes["nmpc_node"] = Node(package="tdcqp_nmpc", executable="nmpc_node", name="nmpc_node",
+                                  parameters=files, **common)
+    return list(processes.values()) + [
+        # any node's exit (the run over, a crash, a dead or refused node) ends the launch
+        RegisterEventHandler(OnProcessExit(target_action=action, on_exit=_on_exit(name)))
+        for name, action in processes.items()] + [
+        RegisterEventHandler(OnShutdown(on_shutdown=[OpaqueFunction(function=lambda context: _remove(path))]))]
 
 
 def generate_launch_description():
-    return LaunchDescription([
-        DeclareLaunchArgument("scenario", default_value="S1", description="S1..S4, hover, or a scenario YAML"),
-        DeclareLaunchArgument("inner", default_value="tdcqp", description="none | tdc | tdcqp | indi"),
-        DeclareLaunchArgument("clock", default_value="lockstep", description="lockstep | realtime"),
-        DeclareLaunchArgument("seed", default_value="0"),
-        DeclareLaunchArgument("duration", default_value="0.0", description="s of sim time; 0: until Ctrl-C"),
-        DeclareLaunchArgument("namespace", default_value=""),
-        DeclareLaunchArgument("vehicle_process", default_value="false",
-                              description="true: sim_node and inner_node in one process (tdcqp_bringup vehicle)"),
-        OpaqueFunction(function=_nodes),
-    ])
+    return LaunchDescription([DeclareLaunchArgument(name, default_value=default, description=text)
+                              for name, (default, text) in ARGUMENTS.items()] + [OpaqueFunction(function=_nodes)])
