@@ -17,7 +17,12 @@ clock_mode:
 
 lockstep.horizon_gaps [start, end, ...] (s of sim time): windows in which lockstep does
 not wait for horizons, because the NMPC is known to be silent there (an injected stall,
-or a kill: end = past the run).  Should an NMPC die unannounced, the watchdog sees that
+or a kill: end = past the run); the NMPC also announces them itself on mpc/gaps.
+
+The motors take commands from one node only (bound.rotor_speed_cmd, default inner_node), and
+lockstep waits for the horizons of one NMPC (bound.mpc_horizon): from_bound_sender decides,
+from each message's publisher gid (tdcqp_core.ros.node_util.BoundSenders).  The run ends as
+lost (exit 4) when that inner loop has left the graph or gone silent (watchdog.command_timeout).  Should an NMPC die unannounced, the watchdog sees that
 nobody publishes mpc/horizon any more and stops waiting for horizons (logged, counted).
 
 Fault injection (README "Faults and bad input"; default off; [start, end, ...] s):

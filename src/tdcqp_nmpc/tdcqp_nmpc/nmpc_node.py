@@ -20,8 +20,11 @@ s of sim time, tested against the stamp of the state solved from):
                           (SIGKILL: a crash, no clean shutdown); < 0 = off;
   fault.horizon_nan       the horizon published carries NaN states;
   fault.horizon_bad_size  the horizon published is one state short (sizes inconsistent).
-In lockstep the simulator must be told not to wait for horizons in a stall or after a
-kill (sim_node lockstep.horizon_gaps): `tdcqp run --fault` sets both.
+In lockstep the simulator and the inner loop must not wait for horizons in a stall or after a
+kill: this node announces each window on mpc/gaps (std_msgs/Float64MultiArray [start, end], s
+of sim time) as the stall begins and just before the kill, so the fault is set here only
+(`tdcqp run --fault` also sets their lockstep.horizon_gaps).
+Odometry is taken from the inner loop named by bound.odometry only (from_bound_sender).
 """
 from __future__ import annotations
 
