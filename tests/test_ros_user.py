@@ -23,7 +23,7 @@ rclpy = pytest.importorskip("rclpy")
 
 from domains import domain  # noqa: E402
 
-DOMAIN = domain(8)
+DOMAIN = domain(1)
 
 
 # =========================================================================== a foreign publisher
@@ -150,9 +150,9 @@ def _fly(tmp_path, name, monkeypatch, scenario="S1", duration=3.0, clock="lockst
 
 
 def _same_flight(a, b) -> bool:
-    """The vehicle's ground truth (200 Hz) bit for bit.  (The run monitor's cmd_* arrays hold every
-    publisher's rotor_speed_cmd, the foreign one's too.)"""
-    return all(np.array_equal(a[k], b[k]) for k in ("truth_t", "truth_p", "truth_q"))
+    """timeseries.npz bit for bit: the vehicle's ground truth (200 Hz) and the inner loop's
+    commands (the run monitor keeps the bound inner loop's only)."""
+    return sorted(a.files) == sorted(b.files) and all(np.array_equal(a[k], b[k]) for k in a.files)
 
 
 def test_lockstep_s1_with_a_foreign_publisher_of_valid_commands_horizons_and_odometry_is_the_same_flight(
@@ -166,8 +166,11 @@ def test_lockstep_s1_with_a_foreign_publisher_of_valid_commands_horizons_and_odo
     assert m0["end_state"] == m1["end_state"] == "finished"
     assert sent["rotor_speed_cmd"] > 1000 and sent["mpc/horizon"] > 100 and sent["odometry"] > 100, sent
     assert _same_flight(ref, bound), "the foreign publisher changed the flight"
-    for k in ("rms_position_m", "rms_attitude_deg", "saturated_fraction", "hover_hold_s", "horizon_age_ms"):
+    for k in ("rms_position_m", "rms_attitude_deg", "saturated_fraction", "hover_hold_s", "horizon_age_ms",
+              "command_bound_violations"):
         assert m0[k] == m1[k], k
+    for topic in ("rotor_speed_cmd", "mpc/horizon"):     # the bound nodes' only
+        assert m0["messages"][topic] == m1["messages"][topic], topic
     # /diagnostics: what each node rejected, with the sender's node name
     from tdcqp_core.ros import diagnostics as d
     for status, topic in ((d.SIM, "rotor_speed_cmd"), (d.INNER, "mpc/horizon"), (d.NMPC, "odometry")):

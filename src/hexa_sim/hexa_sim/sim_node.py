@@ -438,7 +438,7 @@ class SimNode(Node):
     def _take_commands(self) -> None:
         """Every command queued since the last tick, in arrival order (the last one wins)."""
         while (taken := self._rcl_take.take(self._cmd_sub.handle, *self._cmd_buf)) is not None:
-            raw, gid, received_ns = taken
+            raw, gid, received_ns, _ = taken
             if self.from_bound_sender("rotor_speed_cmd", raw, gid):
                 self._on_cmd(raw, received_ns)
 

@@ -44,7 +44,7 @@ from sensor_msgs.msg import Imu
 
 from tdcqp_core import quaternion as quat
 from tdcqp_core.ros import cdr, diagnostics, rosio
-from tdcqp_core.ros.node_util import take_all
+from tdcqp_core.ros.node_util import BoundSenders, RclTake, take_all
 from tdcqp_msgs.msg import InnerLoopStatus, MpcHorizon, RotorSpeeds
 
 #: the graph of DESIGN.md: relative name -> (type, ROS type name)
@@ -68,6 +68,8 @@ CUSTOM_TYPES = ("RotorSpeeds", "MpcHorizon", "InnerLoopStatus")
 #: nodes' final reports): the topics the monitor takes when it neither records nor watches a fault
 METRIC_TOPICS = ("/clock", "ground_truth", "mpc/horizon", "rotor_speed_cmd", "inner/status", "/diagnostics")
 VEHICLE_METRIC_TOPICS = tuple(t for t in METRIC_TOPICS if t != "rotor_speed_cmd")
+#: topics whose run data are the bound node's messages only (each node's bound.* default)
+BOUND_METRIC_TOPICS = {"rotor_speed_cmd": "inner_node", "mpc/horizon": "nmpc_node"}
 
 
 def taken_topics(recording: bool, faults: bool, vehicle_process: bool = False) -> tuple:
@@ -341,16 +343,51 @@ class RunMonitor(Node):
         self.subscriptions_by_topic = {
             name: self._reader.create_subscription(GRAPH_TOPICS[name][0], name, lambda raw: None, _qos(), raw=True)
             for name in order}
-        self._takers = [(self.subscriptions_by_topic[name], self._make_cb(name)) for name in order]
+        self._takers = [(self.subscriptions_by_topic[name], self._make_cb(name), name) for name in order]
+        # the run's data count the commands and horizons of the nodes the graph obeys only (README
+        # "Who may command"); the bag records every publisher's.  Taken with the publisher's gid.
+        self.senders = BoundSenders(self._reader, taker="the run's metrics count")
+        for name, node in BOUND_METRIC_TOPICS.items():
+            self.senders.bind(name, node)
+        self._rcl_take = RclTake.get()
+        self._bufs = {name: self._rcl_take.buffer() for name in BOUND_METRIC_TOPICS if name in self.topics}
+        self.foreign = {name: 0 for name in self._bufs}    # messages of other publishers (recorded only)
+        # taken, in order, not yet judged: the first waits until its publisher's node is in the graph
+        self._held = {name: [] for name in self._bufs}
 
     def poll(self) -> int:
         """Take every message that has arrived (call it every few ms); returns how many."""
         n = 0
-        for sub, cb in self._takers:
-            for raw, info in take_all(sub):
-                cb(raw, info)
+        for sub, cb, name in self._takers:
+            buf = self._bufs.get(name)
+            if buf is None:
+                for raw, info in take_all(sub):
+                    cb(raw, info)
+                    n += 1
+                continue
+            held = self._held[name]
+            while (taken := self._rcl_take.take(sub.handle, *buf)) is not None:
+                held.append(taken)
                 n += 1
+            n += self._judge(name, cb, held)
         return n
+
+    def _judge(self, name: str, cb, held: list, final: bool = False) -> int:
+        """The messages `held` of a bound topic, in order: the bound node's to the run's data, the
+        others' to the bag only; stops at one whose publisher is not resolved yet (unless `final`)."""
+        done = 0
+        for raw, gid, received, source in held:
+            if not final and not self.senders.resolved(name, gid):
+                break
+            done += 1
+            if self.senders.check_gid(name, gid):
+                cb(raw, {"received_timestamp": received, "source_timestamp": source})
+            else:
+                self.foreign[name] += 1
+                if self.recorder is not None and not self.recorder.closed:
+                    self.recorder.write(self.resolved[name], self.sim_time_ns, raw)
+        del held[:done]
+        return 0
 
     def unmatched_topics(self) -> list[str]:
         """Topics taken whose publishers this monitor has not matched yet; a run starts only
@@ -412,5 +449,8 @@ class RunMonitor(Node):
 
     def close(self) -> None:
         self.poll()
+        for sub, cb, name in self._takers:
+            if name in self._held:
+                self._judge(name, cb, self._held[name], final=True)
         if self.recorder is not None:
             self.recorder.close()

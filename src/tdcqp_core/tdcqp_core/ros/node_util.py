@@ -450,14 +450,14 @@ class RclTake:
         return buf, self.MessageInfo()
 
     def take(self, handle, buf, info):
-        """(bytes, gid bytes, received_timestamp ns) of the next message queued on `handle`
-        (an rclpy C++ Subscription), or None."""
+        """(bytes, gid bytes, received_timestamp ns, source_timestamp ns) of the next message
+        queued on `handle` (an rclpy C++ Subscription), or None."""
         with handle:
             ret = self.rcl.rcl_take_serialized_message(handle.pointer, self.c.byref(buf), self.c.byref(info), None)
         if ret != 0:        # RCL_RET_SUBSCRIPTION_TAKE_FAILED: nothing queued (any other: nothing taken either)
             return None
         return (self.c.string_at(buf.buffer, buf.buffer_length), bytes(info.publisher_gid.data),
-                int(info.received_timestamp))
+                int(info.received_timestamp), int(info.source_timestamp))
 
 
 class SenderTap:
@@ -469,10 +469,13 @@ class SenderTap:
     the tap's copy may come a moment later: it waits for it up to `wait` s)."""
 
     def __init__(self, node, msg_type, topic: str, qos, wait: float = 0.2):
+        import copy
         from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
         from rclpy.type_support import check_is_valid_msg_type
         check_is_valid_msg_type(msg_type)     # imports its type support, as create_subscription does
         self._take = RclTake.get()
+        qos = copy.copy(qos)
+        qos.depth = max(qos.depth, WRITER_DEPTH)   # it is emptied only when asked: keep every copy until then
         with node.handle:
             self.handle = _rclpy.Subscription(node.handle, msg_type, topic, qos.get_c_qos_profile())
         self._buf, self._info = self._take.buffer()
@@ -483,18 +486,20 @@ class SenderTap:
     def _drain(self) -> None:
         while (m := self._take.take(self.handle, self._buf, self._info)) is not None:
             self._queue.append(m[:2])
-        if len(self._queue) > 1000:       # messages the node's own reader never delivered (it keeps fewer)
-            del self._queue[:-1000]
+        if len(self._queue) > 256:        # messages the node's own reader never delivered (it keeps fewer)
+            del self._queue[:-256]
 
     def sender_of(self, raw: bytes):
         """The gid (16 bytes) of the publisher of the message `raw`, None if this reader has not
         seen it within `wait` s.  Identical bytes from two publishers: the older copy's gid."""
         raw = bytes(raw)
         deadline = None
+        self._drain()                     # first: what has queued since (one empty take when nothing has)
         while True:
             for i, (data, gid) in enumerate(self._queue):
                 if data == raw:
-                    del self._queue[:i + 1]   # the ones before it: delivered to the tap only
+                    # only this one: two publishers' messages may reach the two readers in either order
+                    del self._queue[i]
                     return gid
             self._drain()
             if any(data == raw for data, _ in self._queue):
@@ -529,8 +534,9 @@ class BoundSenders:
     the message reaches the node's handler: counted per sender (`counts`, in /diagnostics as
     `foreign_senders.<topic>.<node>`) and logged once per sender with its node name."""
 
-    def __init__(self, node):
+    def __init__(self, node, taker: str = "this node takes"):
         self.node = node
+        self.taker = taker                      # who refuses, in the log line
         self.bound: dict[str, str] = {}         # topic -> fully qualified node name ('' = any)
         self.taps: dict[str, SenderTap] = {}
         self.gid: dict[str, bytes] = {}         # topic -> the bound publisher's gid, once seen
@@ -586,12 +592,18 @@ class BoundSenders:
     def name_of(self, topic: str, gid) -> str:
         if gid is None:
             return "an unidentified publisher"
-        name = self._names.get(gid)
-        if name is None:
-            for info in self.node.get_publishers_info_by_topic(self.node.resolve_topic_name(topic)):
-                self._names[bytes(info.endpoint_gid)[:16]] = _node_fqn(info.node_namespace, info.node_name)
-            name = self._names.get(gid)
+        name = self._names.get(gid) if self.resolved(topic, gid) else None
         return name or f"a publisher not (yet) in the ROS graph (gid {gid.hex()})"
+
+    def resolved(self, topic: str, gid) -> bool:
+        """Is the node of the publisher `gid` known (asking the graph if not yet)?  Until its node's
+        discovery information has come, rmw_fastrtps lists an endpoint under _NODE_NAME_UNKNOWN_."""
+        if gid in self._names:
+            return True
+        for info in self.node.get_publishers_info_by_topic(self.node.resolve_topic_name(topic)):
+            if "_NODE_NAME_UNKNOWN_" not in info.node_name and "_NODE_NAMESPACE_UNKNOWN_" not in info.node_namespace:
+                self._names[bytes(info.endpoint_gid)[:16]] = _node_fqn(info.node_namespace, info.node_name)
+        return gid in self._names
 
     def _in_graph(self, topic: str, gid: bytes) -> bool:
         return any(bytes(i.endpoint_gid)[:16] == gid
@@ -609,7 +621,7 @@ class BoundSenders:
         if (topic, sender) not in self._logged:
             self._logged.add((topic, sender))
             self.node.get_logger().warning(
-                f"rejected {topic} from {sender}: this node takes {topic} from {self.bound[topic]} only "
+                f"rejected {topic} from {sender}: {self.taker} {topic} from {self.bound[topic]} only "
                 f"(counted in foreign_senders.{topic}; logged once per sender)")
 
     def summary(self) -> dict:
