@@ -192,7 +192,7 @@ def test_without_the_binding_the_same_foreign_publisher_changes_the_flight(tmp_p
 
 def test_realtime_hover_with_a_foreign_command_publisher_holds_its_height(tmp_path, monkeypatch):
     """The foreign node answers every IMU sample with 80 % of the hover speed on every rotor
-    (in the issue's test with `ros2 topic pub` the vehicle sank or crashed when the motors took
+    (with `ros2 topic pub` of such commands at 100 Hz the vehicle sank or crashed when the motors took
     such commands); the motors obey the inner loop only.  Realtime on a shared machine: the
     hover is held within 5 cm (lockstep flights are compared bit for bit above).  Separate
     processes, as a realtime flight is flown."""
