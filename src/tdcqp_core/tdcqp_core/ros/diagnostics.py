@@ -12,11 +12,13 @@ The keys the tools read, by status (each node's summary() has them):
   SIM    state (END_STATES once the run has ended), sim_time, wall_time, ticks, crashed,
          crash_time, crash_reason, deadline_misses, sched_fifo, cpu_s, cpu_affinity,
          latency_us_p50 / latency_us_p99 (realtime only), rejected.<topic>,
-         faults_injected.<fault>, published.<topic>
+         foreign_senders.<topic> from <node> (messages of a publisher it is not bound to),
+         lost_reason (state lost), faults_injected.<fault>, published.<topic>
   INNER  metrics.<count> (the per-tick counts of inner_node), qp_path_* (under loop.),
          loop.<counter>, rejected.<topic>, faults_injected.<fault>, published.<topic>,
          cpu_affinity
-  NMPC   faults_injected.<fault>, published.<topic>, cpu_affinity
+  NMPC   faults_injected.<fault>, published.<topic>, cpu_affinity, gaps_announced
+  INNER and NMPC also foreign_senders.<topic> from <node>
 """
 from __future__ import annotations
 
