@@ -360,9 +360,12 @@ def run_nodes(node_classes, name: str, args=None) -> int:
         for node in nodes:
             if hasattr(node, "publish_diagnostics"):
                 node.publish_diagnostics()
+        # every message sent (the last tick's too) reaches its readers: 1 s for all of them (a reader
+        # that died, whose acks never come, must not hold each publisher's wait in turn)
+        t_end = time.monotonic() + 1.0
         for node in nodes:
-            for pub in node.publishers:   # every message sent (the last tick's too) reaches its readers
-                pub.wait_for_all_acked(Duration(seconds=1.0))
+            for pub in node.publishers:
+                pub.wait_for_all_acked(Duration(seconds=max(0.0, t_end - time.monotonic())))
         if ended() is not None:
             code = ended()
         for node in nodes:
