@@ -292,6 +292,11 @@ NODE_FIELDS = (
           "no timeout there; 0 = off, the last command holds forever)", "s", 0.0, 10.0),
     Field("esc.timeout_action", "str", "what the ESCs do after esc.timeout: stop (the motors stop until the next "
           "valid command, as most ESCs disarm) or hold (the last command stays)", choices=("stop", "hold")),
+    Field("bound.rotor_speed_cmd", "str", "the node whose rotor_speed_cmd (the motors) this node takes (its name; relative = in this node's namespace): messages from any other publisher are rejected before they are used, counted per sender (foreign_senders) and logged once with the sender's node name; '' = from any publisher"),
+    Field("bound.mpc_horizon", "str", "the node whose mpc/horizon and mpc/gaps (lockstep) this node takes (its name; relative = in this node's namespace): messages from any other publisher are rejected before they are used, counted per sender (foreign_senders) and logged once with the sender's node name; '' = from any publisher"),
+    Field("watchdog.command_timeout", "float", "wall time without any rotor_speed_cmd from the bound node (lockstep: "
+          "while a tick waits for one) after which the run ends as lost (exit 4); also when that node's publisher "
+          "has left the ROS graph", "s", 0.0, 1e4, lo_open=True),
     Field("frame_id.world", "str", "frame of mocap/pose and ground_truth"),
     Field("frame_id.body", "str", "frame of the body"),
     Field("frame_id.imu", "str", "frame of the IMU"),

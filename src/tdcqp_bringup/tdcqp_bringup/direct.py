@@ -99,6 +99,10 @@ class Bus:
         self.run_until(lambda: not self.queue)
 
 
+def _from_the_bound_node(topic: str, raw: bytes, gid: bytes | None = None) -> bool:
+    return True
+
+
 #: the message info of a delivery without transport: sent and received at once
 NO_TRANSPORT = {"source_timestamp": 0, "received_timestamp": 0}
 
@@ -134,6 +138,9 @@ def run_direct(cfg, overrides, bag, wall_timeout: float, stop) -> dict:
         nodes += [nmpc, inner, sim]
         bus = Bus()
         for n in (nmpc, inner, sim):
+            # every message on the bus is the graph's own nodes': each comes from the node the
+            # receiver is bound to (there is no DDS sender to look up: nothing else can publish)
+            n.from_bound_sender = _from_the_bound_node
             bus.attach_publishers(n)
             bus.attach_subscriptions(n)
         for name, cb in monitor.taken_callbacks().items():

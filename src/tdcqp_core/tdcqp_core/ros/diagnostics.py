@@ -12,11 +12,13 @@ The keys the tools read, by status (each node's summary() has them):
   SIM    state (END_STATES once the run has ended), sim_time, wall_time, ticks, crashed,
          crash_time, crash_reason, deadline_misses, sched_fifo, cpu_s, cpu_affinity,
          latency_us_p50 / latency_us_p99 (realtime only), rejected.<topic>,
-         faults_injected.<fault>, published.<topic>
+         foreign_senders.<topic> from <node> (messages of a publisher it is not bound to),
+         lost_reason (state lost), faults_injected.<fault>, published.<topic>
   INNER  metrics.<count> (the per-tick counts of inner_node), qp_path_* (under loop.),
          loop.<counter>, rejected.<topic>, faults_injected.<fault>, published.<topic>,
          cpu_affinity
-  NMPC   faults_injected.<fault>, published.<topic>, cpu_affinity
+  NMPC   faults_injected.<fault>, published.<topic>, cpu_affinity, gaps_announced
+  INNER and NMPC also foreign_senders.<topic> from <node>
 """
 from __future__ import annotations
 
@@ -27,9 +29,9 @@ SIM, INNER, NMPC = "hexa_sim", "tdcqp_inner", "tdcqp_nmpc"
 #: the node that publishes each status
 NODE_OF = {SIM: "sim_node", INNER: "inner_node", NMPC: "nmpc_node"}
 #: SIM's `state` once the run has ended (hexa_sim.sim_node.EXIT_CODES)
-END_STATES = ("finished", "crashed", "failed")
+END_STATES = ("finished", "crashed", "failed", "lost")
 #: keys whose value is text, never read as a number, bool or None
-TEXT_KEYS = frozenset({"state", "crash_reason", "sched_fifo", "cpu_affinity", "mode"})
+TEXT_KEYS = frozenset({"state", "crash_reason", "lost_reason", "sched_fifo", "cpu_affinity", "mode"})
 PUBLISHED = "published."
 METRICS = "metrics."
 
