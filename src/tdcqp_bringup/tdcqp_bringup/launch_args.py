@@ -1,6 +1,6 @@
 """The arguments of launch/tdcqp.launch.py and the parameters they give each node, ROS-free.
 
-The launch file flies the graph of `tdcqp run` (README "Processes"): the same per-node
+The launch file flies the graph of `tdcqp run` (docs/install-apt.md "By hand"): the same per-node
 parameters (`RunConfig.overrides`: the clock, the seed, the scenario's timing for every node
 that needs it, e.g. sim_node's lockstep.horizon_latency from the inner loop's
 horizon_latency, the faults), less what only the launcher's run monitor needs (the ~/start
@@ -23,7 +23,7 @@ ARGUMENTS = {
     "duration": ("0.0", "s of sim time; 0: until Ctrl-C"),
     "namespace": ("", "the graph's namespace"),
     "vehicle_process": ("false", "true: sim_node and inner_node in one process (tdcqp_bringup vehicle)"),
-    "fault": ("", "NAME@T[:DURATION], several comma-separated, as tdcqp run --fault (README \"Faults\")"),
+    "fault": ("", "NAME@T[:DURATION], several comma-separated, as tdcqp run --fault (docs/faults-and-failsafes.md \"Faults\")"),
 }
 NODES = ("sim_node", "inner_node", "nmpc_node")
 

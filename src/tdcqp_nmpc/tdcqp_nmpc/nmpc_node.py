@@ -79,7 +79,7 @@ class NmpcNode(Node):
         # message objects cost ~40 us per odometry taken and ~70 us per message published); the
         # wire format is the same
         # the gaps it will leave (fault.stall, fault.kill_at), announced as each begins, so that a lockstep
-        # graph does not wait for those horizons: the fault is set here only (README "Faults")
+        # graph does not wait for those horizons: the fault is set here only (docs/faults-and-failsafes.md "Faults")
         self.pub_gaps = self.create_publisher(Float64MultiArray, "mpc/gaps", reliable_qos())
         # odometry from one inner loop only (bound.odometry)
         self.senders = BoundSenders(self)

@@ -556,7 +556,7 @@ def _node_fqn(namespace: str, name: str) -> str:
 
 
 class BoundSenders:
-    """Control inputs a node obeys only from one publishing node (README "Faults and bad input",
+    """Control inputs a node obeys only from one publishing node (docs/faults-and-failsafes.md "Who may command",
     "one publisher per control topic").
 
     `bind(topic, node_name)`: messages on `topic` are taken only from the publisher of the node
