@@ -106,6 +106,9 @@ sim_node:
     esc.timeout: 0.1                  # s, realtime: no valid command this long -> esc.timeout_action (0 = off)
     esc.timeout_action: stop          # stop (the motors stop until the next command) | hold
     stamp_max_age: 0.1                # s; a command or horizon stamped further behind the sim time is rejected
+    bound.rotor_speed_cmd: inner_node   # the motors take commands from this node only ('' = any publisher)
+    bound.mpc_horizon: nmpc_node        # lockstep waits for horizons (and announced gaps) of this node only
+    watchdog.command_timeout: 5.0       # s wall without a command from it: the run ends as lost (exit 4)
     frame_id.world: world
     frame_id.body: base_link
     frame_id.imu: imu_link
