@@ -218,17 +218,13 @@ class SimNode(Node):
 
     def _on_gaps(self, raw: bytes) -> None:
         """mpc/gaps: [start, end, ...] s of sim time in which the NMPC publishes no horizon."""
-        from rclpy.serialization import deserialize_message
         try:
-            data = list(deserialize_message(raw, Float64MultiArray).data)
-        except Exception as e:   # noqa: BLE001 (a malformed message of any kind)
-            self.rejects.reject("mpc/gaps", f"malformed message: {e}")
+            gaps = rosio.gaps_from_cdr(raw)
+        except ValueError as e:
+            self.rejects.reject("mpc/gaps", str(e))
             return
-        if len(data) % 2 or not all(a < b for a, b in zip(data[::2], data[1::2])):
-            self.rejects.reject("mpc/gaps", "need [start, end, ...] with start < end, got {}", data)
-            return
-        self.gate.add_gaps(list(zip(data[::2], data[1::2])))
-        self.get_logger().info(f"lockstep: the NMPC announced no horizon in {data} s: not waiting for one there")
+        self.gate.add_gaps(gaps)
+        self.get_logger().info(f"lockstep: the NMPC announced no horizon in {gaps} s: not waiting for one there")
         if self.lockstep:
             self._lockstep_advance()
 

@@ -174,3 +174,18 @@ def horizon_from_fields(t0: float, dt, nx: int, nu: int, states, inputs, status,
                 solve_time=float(solve_time), iterations=int(iterations))
     h.validate(n_rotors)
     return h
+
+
+def gaps_from_cdr(raw: bytes) -> list:
+    """mpc/gaps (std_msgs/Float64MultiArray [start, end, ...] s of sim time) -> [(start, end), ...];
+    ValueError if it is malformed or a window is empty."""
+    from rclpy.serialization import deserialize_message
+    from std_msgs.msg import Float64MultiArray
+    try:
+        data = list(deserialize_message(raw, Float64MultiArray).data)
+    except Exception as e:   # noqa: BLE001 (a malformed message of any kind)
+        raise ValueError(f"malformed message: {e}") from None
+    if len(data) % 2 or not all(a < b for a, b in zip(data[::2], data[1::2])):
+        raise ValueError(f"need [start, end, ...] with start < end, got {data}")
+    return list(zip(data[::2], data[1::2]))
+
