@@ -281,46 +281,9 @@ def test_sim_node_ends_the_flight_as_lost_when_its_commands_stop(tmp_path):
     """sim_node alone (as `ros2 run` starts it); this process stands in for the inner loop (node
     name inner_node) and stops answering after 200 IMU samples: sim_node's watchdog ends the run
     with exit 4 and its summary line."""
-    from rclpy.context import Context
-    from sensor_msgs.msg import Imu
-    from tdcqp_core.ros.node_util import make_executor, reliable_qos
-    from tdcqp_msgs.msg import RotorSpeeds
-    from tdcqp_bringup.runner import executable
-    env = dict(os.environ, ROS_DOMAIN_ID=DOMAIN)
+    from standin import fly_sim_node_alone
     params = ["duration:=30.0", "lockstep.wait_for_horizon:=false", "startup.settle:=0.2", "watchdog.command_timeout:=1.5"]
-    cmd = [executable("hexa_sim", "sim_node"), "--ros-args"] + sum((["-p", p] for p in params), [])
-    context = Context()
-    rclpy.init(context=context, domain_id=int(DOMAIN))
-    node = rclpy.create_node("inner_node", context=context)
-    pub = node.create_publisher(RotorSpeeds, "rotor_speed_cmd", reliable_qos())
-    answered = []
-
-    def on_imu(msg):
-        if len(answered) >= 200:
-            return
-        out = RotorSpeeds()
-        out.header.stamp = msg.header.stamp
-        out.speeds = [0.0] * 6
-        pub.publish(out)
-        answered.append(1)
-    node.create_subscription(Imu, "imu", on_imu, reliable_qos())
-    executor = make_executor(context=context)
-    executor.add_node(node)
-    log = tmp_path / "sim_node.log"
-    with open(log, "w") as f:
-        proc = subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, env=env)
-        try:
-            t_end = time.monotonic() + 90.0
-            while proc.poll() is None and time.monotonic() < t_end:
-                executor.spin_once(timeout_sec=0.05)
-        finally:
-            if proc.poll() is None:
-                proc.kill()
-            code = proc.wait()
-            executor.shutdown()
-            node.destroy_node()
-            rclpy.shutdown(context=context)
-    lines = [ln for ln in log.read_text().splitlines() if ln.strip()]
+    code, lines, answered = fly_sim_node_alone(tmp_path / "sim_node.log", DOMAIN, params, answers=200)
     assert code == 4, lines[-5:]
     assert "lost at t=" in lines[-1] and "LOST no rotor_speed_cmd from /inner_node for 1.5 s" in lines[-1], lines[-1]
     assert len(answered) == 200

@@ -4,10 +4,6 @@ run finished, 1 when the vehicle crashed, the run's summary in its last log line
 
 The simulator runs as its own process (as `ros2 run` starts it); this test process stands
 in for the inner loop: it answers every IMU sample with a command of the same stamp."""
-import os
-import subprocess
-import time
-
 import pytest
 
 pytest.importorskip("rclpy")
@@ -20,51 +16,10 @@ DOMAIN = domain(7)
 def _fly(tmp_path, speed: float, extra: list[str]):
     """sim_node in lockstep for 0.3 s of sim time, every rotor commanded at `speed` rad/s;
     returns (exit code, log lines, IMU samples answered)."""
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from sensor_msgs.msg import Imu
-    from tdcqp_core.ros.node_util import make_executor
-    from tdcqp_msgs.msg import RotorSpeeds
-    from tdcqp_bringup.runner import executable
-
-    env = dict(os.environ, ROS_DOMAIN_ID=DOMAIN)
+    from standin import fly_sim_node_alone
     params = ["duration:=0.3", "lockstep.wait_for_horizon:=false", "startup.settle:=0.2",
               "startup.timeout:=60.0", *extra]
-    cmd = [executable("hexa_sim", "sim_node"), "--ros-args"] + sum((["-p", p] for p in params), [])
-    log = tmp_path / "sim_node.log"
-    context = Context()
-    rclpy.init(context=context, domain_id=int(DOMAIN))
-    node = rclpy.create_node("inner_node", context=context)   # the node the motors obey (bound.rotor_speed_cmd)
-    qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-    pub = node.create_publisher(RotorSpeeds, "rotor_speed_cmd", qos)
-    answered = []
-
-    def on_imu(msg):
-        out = RotorSpeeds()
-        out.header.stamp = msg.header.stamp
-        out.speeds = [speed] * 6
-        pub.publish(out)
-        answered.append(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
-
-    node.create_subscription(Imu, "imu", on_imu, qos)
-    executor = make_executor(context=context)
-    executor.add_node(node)
-    with open(log, "w") as f:
-        proc = subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, env=env)
-        try:
-            t_end = time.monotonic() + 90.0
-            while proc.poll() is None and time.monotonic() < t_end:
-                executor.spin_once(timeout_sec=0.05)
-        finally:
-            if proc.poll() is None:
-                proc.kill()
-            code = proc.wait()
-            executor.shutdown()
-            node.destroy_node()
-            rclpy.shutdown(context=context)
-    lines = [ln for ln in log.read_text().splitlines() if ln.strip()]
-    return code, lines, answered
+    return fly_sim_node_alone(tmp_path / "sim_node.log", DOMAIN, params, speed)
 
 
 def test_sim_node_exits_0_when_the_run_finished(tmp_path):

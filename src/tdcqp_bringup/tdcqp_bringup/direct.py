@@ -66,11 +66,11 @@ class Bus:
     def attach_subscriptions(self, node) -> None:
         from rclpy.serialization import deserialize_message
         for sub in node.subscriptions:
-            cb, two_args = sub.callback, sub._callback_type == type(sub).CallbackType.WithMessageInfo
-            if sub.raw and not two_args:
+            cb = sub.callback
+            if sub.raw and not _takes_info(cb):
                 handler = cb
             elif sub.raw:
-                handler = (lambda cb: lambda raw: cb(raw, _info(raw)))(cb)
+                handler = (lambda cb: lambda raw: cb(raw, NO_TRANSPORT))(cb)
             else:   # a message-object subscription (the nodes' TimeSource on /clock)
                 handler = (lambda cb, t: lambda raw: cb(deserialize_message(raw, t)))(cb, sub.msg_type)
             self.routes.setdefault(sub.topic_name, []).append(handler)
@@ -107,11 +107,14 @@ def _from_the_bound_node(topic: str, raw: bytes, gid: bytes | None = None) -> bo
 NO_TRANSPORT = {"source_timestamp": 0, "received_timestamp": 0}
 
 
-def _info(raw: bytes) -> dict:
-    """The message info of a delivery without transport: sent and received at once."""
-    from tdcqp_core.ros import cdr
-    t = cdr.stamp_ns(raw) if len(raw) >= 12 else 0
-    return {"source_timestamp": t, "received_timestamp": t}
+def _takes_info(callback) -> bool:
+    """Does a subscription's callback take (message, message info)? (rclpy's own test of it)"""
+    import inspect
+    try:
+        inspect.signature(callback).bind(object())
+        return False
+    except TypeError:
+        return True
 
 
 def run_direct(cfg, overrides, bag, wall_timeout: float, stop) -> dict:

@@ -110,11 +110,7 @@ def run(cfg: RunConfig, out_dir: Path, in_process: bool = False, record: bool = 
         from tdcqp_bringup.direct import check_direct
         check_direct(cfg)
     check_faults(cfg.faults, duration, in_process or direct, cfg.inner, two_hosts=PLAN_ENV in os.environ)
-    # the simulator starts once the inner loop (and the monitor, if it takes imu) listens to imu
-    from tdcqp_bringup.monitor import taken_topics
-    overrides = cfg.write_overrides(out_dir / "run_params.yaml",
-                                    **({} if "imu" in taken_topics(record, bool(cfg.faults))
-                                       else {"min_imu_subscribers": 1}))
+    overrides = None if in_process else write_run_params(cfg, out_dir, record)   # (Flight writes its own)
     wall_timeout = wall_timeout or max(120.0, 20.0 * duration + 60.0)
     log(f"run: scenario {cfg.scenario} ({cfg.scenario_file.name}), inner {cfg.inner}, clock {cfg.clock}, "
         f"seed {cfg.seed}, {duration:.1f} s, "
@@ -135,6 +131,14 @@ def run(cfg: RunConfig, out_dir: Path, in_process: bool = False, record: bool = 
     if cfg.clock == "realtime":
         log(realtime_line(metrics))
     return metrics
+
+
+def write_run_params(cfg: RunConfig, out_dir: Path, record: bool) -> Path:
+    """The run's own params file, OUT/run_params.yaml (RunConfig.overrides)."""
+    from tdcqp_bringup.monitor import taken_topics
+    # the simulator starts once the inner loop (and the monitor, if it takes imu) listens to imu
+    return cfg.write_overrides(Path(out_dir) / "run_params.yaml",
+                               **({} if "imu" in taken_topics(record, bool(cfg.faults)) else {"min_imu_subscribers": 1}))
 
 
 # --- shared by both modes ---------------------------------------------------------

@@ -50,6 +50,7 @@ class Flight:
         self._stop = stop
         self.log = log
         self.result = None
+        self._next_poll = 0.0   # time.monotonic() of the monitor's next poll
         from tdcqp_bringup.monitor import GRAPH_TOPICS
         self.latest_topics = tuple(GRAPH_TOPICS) if watch is True else tuple(watch or ())
         unknown = [t for t in self.latest_topics if t not in GRAPH_TOPICS]
@@ -73,8 +74,7 @@ class Flight:
         from tdcqp_inner.inner_node import InnerNode
         from tdcqp_nmpc.nmpc_node import NmpcNode
         from tdcqp_bringup.faults import check_faults
-        from tdcqp_bringup.monitor import taken_topics
-        from tdcqp_bringup.runner import RunFailed, _ros_args, _start_monitor
+        from tdcqp_bringup.runner import RunFailed, _ros_args, _start_monitor, write_run_params
 
         cfg = self.cfg
         self.out.mkdir(parents=True, exist_ok=True)
@@ -82,9 +82,7 @@ class Flight:
         if self.bag is not None and self.bag.exists():
             raise RunFailed(f"{self.bag} exists already; choose another out directory")
         check_faults(cfg.faults, cfg.sim_duration(), True, cfg.inner)
-        overrides = cfg.write_overrides(self.out / "run_params.yaml",
-                                        **({} if "imu" in taken_topics(self.record, bool(cfg.faults))
-                                           else {"min_imu_subscribers": 1}))
+        overrides = write_run_params(cfg, self.out, self.record)
         self.context = Context()
         rclpy.init(args=["tdcqp"] + _ros_args(cfg, overrides), context=self.context)
         self.cpu_start = time.process_time()
@@ -164,8 +162,6 @@ class Flight:
                     self.interrupted = True
         except KeyboardInterrupt:
             self.interrupted = True
-
-    _next_poll = 0.0
 
     # --- looking -------------------------------------------------------------------
     def _watch(self) -> None:
