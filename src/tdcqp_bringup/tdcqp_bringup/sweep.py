@@ -55,6 +55,7 @@ import numpy as np
 import yaml
 
 from tdcqp_bringup.scenario import NODES, scenario_path, split_controller
+from tdcqp_core.config import safe_load
 
 OPS = ("set", "scale", "add")
 Z95 = 1.959963984540054
@@ -75,7 +76,7 @@ def _split(key: str) -> tuple[str, str]:
 def load_spec(path) -> dict:
     """The spec file, checked; "{spec_dir}" in a string value is the file's directory (so a spec
     can name files installed beside it, e.g. config/vehicles/*.yaml)."""
-    spec = yaml.safe_load(Path(path).read_text()) or {}
+    spec = safe_load(Path(path).read_text()) or {}
     d = str(Path(path).resolve().parent)
 
     def subst(x):
@@ -221,7 +222,7 @@ _QuotedDumper.add_representer(str, lambda d, s: d.represent_scalar("tag:yaml.org
 
 def write_scenario(f: dict, path: Path) -> Path:
     """The base scenario file with the flight's parameters set in its node blocks."""
-    data = yaml.safe_load(scenario_path(f["base"]).read_text()) or {}
+    data = safe_load(scenario_path(f["base"]).read_text()) or {}
     for node, params in f["params"].items():
         block = data.setdefault(f"/**/{node}", {}).setdefault("ros__parameters", {})
         block.update(params)
@@ -390,7 +391,7 @@ def run_sweep(spec: dict, out: Path, jobs: int | None = None, scheduler: str | N
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     spec_file = out / "spec.yaml"
-    if spec_file.exists() and yaml.safe_load(spec_file.read_text()) != spec:
+    if spec_file.exists() and safe_load(spec_file.read_text()) != spec:
         log(f"sweep: {out} holds another spec's flights; flights of both are kept, only this spec's are reported")
     spec_file.write_text(yaml.safe_dump(spec, sort_keys=False))
     domains = domains or default_domains()

@@ -5,9 +5,16 @@ Installed: files are under share/<pkg>/ (ament index).  From a source tree
 """
 from __future__ import annotations
 
+import copy
+import functools
+import os
 from pathlib import Path
 
 import yaml
+
+#: libyaml's parser where PyYAML has it: the same documents (the same SafeConstructor and
+#: resolver), ~5x faster; YAML parsing was the largest part of a flight's start-up
+_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
 _SRC = Path(__file__).resolve().parents[2]  # .../src when run from the source tree
 
@@ -30,12 +37,26 @@ def share_file(package: str, relpath: str) -> Path:
     raise FileNotFoundError(f"{relpath} not found in package {package} (share dir or {_SRC / package})")
 
 
+def safe_load(stream):
+    """yaml.safe_load (by libyaml where available)."""
+    return yaml.load(stream, Loader=_LOADER)
+
+
 def load_yaml(path: str | Path) -> dict:
-    with open(path) as f:
-        data = yaml.safe_load(f)
+    """The mapping of a YAML file (a fresh copy: callers may change it).  A file is parsed once
+    per process and content (path, mtime, size): a sweep's worker reads the same files for
+    every flight."""
+    st = os.stat(path)
+    data = _parsed(str(path), st.st_mtime_ns, st.st_size)
     if not isinstance(data, dict):
         raise ValueError(f"{path}: expected a mapping at top level")
-    return data
+    return copy.deepcopy(data)
+
+
+@functools.lru_cache(maxsize=128)
+def _parsed(path: str, mtime_ns: int, size: int):
+    with open(path) as f:
+        return safe_load(f)
 
 
 def ros_parameters(path: str | Path, node_name: str | None = None) -> dict:

@@ -11,7 +11,6 @@ import dataclasses
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from tdcqp_core import units
 
@@ -213,10 +212,9 @@ def vehicle_from_dict(d: dict, where: str = "<dict>") -> Vehicle:
 
 def load_vehicle(path: str | Path | None = None) -> Vehicle:
     """Load a vehicle YAML (default: the package's tilthex.yaml)."""
-    from tdcqp_core.config import share_file
+    from tdcqp_core.config import load_yaml, share_file
     p = Path(path) if path else share_file("tdcqp_core", "config/tilthex.yaml")
-    with open(p) as f:
-        return vehicle_from_dict(yaml.safe_load(f), str(p))
+    return vehicle_from_dict(load_yaml(p), str(p))
 
 
 __all__ = ["Vehicle", "vehicle_from_dict", "load_vehicle"]
