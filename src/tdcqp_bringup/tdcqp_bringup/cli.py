@@ -19,11 +19,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import queue
-import subprocess
 import sys
 import time
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from tdcqp_bringup.faults import FAULTS
@@ -121,50 +118,50 @@ def _launcher() -> list[str]:
     return [sys.executable, "-m", "tdcqp_bringup.cli"]
 
 
-def run_matrix(scenarios, controllers, out: Path, jobs: int = 2, extra=(), engine: str = "direct") -> dict:
-    """Every (scenario, controller) pair, one process each, `jobs` at a time, each on a ROS
-    domain no other run of the matrix uses meanwhile (ROS_DOMAIN_ID + k, else 100 + k, k < jobs)
+def run_matrix(scenarios, controllers, out: Path, jobs: int = 2, engine: str = "direct") -> dict:
+    """Every (scenario, controller) pair, `jobs` at a time in worker processes that each fly one
+    run after another (the imports and the parsed files are paid once per worker, not per run),
+    each worker on a ROS domain of its own (sweep.claim_domain from ROS_DOMAIN_ID, else 100, up)
     so that parallel runs do not hear each other.  `engine`: direct, or graph (in one process)."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from tdcqp_bringup.sweep import _worker_init
     # the longest flights first (S2's 37 s before the 30 s ones): the last to start are short
     # and the two workers end together
     length = {s: RunConfig(s).sim_duration() for s in scenarios}
     pairs = sorted(((s, c) for s in scenarios for c in controllers), key=lambda sc: -length[sc[0]])
-    # a run takes a free domain base + k (k < jobs) and gives it back when its process has
-    # exited: base = ROS_DOMAIN_ID if set (a shared machine gives each user a range), else 100
-    domain_base = min(int(os.environ.get("ROS_DOMAIN_ID") or 100), 232 - jobs)
-    free_domains = queue.SimpleQueue()
-    for k in range(jobs):
-        free_domains.put(domain_base + k)
+    lo = min(int(os.environ.get("ROS_DOMAIN_ID") or 100), 232 - jobs)
+    domains = (lo, min(232, lo + 8 * jobs))
     results: dict = {}
     t0 = time.monotonic()
-    done = [0]
-
-    def one(pair):
-        s, c = pair
-        d = out / f"{s}_{_dirname(c)}"
-        domain_id = free_domains.get()
-        env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id))
-        how = ["--engine", "direct"] if engine == "direct" else ["--in-process"]
-        mode, profile = split_controller(c)
-        cmd = _launcher() + ["run", "--scenario", s, "--inner", mode, *how, "--out", str(d), *extra]
-        if profile:
-            cmd += ["--profile", profile]
-        try:
-            with open(out / f"{s}_{_dirname(c)}.log", "w") as logf:
-                subprocess.run(cmd, stdout=logf, stderr=subprocess.STDOUT, env=env)
-        finally:
-            free_domains.put(domain_id)
-        mfile = d / "metrics.json"
-        results[(s, c)] = json.loads(mfile.read_text()) if mfile.exists() else None
-        done[0] += 1
-        e_p, e_q = cell(results[(s, c)])
-        print(f"[{done[0]}/{len(pairs)}] {s} {CONTROLLER_TITLES[c]}: e_p {e_p}, e_q {e_q} "
-              f"({time.monotonic() - t0:.0f} s)", flush=True)
-
     out.mkdir(parents=True, exist_ok=True)
-    with ThreadPoolExecutor(max_workers=jobs) as pool:
-        list(pool.map(one, pairs))
-    return results
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=min(jobs, len(pairs)), mp_context=ctx, initializer=_worker_init) as pool:
+        futs = {pool.submit(_matrix_run, s, c, str(out), domains, engine): (s, c) for s, c in pairs}
+        for n, fut in enumerate(as_completed(futs), 1):
+            s, c = futs[fut]
+            mfile = out / f"{s}_{_dirname(c)}" / "metrics.json"
+            fut.result()
+            results[(s, c)] = json.loads(mfile.read_text()) if mfile.exists() else None
+            e_p, e_q = cell(results[(s, c)])
+            print(f"[{n}/{len(pairs)}] {s} {CONTROLLER_TITLES[c]}: e_p {e_p}, e_q {e_q} "
+                  f"({time.monotonic() - t0:.0f} s)", flush=True)
+    return {pair: results[pair] for pair in pairs}
+
+
+def _matrix_run(s: str, c: str, out: str, domains: tuple[int, int], engine: str) -> None:
+    """A worker's run of the matrix: the flight `tdcqp run --scenario s --inner c` flies, its log
+    in OUT/<run>.log; a run that fails says why there (its metrics.json is then missing)."""
+    from tdcqp_bringup.runner import run
+    from tdcqp_bringup.sweep import _output_to, claim_domain
+    claim_domain(*domains)
+    mode, profile = split_controller(c)
+    with open(Path(out) / f"{s}_{_dirname(c)}.log", "w") as logf, _output_to(logf):
+        try:
+            run(RunConfig(s, inner=mode, profile=profile), Path(out) / f"{s}_{_dirname(c)}",
+                in_process=engine == "graph", engine=engine, log=lambda line: print(line, file=logf, flush=True))
+        except Exception as e:  # noqa: BLE001  one run that cannot fly is a missing cell, not a dead table
+            print(f"run failed: {type(e).__name__}: {e}", file=logf, flush=True)
 
 
 def _dirname(controller: str) -> str:
