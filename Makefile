@@ -18,7 +18,7 @@ build: setup
 	@mkdir -p ros_ws/log && tools/build.sh
 
 test: build
-	$(RUN) python -m pytest tests -q -p no:cacheprovider
+	$(RUN) python -m pytest -q -p no:cacheprovider    # every test folder: pytest.ini's testpaths
 
 demo: build
 	$(RUN) tdcqp demo --out $(OUT)/demo

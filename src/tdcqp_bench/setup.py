@@ -11,6 +11,7 @@ setup(
         (f'share/{PACKAGE}', ['package.xml']),
     ],
     install_requires=['setuptools'],
+    extras_require={'test': ['pytest']},    # colcon test: pytest over test/
     zip_safe=True,
     maintainer='tdcqp developers',
     maintainer_email='dev@tdcqp.org',

@@ -24,6 +24,7 @@ setup(
         share('models', '*.xml'),
     ],
     install_requires=['setuptools'],
+    extras_require={'test': ['pytest']},    # colcon test: pytest over test/
     zip_safe=True,
     maintainer='tdcqp developers',
     maintainer_email='dev@tdcqp.org',

@@ -29,7 +29,7 @@ import oracles
 
 VEH = load_vehicle()
 P = default_inner_params()
-INSTALL = Path(__file__).resolve().parents[1] / "ros_ws" / "install"
+INSTALL = Path(__file__).resolve().parents[2] / "ros_ws" / "install"
 
 
 # =========================================================================== fault specs (ROS-free)

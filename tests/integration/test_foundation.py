@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from domains import domain
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 INSTALL = ROOT / "ros_ws" / "install"
 PACKAGES = ["tdcqp_msgs", "tdcqp_core", "hexa_sim", "tdcqp_nmpc", "tdcqp_inner", "tdcqp_bringup"]
 EXECUTABLES = [("hexa_sim", "sim_node"), ("tdcqp_nmpc", "nmpc_node"), ("tdcqp_inner", "inner_node")]

@@ -412,7 +412,7 @@ def test_robustness_spec():
     TDC-QP among them, every controller on the same plants, rotor 1 30 % weaker in 'rotor30'."""
     from pathlib import Path
     from tdcqp_bringup import sweep
-    spec = sweep.load_spec(Path(__file__).resolve().parents[1] / "src/tdcqp_bringup/config/sweeps/robustness.yaml")
+    spec = sweep.load_spec(Path(__file__).resolve().parents[2] / "src/tdcqp_bringup/config/sweeps/robustness.yaml")
     fl = sweep.flights(spec)
     assert len(fl) == 4 * 3 * 5 * 5 and spec["samples"] >= 5
     assert set(spec["controllers"]) == {"none", "tdc", "tdcqp", "tdcqp:robust", "indi"}

@@ -12,7 +12,7 @@ pytest.importorskip("rclpy")
 
 from domains import domain  # noqa: E402
 
-DOC = Path(__file__).resolve().parents[1] / "docs" / "testing.md"
+DOC = Path(__file__).resolve().parents[2] / "docs" / "testing.md"
 
 
 def test_the_user_test_of_docs_testing_md_passes_as_written(tmp_path):

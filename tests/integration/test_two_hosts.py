@@ -14,7 +14,7 @@ from domains import domain
 from tdcqp_bringup import twohosts
 from tdcqp_bringup.faults import parse_fault
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 CAN, WHY = twohosts.available()
 needs_namespaces = pytest.mark.skipif(not CAN, reason=f"network namespaces cannot be made here: {WHY}")
 

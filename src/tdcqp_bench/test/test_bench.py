@@ -213,6 +213,6 @@ def test_the_docs_table_is_replaced_not_appended(tmp_path):
     (tmp_path / "none.md").write_text("# no markers\n")
     with pytest.raises(ValueError, match="no block"):
         bench.write_docs_table(tmp_path / "none.md", "| t |")
-    docs = Path(__file__).resolve().parents[1] / "docs" / "benchmarks.md"
+    docs = Path(__file__).resolve().parents[3] / "docs" / "benchmarks.md"
     text = docs.read_text()
     assert text.count(bench.DOCS_BEGIN) == 1 and text.index(bench.DOCS_BEGIN) < text.index(bench.DOCS_END)

@@ -6,7 +6,7 @@ import yaml
 
 from tdcqp_bringup import scenario_parts
 
-SCENARIOS_DIR = Path(__file__).resolve().parents[1] / "src" / "tdcqp_bringup" / "config" / "scenarios"
+SCENARIOS_DIR = Path(__file__).resolve().parents[3] / "src" / "tdcqp_bringup" / "config" / "scenarios"
 
 
 def test_every_committed_scenario_is_what_its_parts_compose_to():
