@@ -80,6 +80,8 @@ def test_the_cli_prints_the_page(capsys):
 #: `README "Heading"`, `src/hexa_sim/README.md "Heading"`, `docs/x.md "Heading"` (quotes may be escaped)
 _SECTION_REF = re.compile(r'((?:[\w.-]+/)*(?:README(?:\.md)?|docs/[\w.-]+\.md))\s*\(?\\?"([^"\\\n]{2,100})\\?"')
 _DOCS_PATH = re.compile(r"(?<![\w/.-])((?:\.\./)*docs/[\w.-]+\.(?:md|png))")
+#: a test file named from the root: src/<pkg>/test/X.py, tests/integration/X.py, tests/support/X.py
+_TEST_PATH = re.compile(r"(?<![\w/.-])((?:src/[\w-]+/test|tests(?:/[\w-]+)?)/[\w.-]+\.py)")
 _MD_LINK = re.compile(r"\]\(([^)\s]+)\)")
 
 
@@ -119,6 +121,7 @@ def test_every_docs_path_exists():
                 rel = target.lstrip("./")
                 if not (ROOT / rel).is_file() and not (src.parent / target).resolve().is_file():
                     bad.append(f"{src.relative_to(ROOT)}:{n}: {target}")
+            bad += [f"{src.relative_to(ROOT)}:{n}: {t}" for t in _TEST_PATH.findall(line) if not (ROOT / t).is_file()]
     assert not bad, "\n".join(bad)
 
 

@@ -5,7 +5,7 @@ One table per node (sim_node, nmpc_node, inner_node), one row per parameter of i
 place that holds defaults), unit, range or choices, live or read-only, description.
 A parameter whose Field has no description or unit takes them from the comment beside it in
 its package's config file.
-tests/test_docs.py fails when docs/parameters.md differs from what this prints.
+tests/integration/test_docs.py fails when docs/parameters.md differs from what this prints.
 """
 from __future__ import annotations
 
@@ -94,7 +94,7 @@ def markdown() -> str:
         "Every parameter of the three nodes, generated from their parameter specs",
         "(`hexa_sim.params.SPEC`, `tdcqp_nmpc.params.SPEC`, `tdcqp_inner.params.SPEC`, built from",
         "`tdcqp_core.param_spec.Field`) by `tdcqp params --markdown > docs/parameters.md`; do not edit",
-        "by hand (tests/test_docs.py fails when this page differs from what the command prints).",
+        "by hand (tests/integration/test_docs.py fails when this page differs from what the command prints).",
         "",
         "Defaults are the packages' config files (the only place that holds them); a scenario file",
         "(`src/tdcqp_bringup/config/scenarios/*.yaml`) overrides some. *live* parameters may be set",
