@@ -369,7 +369,7 @@ def test_use_sim_time_and_every_read_only_parameter_are_refused_on_each_running_
 # =========================================================================== the launch file's arguments
 def test_launch_arguments_give_the_nodes_the_parameters_of_tdcqp_run_and_unknown_ones_are_an_error():
     """tdcqp_bringup.launch_args, what launch/tdcqp.launch.py does with its arguments (ROS-free;
-    the launch file itself needs a full ROS 2 install: tests/test_sim_exit.py)."""
+    the launch file itself needs a full ROS 2 install: tests/integration/test_sim_exit.py)."""
     from tdcqp_bringup.launch_args import ARGUMENTS, exit_reason, node_parameters, write_params_file
     from tdcqp_bringup.scenario import RunConfig
     import yaml

@@ -55,7 +55,7 @@ def test_the_launch_file_shuts_the_graph_down_when_any_node_exits():
     entities = mod._nodes(ctx)
     handlers = [e for e in entities if isinstance(e, launch.actions.RegisterEventHandler)]
     nodes = [e for e in entities if type(e).__name__ == "Node"]
-    # every node's exit shuts the graph down (tests/test_ros_user.py: the launch's arguments)
+    # every node's exit shuts the graph down (tests/integration/test_ros_user.py: the launch's arguments)
     assert sum(isinstance(h.event_handler, OnProcessExit) for h in handlers) == len(nodes) == 3
 
 

@@ -18,7 +18,7 @@ Adding a parameter (e.g. a realism effect of the simulator):
   1. a field in the group dataclass below (no default: sim.yaml holds it), with its unit;
   2. one `_SCHEMA` row: flat name -> (group, field, kind, lo, hi, length);
   3. its value, unit and a short comment in config/sim.yaml (every name must be there,
-     tests/test_hexa_sim.py checks it);
+     src/hexa_sim/test/test_hexa_sim.py checks it);
   4. read it in HexaSim from `params.<group>.<field>`.
 A parameter of the node itself (not the physics) goes in NODE_FIELDS instead.
 

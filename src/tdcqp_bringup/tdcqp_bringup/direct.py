@@ -8,8 +8,8 @@ Every publisher's `publish` is replaced by a hand-over to an in-memory FIFO, and
 is delivered by calling the callback of every subscription of its topic, one message at a
 time, in the order it was published; no executor spins, no timer fires, DDS carries nothing.
 The lockstep protocol (tdcqp_core.lockstep) makes a flight independent of the order and
-timing of delivery, so a direct flight is the graph's flight bit for bit (tests/test_direct.py
-flies both and compares metrics.json and timeseries.npz).
+timing of delivery, so a direct flight is the graph's flight bit for bit
+(tests/integration/test_direct.py flies both and compares metrics.json and timeseries.npz).
 
 What only exists between processes or on a wall clock is not here and is refused when asked:
 realtime clock, nmpc_kill (a process dies), link_down (a link between two hosts), a bag's

@@ -9,7 +9,8 @@ mismatch; chirp.yaml: the paper's chirp (19)) and, per scenario, only what is it
 parts it stands on, in order, and its own node blocks).  Each config/scenarios/NAME.yaml is
 composed from them: one self-contained ROS 2 params file, as `ros2 run ... --params-file` and
 `tdcqp run --scenario` take it.  A key set by a later part replaces the earlier one (its line
-stays where the key first stood).  tests/test_scenarios.py fails while a composed file is stale.
+stays where the key first stood).  src/tdcqp_bringup/test/test_scenarios.py fails while a
+composed file is stale.
 """
 from __future__ import annotations
 

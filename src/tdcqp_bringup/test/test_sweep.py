@@ -14,7 +14,7 @@ from domains import domain
 
 from tdcqp_bringup import sweep
 
-#: two ROS domain ids for the sweep workers of these tests (offsets 5, 6 of tests/domains.py)
+#: two ROS domain ids for the sweep workers of these tests (offsets 5, 6 of tests/support/domains.py)
 DOMAINS = (int(domain(5)), int(domain(6)))
 
 TINY = {"name": "tiny", "base": "hover", "controllers": ["tdcqp"], "duration": 1.0,

@@ -8,7 +8,7 @@ applied to the most recently computed input.  The outputs are x2dot_0 = [a_W; om
 and u0 of (11), (13) and (14).
 
 The reference forms these are checked against (scipy's butter / lfilter, a plain lag) are
-in tests/oracles.py and tests/test_inner.py.
+in tests/support/oracles.py and src/tdcqp_inner/test/test_inner.py.
 """
 from __future__ import annotations
 

@@ -228,7 +228,7 @@ def _unrolled_spd_solver(k: int):
 
     The active-set steps solve systems of size 1..n every tick, and at these sizes Python's
     loop and indexing overhead is most of the cost.  Checked bit for bit against the
-    Cholesky loops of tests/oracles.py (the same operations in the same order).
+    Cholesky loops of tests/support/oracles.py (the same operations in the same order).
     """
     L = lambda i, j: f"l{i}_{j}"  # noqa: E731
     src = [f"def solve{k}(P, F, b):"]

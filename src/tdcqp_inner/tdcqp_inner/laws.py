@@ -3,7 +3,7 @@
 `none`, `tdc` (11) and `indi` (13) are pure functions of the tick's values and constant
 matrices; `TdcQp` (14)-(18) is a callable that owns its QP solver (tdcqp_inner.boxqp.BoxQp:
 ProxQP, the exact polish and the active-set shortcuts, whose state is the last active set).  Their
-numpy forms, the oracles they are tested against, are tests/oracles.py.
+numpy forms, the oracles they are tested against, are tests/support/oracles.py.
 
 Notation (paper Sec. IV):
     x2 = [v (world); omega (body)],  x2dot_0 the filtered measured acceleration,
@@ -38,7 +38,7 @@ from tdcqp_inner.boxqp import QP_FAILED, QP_MAX_ITER, QP_NOT_USED, QP_SOLVED, Bo
 # input (n array, or n floats for TdcQp).  G~^+ = Ghat^+ Rbar^T W is applied as Rbar^T W
 # on the 6-vector, then Ghat^+ (constant): exact because W Rbar is invertible and Ghat has
 # full row rank (fully actuated).  The numpy forms of (7), (11), (13), (15)-(18) these are
-# checked against are tests/oracles.py.
+# checked against are tests/support/oracles.py.
 
 def none(u_ref) -> np.ndarray:
     """The interpolated NMPC input goes straight to the motors (the paper's 'NMPC' column)."""
@@ -94,7 +94,7 @@ class TdcQp:
           (Ghat_f[a]^T Ghat_f[b] + transpose), C = kH (Ghat_t^T diag(q2_t gbar_t^2) Ghat_t + U2):
           one 36 x 7 matrix-vector product per tick;
       q = kg 2 G~^T Q2 (x2dot_0 - nu) = Ghat^T [R^T (c_f e_f); c_t e_t], c = 2 kg q2 gbar;
-      box (17) / s.  Equal to the numpy form of (15)-(18) (tests/oracles.py) to round-off.
+      box (17) / s.  Equal to the numpy form of (15)-(18) (tests/support/oracles.py) to round-off.
     """
 
     def __init__(self, gbar, G_hat, q2, u2, u_min, u_max, settings: QpSettings = QpSettings()):

@@ -10,7 +10,7 @@
   q_err = vec(q^-1 (x) q_ref) with a non-negative scalar part: the attitude error (4)
   taken in the body frame, where the angular acceleration lives.
 
-The numpy forms these are tested against are tests/oracles.py.
+The numpy forms these are tested against are tests/support/oracles.py.
 """
 from __future__ import annotations
 

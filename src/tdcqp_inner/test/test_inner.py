@@ -1,6 +1,6 @@
 """Unit tests of tdcqp_inner: laws (11), (13), (14)-(18), filters, reference, estimator, loop.
 
-The kernels of src/ are checked against the numpy forms of tests/oracles.py, and those
+The kernels of src/ are checked against the numpy forms of tests/support/oracles.py, and those
 against the paper's model (2), the expansion of (14a), scipy and exact solvers."""
 from __future__ import annotations
 

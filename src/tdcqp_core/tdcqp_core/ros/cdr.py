@@ -11,7 +11,7 @@ and reference, and its odometry in: their message objects cost ~3-5x the bytes, 
 docs/architecture.md "The 1 kHz codecs") are written and read here with `struct`, in the wire format of
 ROS 2's DDS middlewares: plain CDR, little endian (encapsulation 00 01 00 00), each
 primitive aligned to its size counted from the end of the 4-byte encapsulation header.
-tests/test_cdr.py checks every codec byte for byte against rclpy's own serialisation.
+src/tdcqp_core/test/test_cdr.py checks every codec byte for byte against rclpy's own serialisation.
 
 Readers raise ValueError on anything malformed (short, wrong encapsulation, absurd
 lengths), so that a node rejects it at its boundary and counts it.
