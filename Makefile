@@ -17,8 +17,9 @@ setup:
 build: setup
 	@mkdir -p ros_ws/log && tools/build.sh
 
+# every test folder (pytest.ini's testpaths: src/<pkg>/test/ and tests/integration/)
 test: build
-	$(RUN) python -m pytest -q -p no:cacheprovider    # every test folder: pytest.ini's testpaths
+	$(RUN) python -m pytest -q -p no:cacheprovider
 
 demo: build
 	$(RUN) tdcqp demo --out $(OUT)/demo
