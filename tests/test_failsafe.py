@@ -215,7 +215,7 @@ def test_nmpc_lost_at_speed_brakes_to_a_stop_and_holds():
     assert np.max(speed[t > stopped[0]]) < 0.3 and np.max(speed[t > 6.4]) < 0.1   # settles at rest
     assert np.max(tilt[k]) < P.failsafe_tilt_max + 10.0
     assert np.max(np.abs(yaw[k])) < math.radians(3.0)                          # yaw held
-    stop = loop._brake.p_stop
+    stop = loop.supervisor.plan.p_stop
     assert np.max(np.linalg.norm(p[t > stopped[0]] - stop, axis=1)) < 0.1      # hover at the stop point
     assert np.linalg.norm(p[-1] - stop) < 0.05
     assert "holding hover at the stop point" in rows[-1][11]

@@ -7,24 +7,19 @@ Per tick (`step(t)`, after `on_imu` for that tick):
    tdcqp_core.filters.FeedbackFilter); u0 by A(z) (u0_model lag, the paper) or by the nominal
    rotors' model (u0_model actuator, tdcqp_core.actuator); with gbar_adapt, Gbar of (7) follows
    the effectiveness estimate (tdcqp_inner.effectiveness; docs/profiles.md);
-3. reference: nodes 0/1 of the latest horizon interpolated at t, x2dot_ref by the nominal
-   model (2) (reference.py); or, with the NMPC lost, the failsafe's braking reference (failsafe.py);
-4. nu of (12) (reference.nu); the law of `inner_mode` (laws.none, laws.tdc (11), laws.indi
-   (13), laws.TdcQp (14)-(18)); the command sqrt(u) in rad/s (18).
+3. reference: the failsafe supervisor's choice (tdcqp_inner.supervisor, a state machine):
+   nodes 0/1 of the latest horizon interpolated at t, x2dot_ref by the nominal model (2)
+   (reference.py); its later nodes while the NMPC is late; the braking reference
+   (failsafe.py) while it is lost; the hand-back when it returns;
+4. nu of (12) (reference.nu); the law of `inner_mode` from LAWS (laws.none, laws.tdc (11),
+   laws.indi (13), laws.TdcQp (14)-(18)); the command sqrt(u) in rad/s (18).
 
 Safety (each case says so in status_message and counts in `counters`):
-* before the first horizon (and before the first mocap sample) the rotors idle at u_min;
-* no new horizon by node 1's time + horizon_timeout (a stalled NMPC): the loop follows the
-  last horizon along its later nodes for failsafe_follow_time, at most while it covers t (1 s
-  for N = 20 x 50 ms; counter `late_horizon_ticks`); a new horizon ends that at once;
-* then the failsafe (tdcqp_inner.failsafe, `brakes`, `hover_ticks`): a braking reference from
-  the estimated state to rest (tilt, jerk and snap limited, sized from the nominal vehicle's
-  force limits), then hover at the stop point.  A returning NMPC gets the vehicle back once
-  its horizons have planned no more than failsafe_handback_tilt for failsafe_handback_wait
-  (`handbacks`; refused ones `handbacks_refused`), and for failsafe_probation_time after that a
-  horizon beyond it brakes again (`handbacks_revoked`).  A braking the vehicle does not follow
-  (position error beyond failsafe_max_error: re-planned from the current state) or a rotor at
-  a bound for failsafe_saturation_time while braking is a failure (`brake_failures`, said);
+* before the first mocap sample the rotors idle at u_min, and before the first horizon with
+  idle_before_first_horizon;
+* the NMPC late, lost or back: the supervisor's states and transitions (tdcqp_inner.supervisor:
+  follow the last horizon, brake, hold, hand back, probation; counters `late_horizon_ticks`,
+  `brakes`, `hover_ticks`, `handbacks`, ...);
 * no mocap sample fused for mocap_timeout s: the estimate runs on the IMU alone
   (`mocap_dropouts` events, `mocap_lost_ticks`);
 * tdcqp: the QP reports max iterations or failure (or `inject_qp_failure` is set, the
@@ -40,6 +35,7 @@ import collections
 import dataclasses
 import math
 import time
+import typing
 
 import numpy as np
 
@@ -49,10 +45,10 @@ from tdcqp_core.actuator import ActuatorModel
 from tdcqp_core.filters import FeedbackFilter
 from tdcqp_core.horizon import STATUS_OK, Horizon
 from tdcqp_core.vehicle import Vehicle
-from tdcqp_inner import failsafe, laws, reference
+from tdcqp_inner import failsafe, laws, reference, supervisor
 from tdcqp_inner.effectiveness import EffectivenessEstimator
 from tdcqp_inner.estimator import EstimatedState, EstimatorParams, StateEstimator
-from tdcqp_inner.params import MODES, InnerParams
+from tdcqp_inner.params import InnerParams
 from tdcqp_inner.reference import HorizonInterpolator, ModelInverse
 
 
@@ -84,8 +80,8 @@ class InnerLoop:
     """Estimator + reference + law of `params.inner_mode`; see module docstring."""
 
     def __init__(self, vehicle_nominal: Vehicle, params: InnerParams):
-        if params.inner_mode not in MODES:
-            raise ValueError(f"parameter 'inner_mode' = {params.inner_mode!r}; allowed: {', '.join(MODES)}")
+        if params.inner_mode not in LAWS:
+            raise ValueError(f"parameter 'inner_mode' = {params.inner_mode!r}; allowed: {', '.join(LAWS)}")
         n = vehicle_nominal.n_rotors
         if len(params.u2) != n:
             raise ValueError(f"parameter 'u2' needs {n} entries (one per rotor of '{vehicle_nominal.name}'), "
@@ -173,22 +169,8 @@ class InnerLoop:
                 polish_max_iter=params.qp_polish_max_iter, skip_unconstrained=params.qp_skip_unconstrained,
                 warm_active_set=params.qp_warm_active_set))
             self.qp = self._tick_qp.qp
-        # failsafe (the NMPC lost): braking limits from the nominal vehicle's force limits
-        self.brake_limits = failsafe.brake_limits(
-            vehicle_nominal, self.u_min, self.u_max, math.radians(params.failsafe_tilt_max), params.failsafe_accel_z,
-            params.failsafe_jerk, params.failsafe_yaw_accel, params.failsafe_attitude_blend)
         # loop state
         self._interp: HorizonInterpolator | None = None
-        self._had_horizon = False
-        self._brake: failsafe.BrakePlan | None = None   # the braking reference while the NMPC is lost
-        self._handback = None          # (t, reference) of a blend to a returning horizon
-        self._last_ref = None          # the reference of the last tick (p, q, v, omega, u, x2dot_ref)
-        self._sat_ticks = 0            # consecutive ticks at a bound while braking
-        self._handback_tilt = math.radians(params.failsafe_handback_tilt)
-        self._refused_t0 = None        # t0 of the last horizon refused for the hand-back
-        self._gentle_since = None      # t0 of the first of the returning horizons within the tilt limit
-        self._probation_end = -math.inf  # a hand-back is revoked before this time if the NMPC plans too much tilt
-        self._gap_tilt = None          # in a gap in the horizons: the planned tilt of the one followed
         self._u_prev = self.u_min_vec.copy()       # most recently computed input (A(z) input)
         self._last_good_cmd = self.u_min_vec.copy()
         self._imu_time = 0.0
@@ -200,10 +182,14 @@ class InnerLoop:
         self.inject_qp_failure = False
         self.counters = {"ticks": 0, "fallbacks": 0, "horizons": 0, "horizons_rejected": 0,
                          "qp_max_iter": 0, "qp_failed": 0, "qp_not_polished": 0, "qp_fallbacks": 0,
-                         "qp_failures_injected": 0, "hover_ticks": 0, "late_horizon_ticks": 0,
-                         "brakes": 0, "brake_ticks": 0, "brake_failures": 0, "handbacks": 0,
-                         "handbacks_refused": 0, "handbacks_revoked": 0, "gap_handbacks_refused": 0,
+                         "qp_failures_injected": 0, **dict.fromkeys(supervisor.COUNTERS, 0),
                          "mocap_dropouts": 0, "mocap_lost_ticks": 0}
+        # the failsafe supervisor (the NMPC late, lost, back): which reference a tick follows;
+        # its braking limits from the nominal vehicle's force limits
+        self.supervisor = supervisor.Supervisor(failsafe.brake_limits(
+            vehicle_nominal, self.u_min, self.u_max, math.radians(params.failsafe_tilt_max), params.failsafe_accel_z,
+            params.failsafe_jerk, params.failsafe_yaw_accel, params.failsafe_attitude_blend),
+            vehicle_nominal, self.dt, self.model_inv, self.counters)
 
     # ------------------------------------------------------------------ inputs
     def on_imu(self, t: float, specific_force_body, angular_velocity_body) -> None:
@@ -255,7 +241,6 @@ class InnerLoop:
         if h.status != STATUS_OK:
             self._pending.append(f"horizon status {h.status}: {h.status_message}")
         self._interp = interp if interp is not None else HorizonInterpolator(h)
-        self._had_horizon = True
         self.counters["horizons"] += 1
         return True
 
@@ -264,20 +249,50 @@ class InnerLoop:
 
     # ------------------------------------------------------------------ the tick
     def step(self, t: float) -> InnerOutput:
-        """One tick (module docstring): the filters of Sec. IV-D, the reference, nu (12), the law
-        of `inner_mode` ((11), (13), (14)-(18)) and the command (18), each one call to its kernel
-        (tdcqp_core.filters, reference, laws); the rest is the loop's safety logic."""
+        """One tick (module docstring): estimate -> the filters of Sec. IV-D -> the reference (the
+        failsafe supervisor's choice) -> nu (12) -> the law of `inner_mode` (LAWS: (11), (13),
+        (14)-(18)) -> the command (18), each one call to its kernel."""
         t_start = time.perf_counter()
-        while self._delayed and self._delayed[0][0].t0 + self._latency <= t + 1e-9:   # NMPC latency d
-            self._use_horizon(*self._delayed.popleft())
+        self._take_due_horizons(t)
         self.counters["ticks"] += 1
-        msgs = self._pending
-        self._pending = []
+        msgs = self._tick_messages()
         est = self.estimator
         if not est.valid:
             msgs.append("waiting for motion capture: rotors idle")
             return self._idle_output(t, msgs, t_start)
-        # --- motion capture: the estimate runs on the IMU alone while no sample comes
+        self._watch_mocap(t, est, msgs)
+        x2dot0, u0a, u0, u_f = self._feedback(est)
+        interp = self._interp
+        ref = self.supervisor.reference(t, est, interp, x2dot0, self.params, msgs)
+        if ref is None:                                   # no horizon yet: rotors idle
+            return self._idle_output(t, msgs, t_start, u0=u0a, x2dot0=np.array(x2dot0))
+        p_r, q_r, v_r, w_r, u_r, acc = ref
+        holding = self.supervisor.holding
+        nu = reference.nu(p_r, q_r, v_r, w_r, acc, est.p, est.q, est.v, est.omega,
+                          self._kp, self._kv, self._kq, self._kw)
+        R = quat.rotation_matrix_floats(*est.q)
+        if self._adapt is not None:
+            self._adapt_gbar(R, x2dot0, u_f, holding)
+        law = LAWS[self.mode]
+        ul, qp = law.tick(self, R, x2dot0, nu, u0a, u0, u_r, msgs)
+        return self._output(t, t_start, law, ul, qp, nu, x2dot0, u0, u0a, u_r, interp, holding, msgs)
+
+    def _take_due_horizons(self, t: float) -> None:
+        """The queued horizons due by t (NMPC latency d = horizon_latency) into use."""
+        while self._delayed and self._delayed[0][0].t0 + self._latency <= t + 1e-9:
+            self._use_horizon(*self._delayed.popleft())
+
+    def _tick_messages(self) -> list:
+        """The messages this tick starts with: the braking plan's line of the last tick (the
+        supervisor's), then what the inputs said since."""
+        msgs = self._pending
+        self._pending = []
+        if self.supervisor.deferred:
+            msgs[:0] = self.supervisor.take_deferred()
+        return msgs
+
+    def _watch_mocap(self, t: float, est, msgs: list) -> None:
+        """The estimate runs on the IMU alone while no mocap sample comes (said, counted)."""
         if t - est.t_mocap > self.params.mocap_timeout:
             if not self.mocap_lost:
                 self.mocap_lost = True
@@ -287,61 +302,31 @@ class InnerLoop:
         elif self.mocap_lost:
             self.mocap_lost = False
             msgs.append("motion capture back")
-        # --- feedback signals, one low-pass (Sec. IV-D): x2dot_0 and u0
+
+    def _feedback(self, est) -> tuple:
+        """The feedback signals through one low-pass (Sec. IV-D): x2dot_0 (6 floats), u0 (array
+        and floats), and for gbar_adapt the model's input through the same low-pass (else None)."""
         if self.actuator is None:
             x2dot0, u0a, u0 = self.filter.step(est.a_world, est.omega, self._u_prev)
-        else:   # the nominal rotors driven by the command they were sent (inside the speed limits)
-            u_model = self.actuator.step(self._last_good_cmd.tolist())
-            if self._u0_model:
-                x2dot0, u0a, u0 = self.filter.step(est.a_world, est.omega, u_model)
-            else:
-                x2dot0, u0a, u0 = self.filter.step(est.a_world, est.omega, self._u_prev)
-            u_f = u0 if self._u0_model or self._ufilter is None else self._ufilter.step(_ZERO3, _ZERO3, u_model)[2]
-        # --- reference
-        interp = self._interp
-        age = t - interp.t0 if interp is not None else math.nan
-        if interp is None and self.params.idle_before_first_horizon:
-            msgs.append("no horizon yet: rotors idle")
-            return self._idle_output(t, msgs, t_start, u0=u0a, x2dot0=np.array(x2dot0))
-        p_r, q_r, v_r, w_r, u_r, acc, holding = self._reference(t, est, interp, age, x2dot0, msgs)
-        nu = reference.nu(p_r, q_r, v_r, w_r, acc, est.p, est.q, est.v, est.omega,
-                          self._kp, self._kv, self._kq, self._kw)
-        # --- law
-        R = quat.rotation_matrix_floats(*est.q)
-        if self._adapt is not None:
-            self._adapt_gbar(R, x2dot0, u_f, holding)
-        qp_status, qp_it, dual, polished, method = laws.QP_NOT_USED, 0, 0.0, False, ""
-        mode = self.mode
-        if mode == "tdcqp":
-            if self.inject_qp_failure:
-                r = self._qp_failure_injected()
-            elif self._slew_box:    # (17) within what the ESC slew lets act on the next tick
-                lo, hi = self.actuator.reachable()
-                umin, umax = self.u_min, self.u_max
-                r = self._tick_qp(R, x2dot0, nu, u0, _clip(lo, umin, umax), _clip(hi, umin, umax))
-            else:
-                r = self._tick_qp(R, x2dot0, nu, u0)
-            ul, qp_status, qp_it, dual, polished, method, qmsg = r
-            if qp_status != laws.QP_SOLVED or not polished:
-                ul, method = self._qp_not_solved(R, x2dot0, nu, u0a, r, msgs)
-            path = _QP_PATHS.get(method)            # which QP path answered
-            if path is None:
-                path = _QP_PATHS[method] = "qp_path_" + (method or "none").replace("+", "_")
-            self.counters[path] = self.counters.get(path, 0) + 1
+            return x2dot0, u0a, u0, None
+        # the nominal rotors driven by the command they were sent (inside the speed limits)
+        u_model = self.actuator.step(self._last_good_cmd.tolist())
+        if self._u0_model:
+            x2dot0, u0a, u0 = self.filter.step(est.a_world, est.omega, u_model)
         else:
-            if mode == "tdc":
-                u = laws.tdc(R, x2dot0, nu, u0a, self._Gp, self._inv_gbar)
-            elif mode == "indi":
-                u = laws.indi(R, x2dot0, nu, u0a, self._Gp_cf, self._M)
-            else:
-                u = laws.none(u_r)
-            ul = u.tolist()                       # u: the array of these, below
+            x2dot0, u0a, u0 = self.filter.step(est.a_world, est.omega, self._u_prev)
+        u_f = u0 if self._u0_model or self._ufilter is None else self._ufilter.step(_ZERO3, _ZERO3, u_model)[2]
+        return x2dot0, u0a, u0, u_f
+
+    def _output(self, t, t_start, law, ul, qp, nu, x2dot0, u0, u0a, u_r, interp, holding, msgs) -> InnerOutput:
+        """The command (18) of the law's u (a bounded one, never non-finite) and the tick's InnerOutput."""
+        qp_status, qp_it, dual, polished, method = qp
         # --- safety: never a non-finite command
         if not math.isfinite(sum(ul) + sum(nu) + sum(x2dot0) + sum(u0)):
             self.counters["fallbacks"] += 1
             ul = self._fallback(u_r, msgs).tolist()
             self.filter.ready = False             # re-seed the filters from finite values
-            if mode == "tdcqp":
+            if qp_status != laws.QP_NOT_USED:     # the QP's answer was not usable
                 qp_status = laws.QP_FAILED
         umin, umax, tol = self.u_min, self.u_max, self._limit_tol
         cmd = _clip(ul, umin, umax)
@@ -353,100 +338,51 @@ class InnerLoop:
         cmd_u = buf[:n]
         u = buf[2 * n + 12:3 * n + 12]
         self._last_good_cmd = cmd_u
-        self._u_prev = cmd_u if mode == "tdcqp" else u     # tdc/indi: no anti-windup (Sec. V-C)
+        self._u_prev = cmd_u if law.bounded else u     # tdc/indi: no anti-windup (Sec. V-C)
         lo_t, hi_t = umin + tol, umax - tol
         at_limit = [c <= lo_t or c >= hi_t for c in ul]
         if holding:
-            self._check_brake_saturation(True in at_limit, msgs)
+            self.supervisor.at_bound(True in at_limit, self.params, msgs)
         # InnerOutput(t, mode, command_rad_s, u, u0, du, nu, acceleration, at_limit, qp_status,
         #   qp_iterations, compute_time, horizon_age, holding_hover, status_message,
         #   qp_dual_residual, qp_polished, qp_method)  -- positional: the field order
         out = InnerOutput(
-            t, mode, buf[n:2 * n], u, u0a, buf[3 * n + 12:], buf[2 * n:2 * n + 6], buf[2 * n + 6:2 * n + 12],
+            t, self.mode, buf[n:2 * n], u, u0a, buf[3 * n + 12:], buf[2 * n:2 * n + 6], buf[2 * n + 6:2 * n + 12],
             np.array(at_limit), int(qp_status), qp_it, 0.0,
-            float(age), holding, "; ".join(msgs) if msgs else "", dual, polished, method)
+            float(t - interp.t0 if interp is not None else math.nan), holding, "; ".join(msgs) if msgs else "",
+            dual, polished, method)
         out.compute_time = time.perf_counter() - t_start + self._imu_time
         return out
 
-    def _reference(self, t: float, est, interp, age: float, x2dot0, msgs: list) -> tuple:
-        """The tick's reference (p, q, v, omega, u, x2dot_ref) and whether the loop holds (the
-        failsafe's braking reference): the latest horizon at t, its later nodes while the NMPC
-        is late, the failsafe while it is lost, the hand-back to a returning NMPC."""
-        late = interp is None or t > interp._t1 + self.params.horizon_timeout
-        brake = self._brake
-        if self._gap_tilt is not None and not late and brake is None:   # horizons back after a gap
-            brake = self._after_gap(t, est, x2dot0, interp, self._gap_tilt)
-        self._gap_tilt = interp.max_tilt if late and interp is not None else None
-        if brake is not None and not late:
-            # the NMPC is back (a horizon solved after the braking began): hand back to it once
-            # its horizons have planned no more tilt than failsafe_handback_tilt for
-            # failsafe_handback_wait (one the vehicle can follow from where it holds)
-            if interp.max_tilt > self._handback_tilt:
-                self._gentle_since = None
-                if interp.t0 != self._refused_t0:
-                    self._refused_t0 = interp.t0
-                    self.counters["handbacks_refused"] += 1
-                msgs.append(f"NMPC back, but its horizon tilts {math.degrees(interp.max_tilt):.0f} deg > "
-                            f"failsafe_handback_tilt {self.params.failsafe_handback_tilt:g} deg: still holding")
-            else:
-                if self._gentle_since is None:
-                    self._gentle_since = interp.t0
-                waited = t - self._gentle_since
-                if waited >= self.params.failsafe_handback_wait - 1e-9:
-                    self._brake = brake = None
-                    self._gentle_since = None
-                    self.counters["handbacks"] += 1
-                    self._probation_end = t + self.params.failsafe_probation_time
-                    if self.params.failsafe_handback_time > 0.0:
-                        self._handback = (t, self._last_ref)
-                else:
-                    msgs.append(f"NMPC back: its horizons within failsafe_handback_tilt for {waited * 1e3:.0f} of "
-                                f"{self.params.failsafe_handback_wait * 1e3:.0f} ms: still holding")
-        elif (brake is None and not late and t < self._probation_end and interp.max_tilt > self._handback_tilt
-              and interp.t0 != self._refused_t0):
-            # just handed back, and the NMPC now plans beyond the tilt the vehicle can follow: brake again
-            self._refused_t0 = interp.t0
-            self.counters["handbacks_revoked"] += 1
-            brake = self._start_brake(t, est, x2dot0, why=f"the returned NMPC plans {math.degrees(interp.max_tilt):.0f} "
-                                      f"deg of tilt within failsafe_probation_time of the hand-back")
-            self._handback = None
-        holding = brake is not None or (late and (interp is None or t > interp.t_end
-                                                  or t > interp._t1 + self.params.horizon_timeout
-                                                  + self.params.failsafe_follow_time))
-        if holding:
-            # the NMPC is lost: brake from the estimated state to a stop, then hover there
-            self.counters["hover_ticks"] += 1
-            if brake is None:
-                brake = self._start_brake(t, est, x2dot0)
-                self._handback = None
-            p_r, q_r, v_r, w_r, u_r, acc = brake.sample(t)
-            where = "no horizon yet" if interp is None else f"no new horizon for {age * 1e3:.0f} ms"
-            if brake.stopped(t):
-                msgs.append(f"{where}: holding hover at the stop point "
-                            f"({p_r[0]:.2f}, {p_r[1]:.2f}, {p_r[2]:.2f})")
-            else:
-                self.counters["brake_ticks"] += 1
-                msgs.append(f"{where}: braking from {brake.v_start:.2f} m/s to a stop at "
-                            f"({brake.p_stop[0]:.2f}, {brake.p_stop[1]:.2f}, {brake.p_stop[2]:.2f})")
-            self._check_brake(t, est, p_r, msgs)
+    # ------------------------------------------------------------------ the laws (LAWS)
+    def _none_law(self, R, x2dot0, nu, u0a, u0, u_ref, msgs) -> tuple:
+        return laws.none(u_ref).tolist(), _NO_QP
+
+    def _tdc_law(self, R, x2dot0, nu, u0a, u0, u_ref, msgs) -> tuple:
+        return laws.tdc(R, x2dot0, nu, u0a, self._Gp, self._inv_gbar).tolist(), _NO_QP
+
+    def _indi_law(self, R, x2dot0, nu, u0a, u0, u_ref, msgs) -> tuple:
+        return laws.indi(R, x2dot0, nu, u0a, self._Gp_cf, self._M).tolist(), _NO_QP
+
+    def _tdcqp_law(self, R, x2dot0, nu, u0a, u0, u_ref, msgs) -> tuple:
+        """TDC-QP (14)-(18) (laws.TdcQp); an answer not solved or not polished through
+        `_qp_not_solved`; which QP path answered, counted."""
+        if self.inject_qp_failure:
+            r = self._qp_failure_injected()
+        elif self._slew_box:    # (17) within what the ESC slew lets act on the next tick
+            lo, hi = self.actuator.reachable()
+            umin, umax = self.u_min, self.u_max
+            r = self._tick_qp(R, x2dot0, nu, u0, _clip(lo, umin, umax), _clip(hi, umin, umax))
         else:
-            p_r, q_r, v_r, w_r, u_r = interp.sample(t)
-            if late:
-                self.counters["late_horizon_ticks"] += 1
-                msgs.append(f"no new horizon for {age * 1e3:.0f} ms: following the last one "
-                            f"(node {interp.segment} of {interp.n_segments})")
-            acc = self.model_inv.acceleration(q_r, w_r, u_r)
-            hb = self._handback
-            if hb is not None:
-                tau = t - hb[0]
-                T = self.params.failsafe_handback_time
-                if tau >= T:
-                    self._handback = None
-                else:
-                    p_r, q_r, v_r, w_r, u_r, acc = failsafe.blend(hb[1], (p_r, q_r, v_r, w_r, u_r, acc), tau, T)
-                    msgs.append(f"NMPC back: blending to its horizon ({tau * 1e3:.0f} of {T * 1e3:.0f} ms)")
-        self._last_ref = (p_r, q_r, v_r, w_r, u_r, acc)
-        return p_r, q_r, v_r, w_r, u_r, acc, holding
+            r = self._tick_qp(R, x2dot0, nu, u0)
+        ul, qp_status, qp_it, dual, polished, method, _ = r
+        if qp_status != laws.QP_SOLVED or not polished:
+            ul, method = self._qp_not_solved(R, x2dot0, nu, u0a, r, msgs)
+        path = _QP_PATHS.get(method)            # which QP path answered
+        if path is None:
+            path = _QP_PATHS[method] = "qp_path_" + (method or "none").replace("+", "_")
+        self.counters[path] = self.counters.get(path, 0) + 1
+        return ul, (qp_status, qp_it, dual, polished, method)
 
     def _qp_failure_injected(self) -> tuple:
         """The TDC-QP tick's answer when the qp_fail fault injects a failure (counted)."""
@@ -488,55 +424,6 @@ class InnerLoop:
                 self._inv_gbar = tuple((1.0 / g).tolist())
                 if self._tick_qp is not None:
                     self._tick_qp.set_gbar(g)
-
-    # ------------------------------------------------------------------ failsafe
-    def _start_brake(self, t: float, est, x2dot0, why: str = "") -> failsafe.BrakePlan:
-        """A braking plan from the estimate (p, v, attitude, body rates) and the reference
-        acceleration of the last tick (so the feedforward of (12) has no step; the filtered
-        measured x2dot_0 if there was none), clipped to the limits' scale."""
-        a_last = self._last_ref[5][:3] if self._last_ref is not None else x2dot0[:3]
-        lim = 2.0 * self.brake_limits.accel_h + 1.0
-        a0 = np.clip(np.array(a_last, float), -lim, lim)
-        self._brake = plan = failsafe.BrakePlan(t, est.p, est.v, a0, est.q, est.omega, self.brake_limits,
-                                                self.vehicle, self.dt)
-        self._sat_ticks = 0
-        self.counters["brakes"] += 1
-        self._pending.append(f"failsafe: {why or 'NMPC lost'}: braking from {plan.v_start:.2f} m/s, stop in "
-                             f"{plan.stop_duration:.2f} s at ({plan.p_stop[0]:.2f}, {plan.p_stop[1]:.2f}, "
-                             f"{plan.p_stop[2]:.2f})")
-        return plan
-
-    def _after_gap(self, t: float, est, x2dot0, interp, gap_tilt: float) -> failsafe.BrakePlan | None:
-        """Fresh horizons after a gap shorter than failsafe_follow_time (no braking yet): one that
-        plans more tilt than failsafe_handback_tilt and than the horizon followed through the gap,
-        by failsafe.GAP_TILT_MARGIN, brakes, and the hand-back gate decides from there
-        (`gap_handbacks_refused`)."""
-        limit = max(self._handback_tilt, gap_tilt) + failsafe.GAP_TILT_MARGIN
-        if interp.max_tilt <= limit:
-            return None
-        self._refused_t0 = interp.t0
-        self.counters["gap_handbacks_refused"] += 1
-        return self._start_brake(t, est, x2dot0, why=f"horizons back after a gap, but tilting "
-                                 f"{math.degrees(interp.max_tilt):.0f} deg > {math.degrees(limit):.0f} deg")
-
-    def _check_brake(self, t: float, est, p_r, msgs: list) -> None:
-        """A braking reference the vehicle no longer follows (position error beyond
-        failsafe_max_error) is a failure: counted, said, and re-planned from where it is."""
-        p = est.p
-        err = math.sqrt((p_r[0] - p[0]) ** 2 + (p_r[1] - p[1]) ** 2 + (p_r[2] - p[2]) ** 2)
-        if err > self.params.failsafe_max_error:
-            self.counters["brake_failures"] += 1
-            msgs.append(f"failsafe: braking failed: position error {err:.2f} m > failsafe_max_error "
-                        f"{self.params.failsafe_max_error:g} m: re-planned from the current state")
-            self._start_brake(t, est, self.filter.y[:3].tolist(), why="re-planned")
-
-    def _check_brake_saturation(self, at_bound: bool, msgs: list) -> None:
-        """The QP at a bound for failsafe_saturation_time while braking: a failure (once per span)."""
-        self._sat_ticks = self._sat_ticks + 1 if at_bound else 0
-        if self._sat_ticks == max(1, int(round(self.params.failsafe_saturation_time * self.rate))):
-            self.counters["brake_failures"] += 1
-            msgs.append(f"failsafe: braking saturated: a rotor at a bound for {self._sat_ticks * self.dt * 1e3:.0f} ms "
-                        f"(failsafe_saturation_time {self.params.failsafe_saturation_time:g} s)")
 
     # ------------------------------------------------------------------ internal functions
     def _fallback(self, ref_u, msgs: list) -> np.ndarray:
@@ -586,6 +473,26 @@ class InnerLoop:
         return fresh
 
 
+class Law(typing.NamedTuple):
+    """One entry of LAWS.  tick(loop, R, x2dot0, nu, u0 array, u0 floats, u_ref, msgs) -> (u
+    floats, (qp_status, qp_iterations, qp_dual_residual, qp_polished, qp_method)); bounded: its u
+    is inside [u_min, u_max] (17) by construction, so A(z) gets the command sent (the others'
+    own u: no anti-windup, Sec. V-C)."""
+
+    tick: typing.Callable
+    bounded: bool
+
+
+#: inner_mode -> its law: a kernel (laws.py), its tick here, and the mode among
+#: tdcqp_inner.params.MODES (the parameter's choices; a test checks the two agree)
+LAWS = {
+    "none": Law(InnerLoop._none_law, False),
+    "tdc": Law(InnerLoop._tdc_law, False),
+    "tdcqp": Law(InnerLoop._tdcqp_law, True),
+    "indi": Law(InnerLoop._indi_law, False),
+}
+
+_NO_QP = (laws.QP_NOT_USED, 0, 0.0, False, "")    # a law without the QP: the output's QP fields
 _ZERO3 = (0.0, 0.0, 0.0)
 
 #: counter name of each QP method ('' none, 'proxqp+polish' -> qp_path_proxqp_polish), made once
@@ -597,4 +504,4 @@ def _clip(u: list, u_min: float, u_max: float) -> list:
     return [u_max if c > u_max else (u_min if c < u_min else c) for c in u]
 
 
-__all__ = ["InnerLoop", "InnerOutput"]
+__all__ = ["InnerLoop", "InnerOutput", "LAWS", "Law"]

@@ -81,6 +81,12 @@ class HorizonInterpolator:
         self.segment = -1
         self._set_segment(0)
 
+    @property
+    def t_node1(self) -> float:
+        """s, the time of node 1 (t0 + dt): the next horizon is due by then (Sec. IV-D); the
+        failsafe supervisor's lateness test (tdcqp_inner.supervisor)."""
+        return self._t1
+
     @functools.cached_property
     def max_tilt(self) -> float:
         """The largest tilt of the planned attitudes, rad (tdcqp_core.horizon.max_tilt). Computed
