@@ -230,12 +230,12 @@ def test_stopped_once_the_plan_has_come_to_rest():
 def test_replanned_when_the_vehicle_is_off_the_braking_reference():
     r = holding(failsafe_max_error=0.5)
     old = r.sup.plan
-    r.est.p = (r.est.p[0] + 0.6, r.est.p[1], r.est.p[2])             # 0.6 m off
+    off = r.est.p = (r.est.p[0] + 0.6, r.est.p[1], r.est.p[2])       # 0.6 m off
     r.tick()
     assert r.names()[-1] == "replanned" and r.sup.state is State.BRAKING and r.sup.plan is not old
     assert r.counters["brake_failures"] == 1 and r.counters["brakes"] == 2
     assert r.said("braking failed: position error 0.60 m") and "re-planned: braking from" in r.later[0]
-    assert np.allclose(r.sup.plan.p_stop[:2], r.est.p[:2], atol=0.01)   # from where the vehicle is
+    assert np.allclose(r.sup.plan.p_stop, off, atol=0.01)           # from where the vehicle is
     r2 = holding(failsafe_max_error=0.5)
     r2.est.p = (r2.est.p[0] + 0.4, r2.est.p[1], r2.est.p[2])          # within the limit: no failure
     r2.tick()
