@@ -253,21 +253,27 @@ class InnerLoop:
         failsafe supervisor's choice) -> nu (12) -> the law of `inner_mode` (LAWS: (11), (13),
         (14)-(18)) -> the command (18), each one call to its kernel."""
         t_start = time.perf_counter()
-        self._take_due_horizons(t)
+        while self._delayed and self._delayed[0][0].t0 + self._latency <= t + 1e-9:   # NMPC latency d
+            self._use_horizon(*self._delayed.popleft())
         self.counters["ticks"] += 1
-        msgs = self._tick_messages()
+        msgs = self._pending
+        self._pending = []
+        sup = self.supervisor
+        if sup.deferred:                                  # its braking plan's line of the last tick first
+            msgs[:0] = sup.take_deferred()
         est = self.estimator
         if not est.valid:
             msgs.append("waiting for motion capture: rotors idle")
             return self._idle_output(t, msgs, t_start)
-        self._watch_mocap(t, est, msgs)
+        if self.mocap_lost or t - est.t_mocap > self.params.mocap_timeout:
+            self._watch_mocap(t, est, msgs)
         x2dot0, u0a, u0, u_f = self._feedback(est)
         interp = self._interp
-        ref = self.supervisor.reference(t, est, interp, x2dot0, self.params, msgs)
+        ref = sup.reference(t, est, interp, x2dot0, self.params, msgs)
         if ref is None:                                   # no horizon yet: rotors idle
             return self._idle_output(t, msgs, t_start, u0=u0a, x2dot0=np.array(x2dot0))
         p_r, q_r, v_r, w_r, u_r, acc = ref
-        holding = self.supervisor.holding
+        holding = sup.holding
         nu = reference.nu(p_r, q_r, v_r, w_r, acc, est.p, est.q, est.v, est.omega,
                           self._kp, self._kv, self._kq, self._kw)
         R = quat.rotation_matrix_floats(*est.q)
@@ -276,20 +282,6 @@ class InnerLoop:
         law = LAWS[self.mode]
         ul, qp = law.tick(self, R, x2dot0, nu, u0a, u0, u_r, msgs)
         return self._output(t, t_start, law, ul, qp, nu, x2dot0, u0, u0a, u_r, interp, holding, msgs)
-
-    def _take_due_horizons(self, t: float) -> None:
-        """The queued horizons due by t (NMPC latency d = horizon_latency) into use."""
-        while self._delayed and self._delayed[0][0].t0 + self._latency <= t + 1e-9:
-            self._use_horizon(*self._delayed.popleft())
-
-    def _tick_messages(self) -> list:
-        """The messages this tick starts with: the braking plan's line of the last tick (the
-        supervisor's), then what the inputs said since."""
-        msgs = self._pending
-        self._pending = []
-        if self.supervisor.deferred:
-            msgs[:0] = self.supervisor.take_deferred()
-        return msgs
 
     def _watch_mocap(self, t: float, est, msgs: list) -> None:
         """The estimate runs on the IMU alone while no mocap sample comes (said, counted)."""

@@ -62,6 +62,7 @@ class State(enum.Enum):
 
 
 _S = State
+_TRACKING, _FOLLOW_LAST = State.TRACKING, State.FOLLOW_LAST     # the per-tick tests, as globals
 #: name -> (the states it leaves, the states it enters): the module docstring's table
 TRANSITIONS = {
     "first_horizon": ({_S.IDLE}, {_S.TRACKING}),
@@ -112,11 +113,7 @@ class Supervisor:
         self._gentle_since = None       # t0 of the first of the returning horizons within the tilt limit
         self._probation_end = -math.inf
         self._sat_ticks = 0             # consecutive holding ticks with a rotor at a bound
-
-    @property
-    def holding(self) -> bool:
-        """BRAKING or HOLDING: the tick follows the braking plan."""
-        return self.plan is not None
+        self.holding = False            # the last tick followed the braking plan (BRAKING, HOLDING)
 
     def take_deferred(self) -> list[str]:
         said, self.deferred = self.deferred, []
@@ -134,11 +131,12 @@ class Supervisor:
             return None
         late = interp is None or t > interp.t_node1 + params.horizon_timeout
         if not late:
-            if self.state is State.FOLLOW_LAST:
+            state = self.state
+            if state is _FOLLOW_LAST:
                 self._gap_gate(t, est, x2dot0, interp, params)
             if self.plan is not None:
                 self._handback_gate(t, interp, params, msgs)
-            else:
+            elif state is not _TRACKING or t < self._probation_end:     # (TRACKING stays: the common tick)
                 self._track(t, est, x2dot0, interp, params, msgs)
         if self.plan is None and late and (interp is None or t > interp.t_end or t > interp.t_node1
                                            + params.horizon_timeout + params.failsafe_follow_time):
@@ -148,6 +146,7 @@ class Supervisor:
         else:
             ref = self._horizon(t, interp, late, params, msgs)
         self._last_ref = ref
+        self.holding = self.plan is not None
         return ref
 
     def at_bound(self, at_bound: bool, params, msgs: list) -> None:
