@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Benchmark of sim_node's realtime tick without its wait: per tick the command of the awaited
-IMU sample goes through `SimNode._on_cmd` (CDR decode, stamp checks) and `_step_and_publish`
+IMU sample goes through `SimNode.on_cmd` (CDR decode, stamp checks) and `step_and_publish`
 (HexaSim.step_imu, IMU encode + publish, finish_step, the other topics), what the realtime
 clock thread does after it wakes.  Publishers have no reader; no executor spins.
 
@@ -60,9 +60,9 @@ def main() -> None:
     sim = node.sim
     sim.reset(position=_SimPlant.START, rotor_speeds=sim.hover_rotor_speeds(), seed=0)
     node.state = STATE_RUNNING
-    node._wall_start = node._tick_due = time.monotonic()
+    node.wall_start = node.clock_driver.tick_due = time.monotonic()
     node.cmd = cmds[0].copy()
-    node._step_and_publish()                 # tick 1: its IMU sample is the first one awaited
+    node.step_and_publish()                 # tick 1: its IMU sample is the first one awaited
     enc = cdr.RotorSpeedsEncoder(node.p["frame_id.body"], node.n_rotors)
     set_timer_slack(1000)
     per = np.empty(a.ticks)
@@ -73,9 +73,9 @@ def main() -> None:
             t_next += node.dt
             wait_until(t_next)
         t0 = clock()
-        node._tick_due = time.monotonic()
-        node._on_cmd(raw, time.time_ns())
-        node._step_and_publish()
+        node.clock_driver.tick_due = time.monotonic()
+        node.on_cmd(raw, time.time_ns())
+        node.step_and_publish()
         per[k] = clock() - t0
         if node.state != STATE_RUNNING:
             per = per[:k + 1]

@@ -216,18 +216,18 @@ def test_sim_node_rejects_commands_and_horizons_stamped_far_from_its_time(ctx):
         enc = cdr.RotorSpeedsEncoder("base_link", 6)
         node.k = 5000                                                 # sim time 5 s
         for t in (100000.0, 1.0):                                     # far future, 4 s old
-            node._on_cmd(enc.encode(*rosio.sec_nanosec(t), [300.0] * 6))
+            node.on_cmd(enc.encode(*rosio.sec_nanosec(t), [300.0] * 6))
         assert node.rejects.counts["rotor_speed_cmd"] == 2
         assert node.gate.cmd_tick == -1 and not np.any(node.cmd)      # neither applied nor an answer
-        node._on_cmd(enc.encode(*rosio.sec_nanosec(5.0), [300.0] * 6))
+        node.on_cmd(enc.encode(*rosio.sec_nanosec(5.0), [300.0] * 6))
         assert node.gate.cmd_tick == 5000 and np.all(node.cmd == 300.0)
-        node._on_horizon(serialize_message(hover_horizon(100000.0)))  # lockstep would stop waiting for the NMPC
+        node.on_horizon(serialize_message(hover_horizon(100000.0)))   # lockstep would stop waiting for the NMPC
         assert node.rejects.counts["mpc/horizon"] == 1 and node.gate.horizon_tick == -1
         good = serialize_message(hover_horizon(5.0))                  # taken serialized: its stamp only
         for bad in (b"", b"\x01\x00\x00\x00" + good[4:], good[:10], good[:18]):   # not CDR, cut in the header
-            node._on_horizon(bad)
+            node.on_horizon(bad)
         assert node.rejects.counts["mpc/horizon"] == 5 and node.gate.horizon_tick == -1
-        node._on_horizon(good)
+        node.on_horizon(good)
         assert node.gate.horizon_tick == 5000
     finally:
         node.destroy_node()
@@ -542,7 +542,7 @@ def test_inner_status_goes_at_status_rate(ctx):
 
 
 def test_realtime_sim_steps_a_tick_once_its_command_is_in_and_publishes_it_when_due(ctx):
-    """Realtime (sim_node._realtime_tick): the command answering the last IMU sample is taken
+    """Realtime (clock_drivers.RealtimeClock.tick): the command answering the last IMU sample is taken
     as soon as it comes and the next tick is stepped on it then, before its due time; its IMU
     sample goes out at the due time, not before.  Without a command by the due time the tick
     is a deadline miss, stepped then on the last command (the motors keep it)."""
@@ -551,6 +551,7 @@ def test_realtime_sim_steps_a_tick_once_its_command_is_in_and_publishes_it_when_
     from hexa_sim.sim_node import STATE_RUNNING, SimNode
     from tdcqp_msgs.msg import RotorSpeeds
     node = make_node(SimNode, ctx, clock_mode="realtime")
+    clock = node.clock_driver
     # stands in for the inner loop: the motors take commands from the node named inner_node only
     pub_node = rclpy.create_node("inner_node", context=ctx)
     pub = pub_node.create_publisher(RotorSpeeds, "rotor_speed_cmd", QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
@@ -562,7 +563,7 @@ def test_realtime_sim_steps_a_tick_once_its_command_is_in_and_publishes_it_when_
         while pub.get_subscription_count() < 1 and time.monotonic() < t_end:
             time.sleep(0.01)
         node.state = STATE_RUNNING
-        node._step_and_publish()                        # the first tick: its IMU sample out
+        node.step_and_publish()                         # the first tick: its IMU sample out
         j = node.gate.awaited
         assert j is not None and node.ticks_stepped == 1
         cmd = RotorSpeeds()
@@ -570,12 +571,12 @@ def test_realtime_sim_steps_a_tick_once_its_command_is_in_and_publishes_it_when_
         cmd.speeds = [600.0] * 6
         pub.publish(cmd)
         due = time.monotonic() + 0.3
-        node._realtime_tick(due)
-        assert node.early_steps == 1 and node.deadline_misses == 0 and node.ticks_stepped == 2
+        clock.tick(due)
+        assert clock.early_steps == 1 and clock.deadline_misses == 0 and node.ticks_stepped == 2
         assert node.cmd.tolist() == [600.0] * 6 and node.gate.awaited == j + 1
         assert len(imu_sent) == 2 and imu_sent[-1] >= due
-        node._realtime_tick(time.monotonic() + 0.01)    # nobody answers tick 2
-        assert node.early_steps == 1 and node.deadline_misses == 1 and node.ticks_stepped == 3
+        clock.tick(time.monotonic() + 0.01)             # nobody answers tick 2
+        assert clock.early_steps == 1 and clock.deadline_misses == 1 and node.ticks_stepped == 3
         assert node.cmd.tolist() == [600.0] * 6 and len(imu_sent) == 3
     finally:
         node.state = "finished"

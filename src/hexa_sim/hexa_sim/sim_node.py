@@ -3,17 +3,16 @@
 Publishes /clock, imu, mocap/pose, rotor_speeds, ground_truth, /diagnostics;
 subscribes rotor_speed_cmd (and, in lockstep, watches mpc/horizon).
 
-clock_mode:
+clock_mode (hexa_sim.clock_drivers, one driver object each, chosen once in __init__):
   lockstep  the physics steps to the next tick only when the IMU sample last
             sent (stamped t_j, delivered at t_j + one tick) has been answered by
             a command stamped t_j (and, if t_j is on the NMPC grid, by a horizon
             stamped t_j): results do not depend on the machine's speed.  Event
             driven, so the whole graph can spin in one executor.
   realtime  the physics follows the wall clock from a thread of its own, which also
-            takes the commands, just before each step (a subscription on a node no
-            executor spins): the 1 kHz path never crosses threads; a tick whose command
-            has not arrived by then is a counted deadline miss.  The IMU sample goes out
-            before the rest of the tick (HexaSim.finish_step, then the other topics).
+            takes the commands, just before each step; a tick whose command has not
+            arrived by then is a counted deadline miss.
+The node checks every input, steps, publishes and reports the same way in both.
 
 lockstep.horizon_gaps [start, end, ...] (s of sim time): windows in which lockstep does
 not wait for horizons, because the NMPC is known to be silent there (an injected stall,
@@ -34,33 +33,30 @@ from __future__ import annotations
 
 import math
 import sys
-import threading
 import time
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu
-from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from tdcqp_core.ros import cdr, diagnostics, rosio
 from tdcqp_core.lockstep import SimGate, horizon_lead
-from tdcqp_core.rtclock import set_cpu_affinity, set_sched_fifo, set_sched_fifo_threads, set_timer_slack, wait_until
+from tdcqp_core.rtclock import set_cpu_affinity
 from tdcqp_core.samples import RECENT_TICKS, Samples
 from tdcqp_core.time_windows import in_windows
-from tdcqp_core.ros.node_util import (WRITER_DEPTH, BoundSenders, RclTake, hold_cpu_dma_latency, reliable_qos, LiveParameters,
+from tdcqp_core.ros.node_util import (WRITER_DEPTH, BoundSenders, hold_cpu_dma_latency, reliable_qos, LiveParameters,
                                   RejectCounter, declare_spec, run_node, watch_graph)
 from tdcqp_core.stamp_guard import StampGuard
 from tdcqp_core.vehicle import load_vehicle
-from tdcqp_msgs.msg import MpcHorizon, RotorSpeeds
+from tdcqp_msgs.msg import RotorSpeeds
 
+from hexa_sim.clock_drivers import CLOCK_DRIVERS
 from hexa_sim.esc_link import EscLink
 from hexa_sim.params import SPEC, node_values, sim_params_from_dict, yaml_defaults
 from hexa_sim.sim import HexaSim
@@ -71,13 +67,6 @@ STATE_WAITING, STATE_RUNNING, STATE_FINISHED, STATE_CRASHED, STATE_FAILED, STATE
 #: `ros2 launch`: the launch file shuts the graph down when the simulator exits); lost: the
 #: node whose commands move the motors died or went silent (watchdog.command_timeout)
 EXIT_CODES = {STATE_FINISHED: 0, STATE_CRASHED: 1, STATE_FAILED: 3, STATE_LOST: 4}
-
-
-#: s, sys.setswitchinterval of a realtime sim_node (tick 1 ms)
-SWITCH_INTERVAL = 2e-4
-#: s, realtime: the wait for a tick's command ends this long before the next tick's due time, to
-#: which the clock thread then sleeps precisely (a command that comes in between is taken then)
-EARLY_STEP_MARGIN = 1e-4
 
 
 class SimNode(Node):
@@ -97,7 +86,6 @@ class SimNode(Node):
         self.dt = self.params.physics.dt
         self.nmpc_every = max(1, rosio.tick_of(node_p["lockstep.nmpc_period"], self.dt))
         self.clock_every = max(1, rosio.tick_of(1.0 / node_p["clock_rate"], self.dt))
-        self.lockstep = node_p["clock_mode"] == "lockstep"
         self.cpu_affinity = set_cpu_affinity(node_p["cpu_affinity"])   # the clock thread inherits it
         self.cpu_dma_latency = hold_cpu_dma_latency(self, node_p["realtime.cpu_dma_latency"])
 
@@ -111,40 +99,13 @@ class SimNode(Node):
         # cost more than the physics); the wire format is the same
         # the motors obey one node (bound.rotor_speed_cmd), lockstep waits for one NMPC (bound.mpc_horizon)
         self.senders = BoundSenders(self)
-        if self.lockstep:
-            self.senders.subscribe(RotorSpeeds, "rotor_speed_cmd", self._on_cmd, reliable_qos(),
-                                   node_p["bound.rotor_speed_cmd"])
-        else:
-            # realtime: the clock thread takes the commands itself, just before each step
-            # (rclpy's executor thread would have to win the GIL from it every tick, and
-            # CPython hands the GIL over only when its holder blocks, or after 5 ms)
-            # (no global arguments: a launch file's `-r __node:=sim_node` would give it this node's
-            # name; the topic is this node's, namespace and remapping resolved)
-            self._cmd_node = rclpy.create_node("sim_node_clock", namespace=self.get_namespace(),
-                                               context=self.context, start_parameter_services=False,
-                                               use_global_arguments=False)
-            self._cmd_sub = self._cmd_node.create_subscription(
-                RotorSpeeds, self.resolve_topic_name("rotor_speed_cmd"), lambda raw: None, reliable_qos(), raw=True)
-            self._cmd_wait = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, self.context.handle)   # the clock thread's wait for it
-            # taken with each command's publisher gid (RclTake), checked by from_bound_sender
-            self.senders.bind("rotor_speed_cmd", node_p["bound.rotor_speed_cmd"])
-            self._rcl_take = RclTake.get()
-            self._cmd_buf = self._rcl_take.buffer()
+        self.clock_driver = CLOCK_DRIVERS[node_p["clock_mode"]](self)   # subscribes what answers a tick
         self._imu_encoder = cdr.ImuEncoder(node_p["frame_id.imu"],
                                            orientation_covariance=[-1.0] + [0.0] * 8)  # no orientation (REP 145)
         self._pose_encoder = cdr.PoseStampedEncoder(node_p["frame_id.world"])
         self._rotors_encoder = cdr.RotorSpeedsEncoder(node_p["frame_id.body"], self.n_rotors)
         self._truth_encoder = cdr.OdometryEncoder(node_p["frame_id.world"], node_p["frame_id.body"])
-        if self.lockstep:   # only lockstep waits for horizons: in realtime the
-            # subscription would only cost a copy of every horizon (across a link: docs/two-machines.md);
-            # serialized: lockstep needs its stamp only (rclpy's message object of a 3.4 kB horizon cost
-            # ~50 us per horizon); the inner loop checks the rest
-            self.senders.subscribe(MpcHorizon, "mpc/horizon", self._on_horizon, reliable_qos(),
-                                   node_p["bound.mpc_horizon"])
-            # the NMPC announces where it will publish no horizon (its fault.stall, fault.kill_at)
-            self.senders.subscribe(Float64MultiArray, "mpc/gaps", self._on_gaps, reliable_qos(),
-                                   node_p["bound.mpc_horizon"])
-        self._start_requested = False
+        self.start_requested = False
         self.create_service(Trigger, "~/start", self._on_start)
 
         self.rejects = RejectCounter(self.get_logger())
@@ -157,52 +118,29 @@ class SimNode(Node):
             "mpc/horizon": "lockstep waits for a horizon of each NMPC tick from any of them"})
         self.k = 0                                   # index of the tick last published (sim time k dt)
         self.cmd = np.zeros(self.n_rotors)           # rad/s, applied until replaced (or the ESCs time out)
-        self.esc = EscLink(0.0 if self.lockstep else node_p["esc.timeout"], node_p["esc.timeout_action"],
-                           self.dt, self.n_rotors)
+        self.esc = EscLink(self.clock_driver.esc_timeout, node_p["esc.timeout_action"], self.dt, self.n_rotors)
         # the lockstep protocol (tdcqp_core.lockstep): which stamps answer the tick last sent
         self.gate = SimGate(self.nmpc_every, self.dt, node_p["lockstep.wait_for_horizon"], self.horizon_gaps,
                             lead=horizon_lead(node_p["lockstep.horizon_latency"], self.dt))
-        self.deadline_misses = 0
-        self.early_steps = 0                         # realtime: ticks stepped before their due time (_realtime_tick)
         self.faults_injected = {"imu_nan": 0, "mocap_dropout": 0}
         self.ticks_stepped = 0
         self.state = STATE_WAITING
         self.lost_reason = ""
         self.published = {t: 0 for t in ("/clock", "imu", "mocap/pose", "rotor_speeds", "ground_truth")}
-        self._wall_start = time.monotonic()
+        self.wall_start = time.monotonic()            # when the run started (until then: when the node was built)
         self._wall_end = None                        # when the run ended (finished, crashed, failed)
         self._cpu_start = self._cpu_end = None       # this process's CPU time at the start and end of the run
-        self._last_progress = time.monotonic()
+        self.last_progress = time.monotonic()        # when the last tick was stepped
         self._last_cmd_wall = None                   # time.monotonic() of the last command taken from the bound node
         self._bound_absent_since = None              # the bound node's command publisher left the graph then
         self._last_outputs = None
         self._present_since = None
-        self._step_wall = Samples()                  # s, the tick's HexaSim step (both parts in realtime)
-        self._step_s = 0.0                           # s, the first part of the current tick's step
-        self._imu_sent_ns = {}                       # tick -> time.time_ns() its IMU sample went out (realtime)
-        self._latency = Samples()                    # s, IMU sample out -> its command received by DDS (realtime)
-        self._wake_late = Samples()                  # s, how late the clock thread woke for each tick (realtime)
-        self._imu_out = Samples()                    # s, each tick's due time -> its IMU sample published (realtime)
-        self._tick_due = 0.0                         # time.monotonic() the current tick was due (realtime)
-        self.sched_fifo = "off"
-        self.timer_slack_ns = None
+        self._step_wall = Samples()                  # s, the tick's HexaSim step (both parts)
+        self._step_s = 0.0                           # s, the current tick's step before its publishing
         self._last_imu_msg = None                    # the IMU message last sent, serialized (re-sent by the watchdog)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._diag_timer = self.create_timer(1.0, self.publish_diagnostics, clock=steady)
         self._cmd_watchdog = self.create_timer(0.25, self._command_watchdog, clock=steady)
-        if self.lockstep:
-            self._watchdog = self.create_timer(0.05, self._lockstep_watchdog, clock=steady)
-        else:
-            # the clock runs in a thread of its own with a precise wait (an rclpy timer jitters
-            # and catches up in bursts) and takes the commands; the executor thread keeps what
-            # can wait (the start service, diagnostics)
-            self._clock_stop = False
-            # a thread that wants the GIL waits this long before it asks the holder to drop it
-            # (CPython's default 5 ms): the clock thread must not wait 5 ms behind the executor's
-            # diagnostics
-            sys.setswitchinterval(SWITCH_INTERVAL)
-            self._rt_thread = threading.Thread(target=self._realtime_loop, name="sim_clock", daemon=True)
-            self._rt_start = self.create_timer(0.02, self._realtime_start, clock=steady)
         self.get_logger().info(
             f"sim_node ready: {node_p['clock_mode']}, dt={self.dt * 1e3:.1f} ms, duration={node_p['duration']} s, "
             f"true mass {self.sim.vehicle_true.mass:.3f} kg ({len(self.params.payloads)} payloads)")
@@ -216,7 +154,7 @@ class SimNode(Node):
         replace it by one that returns True."""
         return self.senders.check(topic, raw) if gid is None else self.senders.check_gid(topic, gid)
 
-    def _on_gaps(self, raw: bytes) -> None:
+    def on_gaps(self, raw: bytes) -> None:
         """mpc/gaps: [start, end, ...] s of sim time in which the NMPC publishes no horizon."""
         try:
             gaps = rosio.gaps_from_cdr(raw)
@@ -225,10 +163,10 @@ class SimNode(Node):
             return
         self.gate.add_gaps(gaps)
         self.get_logger().info(f"lockstep: the NMPC announced no horizon in {gaps} s: not waiting for one there")
-        if self.lockstep:
-            self._lockstep_advance()
+        self.clock_driver.gate_changed()
 
-    def _on_cmd(self, raw: bytes, received_ns: int | None = None) -> None:
+    def on_cmd(self, raw: bytes, received_ns: int | None = None) -> None:
+        """rotor_speed_cmd (`received_ns`: DDS's received timestamp, where the clock driver takes it)."""
         self._last_cmd_wall = time.monotonic()
         try:
             sec, nanosec, speeds = cdr.decode_rotor_speeds(raw)
@@ -242,14 +180,9 @@ class SimNode(Node):
             self.rejects.reject("rotor_speed_cmd", why)
             return
         tick = rosio.tick_of(stamp, self.dt)
-        if not self.lockstep:
-            sent = self._imu_sent_ns.pop(tick, None)
-            if sent is not None and received_ns:
-                self._latency.append((received_ns - sent) * 1e-9)
-            self._apply_cmd(tick, speeds)
-            return
+        self.clock_driver.command_taken(tick, received_ns)
         self._apply_cmd(tick, speeds)
-        self._lockstep_advance()
+        self.clock_driver.gate_changed()
 
     def _apply_cmd(self, tick: int, speeds: tuple) -> None:
         # plain floats: numpy's checks cost more than the whole test on six numbers; a finite sum
@@ -263,7 +196,7 @@ class SimNode(Node):
             self.esc.on_command(self.k)
         self.gate.on_command(tick)
 
-    def _on_horizon(self, raw: bytes) -> None:
+    def on_horizon(self, raw: bytes) -> None:
         try:
             sec, nanosec = cdr.header_stamp(raw)
         except ValueError as e:
@@ -275,13 +208,24 @@ class SimNode(Node):
             self.rejects.reject("mpc/horizon", why)
             return
         self.gate.on_horizon(rosio.tick_of(stamp, self.dt))
-        if self.lockstep:
-            self._lockstep_advance()
+        self.clock_driver.gate_changed()
 
-    # --- lockstep -----------------------------------------------------------
-    def _lockstep_advance(self) -> None:
-        while self.state == STATE_RUNNING and self.gate.ready():
-            self._step_and_publish()
+    def answered(self) -> bool:
+        """Has the command for the IMU sample last sent come?"""
+        return self.gate.awaited is None or self.gate.cmd_tick >= self.gate.awaited
+
+    # --- the run's start and end ----------------------------------------------
+    @property
+    def waiting(self) -> bool:
+        return self.state == STATE_WAITING
+
+    @property
+    def running(self) -> bool:
+        return self.state == STATE_RUNNING
+
+    def begin_run(self) -> None:
+        """The clock driver starts the run (its first tick follows)."""
+        self.state = STATE_RUNNING
 
     def _controllers_present(self) -> bool:
         if self.pub_imu.get_subscription_count() < self.p["startup.min_imu_subscribers"]:
@@ -294,16 +238,16 @@ class SimNode(Node):
 
     def _on_start(self, request, response):
         """std_srvs/Trigger ~/start: release the start-up hold of startup.wait_for_start."""
-        self._start_requested = True
+        self.start_requested = True
         response.success = self.state == STATE_WAITING
         response.message = "starting" if response.success else f"already {self.state}"
         return response
 
-    def _may_start(self, now: float) -> bool:
+    def may_start(self, now: float) -> bool:
         """The controllers have been present for startup.settle s (so that every publisher has
         matched every subscriber before the first tick) and, with startup.wait_for_start,
         ~/start has been called."""
-        if self.p["startup.wait_for_start"] and not self._start_requested:
+        if self.p["startup.wait_for_start"] and not self.start_requested:
             return False
         if not self._controllers_present():
             self._present_since = None
@@ -311,39 +255,6 @@ class SimNode(Node):
         if self._present_since is None:
             self._present_since = now
         return now - self._present_since >= self.p["startup.settle"]
-
-    def start_lockstep(self) -> None:
-        """The run starts: tick 1 from the reset state, idle motors (the watchdog, once the
-        controllers are present; the direct engine, at once)."""
-        self.state = STATE_RUNNING
-        self._wall_start = time.monotonic()
-        self._step_and_publish()
-
-    def _lockstep_watchdog(self) -> None:
-        now = time.monotonic()
-        if self.state == STATE_WAITING:
-            if self._may_start(now):
-                self.start_lockstep()
-            elif now - self._wall_start > self.p["startup.timeout"]:
-                waiting_for = ("a call of ~/start (startup.wait_for_start)"
-                               if self.p["startup.wait_for_start"] and not self._start_requested
-                               else "the controllers")
-                self._fail(f"no start after startup.timeout = {self.p['startup.timeout']} s: waited for {waiting_for}")
-        elif (self.state == STATE_RUNNING and self.gate.waiting_only_for_horizon()
-              and now - self._last_progress > self.p["lockstep.resend_period"]
-              and self.count_publishers("mpc/horizon") == 0):
-            # an NMPC died unannounced: do not wait for horizons that will never come
-            self.get_logger().error(f"lockstep: nobody publishes mpc/horizon any more (t={self.k * self.dt:.3f} s): "
-                                    f"no longer waiting for horizons")
-            self.gate.wait_for_horizon = False
-            self._last_progress = now
-            self._lockstep_advance()
-        elif self.state == STATE_RUNNING and now - self._last_progress > self.p["lockstep.resend_period"]:
-            # a lost message must not stall the run: re-send the current tick
-            self.get_logger().warning(f"lockstep: no answer to the IMU sample of tick {self.gate.awaited} "
-                                      f"(t={self.k * self.dt:.3f} s), re-sending")
-            self._publish_outputs(self._last_outputs, imu_only=True)
-            self._last_progress = now
 
     def _command_watchdog(self) -> None:
         """The run ends as lost (exit 4) when the node whose commands move the motors has left the
@@ -360,8 +271,7 @@ class SimNode(Node):
         else:
             self._bound_absent_since = None
         timeout = self.p["watchdog.command_timeout"]
-        waiting = not self.lockstep or not self._answered()
-        if waiting and now - max(self._last_cmd_wall or 0.0, self._wall_start) > timeout:
+        if self.clock_driver.waiting_for_command() and now - max(self._last_cmd_wall or 0.0, self.wall_start) > timeout:
             self._lose(f"no rotor_speed_cmd from {bound} for {timeout:g} s of wall time")
 
     def _lose(self, why: str) -> None:
@@ -371,97 +281,32 @@ class SimNode(Node):
         self.lost_reason = why
         self.publish_diagnostics()
 
-    # --- realtime -----------------------------------------------------------
-    def _realtime_start(self) -> None:
-        if self.state == STATE_WAITING and self._may_start(time.monotonic()):
-            self._rt_start.cancel()
-            prio = int(self.p["realtime.sched_fifo_priority"])
-            if prio > 0:
-                # this executor thread (it only blocks between short callbacks) one step below the
-                # clock thread: under normal scheduling, preempted while it holds the GIL, it would
-                # hold up the clock thread behind every other process on the machine
-                self.get_logger().info(f"executor thread: SCHED_FIFO {set_sched_fifo(max(1, prio - 1))}")
-            self.state = STATE_RUNNING
-            self._rt_thread.start()
+    def fail(self, why: str) -> None:
+        self.state = STATE_FAILED
+        self._wall_end = time.monotonic()
+        self.get_logger().error(why)
+        self.publish_diagnostics()
 
-    def _realtime_loop(self) -> None:
-        """Tick k at wall time start + k dt (`_realtime_tick`); late ticks are stepped at once
-        (sim time keeps up with the wall clock)."""
-        prio = int(self.p["realtime.sched_fifo_priority"])
-        self.timer_slack_ns = set_timer_slack(1000)
-        if prio > 0:
-            self.sched_fifo = set_sched_fifo(prio)
-            dds = set_sched_fifo_threads(prio)      # the threads that hand the commands to the reader
-            self.get_logger().info(f"realtime clock thread: SCHED_FIFO {self.sched_fifo}; also {', '.join(dds) or 'no DDS thread'}")
-        t_next = self._wall_start = self._tick_due = time.monotonic()
-        self._step_and_publish()
-        while self.state == STATE_RUNNING and not self._clock_stop and self.context.ok():
-            t_next += self.dt
-            self._realtime_tick(t_next)
-
-    def _realtime_tick(self, due: float) -> None:
-        """The tick due at `due` (time.monotonic).  The command answering the last IMU sample
-        usually comes well before: the tick's physics is stepped as soon as it is here
-        (`early_steps`), and its samples are published at the due time (sleeping to it: never
-        spin, tdcqp_core.rtclock), so the IMU sample leaves on time, not a step later.  A command
-        that has not come by the due time is a deadline miss: the tick is stepped then, on the
-        commands taken by then (the last one wins).  Either way the step applies the command for
-        the tick if it came in time, else the newest one."""
-        early = None
-        while not self._answered() and self._wait_for_command(due - EARLY_STEP_MARGIN):
-            self._take_commands()
-        if self._answered():
-            early = self._step_early()
-            self.early_steps += 1
-        self._wake_late.append(wait_until(due))
-        self._tick_due = due
-        if early is None:
-            self._take_commands()
-            if not self._answered():
-                self.deadline_misses += 1
-        self._step_and_publish(early)
-
-    def _step_early(self):
-        """The whole step of the next tick, before its due time (the IMU sample waits for it)."""
+    # --- stepping -----------------------------------------------------------
+    def step_physics(self, whole: bool = False):
+        """HexaSim.step_imu of the next tick on the motors' command, and with `whole` its
+        finish_step too (the whole step, before the tick is published), timed."""
         w0 = time.perf_counter()
         out = self.sim.step_imu(self.esc.motors(self.k, self.cmd))
-        self.sim.finish_step(out)
+        if whole:
+            self.sim.finish_step(out)
         self._step_s = time.perf_counter() - w0
         return out
 
-    def _answered(self) -> bool:
-        """Has the command for the IMU sample last sent come?"""
-        return self.gate.awaited is None or self.gate.cmd_tick >= self.gate.awaited
-
-    def _wait_for_command(self, until: float) -> bool:
-        """Wait until a command is queued or `until` (time.monotonic); False once `until` has passed."""
-        rest = until - time.monotonic()
-        if rest <= 0.0:
-            return False
-        self._cmd_wait.clear_entities()
-        self._cmd_wait.add_subscription(self._cmd_sub.handle)
-        self._cmd_wait.wait(int(rest * 1e9))
-        return True
-
-    def _take_commands(self) -> None:
-        """Every command queued since the last tick, in arrival order (the last one wins)."""
-        while (taken := self._rcl_take.take(self._cmd_sub.handle, *self._cmd_buf)) is not None:
-            raw, gid, received_ns, _ = taken
-            if self.from_bound_sender("rotor_speed_cmd", raw, gid):
-                self._on_cmd(raw, received_ns)
-
-    # --- stepping -----------------------------------------------------------
-    def _step_and_publish(self, out=None) -> None:
-        """Step the next tick (`out`: stepped already, HexaSim.step_imu's outputs) and publish it."""
+    def step_and_publish(self, out=None) -> None:
+        """Step the next tick (`out`: stepped already, step_physics's outputs) and publish it."""
         if self._cpu_start is None:
             self._cpu_start = time.process_time()
         if out is None:     # the tick's second part (HexaSim.finish_step) after the IMU sample is out
-            w0 = time.perf_counter()
-            out = self.sim.step_imu(self.esc.motors(self.k, self.cmd))
-            self._step_s = time.perf_counter() - w0
+            out = self.step_physics()
         self.k += 1
         self.ticks_stepped += 1
-        self._last_progress = time.monotonic()
+        self.last_progress = time.monotonic()
         self._publish_outputs(out)
         if self.sim.crashed:
             self.state = STATE_CRASHED
@@ -474,19 +319,20 @@ class SimNode(Node):
             self.get_logger().info(f"finished at t={self.k * self.dt:.3f} s")
             self.publish_diagnostics()
 
-    def _publish_outputs(self, out, imu_only: bool = False) -> None:
+    def resend_imu(self) -> None:
+        """The IMU sample last sent, again (lockstep: a lost message must not stall the run)."""
+        out = self._last_outputs
+        if out is not None and out.imu is not None:
+            self.pub_imu.publish(self._last_imu_msg)
+            self.published["imu"] += 1
+
+    def _publish_outputs(self, out) -> None:
         self._last_outputs = out
         if out is None:
             return
-        if imu_only:
-            if out.imu is not None:
-                self.pub_imu.publish(self._last_imu_msg)
-                self.published["imu"] += 1
-            return
         self.gate.sent(None)
         self._publish_imu(out)    # first: the inner loop steps on it while the rest of the tick is made
-        if not self.lockstep:
-            self._imu_out.append(time.monotonic() - self._tick_due)
+        self.clock_driver.imu_published()
         w0 = time.perf_counter()
         self.sim.finish_step(out)     # mocap, rotor speeds, ground truth, crash detection
         self._step_wall.append(self._step_s + time.perf_counter() - w0)
@@ -523,27 +369,13 @@ class SimNode(Node):
             self.faults_injected["imu_nan"] += 1
         sec, nanosec = rosio.sec_nanosec(ts)
         self._last_imu_msg = self._imu_encoder.encode(sec, nanosec, (0.0, 0.0, 0.0, 1.0), w, f)
-        if not self.lockstep:
-            # the clock of DDS's received timestamps (CLOCK_REALTIME), just before the publish
-            self._imu_sent_ns[self.gate.awaited] = time.time_ns()
-            if len(self._imu_sent_ns) > 1000:       # unanswered samples: keep the newest
-                self._imu_sent_ns.pop(next(iter(self._imu_sent_ns)))
+        self.clock_driver.imu_publishing(self.gate.awaited)
         self.pub_imu.publish(self._last_imu_msg)
         self.published["imu"] += 1
 
-    def _fail(self, why: str) -> None:
-        self.state = STATE_FAILED
-        self._wall_end = time.monotonic()
-        self.get_logger().error(why)
-        self.publish_diagnostics()
-
     # --- diagnostics --------------------------------------------------------
     def destroy_node(self):
-        if not self.lockstep and self._rt_thread.is_alive():
-            self._clock_stop = True
-            self._rt_thread.join(timeout=1.0)
-        if not self.lockstep:
-            self._cmd_node.destroy_node()
+        self.clock_driver.destroy()
         self.senders.destroy()
         self.cpu_dma_latency.close()
         super().destroy_node()
@@ -559,18 +391,13 @@ class SimNode(Node):
         s = self.summary()
         line = (f"{s['state']} at t={s['sim_time']:.3f} s: {s['ticks']} ticks in {s['wall_time']:.1f} s wall "
                 f"({s['realtime_factor']:.2f}x real time), {s['deadline_misses']} deadline misses, "
-                + ("" if self.lockstep else f"{s['early_steps']} stepped early, latency imu->cmd p50 {s['latency_us_p50']:.0f} / p99 "
-                                            f"{s['latency_us_p99']:.0f} us, woke after the tick's due time p50 "
-                                            f"{s['wake_late_us_p50']:.0f} / p99 {s['wake_late_us_p99']:.0f} us, "
-                                            f"IMU out p50 {s['imu_out_us_p50']:.0f} / p99 {s['imu_out_us_p99']:.0f} us, "
-                                            f"ESC timeouts {s['esc_timeouts']} (longest command gap "
-                                            f"{s['longest_command_gap_ms']:.0f} ms), ") +
+                + self.clock_driver.log_part(s) +
                 f"rejected {sum(s['rejected'].values())}, published {s['published']}")
         return (line + (f"; CRASH {s['crash_reason']}" if s["crashed"] else "")
                 + (f"; LOST {s['lost_reason']}" if s["lost_reason"] else ""))
 
     def summary(self) -> dict:
-        wall = (self._wall_end or time.monotonic()) - self._wall_start
+        wall = (self._wall_end or time.monotonic()) - self.wall_start
         if self._cpu_start is not None and self._cpu_end is None and self._wall_end is not None:
             self._cpu_end = time.process_time()
         cpu = ((self._cpu_end or time.process_time()) - self._cpu_start) if self._cpu_start is not None else 0.0
@@ -579,24 +406,22 @@ class SimNode(Node):
         # the GIL the clock thread needs (tdcqp_core.samples)
         n = RECENT_TICKS if self.state == STATE_RUNNING else None
         steps = self._step_wall.values(n) * 1e6
+        clock = self.clock_driver
         return {
             "state": self.state, "sim_time": t, "wall_time": wall,
             "realtime_factor": t / wall if wall > 0 else 0.0,
             "crashed": self.state == STATE_CRASHED,
             "crash_time": self.sim.crash_time if self.sim.crashed else None,
             "crash_reason": self.sim.crash_reason if self.sim.crashed else "",
-            "deadline_misses": self.deadline_misses, "ticks": self.ticks_stepped, "early_steps": self.early_steps,
+            "deadline_misses": clock.deadline_misses, "ticks": self.ticks_stepped, "early_steps": clock.early_steps,
             "rejected": dict(self.rejects.counts), "foreign_senders": self.senders.summary(),
             "lost_reason": self.lost_reason,
             "graph": dict(self.graph.counts), "parameters": dict(self.live.counts),
             "horizon_ticks_not_awaited": self.gate.horizon_ticks_not_awaited,
             "faults_injected": dict(self.faults_injected), **self.esc.counters,
             "step_us_p50": float(np.percentile(steps, 50)) if steps.size else 0.0,
-            "sched_fifo": self.sched_fifo, "cpu_affinity": self.cpu_affinity,
-            "cpu_dma_latency": self.cpu_dma_latency.status, "cpu_s": cpu,
-            **({} if self.lockstep else {**latency_summary(self._latency.values(n)),
-                                         **wake_summary(self._wake_late.values(n), self._imu_out.values(n)),
-                                         "timer_slack_ns": self.timer_slack_ns}),
+            "sched_fifo": clock.sched_fifo, "cpu_affinity": self.cpu_affinity,
+            "cpu_dma_latency": self.cpu_dma_latency.status, "cpu_s": cpu, **clock.summary(n),
             "published": dict(self.published),
         }
 
@@ -608,24 +433,6 @@ class SimNode(Node):
                + (f": LOST {s['lost_reason']}" if s["lost_reason"] else ""))
         self.pub_diag.publish(diagnostics.diagnostic_array(self, rosio.sec_to_stamp(s["sim_time"]), diagnostics.SIM,
                                                            level, msg, s))
-
-
-def latency_summary(latency_s) -> dict:
-    lat = np.asarray(latency_s) * 1e6
-    return {"latency_us_p50": float(np.percentile(lat, 50)) if lat.size else float("nan"),
-            "latency_us_p99": float(np.percentile(lat, 99)) if lat.size else float("nan"),
-            "latency_samples": int(lat.size)}
-
-
-def wake_summary(late_s, imu_out_s) -> dict:
-    """How late the realtime clock thread woke for its ticks (rtclock.wait_until) and when
-    the tick's IMU sample went out, from the tick's due time, µs."""
-    out = {}
-    for key, x in (("wake_late_us", late_s), ("imu_out_us", imu_out_s)):
-        x = np.asarray(x) * 1e6
-        out.update({f"{key}_p50": float(np.percentile(x, 50)) if x.size else float("nan"),
-                    f"{key}_p99": float(np.percentile(x, 99)) if x.size else float("nan")})
-    return out
 
 
 def main(args=None) -> int:

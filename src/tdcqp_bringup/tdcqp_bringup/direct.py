@@ -149,7 +149,7 @@ def run_direct(cfg, overrides, bag, wall_timeout: float, stop) -> dict:
         for name, cb in monitor.taken_callbacks().items():
             bus.route(monitor.resolved[name], (lambda cb: lambda raw: cb(raw, NO_TRANSPORT))(cb))
         t_end = time.monotonic() + wall_timeout
-        sim.start_lockstep()
+        sim.clock_driver.start()          # lockstep (check_direct): tick 1 at once
         clock = time.monotonic
         checks = [0]
 

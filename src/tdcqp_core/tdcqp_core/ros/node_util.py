@@ -494,6 +494,27 @@ class RclTake:
                 int(info.received_timestamp), int(info.source_timestamp))
 
 
+def message_waiter(handle, context):
+    """`wait(timeout_ns)`, which returns once a message is queued on the subscription `handle`
+    (rclpy Subscription.handle) or after `timeout_ns`, and leaves the message for the caller to
+    take (RclTake: with its publisher's gid); no executor, the GIL released while it waits.
+
+    The one place rclpy's private wait set (rclpy.impl.implementation_singleton's WaitSet) is
+    used for it: rclpy 7.1 has no public call that waits for a subscription without taking its
+    message.  Its public waits take the message themselves, through a take whose message info
+    has no publisher gid (Executor.spin_once, wait_for_ready_callbacks, wait_for_message, which
+    also makes a subscription per call), and an executor rebuilds a wait set of every entity of
+    its nodes at each call (a custom Waitable would add the subscription to it)."""
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+    wait_set = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, context.handle)
+
+    def wait(timeout_ns: int) -> None:
+        wait_set.clear_entities()
+        wait_set.add_subscription(handle)
+        wait_set.wait(timeout_ns)
+    return wait
+
+
 class SenderTap:
     """A second reader of a topic, beside the node's own subscription, that takes each message
     with its publisher's gid (`RclTake`).  It is an rcl subscription of the node that no
@@ -504,6 +525,7 @@ class SenderTap:
 
     def __init__(self, node, msg_type, topic: str, qos, wait: float = 0.2):
         import copy
+        # rclpy's private API: a reader the executor does not know of (not in node.subscriptions)
         from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
         from rclpy.type_support import check_is_valid_msg_type
         check_is_valid_msg_type(msg_type)     # imports its type support, as create_subscription does
@@ -513,7 +535,7 @@ class SenderTap:
         with node.handle:
             self.handle = _rclpy.Subscription(node.handle, msg_type, topic, qos.get_c_qos_profile())
         self._buf, self._info = self._take.buffer()
-        self._wait_set = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, node.context.handle)
+        self._wait_for_message = message_waiter(self.handle, node.context)
         self.wait = wait
         self._queue = []                  # (bytes, gid) taken and not yet asked for, oldest first
 
@@ -542,9 +564,7 @@ class SenderTap:
             deadline = deadline or now + self.wait
             if now >= deadline:
                 return None
-            self._wait_set.clear_entities()
-            self._wait_set.add_subscription(self.handle)
-            self._wait_set.wait(int((deadline - now) * 1e9))
+            self._wait_for_message(int((deadline - now) * 1e9))
 
     def destroy(self) -> None:
         self.handle.destroy_when_not_in_use()
