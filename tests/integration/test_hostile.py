@@ -476,10 +476,11 @@ def test_every_trajectory_type_flies_through_tdcqp_run_in_process(kind, tmp_path
     assert m["messages"]["mpc/horizon"] >= 95            # the NMPC flew it (100 Hz)
 
 
-def test_the_loops_own_tick_counts_are_the_metrics_of_every_tick_status(ctx):
-    """inner/status at status_rate, the metrics from the loop's counts (run_metrics.inner_tick_metrics):
-    the same saturated_fraction, input-bound violations, hover hold and horizon age as the
-    metrics take from a status on every tick (run_metrics.metrics_from_data)."""
+def test_the_loops_own_tick_counts_are_those_of_its_every_tick_status(ctx):
+    """The run's per-tick metrics are the loop's counts (run_metrics.inner_tick_metrics, read
+    from its report): the saturated_fraction, input-bound violations, hover hold and horizon
+    age of its status on every tick; a loop that counted over another interval than the
+    tracking phase gives no saturated_fraction."""
     from types import SimpleNamespace
     from tdcqp_bringup.run_metrics import inner_tick_metrics, saturated_fraction
     from tdcqp_core.metrics import percentiles
@@ -488,14 +489,14 @@ def test_the_loops_own_tick_counts_are_the_metrics_of_every_tick_status(ctx):
     node = flying_inner(ctx, 300, **{"metrics.window": list(window)})
     try:
         ts = [(k + 1) * DT for k in range(300)]
-        stream = SimpleNamespace(status_t=ts, status_at_limit=[bool(np.any(o.at_limit)) for o in node.outs])
+        in_window = [bool(np.any(o.at_limit)) for t, o in zip(ts, node.outs) if window[0] <= t < window[1]]
         report = diagnostics.parse_values((k, str(v)) for k, v in diagnostics.flat_summary(node.summary()).items())
         assert report == diagnostics.report(node.summary())     # as on /diagnostics, read back: the same values
         inner = inner_tick_metrics(report)
-        traj = SimpleNamespace(tracking_interval=window)
-        frac = saturated_fraction(stream, traj)
-        assert frac > 0.0 and inner["window_ticks"] == sum(window[0] <= t < window[1] for t in ts) < 300
-        assert saturated_fraction(None, traj, inner) == frac
+        frac = saturated_fraction(inner, SimpleNamespace(tracking_interval=window))
+        assert frac > 0.0 and inner["window_ticks"] == len(in_window) < 300
+        assert frac == sum(in_window) / len(in_window)
+        assert saturated_fraction(inner, SimpleNamespace(tracking_interval=(0.0, 0.25))) is None
         assert inner["hover_ticks"] == sum(bool(o.holding_hover) for o in node.outs)
         ages = [o.horizon_age for o in node.outs if math.isfinite(o.horizon_age) and o.horizon_age >= 0.0]
         assert inner["horizon_age_ms_p99"] == percentiles(ages, 1e3)["p99"]
@@ -508,10 +509,9 @@ def test_the_loops_own_tick_counts_are_the_metrics_of_every_tick_status(ctx):
 
 
 def test_the_loops_command_bound_count_is_the_metrics_count_of_the_command_stream(ctx):
-    """command_bound_violations counted by the loop on the commands it publishes (the count of a
-    run whose command never leaves the vehicle process) is run_metrics.metrics_from_data's count on
-    the rotor_speed_cmd stream: a tick with a speed beyond [speed_min, speed_max] (1e-9 speed_max
-    slack) counts once; NaN (a corrupted command) is not a bound violation there either."""
+    """command_bound_violations (metrics.json's) is counted by the loop on the commands it
+    publishes: a tick with a speed beyond [speed_min, speed_max] (1e-9 speed_max slack) counts
+    once; NaN (a corrupted command) is not a bound violation."""
     node = flying_inner(ctx, 20)
     try:
         out = node.outs[-1]
@@ -521,7 +521,7 @@ def test_the_loops_command_bound_count_is_the_metrics_count_of_the_command_strea
         before = node.tick_metrics["command_bound_violations"]
         for speeds in ticks:
             node._count_tick(0.0, out, speeds)
-        cmds, tol = np.array(ticks), 1e-9 * vmax        # run_metrics.metrics_from_data's test on the stream
+        cmds, tol = np.array(ticks), 1e-9 * vmax        # the same test on the published stream
         stream = int(np.sum(np.any((cmds < vmin - tol) | (cmds > vmax + tol), axis=1)))
         assert before == 0 and stream == 3
         assert node.tick_metrics["command_bound_violations"] == stream

@@ -175,8 +175,7 @@ class BagRecorder:
             self.closed = True
 
 
-_DECODED = ("cmd_t", "cmd_speeds", "status_t", "status_at_limit", "status_compute", "status_u_range",
-            "status_holding", "status_age", "status_qp", "status_messages")
+_DECODED = ("cmd_t", "cmd_speeds", "status_t", "status_holding", "status_age", "status_qp", "status_messages")
 #: the loop's internals per status message, kept with `internals` (tdcqp run --record-internals)
 _INTERNALS = ("nu", "acceleration", "u0", "du")
 
@@ -193,9 +192,6 @@ class RunData:
     cmd_t = _decoded("cmd_t")
     cmd_speeds = _decoded("cmd_speeds")
     status_t = _decoded("status_t")
-    status_at_limit = _decoded("status_at_limit")
-    status_compute = _decoded("status_compute")
-    status_u_range = _decoded("status_u_range")    # (min, max) of the law's input u = u0 + du [(rad/s)^2] per tick
     status_holding = _decoded("status_holding")    # hover hold per tick
     status_age = _decoded("status_age")            # horizon age [s]
     status_qp = _decoded("status_qp")              # QP status
@@ -257,10 +253,6 @@ class RunData:
             m = cdr.decode_inner_status(raw)
             t = m["sec"] + m["nanosec"] * 1e-9
             s["status_t"].append(t)
-            s["status_at_limit"].append(any(m["at_limit"]))
-            u = [a + b for a, b in zip(m["u0"], m["du"])]
-            s["status_u_range"].append((min(u), max(u)) if u else (0.0, 0.0))
-            s["status_compute"].append(m["compute_time"])
             s["status_holding"].append(m["holding_hover"])
             s["status_age"].append(m["horizon_age"])
             s["status_qp"].append(m["qp_status"])

@@ -11,11 +11,8 @@ import json
 import time
 from pathlib import Path
 
-import numpy as np
-
-from tdcqp_core.metrics import command_bounds, input_bounds_sq, percentiles, tracking_errors
+from tdcqp_core.metrics import percentiles, tracking_errors
 from tdcqp_core.ros import diagnostics
-from tdcqp_core.vehicle import load_vehicle
 from tdcqp_bringup.faults import summarize
 from tdcqp_bringup.scenario import RunConfig
 
@@ -72,20 +69,16 @@ def inner_tick_metrics(report: dict | None) -> dict | None:
     return {k: None if v is None else float(v) for k, v in diagnostics.section(report, diagnostics.METRICS).items()}
 
 
-def saturated_fraction(m, trajectory, inner: dict | None = None) -> float:
+def saturated_fraction(inner: dict, trajectory) -> float | None:
     """Fraction of the tracking phase's ticks with a rotor at a limit (take-off and landing,
-    where idle rotors sit at u_min on the ground, are excluded like the RMS errors).
-    `inner`: the loop's own counts over metrics.window (= the tracking interval), when
-    inner/status is decimated (status_rate)."""
+    where idle rotors sit at u_min on the ground, are excluded like the RMS errors), from the
+    loop's counts over metrics.window (inner_tick_metrics; tdcqp run sets it to the tracking
+    interval); None if the loop counted its ticks over another interval."""
     t0, t1 = trajectory.tracking_interval
-    if inner is not None and (inner.get("window_start"), inner.get("window_end")) == (float(t0), float(t1)):
-        n = int(inner["window_ticks"])
-        return int(inner["saturated_ticks"]) / n if n else 0.0
-    # else (a run whose loop counted in another window, e.g. started by the launch file): the
-    # status stream, every status_rate-th tick
-    t = np.asarray(m.status_t)
-    keep = (t >= t0) & (t < t1)
-    return float(np.mean(np.asarray(m.status_at_limit)[keep])) if keep.any() else 0.0
+    n = int(inner.get("window_ticks", 0))
+    if n and (inner.get("window_start"), inner.get("window_end")) != (float(t0), float(t1)):
+        return None
+    return int(inner["saturated_ticks"]) / n if n else 0.0
 
 
 def make_metrics(cfg: RunConfig, result: dict, bag: Path | None) -> dict:
@@ -134,42 +127,23 @@ def metrics_from_data(cfg: RunConfig, m, wall_start: float | None, bag: Path | N
                       interrupted: bool = False, failed_nodes=(), inner_report: dict | None = None) -> dict:
     """metrics.json (docs/metrics-and-bags.md "metrics.json") from a run's data.
 
-    The per-tick figures of the inner loop (saturated_fraction, input_bound_violations,
-    hover_hold_s, horizon_age_ms, inner_compute_us) come from inner/status when it went at
-    every tick, else from the loop's own counts (inner_report, default: its last /diagnostics),
-    which apply the same tests to every tick (inner_node._count_tick)."""
+    The per-tick figures of the inner loop (input_bound_violations, command_bound_violations,
+    saturated_fraction, inner_compute_us, horizon_age_ms, hover_hold_s) are the loop's own
+    counts over every tick (inner_node._count_tick, the one place they are computed), read from
+    its report (inner_report, default: its last /diagnostics); a loop that never reported
+    counted no tick."""
     sim_status = m.sim_status
     crashed = sim_status.get("crashed") is True
     crash_time = sim_status.get("crash_time") if crashed else None
     traj = cfg.trajectory()
     err = tracking_errors(m.truth_t, m.truth_p, m.truth_q, traj) if m.truth_t else {
         "rms_position_m": None, "rms_attitude_deg": None}
-    vehicle = load_vehicle(cfg.node_parameters("inner_node").get("vehicle_file") or None)
     if inner_report is None and hasattr(m, "node_reports"):
         inner_report = m.node_reports().get(diagnostics.INNER)
-    inner = inner_tick_metrics(inner_report)
-    if "rotor_speed_cmd" in m.counts:       # the commands on the wire
-        cmds = np.asarray(m.cmd_speeds) if m.cmd_speeds else np.zeros((0, vehicle.n_rotors))
-        w_lo, w_hi = command_bounds(vehicle)
-        cmd_violations = int(np.sum(np.any((cmds < w_lo) | (cmds > w_hi), axis=1)))
-    else:                                   # they never left the vehicle process: the loop's own count
-        cmd_violations = None if inner is None or inner.get("command_bound_violations") is None else \
-            int(inner["command_bound_violations"])
-    # the law's own input u = u0 + du against [u_min, u_max] (metrics.input_bounds_sq)
-    if inner is not None and inner.get("status_every", 1.0) <= 1.0 and m.status_t:
-        inner = None        # inner/status at every tick: the stream itself (as recorded)
-    if inner is None:
-        u_rng = np.asarray(m.status_u_range) if m.status_u_range else np.zeros((0, 2))
-        u_lo, u_hi = input_bounds_sq(vehicle)
-        violations = int(np.sum((u_rng[:, 0] < u_lo) | (u_rng[:, 1] > u_hi)))
-        compute_us = percentiles(m.status_compute, 1e6)
-        age_ms = percentiles([a for a in m.status_age if a >= 0.0], 1e3)
-        hover_hold = float(np.sum(m.status_holding)) * 1e-3
-    else:
-        violations = int(inner["input_bound_violations"])
-        compute_us = {k: inner[f"inner_compute_us_{k}"] for k in ("p50", "p99", "max")}
-        age_ms = {k: inner[f"horizon_age_ms_{k}"] for k in ("p50", "p99", "max")}
-        hover_hold = inner["hover_ticks"] * 1e-3
+    inner = inner_tick_metrics(inner_report) or {}
+    count = lambda key: int(inner.get(key, 0))                                            # noqa: E731
+    # {p50, p99, max} (metrics.percentiles) of the loop's samples, reported as NAME_p50, ...
+    samples = lambda name: {k: inner.get(f"{name}_{k}") for k in percentiles(())}         # noqa: E731
     wall = float(sim_status.get("wall_time", time.monotonic() - wall_start if wall_start else 0.0))
     sim_time = float(sim_status.get("sim_time", 0.0))
     ticks = int(sim_status.get("ticks", 0))
@@ -182,14 +156,16 @@ def metrics_from_data(cfg: RunConfig, m, wall_start: float | None, bag: Path | N
         "crash_reason": sim_status.get("crash_reason") or None,
         "rms_position_m": None if crashed else err["rms_position_m"],
         "rms_attitude_deg": None if crashed else err["rms_attitude_deg"],
-        "input_bound_violations": violations,
-        "command_bound_violations": cmd_violations,
-        "saturated_fraction": saturated_fraction(m, traj, inner),
+        # the law's input u = u0 + du against [u_min, u_max], each command against [w_min, w_max]
+        # (tdcqp_core.metrics.input_bounds_sq, command_bounds)
+        "input_bound_violations": count("input_bound_violations"),
+        "command_bound_violations": count("command_bound_violations"),
+        "saturated_fraction": saturated_fraction(inner, traj),
         "nmpc_solve_ms": percentiles(m.solve_times, 1e3),
-        "inner_compute_us": compute_us,
+        "inner_compute_us": samples("inner_compute_us"),
         "horizon_latency_ms": percentiles(m.horizon_latency_ns, 1e-6),
-        "horizon_age_ms": age_ms,
-        "hover_hold_s": hover_hold,
+        "horizon_age_ms": samples("horizon_age_ms"),
+        "hover_hold_s": count("hover_ticks") * 1e-3,
         "deadline_misses": int(sim_status.get("deadline_misses", 0)),
         "deadline_miss_fraction": int(sim_status.get("deadline_misses", 0)) / ticks if ticks else None,
         # realtime: wall time from an IMU sample's publish to its command's arrival, at the simulator

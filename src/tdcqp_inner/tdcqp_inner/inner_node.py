@@ -6,10 +6,11 @@ One tick per IMU sample (1 kHz, stamped by the simulator's clock): the law
 runs in the IMU callback, the command carries the IMU's stamp and goes out first; what can
 wait (odometry, inner/status, the per-tick metrics, bookkeeping) comes after it (docs/realtime.md "The realtime tick").
 
-The run's per-tick metrics (saturated ticks in metrics.window, input-bound violations,
-hover hold, horizon age and compute time percentiles) are counted here on every tick and
-reported in the summary (/diagnostics, key prefix `metrics.`), so that inner/status need
-not go at 1 kHz for them (docs/time-and-lockstep.md "Rates").
+The run's per-tick metrics (saturated ticks in metrics.window, input- and command-bound
+violations, hover hold, horizon age and compute time percentiles) are computed here only, on
+every tick, and reported in the summary (/diagnostics, key prefix `metrics.`), which
+metrics.json reads (tdcqp_bringup.run_metrics): inner/status need not go at 1 kHz for them
+(docs/time-and-lockstep.md "Rates").
 
 Everything received is checked at this boundary; a malformed message is
 rejected with a throttled log line and a counter, and never reaches a law.
@@ -76,7 +77,7 @@ class InnerNode(Node):
         self._odom_tick = None  # tick of the last odometry published
         self.status_every = max(1, rosio.tick_of(1.0 / node_p["status_rate"], self.dt))
         # the run's per-tick metrics, counted where the data is (docs/time-and-lockstep.md "Rates")
-        self._u_sq_lo, self._u_sq_hi = input_bounds_sq(self.vehicle)   # (rad/s)^2, as metrics_from_data
+        self._u_sq_lo, self._u_sq_hi = input_bounds_sq(self.vehicle)   # (rad/s)^2, the law's input u = u0 + du
         self._cmd_lo, self._cmd_hi = command_bounds(self.vehicle)        # rad/s, the published command's
         self.tick_metrics = {"window_ticks": 0, "saturated_ticks": 0, "input_bound_violations": 0,
                              "command_bound_violations": 0}
@@ -286,7 +287,6 @@ class InnerNode(Node):
         self._last_tick = tick
         self.ticks += 1
         self.qp_failures += out.qp_status == 3
-        self.hover_ticks += bool(out.holding_hover)
         self._count_tick(t, out, speeds)
         if self._odom_tick is None or tick // self.odom_every != self._odom_tick // self.odom_every:
             self._odom_tick = tick  # first tick of each odometry period
@@ -306,10 +306,11 @@ class InnerNode(Node):
             self.loop.on_mocap(*sample)
 
     def _count_tick(self, t: float, out, speeds: list) -> None:
-        """One tick into the run's metrics: the same tests run_metrics.metrics_from_data applies to
-        every inner/status message (u = u0 + du in (rad/s)^2 against the vehicle's bounds) and
-        to every rotor_speed_cmd (`speeds`, rad/s, as published: the count of a run whose command
-        never leaves the vehicle process)."""
+        """One tick into the run's metrics (metrics.json's, run_metrics.metrics_from_data): u = u0 + du
+        in (rad/s)^2 against the vehicle's input bounds, the command `speeds` (rad/s, as published)
+        against its speed bounds (tdcqp_core.metrics), a rotor at a limit inside metrics.window,
+        hover held, the horizon's age and the law's compute time."""
+        self.hover_ticks += bool(out.holding_hover)
         m = self.tick_metrics
         lo, hi = self._cmd_lo, self._cmd_hi
         for c in speeds:
@@ -376,7 +377,7 @@ class InnerNode(Node):
                 "loop": dict(self.loop.counters), "estimator": dict(self.loop.estimator.counters),
                 "mocap_lost": self.loop.mocap_lost, "faults_injected": dict(self.faults_injected),
                 "lockstep": {**self.gate.counters, "mocap_late": self._fusion.late},
-                "metrics": {**self.tick_metrics, "hover_ticks": self.hover_ticks, "status_every": self.status_every,
+                "metrics": {**self.tick_metrics, "hover_ticks": self.hover_ticks,
                             "window_start": self.p["metrics.window"][0][0] if self.p["metrics.window"] else None,
                             "window_end": self.p["metrics.window"][-1][1] if self.p["metrics.window"] else None,
                             **{f"horizon_age_ms_{k}": v for k, v in self._ages.percentiles(1e3, recent).items()},
