@@ -503,8 +503,11 @@ def message_waiter(handle, context):
     used for it: rclpy 7.1 has no public call that waits for a subscription without taking its
     message.  Its public waits take the message themselves, through a take whose message info
     has no publisher gid (Executor.spin_once, wait_for_ready_callbacks, wait_for_message, which
-    also makes a subscription per call), and an executor rebuilds a wait set of every entity of
-    its nodes at each call (a custom Waitable would add the subscription to it)."""
+    also makes a subscription per call).  A public Waitable that adds the subscription to an
+    executor's wait set still calls that private WaitSet's add_subscription, and the executor
+    rebuilds its wait set on each call: spin_once over a node holding only such a Waitable cost
+    110-150 us of the thread's CPU per call, this wait 30-35 us (timeout 0, nothing queued,
+    load average 13 on 2 cores), in the realtime clock thread's 1 ms tick."""
     from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
     wait_set = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, context.handle)
 
