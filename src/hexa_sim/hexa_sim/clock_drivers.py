@@ -147,7 +147,7 @@ class RealtimeClock:
         p = node.p
         self.esc_timeout = p["esc.timeout"]
         self.deadline_misses = 0
-        self.early_steps = 0                 # ticks stepped before their due time (tick)
+        self.early_steps = 0                 # ticks stepped before their due time (`tick`)
         self.sched_fifo = "off"
         self.timer_slack_ns = None
         # the clock thread takes the commands itself, just before each step (rclpy's executor
