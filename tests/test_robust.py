@@ -130,11 +130,65 @@ def test_slew_box_needs_a_vehicle_that_states_its_slew():
 
 
 def test_nmpc_profile_declared_and_checked():
-    from tdcqp_nmpc.params import nmpc_params_from_dict, node_values
+    from tdcqp_nmpc.params import PROFILES as NMPC_PROFILES, nmpc_params_from_dict, node_values
     assert node_values({})["profile"] == "paper" and node_values({"profile": "robust"})["profile"] == "robust"
-    assert nmpc_params_from_dict({"profile": "robust"}) == nmpc_params_from_dict({})
+    paper, robust = nmpc_params_from_dict({}), nmpc_params_from_dict({"profile": "robust"})
+    assert paper.input_share == 1.0 and robust.input_share == NMPC_PROFILES["robust"]["reach.input_share"] < 1.0
+    assert robust.replace(input_share=1.0) == paper          # the profile sets nothing else of the OCP
+    assert nmpc_params_from_dict({"profile": "robust", "reach.input_share": 1.0}).input_share == 1.0
     with pytest.raises(ValueError, match="paper, robust"):
         nmpc_params_from_dict({"profile": "other"})
+    for bad in (0.0, 1.2):
+        with pytest.raises(ValueError, match="reach.input_share"):
+            nmpc_params_from_dict({"reach.input_share": bad})
+
+
+# =========================================================================== the plan within the inner loop's reach
+def test_input_share_shrinks_the_plans_bounds_about_hover():
+    """reach.input_share rho: the bounds (3d) of the plan are u_hover + rho (u_min|max - u_hover), per
+    rotor, the scaled bounds rho s_min|max with the same scaling u_scale; rho = 1 is the vehicle's
+    bounds to the bit."""
+    from tdcqp_nmpc.ocp import Ocp
+    full, shrunk = Ocp(VEH, 20, 0.05), Ocp(VEH, 20, 0.05, 0.8)
+    u_h = VEH.hover_input()
+    assert full.u_min == VEH.u_min and full.u_max == VEH.u_max
+    assert shrunk.u_scale == full.u_scale
+    assert np.allclose(shrunk.s_min, 0.8 * full.s_min, rtol=1e-15) and np.allclose(shrunk.s_max, 0.8 * full.s_max,
+                                                                                      rtol=1e-15)
+    assert np.allclose(shrunk.u_max, u_h + 0.8 * (VEH.u_max - u_h), rtol=1e-12)
+    assert np.allclose(shrunk.u_min, u_h + 0.8 * (VEH.u_min - u_h), rtol=1e-12)
+    assert np.all(shrunk.u_min > VEH.u_min) and np.all(shrunk.u_max < VEH.u_max)
+    for bad in (0.0, 1.5):
+        with pytest.raises(ValueError, match="input_share"):
+            Ocp(VEH, 20, 0.05, bad)
+
+
+def test_input_share_keeps_a_saturating_plan_inside_the_shrunk_bounds(tmp_path):
+    """A chirp the nominal vehicle cannot follow (f_m 0.8 Hz), the nominal model as plant: with
+    rho = 0.8 every planned input stays inside the shrunk bounds (QP tolerance) and reaches them;
+    the same flight with rho = 1 plans beyond them."""
+    from tdcqp_core.model import NominalModel, hover_state
+    from tdcqp_core.trajectories import chirp_trajectory
+    from tdcqp_nmpc.params import default_nmpc_params
+    from tdcqp_nmpc.solver import Nmpc
+    params = default_nmpc_params().replace(cache_dir=str(tmp_path))
+    model = NominalModel(VEH)
+    shrunk = Nmpc(VEH, params.replace(input_share=0.8))
+    lo, hi = shrunk.u_min, shrunk.u_max
+
+    def plans(nmpc):
+        nmpc.set_trajectory(chirp_trajectory(amplitude=1.0, peak_frequency=0.8, duration=8.0))
+        x, out = hover_state((0.0, 0.0, 1.0)), []
+        for i in range(300):
+            h = nmpc.solve(0.01 * i, x)
+            out.append(h.inputs)
+            x = model.rk4_step(model.rk4_step(x, h.inputs[0], 0.005), h.inputs[0], 0.005)
+        return np.array(out)
+    U = plans(shrunk)
+    assert np.all(U >= lo - 1e-3) and np.all(U <= hi + 1e-3)
+    assert np.any(np.isclose(U, hi, atol=1.0)) or np.any(np.isclose(U, lo, atol=1.0))
+    U1 = plans(Nmpc(VEH, params))
+    assert np.any(U1 > hi + 1.0) or np.any(U1 < lo - 1.0)
 
 
 def test_run_config_sets_both_nodes_profile():

@@ -6,7 +6,7 @@
 # range and live / read-only: tdcqp_nmpc.params.SPEC (`ros2 param describe`).
 nmpc_node:
   ros__parameters:
-    profile: paper                                 # paper | robust: defaults of the options beyond the paper
+    profile: paper                                 # paper | robust (reach.input_share 0.8): defaults of the options beyond the paper
     # --- OCP (3a)-(3d) --------------------------------------------------------
     weights.position: [250.0, 250.0, 250.0]        # Q_p
     weights.attitude: [10.0, 10.0, 10.0]           # Q_q, on the error vector of (4)
@@ -45,6 +45,8 @@ nmpc_node:
     codegen.flags: ["-O2"]
     # --- nominal vehicle (the model (2) the NMPC believes in) -----------------
     vehicle_file: ""                               # "" = tdcqp_core/config/tilthex.yaml; same name in every node
+    # --- beyond the paper (docs/profiles.md) ----------------------------------
+    reach.input_share: 1.0                         # (0, 1]: the plan's input bounds, the range about hover x this (1: the vehicle's)
     # --- node -----------------------------------------------------------------
     cpu_affinity: -1                               # pin the process to this CPU (docs/realtime.md "Pinning"; -1: off)
     realtime.sched_fifo_priority: 0                # the solving thread (and DDS receive threads) under SCHED_FIFO (0: off)

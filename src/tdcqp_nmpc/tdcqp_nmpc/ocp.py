@@ -5,6 +5,10 @@
          x_0 = x_hat                (3c)
          u_min <= u_k <= u_max      (3d)
 
+With input_share rho < 1 (the option `reach.input_share`, beyond the paper) the bounds (3d) are
+those of the range about hover shrunk by rho, u_hover + rho (u_min|max - u_hover): the plan
+leaves the rest of each rotor's range to the inner loop.
+
 State x = [p, q (wxyz), v, omega] (13); input u = w^2 in Hz^2 (tdcqp_core.units).
 ||x - x_d||^2_Q = (p-p_d)' Q_p (p-p_d) + e_q' Q_q e_q + (v-v_d)' Q_v (v-v_d) + (w-w_d)' Q_w (w-w_d)
 with e_q = (q (x) q_d^-1)_{x,y,z} the attitude error (4), its sign chosen so that the
@@ -57,6 +61,7 @@ class Ocp:
     vehicle: Vehicle
     N: int
     dt: float
+    input_share: float = 1.0     # rho of the module docstring: 1 = the vehicle's bounds (3d)
 
     def __post_init__(self):
         v = self.vehicle
@@ -69,9 +74,16 @@ class Ocp:
         if np.any(self.u_hover < self.u_min) or np.any(self.u_hover > self.u_max):
             raise ValueError(f"the nominal vehicle cannot hover within its bounds: u_hover = {self.u_hover} Hz^2, "
                              f"bounds [{self.u_min}, {self.u_max}] Hz^2")
+        if not 0.0 < self.input_share <= 1.0:
+            raise ValueError(f"input_share = {self.input_share}; allowed: (0, 1]")
         self.u_scale = 0.5 * (self.u_max - self.u_min)
         self.s_min = (self.u_min - self.u_hover) / self.u_scale
         self.s_max = (self.u_max - self.u_hover) / self.u_scale
+        if self.input_share < 1.0:     # the planned bounds: the range about hover shrunk by rho
+            self.s_min = self.input_share * self.s_min
+            self.s_max = self.input_share * self.s_max
+            self.u_min = self.u_of_s(self.s_min)
+            self.u_max = self.u_of_s(self.s_max)
         self._build()
 
     # --- scaling ---------------------------------------------------------------------

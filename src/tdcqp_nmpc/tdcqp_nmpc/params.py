@@ -29,8 +29,9 @@ TRAJECTORY_FIELDS = (("type", "str"), ("height", "float"), ("origin", "float[]")
 MODES = ("rti", "converged")
 #: `profile`: named defaults of the options beyond the paper (the inner loop's `profile` is the
 #: same name; `tdcqp run --profile P` sets both).  `paper`: Sec. III and Table I exactly.  `robust`:
-#: no option of the OCP is selected by the flights measured so far (docs/profiles.md): the same OCP; a value set explicitly wins over the profile's.
-PROFILES = {"paper": {}, "robust": {}}
+#: the plan leaves the inner loop a fifth of each rotor's range about hover (docs/profiles.md); a
+#: value set explicitly wins over the profile's.
+PROFILES = {"paper": {}, "robust": {"reach.input_share": 0.8}}
 QP_SOLVERS = ("hpipm", "qrqp", "osqp")
 HPIPM_MODES = ("speed_abs", "speed", "balance", "robust")
 CONVERGED_SOLVERS = ("ipopt", "fatrop")
@@ -73,6 +74,7 @@ class NmpcParams:
     compiler: str
     compiler_flags: tuple
     vehicle_file: str
+    input_share: float                 # rho: the plan's bounds (3d) about hover (reach.input_share)
 
     @property
     def Q_diag(self) -> np.ndarray:
@@ -109,7 +111,7 @@ def _w(name, what, unit, size=3, lo_open=False, min_size=0):
 #: every parameter of nmpc_node (values: config/nmpc.yaml, the only defaults)
 SPEC = Spec([
     Field("profile", "str", "defaults of the options beyond the paper: paper (Sec. III, Table I), robust "
-          "(the same OCP: no option of it selected); an option set explicitly wins", choices=tuple(PROFILES)),
+          "(reach.input_share 0.8); an option set explicitly wins", choices=tuple(PROFILES)),
     _w("position", "Q_p of (3a)", "1/m^2"),
     _w("attitude", "Q_q of (3a), on the error vector of (4)", ""),
     _w("velocity", "Q_v of (3a)", "s^2/m^2"),
@@ -147,6 +149,10 @@ SPEC = Spec([
     Field("codegen.compiler", "str", "C compiler command"),
     Field("codegen.flags", "str[]", "compiler flags"),
     Field("vehicle_file", "str", "nominal vehicle description YAML ('' = tdcqp_core config/tilthex.yaml)"),
+    Field("reach.input_share", "float", "the plan's input bounds (3d) are the range about hover shrunk by this "
+          "share, u_hover + share (u_min|max - u_hover): the rest of each rotor's range is left to the inner loop "
+          "(to make up a plant less effective than the nominal model, and for its feedback); 1 = the vehicle's "
+          "bounds (the paper)", "", 0.0, 1.0, lo_open=True),
     # --- the node ------------------------------------------------------------------
     CPU_AFFINITY,
     Field("realtime.sched_fifo_priority", "int", "run the thread that solves (the executor's) and Fast DDS's "
@@ -190,6 +196,7 @@ _FIELDS = {
     "rejoin.time_max": "rejoin_time_max", "rejoin.tilt": "rejoin_tilt",
     "codegen.enabled": "codegen", "codegen.cache_dir": "cache_dir",
     "codegen.compiler": "compiler", "codegen.flags": "compiler_flags", "vehicle_file": "vehicle_file",
+    "reach.input_share": "input_share",
 }
 PARAMETER_NAMES = tuple(_FIELDS)
 NODE_NAMES = ("profile", "cpu_affinity", "realtime.sched_fifo_priority", "trigger", "max_odometry_age",

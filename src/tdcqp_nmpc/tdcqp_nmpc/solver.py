@@ -289,7 +289,7 @@ class Nmpc:
         t_start = time.perf_counter()
         self.params = params
         self.vehicle = vehicle_nominal
-        self.ocp = ocp = Ocp(vehicle_nominal, params.N, params.dt)
+        self.ocp = ocp = Ocp(vehicle_nominal, params.N, params.dt, params.input_share)
         self.N, self.nx, self.nu, self.dt = ocp.N, ocp.nx, ocp.nu, ocp.dt
         self.u_min, self.u_max, self.u_hover = ocp.u_min, ocp.u_max, ocp.u_hover
         self.W = ocp.weights(params.Q_diag, params.U_diag(ocp.nu))
