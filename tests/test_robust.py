@@ -1,7 +1,8 @@
 """The options beyond the paper (profile robust) and the per-rotor plant: the actuator model of u0
 against the rotor physics, the slew bound in the box (17), the profile parameter's rules, the
-paper profile against the law (11)/(14)-(18), per-rotor mismatch and the rotor_loss fault in the
-simulator, and heavy-mismatch flights flown under both profiles."""
+paper profile against the law (11)/(14)-(18), the NMPC's plan bounds (3d) shrunk about hover
+(reach.input_share), per-rotor mismatch and the rotor_loss fault in the simulator, and
+heavy-mismatch flights flown under both profiles."""
 from __future__ import annotations
 
 import dataclasses
