@@ -139,10 +139,11 @@ def test_nmpc_profile_declared_and_checked():
 
 def test_run_config_sets_both_nodes_profile():
     from tdcqp_bringup.scenario import RunConfig, split_controller
-    o = RunConfig("S1", profile="robust").overrides()
-    assert o["/**/inner_node"]["ros__parameters"]["profile"] == "robust"
-    assert o["/**/nmpc_node"]["ros__parameters"]["profile"] == "robust"
-    assert "profile" not in RunConfig("S1").overrides()["/**/inner_node"]["ros__parameters"]
+    cfg = RunConfig("S1", profile="robust")
+    assert cfg.overrides()["/**"]["ros__parameters"] == {"profile": "robust"}    # once, for every node
+    assert cfg.node_parameters("inner_node")["profile"] == cfg.node_parameters("nmpc_node")["profile"] == "robust"
+    assert "profile" not in cfg.node_parameters("sim_node")
+    assert "/**" not in RunConfig("S1").overrides() and RunConfig("S1").node_parameters("inner_node")["profile"] == "paper"
     assert split_controller("tdcqp:robust") == ("tdcqp", "robust") and split_controller("tdc") == ("tdc", None)
     for bad in ("tdcqp:fast", "pid", "pid:robust"):
         with pytest.raises(ValueError):

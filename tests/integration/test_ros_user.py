@@ -376,8 +376,8 @@ def test_launch_arguments_give_the_nodes_the_parameters_of_tdcqp_run_and_unknown
     args = {k: d for k, (d, _) in ARGUMENTS.items()}
     scenario, p = node_parameters({**args, "scenario": "S1", "fault": "nmpc_stall@8:0.5, mocap_dropout@12:0.5"})
     run = RunConfig("S1", faults=("nmpc_stall@8:0.5", "mocap_dropout@12:0.5")).overrides()
-    latency = RunConfig("S1").base_parameters("inner_node")["horizon_latency"]
-    assert latency > 0.0 and p["sim_node"]["lockstep.horizon_latency"] == latency   # the scenario's timing
+    latency = RunConfig("S1").base_parameters("inner_node")["horizon_latency"]   # the scenario's /** block:
+    assert latency > 0.0 and RunConfig("S1").base_parameters("sim_node")["horizon_latency"] == latency  # both nodes
     assert p["nmpc_node"]["fault.stall"] == [8.0, 8.5] and p["sim_node"]["fault.mocap_dropout"] == [12.0, 12.5]
     for node in ("nmpc_node", "inner_node"):
         assert p[node] == run[f"/**/{node}"]["ros__parameters"], node

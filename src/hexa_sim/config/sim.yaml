@@ -1,5 +1,7 @@
 # HexaSim parameters (ROS 2 params file).  Flat dotted names, scalar or homogeneous-list
-# values.  The only place that holds defaults: every parameter of sim_node is here.  Every
+# values.  The only place that holds defaults: every parameter of sim_node is here but those
+# it shares with other nodes (vehicle_file, nmpc_period, horizon_latency, frames, ...:
+# tdcqp_core's config/graph.yaml).  Every
 # value is validated by hexa_sim.params.SPEC (ranges there; `ros2 param describe`); a
 # scenario file overrides only what it changes.  All are read-only while the node runs.  SI units; rotor speeds in rad/s.
 # The vehicle itself is tdcqp_core/config/tilthex.yaml; `mismatch.*` turns that nominal
@@ -88,29 +90,19 @@ sim_node:
     # --- the node: clock protocol, start-up, command stamps, frames, fault injection ---
     clock_mode: lockstep              # lockstep | realtime (DESIGN.md Time)
     duration: 0.0                     # s of sim time, then stop (0: run until shut down)
-    vehicle_file: ""                  # '' = tdcqp_core config/tilthex.yaml; same name in every node
     lockstep.wait_for_horizon: true   # on NMPC ticks also wait for the horizon of that tick
-    lockstep.nmpc_period: 0.01        # s, NMPC period (ticks whose time is a multiple of it)
-    lockstep.horizon_latency: 0.0     # s, the inner loop's NMPC latency: wait for a horizon only where it is used
     lockstep.resend_period: 1.0       # s wall without progress -> re-send the current tick
-    lockstep.horizon_gaps: []         # [start, end, ...] s: do not wait for horizons (NMPC stalled / killed)
     startup.timeout: 120.0            # s wall, to wait for the controllers before giving up
     startup.min_imu_subscribers: 1    # start once this many nodes listen to imu (inner loop, recorder...)
     startup.settle: 0.5               # s wall the controllers must have been present (discovery completes)
     startup.wait_for_start: false     # also wait for a call of the ~/start service (a recorder is ready)
     clock_rate: 100.0                 # Hz of /clock (docs/time-and-lockstep.md "Rates": 1 kHz cost 0.25 CPU-s per sim-s)
-    cpu_affinity: -1                  # pin the process to this CPU (docs/realtime.md "Pinning"; -1: off)
-    realtime.cpu_dma_latency: -1      # us; hold /dev/cpu_dma_latency at this while running (docs/realtime.md "cpu_dma_latency"; -1: off)
-    realtime.sched_fifo_priority: 0   # realtime clock thread (and DDS receive threads) under SCHED_FIFO at this priority (0: off)
     stamp_max_lead: 0.01              # s; a command or horizon stamped further ahead of the sim time is rejected
     esc.timeout: 0.1                  # s, realtime: no valid command this long -> esc.timeout_action (0 = off)
     esc.timeout_action: stop          # stop (the motors stop until the next command) | hold
     stamp_max_age: 0.1                # s; a command or horizon stamped further behind the sim time is rejected
     bound.rotor_speed_cmd: inner_node   # the motors take commands from this node only ('' = any publisher)
-    bound.mpc_horizon: nmpc_node        # lockstep waits for horizons (and announced gaps) of this node only
     watchdog.command_timeout: 5.0       # s wall without a command from it: the run ends as lost (exit 4)
-    frame_id.world: world
-    frame_id.body: base_link
     frame_id.imu: imu_link
     fault.imu_nan: []                 # [start, end, ...] s: IMU samples carry NaN (fault injection)
     fault.mocap_dropout: []           # [start, end, ...] s: no mocap/pose (fault injection)

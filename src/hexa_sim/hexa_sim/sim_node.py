@@ -95,7 +95,7 @@ class SimNode(Node):
         self.sim.reset()
         self.n_rotors = nominal.n_rotors
         self.dt = self.params.physics.dt
-        self.nmpc_every = max(1, rosio.tick_of(node_p["lockstep.nmpc_period"], self.dt))
+        self.nmpc_every = max(1, rosio.tick_of(node_p["nmpc_period"], self.dt))
         self.clock_every = max(1, rosio.tick_of(1.0 / node_p["clock_rate"], self.dt))
         self.lockstep = node_p["clock_mode"] == "lockstep"
         self.cpu_affinity = set_cpu_affinity(node_p["cpu_affinity"])   # the clock thread inherits it
@@ -161,7 +161,7 @@ class SimNode(Node):
                            self.dt, self.n_rotors)
         # the lockstep protocol (tdcqp_core.lockstep): which stamps answer the tick last sent
         self.gate = SimGate(self.nmpc_every, self.dt, node_p["lockstep.wait_for_horizon"], self.horizon_gaps,
-                            lead=horizon_lead(node_p["lockstep.horizon_latency"], self.dt))
+                            lead=horizon_lead(node_p["horizon_latency"], self.dt))
         self.deadline_misses = 0
         self.early_steps = 0                         # realtime: ticks stepped before their due time (_realtime_tick)
         self.faults_injected = {"imu_nan": 0, "mocap_dropout": 0}

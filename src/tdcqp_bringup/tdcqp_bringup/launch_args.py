@@ -1,10 +1,9 @@
 """The arguments of launch/tdcqp.launch.py and the parameters they give each node, ROS-free.
 
 The launch file flies the graph of `tdcqp run` (docs/install-apt.md "By hand"): the same per-node
-parameters (`RunConfig.overrides`: the clock, the seed, the scenario's timing for every node
-that needs it, e.g. sim_node's lockstep.horizon_latency from the inner loop's
-horizon_latency, the faults), less what only the launcher's run monitor needs (the ~/start
-call).  They go in one params file of its own, after the scenario's, with a block per node
+parameters (`RunConfig.overrides`: the clock, the seed, the profile, the faults; a parameter of
+the graph, such as the scenario's NMPC latency, reaches every node from the scenario's `/**`
+block), less what only the launcher's run monitor needs (the ~/start call).  They go in one params file of its own, after the scenario's, with a block per node
 (`/**/sim_node`, ...), which the launch file removes when it shuts down.
 """
 from __future__ import annotations
@@ -61,7 +60,8 @@ def node_parameters(args: dict) -> tuple:
     from tdcqp_bringup.faults import check_faults
     check_faults(cfg.faults, cfg.sim_duration(), in_process=False, inner=cfg.inner)
     o = cfg.overrides(min_imu_subscribers=1)
-    params = {node: dict(o[f"/**/{node}"]["ros__parameters"]) for node in NODES}
+    every = o.get("/**", {}).get("ros__parameters", {})        # the run's parameters of the graph: to each node
+    params = {node: {**every, **o[f"/**/{node}"]["ros__parameters"]} for node in NODES}
     params["sim_node"]["startup.wait_for_start"] = False      # no run monitor calls ~/start
     params["sim_node"]["duration"] = float(duration)          # 0: until Ctrl-C
     return cfg.scenario_file, params

@@ -2,7 +2,11 @@
 
 A run is: the packages' default params, then the scenario file, then the run's
 own overrides (inner mode, clock, seed, duration, injected faults), later ones
-winning, exactly as `--ros-args --params-file A --params-file B` applies them.
+winning, exactly as `--ros-args --params-file A --params-file B` applies them.  A parameter
+of more than one node (tdcqp_core.param_spec.GRAPH: the NMPC's latency and period, the
+vehicle file, the frames, the profile) is set once for all of them, in a `/**` block of the
+scenario or of the run's own file, which the launcher gives every node; each takes the ones
+it declares.
 """
 from __future__ import annotations
 
@@ -13,7 +17,7 @@ from pathlib import Path
 import yaml
 
 from tdcqp_core.config import ros_parameters, share_file
-from tdcqp_core.param_spec import CPU_DMA_LATENCY
+from tdcqp_core.param_spec import CPU_DMA_LATENCY, GRAPH
 from tdcqp_core.trajectories import trajectory_from_dict
 from tdcqp_bringup.faults import Fault, node_overrides, parse_fault
 
@@ -40,6 +44,14 @@ class _NoAliasDumper(yaml.SafeDumper):
         return True
 CLOCK_MODES = ("lockstep", "realtime")
 NODES = ("sim_node", "nmpc_node", "inner_node")
+#: each node's params module (SPEC, yaml_defaults)
+PARAMS_MODULES = {"sim_node": "hexa_sim.params", "nmpc_node": "tdcqp_nmpc.params", "inner_node": "tdcqp_inner.params"}
+
+
+def params_module(node: str):
+    """The params module of `node` (its SPEC and yaml_defaults)."""
+    import importlib
+    return importlib.import_module(PARAMS_MODULES[node])
 
 
 def cpu_placement(cpus=None) -> dict:
@@ -108,17 +120,21 @@ class RunConfig:
             self.placement = cpu_placement()   # once: the launcher is then pinned itself
 
     def base_parameters(self, node: str) -> dict:
-        """Package defaults < scenario, for `node`."""
-        pkg = {"sim_node": ("hexa_sim", "config/sim.yaml"), "nmpc_node": ("tdcqp_nmpc", "config/nmpc.yaml"),
-               "inner_node": ("tdcqp_inner", "config/inner.yaml")}[node]
-        params = ros_parameters(share_file(*pkg), node)
-        params.update(ros_parameters(self.scenario_file, node))
+        """Package defaults (the node's config file and graph.yaml) < scenario (its `/**` block,
+        then its `/**/node` block), for `node`: the parameters of the graph only if `node`
+        declares them."""
+        mod = params_module(node)
+        params = mod.yaml_defaults()
+        params.update((k, v) for k, v in ros_parameters(self.scenario_file, node).items()
+                      if k in mod.SPEC or k not in GRAPH)
         return params
 
     def node_parameters(self, node: str) -> dict:
         """The parameters in effect for `node` (package defaults < scenario < run)."""
         params = self.base_parameters(node)
-        params.update(self.overrides().get(f"/**/{node}", {}).get("ros__parameters", {}))
+        o, spec = self.overrides(), params_module(node).SPEC
+        params.update((k, v) for k, v in o.get("/**", {}).get("ros__parameters", {}).items() if k in spec)
+        params.update(o.get(f"/**/{node}", {}).get("ros__parameters", {}))
         return params
 
     def trajectory(self):
@@ -145,8 +161,6 @@ class RunConfig:
                 "clock_mode": self.clock, "seed": int(self.seed),
                 "duration": self.sim_duration(),
                 "startup.min_imu_subscribers": int(min_imu_subscribers),
-                # the horizon is awaited where the inner loop first uses it (tdcqp_core.lockstep)
-                "lockstep.horizon_latency": float(self.base_parameters("inner_node")["horizon_latency"]),
                 "startup.wait_for_start": True}},  # the run monitor calls sim_node/start
             "/**/nmpc_node": {"ros__parameters": {"use_sim_time": True, "trigger": "odometry" if lock else "timer"}},
             "/**/inner_node": {"ros__parameters": {
@@ -157,9 +171,8 @@ class RunConfig:
         if self.record_internals:      # every tick's status (the run's timeseries.npz keeps its internals)
             from tdcqp_inner.params import yaml_defaults
             out["/**/inner_node"]["ros__parameters"]["status_rate"] = float(yaml_defaults()["rate"])
-        if self.profile is not None:   # the options beyond the paper, in both controllers
-            for node in ("inner_node", "nmpc_node"):
-                out[f"/**/{node}"]["ros__parameters"]["profile"] = self.profile
+        if self.profile is not None:   # the options beyond the paper, in both controllers (a parameter of the graph)
+            out = {"/**": {"ros__parameters": {"profile": self.profile}}, **out}
         if self.sched_fifo:   # the 1 kHz path's two threads (docs/realtime.md "SCHED_FIFO"), and one step below
             # them the NMPC's: at normal priority, load on the machine starved its horizons (late plans, a crash)
             for node in ("sim_node", "inner_node"):

@@ -6,7 +6,8 @@ config/scenarios/parts/ holds what the scenarios share (realism.yaml: the sensor
 rotors' realism and the NMPC's latency; minimal_mismatch.yaml: the real robot's minimal
 mismatch; chirp.yaml: the paper's chirp (19)) and, per scenario, only what is its own
 (parts/S1.yaml ... hover.yaml: its description, a line `# parts: NAME ...` naming the shared
-parts it stands on, in order, and its own node blocks).  Each config/scenarios/NAME.yaml is
+parts it stands on, in order, and its own node blocks).  A `/**` block holds the parameters
+of the graph (tdcqp_core.param_spec.GRAPH, e.g. the NMPC's latency): every node takes them.  Each config/scenarios/NAME.yaml is
 composed from them: one self-contained ROS 2 params file, as `ros2 run ... --params-file` and
 `tdcqp run --scenario` take it.  A key set by a later part replaces the earlier one (its line
 stays where the key first stood).  src/tdcqp_bringup/test/test_scenarios.py fails while a
@@ -20,9 +21,9 @@ from pathlib import Path
 
 #: the composed scenarios (config/scenarios/NAME.yaml from parts/NAME.yaml)
 SCENARIOS = ("S1", "S2", "S3", "S4", "hover")
-#: the node blocks, in the order the composed files list them
-NODES = ("sim_node", "nmpc_node", "inner_node")
-_BLOCK = re.compile(r"^/\*\*/(\w+):\s*$")
+#: the blocks, in the order the composed files list them: every node's (GRAPH), then each node's
+NODES = ("/**", "sim_node", "nmpc_node", "inner_node")
+_BLOCK = re.compile(r"^/\*\*(?:/(\w+))?:\s*$")
 _KEY = re.compile(r"^    ([\w.]+):")
 
 
@@ -32,7 +33,7 @@ def parse_part(text: str) -> tuple[list[str], list[str], dict]:
     for line in text.splitlines():
         m = _BLOCK.match(line)
         if m:
-            node = m.group(1)
+            node = m.group(1) or "/**"
             blocks.setdefault(node, [])
             continue
         if node is None:
@@ -74,7 +75,7 @@ def compose(name: str, parts_dir: Path) -> str:
                     out[at] = (key, line)
     body = []
     for node in [n for n in NODES if n in merged] + [n for n in merged if n not in NODES]:
-        body += [f"/**/{node}:", "  ros__parameters:"] + [line for _, line in merged[node]]
+        body += [f"{node}:" if node == "/**" else f"/**/{node}:", "  ros__parameters:"] + [line for _, line in merged[node]]
     return "\n".join(head + body) + "\n"
 
 

@@ -25,10 +25,6 @@ from __future__ import annotations
 
 from tdcqp_core.time_windows import in_windows
 
-#: s, the NMPC grid on which lockstep waits for horizons (sim_node's and inner_node's
-#: lockstep.nmpc_period default: the NMPC's 100 Hz, paper Sec. III)
-NMPC_PERIOD = 0.01
-
 
 def horizon_lead(latency: float, dt: float) -> int:
     """Ticks a horizon stamped t_g is not yet needed after tick g: the inner loop applies it

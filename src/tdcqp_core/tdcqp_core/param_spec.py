@@ -1,8 +1,12 @@
 """One parameter spec for every node (ROS-free): name, type, unit, range or choices,
-array size, description, and whether it may change while the node runs.
+array size, description, whether it may change while the node runs, and which part of the
+node takes it (the core's typed params object, or the node itself).
 
 Each package's params module lists its parameters as `Field`s in one `Spec`; the
-package's config/*.yaml is the only source of default values (a Field has none).
+package's config/*.yaml is the only source of default values (a Field has none).  A
+parameter of more than one node (the vehicle file, the frames, the NMPC's period and
+latency, ...) is one Field of `GRAPH`, its default in tdcqp_core's config/graph.yaml (a `/**`
+block: a params file for every node); each node's Spec takes it with `GRAPH.take(name, part)`.
 From the same Field come
 
 * the validation at start-up and at a runtime `ros2 param set` (`Field.check`: one
@@ -10,7 +14,14 @@ From the same Field come
 * the node's ParameterDescriptor (tdcqp_core.ros.node_util.descriptor: FloatingPointRange /
   IntegerRange so that rclpy itself refuses an out-of-range scalar, fixed types),
 * what a runtime set may touch (`live`): the rest is refused with
-  "read-only while running: restart the node".
+  "read-only while running: restart the node",
+* the typed params object the node's core receives (`Spec.params_class`: a frozen dataclass
+  with one attribute per Field of that part) and the node's own values (`Spec.node_values`),
+* the page docs/parameters.md (tdcqp_bringup.paramdoc) and the check of every config file
+  against the specs (tests/test_param_spec.py).
+
+Adding a parameter is one Field in its node's Spec plus its default in the package's config
+file; a live one needs nothing else (the node rebuilds what depends on it on a set).
 
 Types: "float", "int", "bool", "str", "float[]", "str[]".  Ranges are closed [lo, hi]
 unless lo_open (then (lo, hi]); None = unbounded on that side.  An array has a fixed
@@ -23,6 +34,10 @@ import math
 from typing import Any, Iterable
 
 TYPES = ("float", "int", "bool", "str", "float[]", "str[]")
+#: which part of a node takes a parameter: its core's typed params object, the node itself, or (nmpc_node)
+#: the reference trajectory
+PARTS = ("core", "node", "trajectory")
+_PY_TYPES = {"float": float, "int": int, "bool": bool, "str": str, "float[]": tuple, "str[]": tuple}
 READ_ONLY_REASON = "read-only while running: restart the node"
 
 
@@ -40,9 +55,19 @@ class Field:
     min_size: int = 0                # arrays: at least this many entries
     live: bool = False               # may be set while the node runs
     scalar_ok: bool = False          # arrays: one number is taken as a list of one entry
+    part: str = "core"               # PARTS: who takes it
+    attr: str = ""                   # its attribute in the typed params object ('' = the name)
+    windows: bool = False            # [start, end, ...] s of sim time, given as ((start, end), ...)
 
     def __post_init__(self):
         assert self.type in TYPES, (self.name, self.type)
+        assert self.part in PARTS, (self.name, self.part)
+        assert not self.windows or self.type == "float[]", self.name
+
+    @property
+    def attribute(self) -> str:
+        """The name of this parameter in the typed params object."""
+        return self.attr or self.name
 
     # --- text -------------------------------------------------------------------
     def allowed(self) -> str:
@@ -123,16 +148,6 @@ class Field:
         return x
 
 
-#: the parameter every node has: its process's threads on one CPU (tdcqp_core.rtclock.set_cpu_affinity)
-CPU_AFFINITY = Field("cpu_affinity", "int", "pin every thread of this process to this CPU (os.sched_setaffinity; "
-                     "docs/realtime.md \"Pinning\"; in one process the node built last decides; -1 = off)", "", -1, 1023)
-
-#: the 1 kHz nodes' PM QoS request (tdcqp_core.rtclock.CpuDmaLatency): machine-wide while held
-CPU_DMA_LATENCY = Field("realtime.cpu_dma_latency", "int", "while the node runs, hold a PM QoS request on "
-                        "/dev/cpu_dma_latency: no CPU of the machine enters an idle state slower than this to "
-                        "leave (0 = idle CPUs poll; needs root; docs/realtime.md \"cpu_dma_latency\"; -1 = off)", "us", -1, 10**6)
-
-
 class Spec:
     """The parameters of one node, in order; `check` validates a flat dict."""
 
@@ -151,11 +166,35 @@ class Spec:
     def __iter__(self):
         return iter(self.fields.values())
 
-    def names(self) -> list[str]:
-        return list(self.fields)
+    def names(self, part: str | None = None) -> list[str]:
+        """Every name, or those of one part (PARTS)."""
+        return [f.name for f in self if part is None or f.part == part]
 
     def live_names(self) -> list[str]:
         return [f.name for f in self if f.live]
+
+    def take(self, name: str, part: str = "node") -> Field:
+        """The Field `name` as one node takes it: the same parameter, in that node's `part`."""
+        return dataclasses.replace(self.fields[name], part=part)
+
+    def params_class(self, name: str, part: str = "core", prefix: str = "") -> type:
+        """A frozen dataclass with one attribute per Field of `part` (and, with `prefix`, of the
+        names `prefix.NAME` only, the attribute NAME): the typed params object a core receives.
+        Subclass it for methods and a docstring."""
+        fields = [(f.attribute[len(prefix) + 1:] if prefix else f.attribute, _PY_TYPES[f.type]) for f in self
+                  if f.part == part and (not prefix or f.name.startswith(prefix + "."))]
+        return dataclasses.make_dataclass(name, fields, frozen=True)
+
+    def build(self, cls: type, values: dict, part: str = "core"):
+        """`cls` (params_class of `part`) of checked `values`."""
+        return cls(**{f.attribute: values[f.name] for f in self if f.part == part})
+
+    def node_values(self, values: dict) -> dict:
+        """The node's own parameters (part node) of checked `values`, the time windows among them
+        as ((start, end), ...) (tdcqp_core.time_windows)."""
+        from tdcqp_core.time_windows import time_windows
+        return {f.name: time_windows(f.name, values[f.name]) if f.windows else values[f.name]
+                for f in self if f.part == "node"}
 
     def check(self, d: dict, ignore: Iterable[str] = ()) -> dict:
         """Every value of `d` checked and converted; unknown names are an error (they are
@@ -174,13 +213,58 @@ class Spec:
         return self.check({**defaults, **d}, ignore)
 
 
-def node_parameters(values: dict, names: Iterable[str], window_names: Iterable[str] = ()) -> dict:
-    """A node's own parameters `names` out of checked `values`, the time windows among them
-    (`window_names`, [start, end, ...] s) as ((start, end), ...)."""
-    from tdcqp_core.time_windows import time_windows
-    out = {k: values[k] for k in names}
-    out.update((name, time_windows(name, values[name])) for name in window_names)
-    return out
+#: the parameters of more than one node: one Field each, one default (tdcqp_core config/graph.yaml), each
+#: node's Spec takes those it uses (GRAPH.take); a value for all of them is set once in a `/**` block
+GRAPH = Spec([
+    Field("profile", "str", "defaults of the options beyond the paper (inner_node, nmpc_node: their params "
+          "modules' PROFILES; docs/profiles.md): paper (Table I, Sec. III and IV exactly), robust; an option set "
+          "explicitly wins", choices=("paper", "robust")),
+    Field("vehicle_file", "str", "nominal vehicle description YAML ('' = tdcqp_core config/tilthex.yaml); "
+          "sim_node perturbs it by the scenario's mismatch.* into the simulated vehicle"),
+    Field("nmpc_period", "float", "NMPC period: nmpc_node solves every this (trigger timer: on sim time; "
+          "odometry: the estimates on this grid); lockstep (sim_node, inner_node): the ticks whose time is a "
+          "multiple of it wait for that tick's horizon", "s", 0.0, 10.0, lo_open=True),
+    Field("horizon_latency", "float", "NMPC latency d: a horizon stamped t0 applies from the first tick at "
+          "t0 + d on (0 = the next tick); sim_node's lockstep waits for it only there "
+          "(tdcqp_core.lockstep.horizon_lead)", "s", 0.0, 0.5),
+    Field("lockstep.horizon_gaps", "float[]", "[start, end, ...] s of sim time in which the NMPC is known to be "
+          "silent (an injected stall or kill): lockstep awaits no horizon there ([] = none)", "s", windows=True),
+    Field("bound.mpc_horizon", "str", "the node whose mpc/horizon and mpc/gaps this node takes (its name; "
+          "relative = in this node's namespace): messages from any other publisher are rejected before they "
+          "are used, counted per sender (foreign_senders) and logged once with the sender's node name; "
+          "'' = from any publisher"),
+    Field("frame_id.world", "str", "frame of the world: mocap/pose, ground_truth, the odometry pose, the "
+          "horizon and the reference"),
+    Field("frame_id.body", "str", "frame of the body: the odometry twist, rotor speeds and commands"),
+    # the nodes' processes (tdcqp_core.rtclock)
+    Field("cpu_affinity", "int", "pin every thread of this process to this CPU (os.sched_setaffinity; "
+          "docs/realtime.md \"Pinning\"; in one process the node built last decides; -1 = off)", "", -1, 1023),
+    Field("realtime.cpu_dma_latency", "int", "while the node runs, hold a PM QoS request on "
+          "/dev/cpu_dma_latency: no CPU of the machine enters an idle state slower than this to "
+          "leave (0 = idle CPUs poll; needs root; docs/realtime.md \"cpu_dma_latency\"; -1 = off)", "us", -1, 10**6),
+    Field("realtime.sched_fifo_priority", "int", "run the node's real-time thread (sim_node realtime: the clock "
+          "thread; inner_node: the ticks'; nmpc_node: the solves') and Fast DDS's shared-memory receive threads "
+          "under SCHED_FIFO at this priority (1-99; needs CAP_SYS_NICE or root; tdcqp run --sched-fifo P sets P "
+          "for the 1 kHz pair, P - 1 for the NMPC, so normal-priority load cannot starve the horizons; 0 = off, "
+          "normal scheduling)", "", 0, 99),
+])
+#: the parameter every node has: its process's threads on one CPU (tdcqp_core.rtclock.set_cpu_affinity)
+CPU_AFFINITY = GRAPH["cpu_affinity"]
+#: the 1 kHz nodes' PM QoS request (tdcqp_core.rtclock.CpuDmaLatency): machine-wide while held
+CPU_DMA_LATENCY = GRAPH["realtime.cpu_dma_latency"]
+
+
+#: the defaults of GRAPH (in tdcqp_core's share directory)
+GRAPH_FILE = "config/graph.yaml"
+
+
+def yaml_defaults(spec: Spec, package: str, relpath: str, node: str) -> dict:
+    """The default of every parameter of `spec`: those of GRAPH from tdcqp_core's config/graph.yaml,
+    the rest from `package`'s `relpath` (block `node`)."""
+    from tdcqp_core.config import ros_parameters, share_file
+    graph = ros_parameters(share_file("tdcqp_core", GRAPH_FILE))
+    own = ros_parameters(share_file(package, relpath), node)
+    return {**{k: v for k, v in graph.items() if k in spec}, **own}
 
 
 def _plain(value: Any) -> str:
@@ -196,4 +280,5 @@ def _plain(value: Any) -> str:
 
 plain = _plain
 
-__all__ = ["CPU_AFFINITY", "CPU_DMA_LATENCY", "Field", "Spec", "TYPES", "READ_ONLY_REASON", "plain", "node_parameters"]
+__all__ = ["CPU_AFFINITY", "CPU_DMA_LATENCY", "Field", "GRAPH", "GRAPH_FILE", "PARTS", "Spec", "TYPES",
+           "READ_ONLY_REASON", "plain", "yaml_defaults"]

@@ -1,22 +1,20 @@
 # Parameters of inner_node (tdcqp_inner): the 1 kHz inner loop of the paper, Sec. IV.
 # Flat names, scalar or homogeneous-list values (ROS 2 rules).  The only place that
-# holds defaults: every parameter of inner_node is here; what each one means, its unit,
+# holds defaults: every parameter of inner_node is here but those it shares with other
+# nodes (profile, vehicle_file, horizon_latency, nmpc_period, frames, ...: tdcqp_core's
+# config/graph.yaml, tdcqp_core.param_spec.GRAPH); what each one means, its unit,
 # range and whether `ros2 param set` may change it in flight is tdcqp_inner.params.SPEC
 # (`ros2 param describe /inner_node k_p` shows it).  Inputs u are squared rotor speeds in
 # Hz^2 (tdcqp_core.units), the unit in which Table I holds.
 inner_node:
   ros__parameters:
     # --- loop ------------------------------------------------------------------
-    profile: paper                 # paper (Table I, Sec. IV exactly) | robust (lpf_cutoff 15, gbar_adapt):
-                                   # defaults of the options; one set here or by -p wins
     inner_mode: tdcqp              # none | tdc (11) | tdcqp (14)-(18) | indi (13)
     rate: 1000.0                   # Hz, tick rate; the filters are designed for it
-    vehicle_file: ""               # '' = tdcqp_core config/tilthex.yaml (the nominal model (2)); same name in every node
     odometry_rate: 100.0           # Hz, estimator odometry for the NMPC (on ticks that are multiples of its period)
     horizon_timeout: 0.05          # s: no new horizon by node 1's time + this -> follow the last one along
                                    # its later nodes (said, counted); then the failsafe (failsafe_*)
     mocap_timeout: 0.05            # s without a mocap sample fused -> estimate on the IMU alone (said, counted)
-    horizon_latency: 0.0           # s, NMPC latency d: a horizon stamped t0 applies from t0 + d (scenarios set it)
     idle_before_first_horizon: true  # rotors at u_min until the first horizon (safe on the ground)
     # --- failsafe: the NMPC lost -> brake to a stop, then hover there (tdcqp_inner/failsafe.py) ---
     failsafe_follow_time: 1.0      # s, [0, 10]: a late horizon is followed this long past node 1 + horizon_timeout,
@@ -79,22 +77,14 @@ inner_node:
     # --- node: fusion timing, input guards, frames, fault injection -----------------
     mocap_fusion_delay: 0.007      # s; a mocap sample stamped t is first used at the first tick >= t + this
     lockstep: true                 # sim_node runs in lockstep: the tick after an NMPC tick waits for its horizon
-    lockstep.horizon_gaps: []      # [start, end, ...] s: sim_node's (the NMPC is known to be silent)
-    lockstep.nmpc_period: 0.01     # s: sim_node's
     lockstep.horizon_timeout: 2.0  # s wall a tick waits for that horizon at most (logged, counted)
     horizon_max_lead: 0.01         # s; a horizon stamped further ahead of the last IMU tick is rejected
     horizon_max_age: 0.5           # s; a horizon stamped further behind the last IMU tick is rejected
     horizon_max_offset: 1.0        # m; a horizon whose node 0 is further from the estimate is rejected
     mocap_max_lead: 0.05           # s; a mocap sample stamped further ahead of the last IMU tick is rejected
     imu_max_jump: 0.1              # s; a later IMU sample is rejected until 10 consistent ones confirm the jump
-    cpu_affinity: -1               # pin the process to this CPU (docs/realtime.md "Pinning"; -1: off)
-    realtime.cpu_dma_latency: -1   # us; hold /dev/cpu_dma_latency at this while running (docs/realtime.md "cpu_dma_latency"; -1: off)
-    realtime.sched_fifo_priority: 0  # the ticks' thread (and DDS receive threads) under SCHED_FIFO at this priority (0: off)
     publish_status: true           # inner/status at status_rate
     status_rate: 100.0             # Hz; 1000 = every tick (docs/time-and-lockstep.md "Rates": 1 kHz cost ... CPU-s per sim-s)
     metrics.window: []             # [start, end] s: saturated ticks counted here (tdcqp run: the tracking interval)
-    bound.mpc_horizon: nmpc_node   # horizons (and announced gaps) from this node only ('' = any publisher)
-    frame_id.world: world
-    frame_id.body: base_link
     fault.cmd_nan: []              # [start, end, ...] s: publish NaN commands (fault injection)
     fault.qp_fail: []              # [start, end, ...] s: the QP reports failure (fault injection)

@@ -91,37 +91,16 @@ class InnerLoop:
             raise ValueError(f"parameter 'u2' needs {n} entries (one per rotor of '{vehicle_nominal.name}'), "
                              f"got {len(params.u2)}")
         self.vehicle = vehicle_nominal
-        self.params = params
-        self.mode = params.inner_mode
         self.n = n
         self.dt = params.dt
         self.rate = params.rate
-        # input bounds (17), Hz^2
-        vmin, vmax = vehicle_nominal.u_min, vehicle_nominal.u_max
-        if params.use_vehicle_u_bounds:
-            self.u_min, self.u_max = vmin, vmax
-        else:
-            if not (vmin - 1e-9 <= params.u_min < params.u_max <= vmax + 1e-9):
-                raise ValueError(f"parameters 'u_min' = {params.u_min}, 'u_max' = {params.u_max} Hz^2 must satisfy "
-                                 f"{vmin:.6g} <= u_min < u_max <= {vmax:.6g} (the vehicle's speed limits)")
-            self.u_min, self.u_max = params.u_min, params.u_max
-        self.u_min_vec = np.full(n, self.u_min)
-        self.u_max_vec = np.full(n, self.u_max)
-        self._limit_tol = 1e-9 * self.u_max
         # model pieces
         self.G_hat = vehicle_nominal.allocation_matrix()
         self.G_hat_pinv = np.linalg.pinv(self.G_hat)
         self.M_hat = vehicle_nominal.generalized_inertia()
         self.cf_hat = vehicle_nominal.thrust_coefficient_u
         self.model_inv = ModelInverse(vehicle_nominal)
-        self.u_hover = np.clip(vehicle_nominal.hover_input(), self.u_min, self.u_max)
-        self.gbar = np.array(params.effective_gbar(), float)
-        self.q2 = np.array(params.q2, float)
-        self.u2 = np.array(params.u2, float)
-        self.k_p = np.array(params.k_p, float)
-        self.k_v = np.array(params.k_v, float)
-        self.k_q = np.array(params.k_q, float)
-        self.k_omega = np.array(params.k_omega, float)
+        self._configure(params)        # what the live parameters set (mode, bounds, gains, weights, QP)
         # estimator, filters
         self.estimator = StateEstimator(EstimatorParams(
             gravity=vehicle_nominal.gravity, accel_noise=params.estimator_accel_noise,
@@ -143,7 +122,6 @@ class InnerLoop:
             raise ValueError(f"parameter 'qp_slew_box' = true needs a slew limit: the nominal vehicle "
                              f"'{vehicle_nominal.name}' states no rotors.max_acceleration")
         # Gbar kept near the plant (gbar_adapt, tdcqp_inner.effectiveness)
-        self._gbar0 = self.gbar.copy()
         self._adapt = self._ufilter = None
         if params.gbar_adapt:
             cf, J = self.cf_hat, vehicle_nominal.inertia
@@ -154,29 +132,9 @@ class InnerLoop:
             if not self._u0_model:      # the model's input through the same low-pass, for the regression
                 self._ufilter = FeedbackFilter(params.lpf_cutoff, None, params.rate, n)
             self._w_lim = (vehicle_nominal.speed_min * (1.0 + 1e-6), vehicle_nominal.speed_max * (1.0 - 1e-6))
-        self._slew_box = bool(params.qp_slew_box) and self.mode == "tdcqp"
-        # the laws' constants (the kernels work on Python floats and a few numpy products)
-        self._kp = tuple(self.k_p.tolist())
-        self._kv = tuple(self.k_v.tolist())
-        self._kq = tuple(self.k_q.tolist())
-        self._kw = tuple(self.k_omega.tolist())
-        self._inv_gbar = tuple((1.0 / self.gbar).tolist())
         self._Gp = np.ascontiguousarray(self.G_hat_pinv)              # tdc: G~^+ = Ghat^+ Rbar^T Gbar^-1
         self._Gp_cf = np.ascontiguousarray(self.G_hat_pinv / self.cf_hat)   # indi: Ghat^+ Rbar^T M / c_f
         self._M = np.ascontiguousarray(self.M_hat, dtype=float)
-        self._tick_qp = self.qp = None          # TDC-QP (14)-(18) and its QP solver (laws.BoxQp)
-        if self.mode == "tdcqp":
-            self._tick_qp = laws.TdcQp(self.gbar, self.G_hat, self.q2, self.u2, self.u_min, self.u_max, laws.QpSettings(
-                eps_abs=params.qp_eps_abs, eps_rel=params.qp_eps_rel, max_iter=params.qp_max_iter,
-                initial_guess=params.qp_initial_guess, reset_proximal=params.qp_reset_proximal,
-                check_duality_gap=params.qp_check_duality_gap, polish=params.qp_polish,
-                polish_max_iter=params.qp_polish_max_iter, skip_unconstrained=params.qp_skip_unconstrained,
-                warm_active_set=params.qp_warm_active_set))
-            self.qp = self._tick_qp.qp
-        # failsafe (the NMPC lost): braking limits from the nominal vehicle's force limits
-        self.brake_limits = failsafe.brake_limits(
-            vehicle_nominal, self.u_min, self.u_max, math.radians(params.failsafe_tilt_max), params.failsafe_accel_z,
-            params.failsafe_jerk, params.failsafe_yaw_accel, params.failsafe_attitude_blend)
         # loop state
         self._interp: HorizonInterpolator | None = None
         self._had_horizon = False
@@ -568,21 +526,64 @@ class InnerLoop:
         return out
 
     # ------------------------------------------------------------------ live parameters
-    #: what a runtime parameter set changes (gains, weights, bounds, mode, QP); the state
-    #: (estimator, filters, u_prev, horizon, hover hold, counters) carries on, so a mode
-    #: switch is bumpless.  Parameters outside this (rate, filters, estimator, vehicle) are
-    #: read-only while running (tdcqp_inner.params.SPEC).
-    _LIVE_ATTRS = ("params", "mode", "u_min", "u_max", "u_min_vec", "u_max_vec", "_limit_tol", "u_hover",
-                   "gbar", "q2", "u2", "k_p", "k_v", "k_q", "k_omega", "qp", "_kp", "_kv", "_kq", "_kw",
-                   "_inv_gbar", "_tick_qp", "_slew_box", "_gbar0")
+    def _configure(self, params: InnerParams) -> None:
+        """What a runtime parameter set changes: the mode, the input bounds (17), the gains and
+        weights, the QP; built from `params` at start-up and again on every live set (every live
+        Field of tdcqp_inner.params.SPEC is read here or through self.params).  The state
+        (estimator, filters, u_prev, horizon, hover hold, failsafe, counters) is built in
+        __init__ only and carries on, so a mode switch is bumpless; parameters outside this (rate,
+        filters, estimator, vehicle) are read-only while running."""
+        vehicle, n = self.vehicle, self.n
+        self.params = params
+        self.mode = params.inner_mode
+        # input bounds (17), Hz^2
+        vmin, vmax = vehicle.u_min, vehicle.u_max
+        if params.use_vehicle_u_bounds:
+            self.u_min, self.u_max = vmin, vmax
+        else:
+            if not (vmin - 1e-9 <= params.u_min < params.u_max <= vmax + 1e-9):
+                raise ValueError(f"parameters 'u_min' = {params.u_min}, 'u_max' = {params.u_max} Hz^2 must satisfy "
+                                 f"{vmin:.6g} <= u_min < u_max <= {vmax:.6g} (the vehicle's speed limits)")
+            self.u_min, self.u_max = params.u_min, params.u_max
+        self.u_min_vec = np.full(n, self.u_min)
+        self.u_max_vec = np.full(n, self.u_max)
+        self._limit_tol = 1e-9 * self.u_max
+        self.u_hover = np.clip(vehicle.hover_input(), self.u_min, self.u_max)
+        self.gbar = np.array(params.effective_gbar(), float)
+        self._gbar0 = self.gbar.copy()    # the nominal Gbar, which gbar_adapt scales
+        self.q2 = np.array(params.q2, float)
+        self.u2 = np.array(params.u2, float)
+        self.k_p = np.array(params.k_p, float)
+        self.k_v = np.array(params.k_v, float)
+        self.k_q = np.array(params.k_q, float)
+        self.k_omega = np.array(params.k_omega, float)
+        self._slew_box = bool(params.qp_slew_box) and self.mode == "tdcqp"
+        # the laws' constants (the kernels work on Python floats and a few numpy products)
+        self._kp = tuple(self.k_p.tolist())
+        self._kv = tuple(self.k_v.tolist())
+        self._kq = tuple(self.k_q.tolist())
+        self._kw = tuple(self.k_omega.tolist())
+        self._inv_gbar = tuple((1.0 / self.gbar).tolist())
+        self._tick_qp = self.qp = None          # TDC-QP (14)-(18) and its QP solver (laws.BoxQp)
+        if self.mode == "tdcqp":
+            self._tick_qp = laws.TdcQp(self.gbar, self.G_hat, self.q2, self.u2, self.u_min, self.u_max, laws.QpSettings(
+                eps_abs=params.qp_eps_abs, eps_rel=params.qp_eps_rel, max_iter=params.qp_max_iter,
+                initial_guess=params.qp_initial_guess, reset_proximal=params.qp_reset_proximal,
+                check_duality_gap=params.qp_check_duality_gap, polish=params.qp_polish,
+                polish_max_iter=params.qp_polish_max_iter, skip_unconstrained=params.qp_skip_unconstrained,
+                warm_active_set=params.qp_warm_active_set))
+            self.qp = self._tick_qp.qp
+        # failsafe (the NMPC lost): braking limits from the nominal vehicle's force limits within the bounds
+        self.brake_limits = failsafe.brake_limits(
+            vehicle, self.u_min, self.u_max, math.radians(params.failsafe_tilt_max), params.failsafe_accel_z,
+            params.failsafe_jerk, params.failsafe_yaw_accel, params.failsafe_attitude_blend)
 
     def apply_params(self, params: InnerParams, check_only: bool = False):
         """Use `params` from the next step() on (the start-up rules apply: ValueError if
         not valid for this vehicle, nothing changed then).  check_only: validate only."""
         fresh = InnerLoop(self.vehicle, params)
         if not check_only:
-            for name in self._LIVE_ATTRS:
-                setattr(self, name, getattr(fresh, name))
+            self._configure(params)
         return fresh
 
 

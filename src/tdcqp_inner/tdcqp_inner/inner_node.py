@@ -98,7 +98,7 @@ class InnerNode(Node):
 
         self.rejects = RejectCounter(self.get_logger())
         self._fusion = FusionDelay(node_p["mocap_fusion_delay"])
-        self.gate = InnerGate(max(1, rosio.tick_of(node_p["lockstep.nmpc_period"], self.dt)), self.dt, node_p["lockstep"],
+        self.gate = InnerGate(max(1, rosio.tick_of(node_p["nmpc_period"], self.dt)), self.dt, node_p["lockstep"],
                               node_p["lockstep.horizon_gaps"], node_p["lockstep.horizon_timeout"],
                               lead=horizon_lead(self.params.horizon_latency, self.dt))  # as the simulator's
         # a horizon's stamp against the loop's clock (its latest IMU tick): docs/faults-and-failsafes.md "Hostile stamps and publishers"

@@ -1,9 +1,11 @@
 """Inner-loop parameters: the spec of every parameter of inner_node, and the validated
 parameter set of the loop.
 
-The values are in src/tdcqp_inner/config/inner.yaml (node `inner_node`), the only place
-that holds defaults; `SPEC` (tdcqp_core.param_spec) says for each one its type, unit,
-range, size and whether it may be set while the loop runs (`live`).
+The values are in src/tdcqp_inner/config/inner.yaml (node `inner_node`; those it shares with
+other nodes in tdcqp_core's config/graph.yaml), the only places that hold defaults; `SPEC`
+(tdcqp_core.param_spec) says for each one its type, unit, range, size, whether it may be set
+while the loop runs (`live`) and who takes it: the loop (part core: InnerParams, one attribute
+per Field) or inner_node itself (part node: node_values).
 
     inner_params_from_dict(d) -> InnerParams   # inner.yaml < d, every value checked
     default_inner_params()    -> InnerParams   # the package's inner.yaml
@@ -13,10 +15,9 @@ Units: gains of Table I as the paper gives them, inputs u in Hz^2 (tdcqp_core.un
 """
 from __future__ import annotations
 
-import dataclasses
 import functools
 
-from tdcqp_core.param_spec import CPU_AFFINITY, CPU_DMA_LATENCY, Field, Spec, node_parameters
+from tdcqp_core.param_spec import GRAPH, Field, Spec, yaml_defaults as _spec_defaults
 
 MODES = ("none", "tdc", "tdcqp", "indi")
 QP_INITIAL_GUESSES = ("cold", "warm")
@@ -31,6 +32,7 @@ PROFILES = {
     "paper": {},
     "robust": {"lpf_cutoff": 15.0, "gbar_adapt": True},
 }
+assert tuple(PROFILES) == GRAPH["profile"].choices
 
 #: keys a ROS node always has that are not inner-loop parameters (accepted, ignored)
 _ROS_KEYS = {"use_sim_time", "start_type_description_service"}
@@ -38,13 +40,11 @@ _ROS_KEYS = {"use_sim_time", "start_type_description_service"}
 _INF = None   # unbounded above
 SPEC = Spec([
     # --- loop -------------------------------------------------------------
-    Field("profile", "str", "defaults of the options beyond the paper: paper (Table I and Sec. IV exactly), "
-          "robust (lpf_cutoff 15 Hz, gbar_adapt); an option set explicitly wins",
-          choices=tuple(PROFILES)),
+    GRAPH.take("profile", "core"),
     Field("inner_mode", "str", "the law: none (NMPC input), tdc (11), tdcqp (14)-(18), indi (13); "
           "switched bumplessly in flight", choices=MODES, live=True),
     Field("rate", "float", "tick rate; the filters are designed for it", "Hz", 0.0, 1e5, lo_open=True),
-    Field("vehicle_file", "str", "nominal vehicle description YAML ('' = tdcqp_core config/tilthex.yaml)"),
+    GRAPH.take("vehicle_file", "core"),
     Field("odometry_rate", "float", "estimate published for the NMPC", "Hz", 0.0, 1e5, lo_open=True),
     Field("horizon_timeout", "float", "no new horizon by node 1's time + this: follow the last one", "s",
           0.0, 10.0, live=True),
@@ -138,116 +138,54 @@ SPEC = Spec([
     # --- node (inner_node itself, not the loop) ----------------------------------
     Field("mocap_fusion_delay", "float", "a mocap sample stamped t is first used by the command of the first "
           "tick >= t + this, fused once the command of the tick before is out (lockstep runs repeatable; "
-          "must exceed the mocap latency)", "s", 0.0, 10.0),
+          "must exceed the mocap latency)", "s", 0.0, 10.0, part="node"),
     Field("lockstep", "bool", "true when sim_node's clock_mode is lockstep: the tick after an NMPC tick waits "
-          "until the horizon the simulator waited for has arrived here too (repeatable separate-process runs)"),
-    Field("lockstep.horizon_gaps", "float[]", "sim_node's lockstep.horizon_gaps: [start, end, ...] s of sim time "
-          "in which no horizon is awaited ([] = none)", "s"),
-    Field("lockstep.nmpc_period", "float", "sim_node's: NMPC period", "s", 0.0, 10.0, lo_open=True),
+          "until the horizon the simulator waited for has arrived here too (repeatable separate-process runs)",
+          part="node"),
+    GRAPH.take("lockstep.horizon_gaps"),
+    GRAPH.take("nmpc_period"),
     Field("lockstep.horizon_timeout", "float", "wall time a tick waits for that horizon at most (logged, counted)",
-          "s", 0.0, 1e3, lo_open=True),
+          "s", 0.0, 1e3, lo_open=True, part="node"),
     Field("horizon_max_lead", "float", "a horizon stamped more than this ahead of the last IMU tick is "
-          "rejected (a stamp from the future would lock out the NMPC)", "s", 0.0, 1e3, live=True),
+          "rejected (a stamp from the future would lock out the NMPC)", "s", 0.0, 1e3, live=True, part="node"),
     Field("horizon_max_age", "float", "a horizon stamped more than this before the last IMU tick is "
-          "rejected (too old to follow)", "s", 0.0, 1e3, lo_open=True, live=True),
+          "rejected (too old to follow)", "s", 0.0, 1e3, lo_open=True, live=True, part="node"),
     Field("horizon_max_offset", "float", "a horizon whose node 0 is further than this from the estimated "
-          "position is rejected (the NMPC starts from the estimate)", "m", 0.0, 1e3, lo_open=True, live=True),
+          "position is rejected (the NMPC starts from the estimate)", "m", 0.0, 1e3, lo_open=True, live=True,
+          part="node"),
     Field("mocap_max_lead", "float", "a mocap sample stamped more than this ahead of the last IMU tick is "
-          "rejected (it would block the fusion buffer)", "s", 0.0, 1e3, live=True),
+          "rejected (it would block the fusion buffer)", "s", 0.0, 1e3, live=True, part="node"),
     Field("imu_max_jump", "float", "an IMU sample more than this after the last tick is rejected until "
           "10 consistent samples confirm the jump (one far-future stamp would lock the loop out)", "s",
-          0.0, 1e3, lo_open=True),
-    CPU_AFFINITY,
-    CPU_DMA_LATENCY,
-    Field("realtime.sched_fifo_priority", "int", "run the thread that runs the ticks (the executor's) and Fast "
-          "DDS's shared-memory receive threads under SCHED_FIFO at this priority (1-99; needs CAP_SYS_NICE or "
-          "root; in one process every node's callbacks share that thread; 0 = off, normal scheduling)", "", 0, 99),
-    Field("publish_status", "bool", "inner/status at status_rate", live=True),
+          0.0, 1e3, lo_open=True, part="node"),
+    GRAPH.take("cpu_affinity"),
+    GRAPH.take("realtime.cpu_dma_latency"),
+    GRAPH.take("realtime.sched_fifo_priority"),
+    Field("publish_status", "bool", "inner/status at status_rate", live=True, part="node"),
     Field("status_rate", "float", "rate of inner/status (the tick rate divided by a whole number; the run's "
-          "per-tick metrics come from the loop's own counters, docs/time-and-lockstep.md \"Rates\")", "Hz", 0.0, 1e5, lo_open=True),
+          "per-tick metrics come from the loop's own counters, docs/time-and-lockstep.md \"Rates\")", "Hz",
+          0.0, 1e5, lo_open=True, part="node"),
     Field("metrics.window", "float[]", "[start, end] s of sim time in which the loop counts its saturated "
           "ticks for the run's saturated_fraction (tdcqp run: the trajectory's tracking interval; [] = none)",
-          "s"),
-    Field("bound.mpc_horizon", "str", "the node whose mpc/horizon and mpc/gaps this node takes (its name; relative = in this node's namespace): messages from any other publisher are rejected before they are used, counted per sender (foreign_senders) and logged once with the sender's node name; '' = from any publisher"),
-    Field("frame_id.world", "str", "frame of the odometry pose"),
-    Field("frame_id.body", "str", "frame of the body (odometry twist, commands)"),
+          "s", part="node", windows=True),
+    GRAPH.take("bound.mpc_horizon"),
+    GRAPH.take("frame_id.world"),
+    GRAPH.take("frame_id.body"),
     Field("fault.cmd_nan", "float[]", "fault injection: [start, end, ...] s of sim time in which rotor_speed_cmd "
-          "carries NaN instead of the command ([] = off)", "s"),
+          "carries NaN instead of the command ([] = off)", "s", part="node", windows=True),
     Field("fault.qp_fail", "float[]", "fault injection: [start, end, ...] s of sim time in which the QP reports "
-          "failure and the fallback (TDC (11) clipped to the bounds) runs ([] = off)", "s"),
+          "failure and the fallback (TDC (11) clipped to the bounds) runs ([] = off)", "s", part="node",
+          windows=True),
 ])
 #: parameters of the node itself (not of InnerParams)
-NODE_NAMES = ("mocap_fusion_delay", "lockstep", "lockstep.horizon_gaps", "lockstep.nmpc_period",
-              "lockstep.horizon_timeout", "horizon_max_lead", "horizon_max_age", "horizon_max_offset", "mocap_max_lead", "imu_max_jump",
-              "publish_status", "status_rate", "cpu_affinity", "realtime.cpu_dma_latency", "realtime.sched_fifo_priority", "metrics.window", "frame_id.world", "bound.mpc_horizon",
-              "frame_id.body", "fault.cmd_nan", "fault.qp_fail")
-PARAMETER_NAMES = tuple(n for n in SPEC.names() if n not in NODE_NAMES)
+NODE_NAMES = tuple(SPEC.names("node"))
+#: the loop's parameters: the attributes of InnerParams
+PARAMETER_NAMES = tuple(SPEC.names("core"))
 
 
-@dataclasses.dataclass(frozen=True)
-class InnerParams:
-    """All parameters of the inner loop (values: config/inner.yaml; meaning: SPEC)."""
-
-    profile: str
-    inner_mode: str
-    rate: float
-    vehicle_file: str
-    odometry_rate: float
-    horizon_timeout: float
-    mocap_timeout: float
-    horizon_latency: float
-    idle_before_first_horizon: bool
-    failsafe_follow_time: float
-    failsafe_tilt_max: float
-    failsafe_accel_z: float
-    failsafe_jerk: float
-    failsafe_yaw_accel: float
-    failsafe_attitude_blend: float
-    failsafe_handback_time: float
-    failsafe_handback_tilt: float
-    failsafe_handback_wait: float
-    failsafe_probation_time: float
-    failsafe_max_error: float
-    failsafe_saturation_time: float
-    gbar_fxy: tuple
-    gbar_fz: float
-    gbar_tau: tuple
-    tdc_gbar_tau: tuple
-    k_p: tuple
-    k_q: tuple
-    k_v: tuple
-    k_omega: tuple
-    q2: tuple
-    u2: tuple
-    lpf_cutoff: float
-    actuator_time_constant: float
-    u0_model: str
-    qp_slew_box: bool
-    gbar_adapt: bool
-    gbar_adapt_time: float
-    gbar_adapt_window: float
-    gbar_adapt_bounds: tuple
-    gbar_adapt_excitation: float
-    use_vehicle_u_bounds: bool
-    u_min: float
-    u_max: float
-    qp_eps_abs: float
-    qp_eps_rel: float
-    qp_max_iter: int
-    qp_initial_guess: str
-    qp_reset_proximal: bool
-    qp_check_duality_gap: bool
-    qp_polish: bool
-    qp_polish_max_iter: int
-    qp_skip_unconstrained: bool
-    qp_warm_active_set: bool
-    estimator_accel_noise: float
-    estimator_gyro_noise: float
-    estimator_gyro_bias_walk: float
-    estimator_accel_walk: float
-    estimator_position_noise: float
-    estimator_attitude_noise: float
-    estimator_history: float
+class InnerParams(SPEC.params_class("InnerParamsFields")):
+    """All parameters of the inner loop (part core of SPEC: one attribute each; values:
+    config/inner.yaml)."""
 
     @property
     def dt(self) -> float:
@@ -261,12 +199,11 @@ class InnerParams:
 
 @functools.lru_cache(maxsize=1)
 def _yaml_defaults() -> tuple:
-    from tdcqp_core.config import ros_parameters, share_file
-    return tuple(ros_parameters(share_file("tdcqp_inner", "config/inner.yaml"), "inner_node").items())
+    return tuple(_spec_defaults(SPEC, "tdcqp_inner", "config/inner.yaml", "inner_node").items())
 
 
 def yaml_defaults() -> dict:
-    """Every parameter of inner_node with its value in the package's config/inner.yaml."""
+    """Every parameter of inner_node with its default (config/inner.yaml, graph.yaml)."""
     return dict(_yaml_defaults())
 
 
@@ -292,8 +229,7 @@ def inner_params_from_dict(d: dict) -> InnerParams:
     Missing keys take the values of config/inner.yaml; unknown keys, wrong types, list
     sizes or out-of-range values raise ValueError naming the parameter and what is allowed.
     """
-    v = checked_values(d)
-    p = InnerParams(**{k: v[k] for k in PARAMETER_NAMES})
+    p = SPEC.build(InnerParams, checked_values(d))
     if not 0.0 < p.gbar_adapt_bounds[0] <= 1.0 <= p.gbar_adapt_bounds[1]:
         raise ValueError(f"parameter 'gbar_adapt_bounds' = {list(p.gbar_adapt_bounds)}: need 0 < lo <= 1 <= hi "
                          f"(the nominal effectiveness inside)")
@@ -309,10 +245,9 @@ def inner_params_from_dict(d: dict) -> InnerParams:
 
 
 def node_values(d: dict) -> dict:
-    """The node's own parameters (NODE_NAMES) of inner.yaml < d, checked; fault windows as
+    """The node's own parameters (NODE_NAMES) of inner.yaml < d, checked; time windows as
     ((start, end), ...)."""
-    return node_parameters(checked_values(d), NODE_NAMES,
-                           ("fault.cmd_nan", "fault.qp_fail", "lockstep.horizon_gaps", "metrics.window"))
+    return SPEC.node_values(checked_values(d))
 
 
 def inner_params_to_dict(p: InnerParams) -> dict:

@@ -2,11 +2,12 @@
 # Weights hold with the input u = w^2 in Hz^2 (see tdcqp_core/units.py and
 # src/tdcqp_nmpc/README.md); positions m, attitude error (4) dimensionless,
 # velocities m/s, rates rad/s.  Q_N = weights.terminal_scale * Q (paper: Q_N = Q).
-# The only place that holds defaults: every parameter of nmpc_node is here; meaning, unit,
-# range and live / read-only: tdcqp_nmpc.params.SPEC (`ros2 param describe`).
+# The only place that holds defaults: every parameter of nmpc_node is here but those it shares
+# with other nodes (profile, vehicle_file, nmpc_period, frame_id.world, ...: tdcqp_core's
+# config/graph.yaml); meaning, unit, range and live / read-only: tdcqp_nmpc.params.SPEC
+# (`ros2 param describe`).
 nmpc_node:
   ros__parameters:
-    profile: paper                                 # paper | robust: defaults of the options beyond the paper
     # --- OCP (3a)-(3d) --------------------------------------------------------
     weights.position: [250.0, 250.0, 250.0]        # Q_p
     weights.attitude: [10.0, 10.0, 10.0]           # Q_q, on the error vector of (4)
@@ -18,7 +19,6 @@ nmpc_node:
     horizon.dt: 0.05                               # s, RK4 step and node spacing (1 s horizon)
     # --- solver ---------------------------------------------------------------
     solver.mode: rti                               # rti (one Gauss-Newton SQP step) | converged
-    solver.rate_hz: 100.0                          # call rate of the node
     solver.qp_solver: hpipm                        # RTI QP solver: hpipm | qrqp | osqp
     solver.hpipm_mode: speed                       # speed_abs | speed | balance | robust (speed_abs: ~0.1 ms
                                                    # faster, not kept: docs/benchmarks.md "Design notes")
@@ -43,16 +43,11 @@ nmpc_node:
     codegen.cache_dir: ""                          # "" = $TDCQP_CACHE_DIR or ~/.cache/tdcqp/nmpc
     codegen.compiler: gcc
     codegen.flags: ["-O2"]
-    # --- nominal vehicle (the model (2) the NMPC believes in) -----------------
-    vehicle_file: ""                               # "" = tdcqp_core/config/tilthex.yaml; same name in every node
     # --- node -----------------------------------------------------------------
-    cpu_affinity: -1                               # pin the process to this CPU (docs/realtime.md "Pinning"; -1: off)
-    realtime.sched_fifo_priority: 0                # the solving thread (and DDS receive threads) under SCHED_FIFO (0: off)
     trigger: odometry                              # odometry (lockstep) | timer (100 Hz on sim time, realtime)
     max_odometry_age: 0.05                         # s; an older estimate is not solved from (timer trigger)
     odometry_max_lead: 0.1                         # s; an estimate stamped further ahead of /clock is rejected
     bound.odometry: inner_node                     # odometry from this node only ('' = any publisher)
-    frame_id.world: world
     horizon.nodes_sent: 0                          # nodes 0..K-1 of the horizon published (0: all N + 1; docs/two-machines.md "A thin link")
     horizon.writer_depth: 0                        # KEEP_LAST depth of the mpc/horizon writer (0: node_util.WRITER_DEPTH)
     fault.stall: []                                # [start, end, ...] s: no solve, no horizon (fault injection)

@@ -64,7 +64,7 @@ class NmpcNode(Node):
         self.faults = {name[len("fault."):]: node_p[name] for name in FAULT_WINDOWS}
         self.kill_at = node_p["fault.kill_at"]
         self.params = nmpc_params_from_dict(values)
-        self.p = dict(node_p, period=1.0 / self.params.rate_hz)
+        self.p = dict(node_p, period=node_p["nmpc_period"])
         self.cpu_affinity = set_cpu_affinity(node_p["cpu_affinity"])
         self.sched_fifo = take_sched_fifo(self, node_p["realtime.sched_fifo_priority"], "solving thread")
         self.vehicle = load_vehicle(self.params.vehicle_file or None)

@@ -64,7 +64,9 @@ def test_default_params_are_table_I():
     assert p.q_position == (250.0,) * 3 and p.q_attitude == (10.0,) * 3
     assert p.q_velocity == (5.0,) * 3 and p.q_angular_velocity == (0.1,) * 3
     assert p.u_weight == (1e-8,) * 6 and p.N == 20 and p.dt == 0.05
-    assert p.mode == "rti" and p.rate_hz == 100.0 and p.terminal_scale == 1.0
+    assert p.mode == "rti" and p.terminal_scale == 1.0
+    from tdcqp_nmpc.params import node_values
+    assert node_values({})["nmpc_period"] == 0.01                         # 100 Hz (Sec. III)
     assert nmpc_params_from_dict(to_dict(p)) == p
 
 
@@ -72,7 +74,7 @@ def test_default_params_are_table_I():
     ("weights.position", [1.0, 2.0]), ("weights.velocity", [-1.0, 0.0, 0.0]),
     ("weights.input", [0.0] * 6), ("horizon.nodes", 1), ("horizon.nodes", 2.5),
     ("horizon.dt", 0.0), ("solver.mode", "sqp"), ("solver.qp_solver", "gurobi"),
-    ("codegen.enabled", "yes"), ("solver.rate_hz", -1.0), ("weights.postion", [1, 1, 1]),
+    ("codegen.enabled", "yes"), ("nmpc_period", -1.0), ("weights.postion", [1, 1, 1]),
 ])
 def test_invalid_params_name_the_parameter(key, value):
     d = to_dict(default_nmpc_params())

@@ -8,7 +8,8 @@
 #
 # The realism of every scenario: what a real vehicle's sensors, ESCs and rotors add to the
 # ideal model (sources and the estimates behind them: src/hexa_sim/README.md "Realism"), and
-# the NMPC's latency in the running graph.
+# the NMPC's latency in the running graph (a parameter of the graph: sim_node's lockstep and
+# inner_node's loop take the same).
 #
 # The minimal, unavoidable mismatch of a real robot (paper Sec. V-A: "minimal model
 # mismatches are always present ... because of air turbulences and imprecise
@@ -28,6 +29,9 @@
 #
 # The paper's chirp (19) along y: A = 1 m at z_bar = 1 m; scenario 1's f_m = 0.40 Hz over
 # t_bar = 20 s (S2 sets its own f_m and t_bar).
+/**:
+  ros__parameters:
+    horizon_latency: 0.003             # s, NMPC latency d (realism): the graph's solve p99 rounded up
 /**/sim_node:
   ros__parameters:
     imu.vibration_accel_amplitude: 2.0     # m/s^2 at w_max, rotor imbalance at 1/rev
@@ -64,6 +68,3 @@
     trajectory.peak_frequency: 0.40    # f_m, Hz (instantaneous frequency at t_bar/2)
     trajectory.duration: 20.0          # t_bar, s
     trajectory.height: 1.0             # z_bar, m
-/**/inner_node:
-  ros__parameters:
-    horizon_latency: 0.003             # s, NMPC latency d (realism): the graph's solve p99 rounded up

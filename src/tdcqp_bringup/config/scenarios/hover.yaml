@@ -10,7 +10,11 @@
 #
 # The realism of every scenario: what a real vehicle's sensors, ESCs and rotors add to the
 # ideal model (sources and the estimates behind them: src/hexa_sim/README.md "Realism"), and
-# the NMPC's latency in the running graph.
+# the NMPC's latency in the running graph (a parameter of the graph: sim_node's lockstep and
+# inner_node's loop take the same).
+/**:
+  ros__parameters:
+    horizon_latency: 0.003             # s, NMPC latency d (realism): the graph's solve p99 rounded up
 /**/sim_node:
   ros__parameters:
     imu.vibration_accel_amplitude: 2.0     # m/s^2 at w_max, rotor imbalance at 1/rev
@@ -26,6 +30,3 @@
     trajectory.type: hover
     trajectory.duration: 5.0           # s of hover after take-off
     trajectory.height: 1.0             # m
-/**/inner_node:
-  ros__parameters:
-    horizon_latency: 0.003             # s, NMPC latency d (realism): the graph's solve p99 rounded up

@@ -30,13 +30,14 @@ _ROS_TYPE = {"float": "DOUBLE", "int": "INTEGER", "bool": "BOOL", "str": "STRING
 def descriptor(field) -> ParameterDescriptor:
     """The ParameterDescriptor of a tdcqp_core.param_spec.Field: fixed type (no dynamic
     typing), description with unit, allowed values and live/read-only, and a
-    FloatingPointRange / IntegerRange for scalars so that rclpy itself refuses an
-    out-of-range set (an open lower bound is enforced by the on-set callback)."""
+    FloatingPointRange / IntegerRange (`ros2 param describe`: "Min value", "Max value") so
+    that rclpy itself refuses an out-of-range scalar set (a list's entries and an open lower
+    bound are checked by the on-set callback, LiveParameters)."""
     from rcl_interfaces.msg import FloatingPointRange, IntegerRange
     from rclpy.parameter import Parameter
     d = ParameterDescriptor(name=field.name, type=getattr(Parameter.Type, _ROS_TYPE[field.type]).value,
                             description=field.summary(), dynamic_typing=False)
-    if field.type == "float" and (field.lo is not None or field.hi is not None):
+    if field.type in ("float", "float[]") and (field.lo is not None or field.hi is not None):
         lo = -math.inf if field.lo is None else float(field.lo)
         hi = math.inf if field.hi is None else float(field.hi)
         d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
@@ -95,9 +96,12 @@ def declare_spec(node, spec, defaults: dict) -> dict:
 
 
 def reject_unknown_overrides(node, declared) -> None:
-    """Raise ValueError if the user set parameters this node does not know."""
+    """Raise ValueError if the user set parameters this node does not know.  A parameter of the
+    graph (tdcqp_core.param_spec.GRAPH) is known to every node: a `/**` block of a params file
+    gives it to each node, and those that do not declare it ignore it."""
+    from tdcqp_core.param_spec import GRAPH
     overrides = node._parameter_overrides if hasattr(node, "_parameter_overrides") else {}
-    known = set(declared) | {"use_sim_time", "start_type_description_service"}
+    known = set(declared) | set(GRAPH.names()) | {"use_sim_time", "start_type_description_service"}
     unknown = sorted(k for k in overrides if k not in known and not k.startswith("qos_overrides."))
     if unknown:
         raise ValueError(f"{node.get_name()}: unknown parameter(s) {unknown}; known: {sorted(declared)}")
