@@ -197,8 +197,8 @@ def test_a_live_set_of_each_live_field_makes_the_loop_a_fresh_loop_of_the_new_pa
     vehicle = load_vehicle(None)
     p1 = default_inner_params()
     changes = {name: _other_value(SPEC[name], getattr(p1, name))}
-    if name in ("u_min", "u_max"):        # the bounds of the parameters apply without the vehicle's
-        changes["use_vehicle_u_bounds"] = False
+    if name in ("use_vehicle_u_bounds", "u_min", "u_max"):   # the parameters' bounds, inside the vehicle's
+        changes = {"use_vehicle_u_bounds": False, "u_min": 1.5 * vehicle.u_min, "u_max": 0.9 * vehicle.u_max}
     p2 = inner_params_from_dict({**inner_params_to_dict(p1), **changes})
     loop, fresh = InnerLoop(vehicle, p1), InnerLoop(vehicle, p2)
     before = _value_attributes(loop)

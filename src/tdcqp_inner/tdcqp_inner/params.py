@@ -49,8 +49,7 @@ SPEC = Spec([
     Field("horizon_timeout", "float", "no new horizon by node 1's time + this: follow the last one", "s",
           0.0, 10.0, live=True),
     Field("mocap_timeout", "float", "without a mocap sample fused: IMU-only estimate", "s", 0.0, 10.0, live=True),
-    Field("horizon_latency", "float", "NMPC latency d: a horizon stamped t0 applies from the first tick at "
-          "t0 + d on (0 = the next tick)", "s", 0.0, 0.5),
+    GRAPH.take("horizon_latency", "core"),
     Field("idle_before_first_horizon", "bool", "rotors at u_min until the first horizon"),
     # --- failsafe: the NMPC lost (tdcqp_inner.failsafe: brake, then hold) ----------
     Field("failsafe_follow_time", "float", "a late horizon is followed this long past node 1 + horizon_timeout "
