@@ -223,3 +223,33 @@ def test_the_descriptor_shows_unit_and_range():
     assert (d.floating_point_range[0].from_value, d.floating_point_range[0].to_value) == (0.0, 1e4)
     d = node_util.descriptor(GRAPH["cpu_affinity"])
     assert (d.integer_range[0].from_value, d.integer_range[0].to_value) == (-1, 1023)
+
+
+def test_the_scenarios_graph_block_reaches_every_node_and_describe_shows_unit_and_range():
+    """rcl applies a scenario's `/**` block to every node: sim_node and inner_node take its
+    horizon_latency, nmpc_node (which does not declare it) starts all the same."""
+    pytest.importorskip("rclpy", reason="needs rclpy (ROS 2)")
+    import rclpy
+    from rclpy.context import Context
+    from domains import domain
+    from hexa_sim.sim_node import SimNode
+    from tdcqp_bringup.scenario import scenario_path
+    from tdcqp_inner.inner_node import InnerNode
+    from tdcqp_nmpc.nmpc_node import NmpcNode
+    context = Context()
+    rclpy.init(args=["--ros-args", "--params-file", str(scenario_path("S1"))], context=context,
+               domain_id=int(domain(3)))
+    try:
+        sim, inner = SimNode(context=context), InnerNode(context=context)
+        nmpc = NmpcNode(context=context, parameter_overrides=[])
+        for node in (sim, inner):
+            assert node.get_parameter("horizon_latency").value == 0.003, node.get_name()
+        assert not nmpc.has_parameter("horizon_latency")
+        assert nmpc.get_parameter("nmpc_period").value == inner.get_parameter("nmpc_period").value == 0.01
+        d = inner.describe_parameters(["horizon_latency"])[0]
+        assert "unit: s" in d.description and "allowed: [0.0, 0.5]" in d.description
+        assert (d.floating_point_range[0].from_value, d.floating_point_range[0].to_value) == (0.0, 0.5)
+        for node in (sim, inner, nmpc):
+            node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
