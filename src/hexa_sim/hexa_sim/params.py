@@ -44,71 +44,82 @@ _MAX_PAYLOADS = 8
 #: SimParams (GROUP.FIELD -> SimParams.GROUP.FIELD); part node: the node itself (clock protocol,
 #: start-up, frames, fault injection)
 SPEC = Spec([
-    Field('seed', 'int', 'seed of every noise generator (sensors, turbulence, vibration phases): the same seed, the same flight', '', 0, 2147483647),
-    Field('noise_enabled', "bool", 'false: every sensor exact, no turbulence'),
-    Field('physics.dt', 'float', 'one tick = one mj_step', 's', 1e-05, 0.01),
-    Field('physics.integrator', "str", 'MuJoCo integrator: euler (semi-implicit) | implicitfast | rk4 (~30 us/step)', '', choices=('rk4', 'implicitfast', 'euler')),
-    Field('physics.gravity', 'float', "0.0 = the vehicle's gravity (9.81)", 'm/s^2', 0.0, 30.0),
-    Field('imu.rate', 'float', 'IMU sample rate', 'Hz', 0.001, 100000.0),
-    Field('imu.latency', 'float', 'IMU delivery delay; effective latency is max(latency, dt)', 's', 0.0, 1.0),
-    Field('imu.accel_noise_std', 'float', 'accelerometer white noise per sample', 'm/s^2', 0.0, 100.0),
-    Field('imu.gyro_noise_std', 'float', 'gyro white noise per sample', 'rad/s', 0.0, 10.0),
-    Field('imu.accel_bias', 'float[]', 'initial accelerometer bias', 'm/s^2', -100.0, 100.0, size=3),
-    Field('imu.gyro_bias', 'float[]', 'initial gyro bias', 'rad/s', -10.0, 10.0, size=3),
-    Field('imu.accel_bias_random_walk', 'float', 'accelerometer bias random walk', 'm/s^2/sqrt(s)', 0.0, 10.0),
-    Field('imu.gyro_bias_random_walk', 'float', 'gyro bias random walk', 'rad/s/sqrt(s)', 0.0, 1.0),
-    Field('imu.vibration_accel_amplitude', 'float', 'accelerometer vibration at max rotor speed (rotor imbalance, 1/rev)', 'm/s^2', 0.0, 100.0),
-    Field('imu.vibration_gyro_amplitude', 'float', 'gyro vibration at max rotor speed', 'rad/s', 0.0, 10.0),
-    Field('mocap.rate', 'float', 'motion-capture sample rate', 'Hz', 0.001, 10000.0),
-    Field('mocap.latency', 'float', 'motion-capture delivery delay', 's', 0.0, 1.0),
-    Field('mocap.position_noise_std', 'float', 'motion-capture position noise per axis', 'm', 0.0, 1.0),
-    Field('mocap.attitude_noise_std', 'float', 'motion-capture attitude noise per axis (rotation vector)', 'rad', 0.0, 1.0),
-    Field('rotor_sensor.rate', 'float', 'rotor-speed telemetry rate (ESC telemetry)', 'Hz', 0.001, 100000.0),
-    Field('rotor_sensor.latency', 'float', 'rotor-speed telemetry delay', 's', 0.0, 1.0),
-    Field('rotor_sensor.noise_std', 'float', 'rotor-speed telemetry noise', 'rad/s', 0.0, 1000.0),
-    Field('ground_truth.rate', 'float', 'ground_truth rate (metrics only, never control)', 'Hz', 0.001, 100000.0),
-    Field('crash.max_tilt_deg', 'float', 'a tilt beyond this is a crash', 'deg', 1.0, 180.0),
-    Field('crash.max_touchdown_speed', 'float', 'a ground contact after take-off faster than this downward is a crash', 'm/s', 0.0, 100.0),
-    Field('crash.takeoff_clearance', 'float', 'feet this far above the ground = airborne', 'm', 0.0, 10.0),
-    Field('crash.max_distance', 'float', 'farther from the origin is a crash (divergence)', 'm', 0.1, 1000000.0),
-    Field('crash.max_speed', 'float', 'faster is a crash (divergence)', 'm/s', 0.1, 10000.0),
-    Field('crash.max_angular_rate', 'float', 'a faster rotation is a crash (divergence)', 'rad/s', 0.1, 10000.0),
-    Field('start.x', 'float', 'start position x (world)', 'm', -10000.0, 10000.0),
-    Field('start.y', 'float', 'start position y (world)', 'm', -10000.0, 10000.0),
-    Field('start.height', 'float', 'start height of the feet above the ground; 0.0 = standing on it', 'm', 0.0, 1000.0),
-    Field('start.yaw_deg', 'float', 'start yaw', 'deg', -360.0, 360.0),
-    Field('start.rotors_at_hover', "bool", 'start with the rotors at hover speed, else at idle (speed_min)'),
-    Field('frame.gear_height', 'float', 'body origin above the feet', 'm', 0.01, 2.0),
-    Field('frame.gear_radius', 'float', 'feet from the centre', 'm', 0.01, 2.0),
-    Field('frame.propeller_radius', 'float', 'propeller radius (visual only)', 'm', 0.01, 1.0),
-    Field('wind.velocity', 'float[]', 'mean wind (world)', 'm/s', -50.0, 50.0, size=3),
-    Field('wind.turbulence_std', 'float', 'turbulence per axis (Gauss-Markov)', 'm/s', 0.0, 20.0),
-    Field('wind.turbulence_time_constant', 'float', 'turbulence time constant', 's', 0.001, 100.0),
-    Field('wind.drag_coefficient', 'float', 'linear air drag on the air-relative velocity', 'N s/m', 0.0, 100.0),
-    Field('wind.torque_std', 'float', 'random torque per axis', 'N m', 0.0, 10.0),
-    Field('esc.max_acceleration', 'float', '|dw/dt| limit of the ESC; 0 = none', 'rad/s^2', 0.0, 1000000.0),
-    Field('esc.command_delay', 'float', 'rotor_speed_cmd -> motor transport delay', 's', 0.0, 0.1),
-    Field('esc.battery_sag_per_minute', 'float', 'fraction of w_max lost per minute of flight', '1/min', 0.0, 0.5),
-    Field('aero.rotor_drag_coefficient', 'float', 'per rotor, opposes the in-plane air velocity', 'N s/(m rad/s)', 0.0, 0.1),
+    Field("seed", "int", "seed of every noise generator (sensors, turbulence, vibration phases): the same seed, "
+          "the same flight", "", 0, 2**31 - 1),
+    Field("noise_enabled", "bool", "false: every sensor exact, no turbulence"),
+    Field("physics.dt", "float", "one tick = one mj_step", "s", 1e-05, 0.01),
+    Field("physics.integrator", "str", "MuJoCo integrator: euler (semi-implicit) | implicitfast | rk4 (~30 "
+          "us/step)", "", choices=("rk4", "implicitfast", "euler")),
+    Field("physics.gravity", "float", "0.0 = the vehicle's gravity (9.81)", "m/s^2", 0.0, 30.0),
+    Field("imu.rate", "float", "IMU sample rate", "Hz", 0.001, 100000.0),
+    Field("imu.latency", "float", "IMU delivery delay; effective latency is max(latency, dt)", "s", 0.0, 1.0),
+    Field("imu.accel_noise_std", "float", "accelerometer white noise per sample", "m/s^2", 0.0, 100.0),
+    Field("imu.gyro_noise_std", "float", "gyro white noise per sample", "rad/s", 0.0, 10.0),
+    Field("imu.accel_bias", "float[]", "initial accelerometer bias", "m/s^2", -100.0, 100.0, size=3),
+    Field("imu.gyro_bias", "float[]", "initial gyro bias", "rad/s", -10.0, 10.0, size=3),
+    Field("imu.accel_bias_random_walk", "float", "accelerometer bias random walk", "m/s^2/sqrt(s)", 0.0, 10.0),
+    Field("imu.gyro_bias_random_walk", "float", "gyro bias random walk", "rad/s/sqrt(s)", 0.0, 1.0),
+    Field("imu.vibration_accel_amplitude", "float", "accelerometer vibration at max rotor speed (rotor imbalance, "
+          "1/rev)", "m/s^2", 0.0, 100.0),
+    Field("imu.vibration_gyro_amplitude", "float", "gyro vibration at max rotor speed", "rad/s", 0.0, 10.0),
+    Field("mocap.rate", "float", "motion-capture sample rate", "Hz", 0.001, 10000.0),
+    Field("mocap.latency", "float", "motion-capture delivery delay", "s", 0.0, 1.0),
+    Field("mocap.position_noise_std", "float", "motion-capture position noise per axis", "m", 0.0, 1.0),
+    Field("mocap.attitude_noise_std", "float", "motion-capture attitude noise per axis (rotation vector)",
+          "rad", 0.0, 1.0),
+    Field("rotor_sensor.rate", "float", "rotor-speed telemetry rate (ESC telemetry)", "Hz", 0.001, 100000.0),
+    Field("rotor_sensor.latency", "float", "rotor-speed telemetry delay", "s", 0.0, 1.0),
+    Field("rotor_sensor.noise_std", "float", "rotor-speed telemetry noise", "rad/s", 0.0, 1000.0),
+    Field("ground_truth.rate", "float", "ground_truth rate (metrics only, never control)", "Hz", 0.001, 100000.0),
+    Field("crash.max_tilt_deg", "float", "a tilt beyond this is a crash", "deg", 1.0, 180.0),
+    Field("crash.max_touchdown_speed", "float", "a ground contact after take-off faster than this downward is a "
+          "crash", "m/s", 0.0, 100.0),
+    Field("crash.takeoff_clearance", "float", "feet this far above the ground = airborne", "m", 0.0, 10.0),
+    Field("crash.max_distance", "float", "farther from the origin is a crash (divergence)", "m", 0.1, 1000000.0),
+    Field("crash.max_speed", "float", "faster is a crash (divergence)", "m/s", 0.1, 10000.0),
+    Field("crash.max_angular_rate", "float", "a faster rotation is a crash (divergence)", "rad/s", 0.1, 10000.0),
+    Field("start.x", "float", "start position x (world)", "m", -10000.0, 10000.0),
+    Field("start.y", "float", "start position y (world)", "m", -10000.0, 10000.0),
+    Field("start.height", "float", "start height of the feet above the ground; 0.0 = standing on it",
+          "m", 0.0, 1000.0),
+    Field("start.yaw_deg", "float", "start yaw", "deg", -360.0, 360.0),
+    Field("start.rotors_at_hover", "bool", "start with the rotors at hover speed, else at idle (speed_min)"),
+    Field("frame.gear_height", "float", "body origin above the feet", "m", 0.01, 2.0),
+    Field("frame.gear_radius", "float", "feet from the centre", "m", 0.01, 2.0),
+    Field("frame.propeller_radius", "float", "propeller radius (visual only)", "m", 0.01, 1.0),
+    Field("wind.velocity", "float[]", "mean wind (world)", "m/s", -50.0, 50.0, size=3),
+    Field("wind.turbulence_std", "float", "turbulence per axis (Gauss-Markov)", "m/s", 0.0, 20.0),
+    Field("wind.turbulence_time_constant", "float", "turbulence time constant", "s", 0.001, 100.0),
+    Field("wind.drag_coefficient", "float", "linear air drag on the air-relative velocity", "N s/m", 0.0, 100.0),
+    Field("wind.torque_std", "float", "random torque per axis", "N m", 0.0, 10.0),
+    Field("esc.max_acceleration", "float", "|dw/dt| limit of the ESC; 0 = none", "rad/s^2", 0.0, 1000000.0),
+    Field("esc.command_delay", "float", "rotor_speed_cmd -> motor transport delay", "s", 0.0, 0.1),
+    Field("esc.battery_sag_per_minute", "float", "fraction of w_max lost per minute of flight", "1/min", 0.0, 0.5),
+    Field("aero.rotor_drag_coefficient", "float", "per rotor, opposes the in-plane air velocity",
+          "N s/(m rad/s)", 0.0, 0.1),
     # --- true vehicle = nominal.perturbed(mismatch): SimParams.mismatch --------------
-    Field('mismatch.mass_scale', "float", 'true mass = nominal x this', '', 0.2, 5.0),
-    Field('mismatch.inertia_scale', "float[]", 'true inertia = nominal x this, per axis', '', 0.2, 5.0, size=3),
-    Field('mismatch.com_offset', "float[]", 'added to the CoM', 'm', -0.2, 0.2, size=3),
-    Field('mismatch.thrust_coefficient_scale', "float[]", 'true c_f = nominal x this; one value for every rotor or one per rotor', '', 0.2, 5.0, min_size=1, scalar_ok=True),
-    Field('mismatch.drag_coefficient_scale', "float[]", 'true c_tau = nominal x this; one value for every rotor or one per rotor', '', 0.2, 5.0, min_size=1, scalar_ok=True),
-    Field('mismatch.tilt_deg', "float[]", 'added to every rotor tilt: 1 entry or one per rotor', 'deg', -30.0, 30.0, min_size=1),
-    Field('mismatch.time_constant_scale', "float", 'true motor time constants = nominal x this', '', 0.1, 10.0),
+    Field("mismatch.mass_scale", "float", "true mass = nominal x this", "", 0.2, 5.0),
+    Field("mismatch.inertia_scale", "float[]", "true inertia = nominal x this, per axis", "", 0.2, 5.0, size=3),
+    Field("mismatch.com_offset", "float[]", "added to the CoM", "m", -0.2, 0.2, size=3),
+    Field("mismatch.thrust_coefficient_scale", "float[]", "true c_f = nominal x this; one value for every rotor or "
+          "one per rotor", "", 0.2, 5.0, min_size=1, scalar_ok=True),
+    Field("mismatch.drag_coefficient_scale", "float[]", "true c_tau = nominal x this; one value for every rotor or "
+          "one per rotor", "", 0.2, 5.0, min_size=1, scalar_ok=True),
+    Field("mismatch.tilt_deg", "float[]", "added to every rotor tilt: 1 entry or one per rotor",
+          "deg", -30.0, 30.0, min_size=1),
+    Field("mismatch.time_constant_scale", "float", "true motor time constants = nominal x this", "", 0.1, 10.0),
     # --- pendulum payloads: the first payload.count entries of the parallel lists: SimParams.payloads ---
     Field("payload.count", "int", "how many entries of the payload.* lists are used", "", 0, _MAX_PAYLOADS),
-    Field('payload.mass', "float[]", 'pendulum payload masses (the first payload.count used)', 'kg', 0.0001, 10.0),
-    Field('payload.rope_length', "float[]", "rope length, anchor to the mass's centre", 'm', 0.01, 5.0),
-    Field('payload.anchor_x', "float[]", 'rope anchor x, body frame', 'm', -2.0, 2.0),
-    Field('payload.anchor_y', "float[]", 'rope anchor y, body frame', 'm', -2.0, 2.0),
-    Field('payload.anchor_z', "float[]", 'rope anchor z, body frame', 'm', -2.0, 2.0),
-    Field('payload.radius', "float[]", 'payload sphere radius', 'm', 0.001, 0.5),
+    Field("payload.mass", "float[]", "pendulum payload masses (the first payload.count used)", "kg", 0.0001, 10.0),
+    Field("payload.rope_length", "float[]", "rope length, anchor to the mass's centre", "m", 0.01, 5.0),
+    Field("payload.anchor_x", "float[]", "rope anchor x, body frame", "m", -2.0, 2.0),
+    Field("payload.anchor_y", "float[]", "rope anchor y, body frame", "m", -2.0, 2.0),
+    Field("payload.anchor_z", "float[]", "rope anchor z, body frame", "m", -2.0, 2.0),
+    Field("payload.radius", "float[]", "payload sphere radius", "m", 0.001, 0.5),
     # --- sim_node itself ---------------------------------------------------------
     Field("clock_mode", "str", "lockstep | realtime (DESIGN.md Time)", choices=("lockstep", "realtime"), part="node"),
-    Field("duration", "float", "sim time after which the simulation stops; 0 runs until shutdown", "s", 0.0, None, part="node"),
+    Field("duration", "float", "sim time after which the simulation stops; 0 runs until shutdown", "s", 0.0, None,
+          part="node"),
     GRAPH.take("vehicle_file"),
     Field("lockstep.wait_for_horizon", "bool", "on NMPC ticks also wait for the horizon of that tick", part="node"),
     GRAPH.take("nmpc_period"),
@@ -128,7 +139,8 @@ SPEC = Spec([
     Field("stamp_max_age", "float", "a rotor_speed_cmd or mpc/horizon stamped more than this behind the sim "
           "time is rejected, counted and logged", "s", 0.0, 1e3, part="node"),
     Field("clock_rate", "float", "rate of /clock (the physics rate divided by a whole number); every use_sim_time "
-          "node takes each /clock message, the 1 kHz topics carry their own stamps", "Hz", 0.0, 1e5, lo_open=True, part="node"),
+          "node takes each /clock message, the 1 kHz topics carry their own stamps", "Hz", 0.0, 1e5, lo_open=True,
+          part="node"),
     GRAPH.take("cpu_affinity"),
     GRAPH.take("realtime.cpu_dma_latency"),
     GRAPH.take("realtime.sched_fifo_priority"),
@@ -136,8 +148,12 @@ SPEC = Spec([
           "rotor_speed_cmd for this long and they take esc.timeout_action (lockstep waits for every command: "
           "no timeout there; 0 = off, the last command holds forever)", "s", 0.0, 10.0, part="node"),
     Field("esc.timeout_action", "str", "what the ESCs do after esc.timeout: stop (the motors stop until the next "
-          "valid command, as most ESCs disarm) or hold (the last command stays)", choices=("stop", "hold"), part="node"),
-    Field("bound.rotor_speed_cmd", "str", "the node whose rotor_speed_cmd (the motors) this node takes (its name; relative = in this node's namespace): messages from any other publisher are rejected before they are used, counted per sender (foreign_senders) and logged once with the sender's node name; '' = from any publisher", part="node"),
+          "valid command, as most ESCs disarm) or hold (the last command stays)", choices=("stop", "hold"),
+          part="node"),
+    Field("bound.rotor_speed_cmd", "str", "the node whose rotor_speed_cmd (the motors) this node takes (its name; "
+          "relative = in this node's namespace): messages from any other publisher are rejected before they are "
+          "used, counted per sender (foreign_senders) and logged once with the sender's node name; '' = from any "
+          "publisher", part="node"),
     GRAPH.take("bound.mpc_horizon"),
     Field("watchdog.command_timeout", "float", "wall time without any rotor_speed_cmd from the bound node (lockstep: "
           "while a tick waits for one) after which the run ends as lost (exit 4); also when that node's publisher "
@@ -150,7 +166,8 @@ SPEC = Spec([
     Field("fault.mocap_dropout", "float[]", "fault injection: [start, end, ...] s of sim time without mocap/pose "
           "([] = off)", "s", part="node", windows=True),
     Field("fault.rotor_loss", "float[]", "fault injection: [T, I, FRACTION, ...]: from T s of sim time on, rotor I "
-          "(1..n, the paper's numbering) keeps 1 - FRACTION of its thrust and drag (a chipped propeller; [] = off)", part="node"),
+          "(1..n, the paper's numbering) keeps 1 - FRACTION of its thrust and drag (a chipped propeller; [] = off)",
+          part="node"),
 ])
 #: sim_node's own parameters (part node)
 NODE_NAMES = tuple(SPEC.names("node"))
@@ -181,6 +198,8 @@ _GROUPS = {"physics": PhysicsParams, "imu": ImuParams, "mocap": MocapParams, "ro
            "wind": WindParams, "esc": EscParams, "aero": AeroParams}
 for _cls in _GROUPS.values():
     _cls.__module__ = __name__
+
+
 def _group_fields(group: str) -> list:
     """The Fields of SimParams.`group` (part core, named GROUP.FIELD)."""
     return [f for f in SPEC if f.part == "core" and f.name.startswith(group + ".")]
@@ -226,6 +245,7 @@ class SimParams:
 _MISMATCH_IDENTITY = {"mass_scale": 1.0, "inertia_scale": [1.0, 1.0, 1.0], "com_offset": [0.0, 0.0, 0.0],
                       "thrust_coefficient_scale": 1.0, "drag_coefficient_scale": 1.0, "tilt_deg": [0.0],
                       "time_constant_scale": 1.0}
+
 
 def parameter_names() -> list[str]:
     """Every flat parameter name of sim_node (the simulator's and the node's, NODE_NAMES)."""
