@@ -85,6 +85,7 @@ inner_node:
     imu_max_jump: 0.1              # s; a later IMU sample is rejected until 10 consistent ones confirm the jump
     publish_status: true           # inner/status at status_rate
     status_rate: 100.0             # Hz; 1000 = every tick (docs/time-and-lockstep.md "Rates": 1 kHz cost ... CPU-s per sim-s)
+    diagnostics.period: 1.0        # s wall between /diagnostics reports
     metrics.window: []             # [start, end] s: saturated ticks counted here (tdcqp run: the tracking interval)
     fault.cmd_nan: []              # [start, end, ...] s: publish NaN commands (fault injection)
     fault.qp_fail: []              # [start, end, ...] s: the QP reports failure (fault injection)

@@ -127,7 +127,8 @@ class InnerNode(Node):
                                       f"qp_fail {list(self.fault_qp_fail)}")
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         # while flying, percentiles of the recent ticks only; the last report (at the end) has the whole run's
-        self.create_timer(1.0, lambda: self.publish_diagnostics(recent=RECENT_TICKS), clock=steady)
+        self.create_timer(node_p["diagnostics.period"], lambda: self.publish_diagnostics(recent=RECENT_TICKS),
+                          clock=steady)
         if self.gate.enabled:
             self.create_timer(0.05, self._gate_watchdog, clock=steady)
         self.get_logger().info(f"inner_node ready: mode {self.params.inner_mode}")

@@ -164,6 +164,8 @@ SPEC = Spec([
     Field("status_rate", "float", "rate of inner/status (the tick rate divided by a whole number; the run's "
           "per-tick metrics come from the loop's own counters, docs/time-and-lockstep.md \"Rates\")", "Hz",
           0.0, 1e5, lo_open=True, part="node"),
+    Field("diagnostics.period", "float", "/diagnostics is published every this (wall time; the report at the end "
+          "of the run holds the whole run's figures)", "s", 0.0, 60.0, lo_open=True, part="node"),
     Field("metrics.window", "float[]", "[start, end] s of sim time in which the loop counts its saturated "
           "ticks for the run's saturated_fraction (tdcqp run: the trajectory's tracking interval; [] = none)",
           "s", part="node", windows=True),
