@@ -19,8 +19,8 @@ from SPEC: PhysicsParams = the physics.* Fields, ...), a name without a dot `Sim
 mismatch.* become `SimParams.mismatch` (the perturbation of Vehicle.perturbed), the parallel
 payload.* lists `SimParams.payloads`.  Adding a parameter (e.g. a realism effect):
   1. one Field in SPEC (name, type, description, unit, range);
-  2. its value and a short comment in config/sim.yaml (tests/test_param_spec.py checks that
-     every Field has one default);
+  2. its value and a short comment in config/sim.yaml (tests/integration/test_param_spec.py
+     checks that every Field has one default);
   3. read it in HexaSim from `params.<group>.<field>`.
 A parameter of the node itself (not the physics) is a Field with part="node".
 

@@ -44,7 +44,8 @@ def test_default_params_file_is_flat_and_valid(params):
     from hexa_sim.params import default_params_file
     from tdcqp_core.param_spec import GRAPH
     raw = ros_parameters(default_params_file(), "sim_node")
-    # every parameter is in the file, but those of the graph (tdcqp_core config/graph.yaml: tests/test_param_spec.py)
+    # every parameter is in the file, but those of the graph (tdcqp_core config/graph.yaml:
+    # tests/integration/test_param_spec.py)
     assert set(raw) == set(parameter_names()) - set(GRAPH.names())
     for name, value in raw.items():                     # ROS rule: scalars or homogeneous lists
         assert not isinstance(value, dict), name

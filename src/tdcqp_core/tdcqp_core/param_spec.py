@@ -18,7 +18,7 @@ From the same Field come
 * the typed params object the node's core receives (`Spec.params_class`: a frozen dataclass
   with one attribute per Field of that part) and the node's own values (`Spec.node_values`),
 * the page docs/parameters.md (tdcqp_bringup.paramdoc) and the check of every config file
-  against the specs (tests/test_param_spec.py).
+  against the specs (tests/integration/test_param_spec.py).
 
 Adding a parameter is one Field in its node's Spec plus its default in the package's config
 file; a live one needs nothing else (the node rebuilds what depends on it on a set).

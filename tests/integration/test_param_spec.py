@@ -19,7 +19,7 @@ import yaml
 
 from tdcqp_core.param_spec import GRAPH, GRAPH_FILE, Field, Spec
 
-SRC = Path(__file__).resolve().parents[1] / "src"
+SRC = Path(__file__).resolve().parents[2] / "src"
 #: node -> (its package, its config file, its params module)
 NODES = {"sim_node": ("hexa_sim", "config/sim.yaml", "hexa_sim.params"),
          "nmpc_node": ("tdcqp_nmpc", "config/nmpc.yaml", "tdcqp_nmpc.params"),
