@@ -84,7 +84,7 @@ class SimNode(Node):
         self.sim.reset()
         self.n_rotors = nominal.n_rotors
         self.dt = self.params.physics.dt
-        self.nmpc_every = max(1, rosio.tick_of(node_p["lockstep.nmpc_period"], self.dt))
+        self.nmpc_every = max(1, rosio.tick_of(node_p["nmpc_period"], self.dt))
         self.clock_every = max(1, rosio.tick_of(1.0 / node_p["clock_rate"], self.dt))
         self.cpu_affinity = set_cpu_affinity(node_p["cpu_affinity"])   # the clock thread inherits it
         self.cpu_dma_latency = hold_cpu_dma_latency(self, node_p["realtime.cpu_dma_latency"])
@@ -121,7 +121,7 @@ class SimNode(Node):
         self.esc = EscLink(self.clock_driver.esc_timeout, node_p["esc.timeout_action"], self.dt, self.n_rotors)
         # the lockstep protocol (tdcqp_core.lockstep): which stamps answer the tick last sent
         self.gate = SimGate(self.nmpc_every, self.dt, node_p["lockstep.wait_for_horizon"], self.horizon_gaps,
-                            lead=horizon_lead(node_p["lockstep.horizon_latency"], self.dt))
+                            lead=horizon_lead(node_p["horizon_latency"], self.dt))
         self.faults_injected = {"imu_nan": 0, "mocap_dropout": 0}
         self.ticks_stepped = 0
         self.state = STATE_WAITING

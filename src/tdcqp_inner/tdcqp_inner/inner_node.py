@@ -99,7 +99,7 @@ class InnerNode(Node):
 
         self.rejects = RejectCounter(self.get_logger())
         self._fusion = FusionDelay(node_p["mocap_fusion_delay"])
-        self.gate = InnerGate(max(1, rosio.tick_of(node_p["lockstep.nmpc_period"], self.dt)), self.dt, node_p["lockstep"],
+        self.gate = InnerGate(max(1, rosio.tick_of(node_p["nmpc_period"], self.dt)), self.dt, node_p["lockstep"],
                               node_p["lockstep.horizon_gaps"], node_p["lockstep.horizon_timeout"],
                               lead=horizon_lead(self.params.horizon_latency, self.dt))  # as the simulator's
         # a horizon's stamp against the loop's clock (its latest IMU tick): docs/faults-and-failsafes.md "Hostile stamps and publishers"
@@ -128,7 +128,8 @@ class InnerNode(Node):
                                       f"qp_fail {list(self.fault_qp_fail)}")
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         # while flying, percentiles of the recent ticks only; the last report (at the end) has the whole run's
-        self.create_timer(1.0, lambda: self.publish_diagnostics(recent=RECENT_TICKS), clock=steady)
+        self.create_timer(node_p["diagnostics.period"], lambda: self.publish_diagnostics(recent=RECENT_TICKS),
+                          clock=steady)
         if self.gate.enabled:
             self.create_timer(0.05, self._gate_watchdog, clock=steady)
         self.get_logger().info(f"inner_node ready: mode {self.params.inner_mode}")
