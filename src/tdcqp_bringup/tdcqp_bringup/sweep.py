@@ -55,7 +55,7 @@ import numpy as np
 import yaml
 
 from tdcqp_bringup.scenario import NODES, scenario_path, split_controller
-from tdcqp_core.config import safe_load
+from tdcqp_core.config import load_yaml, safe_load
 
 OPS = ("set", "scale", "add")
 Z95 = 1.959963984540054
@@ -222,7 +222,7 @@ _QuotedDumper.add_representer(str, lambda d, s: d.represent_scalar("tag:yaml.org
 
 def write_scenario(f: dict, path: Path) -> Path:
     """The base scenario file with the flight's parameters set in its node blocks."""
-    data = safe_load(scenario_path(f["base"]).read_text()) or {}
+    data = load_yaml(scenario_path(f["base"]))     # parsed once per worker, a copy per flight
     for node, params in f["params"].items():
         block = data.setdefault(f"/**/{node}", {}).setdefault("ros__parameters", {})
         block.update(params)
