@@ -417,6 +417,40 @@ def test_heavy_mismatch_flight_crashes_under_paper_and_flies_under_robust(tmp_pa
     assert json.loads((tmp_path / "robust" / "metrics.json").read_text())["profile"] == "robust"
 
 
+# =========================================================================== altitude first at a bound
+def test_robust_q2_changes_nothing_inside_the_bounds_and_keeps_altitude_at_a_bound():
+    """Inside the bounds the QP's answer is law (11) whatever Q2 (G~ is square and invertible: the
+    residual of (14a) is zero; U2 -> 0), so the robust profile's Q2 changes nothing there. When the bounds
+    cut the demand (nu asks for more climb, sideways push and roll than the rotors have), the robust
+    Q2 gives up less than half the vertical acceleration Q2 = I gives up, and more of the sideways."""
+    P = default_inner_params()
+    gbar = np.array(P.effective_gbar())
+    G = VEH.allocation_matrix()
+    R = quat.rotation_matrix_floats(*quat.from_euler_rpy(0.3, -0.1, 0.2))
+    Rm = np.array(R).reshape(3, 3)
+    Gt = oracles.tdc_gain_matrix(gbar, Rm, G)
+    paper = laws.TdcQp(gbar, G, P.q2, P.u2, VEH.u_min, VEH.u_max)
+    robust = laws.TdcQp(gbar, G, ROBUST.q2, ROBUST.u2, VEH.u_min, VEH.u_max)
+    assert ROBUST.q2[2] > ROBUST.q2[0] == ROBUST.q2[3] == 1.0
+    u0 = VEH.hover_input()
+    x2 = [0.0] * 6
+    small = [0.3, -0.2, 0.5, 2.0, -1.0, 0.5]
+    u11 = oracles.law_incremental(u0, np.array(x2), np.array(small), Gt)
+    for q2 in (P.q2, ROBUST.q2):
+        u = np.array(laws.TdcQp(gbar, G, q2, np.full(6, 1e-16), VEH.u_min, VEH.u_max)(R, x2, small, u0.tolist())[0])
+        assert np.all(u > VEH.u_min) and np.all(u < VEH.u_max)
+        assert np.max(np.abs(u - u11)) < 1e-6 * VEH.u_max
+    big = [0.0, 5.0, 8.0, 30.0, 0.0, 0.0]        # 5 m/s^2 sideways, 8 up, 30 rad/s^2 of roll: beyond the rotors
+    res = {}
+    for name, law in (("paper", paper), ("robust", robust)):
+        u = np.array(law(R, x2, big, u0.tolist())[0])
+        assert np.all(u >= VEH.u_min - 1e-9) and np.all(u <= VEH.u_max + 1e-9)
+        assert np.any(np.isclose(u, VEH.u_min)) or np.any(np.isclose(u, VEH.u_max))
+        res[name] = np.array(big) - Gt @ (u - u0)        # the acceleration (14a) gives up
+    assert abs(res["robust"][2]) < 0.5 * abs(res["paper"][2])
+    assert np.linalg.norm(res["robust"][:2]) > np.linalg.norm(res["paper"][:2])
+
+
 # =========================================================================== Gbar kept near the plant
 def test_set_gbar_equals_a_law_built_with_that_gbar():
     rng = np.random.default_rng(4)

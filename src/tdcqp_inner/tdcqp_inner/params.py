@@ -25,12 +25,12 @@ U0_MODELS = ("lag", "actuator")
 
 #: `profile`: a named set of defaults for the options beyond the paper.  `paper` is Table I and
 #: the law of Sec. IV exactly (u0 from A(z) with tau_1, the 5 Hz low-pass, the box (17));
-#: `robust` keeps the time-delay estimate in step with the vehicle (docs/profiles.md:
-#: what each part does and the flights that select it).  A value given explicitly
+#: `robust` keeps the time-delay estimate in step with the vehicle and puts altitude first when
+#: the QP meets a bound (docs/profiles.md: what each part does and the flights that select it).  A value given explicitly
 #: (params file, -p) wins over the profile's.
 PROFILES = {
     "paper": {},
-    "robust": {"lpf_cutoff": 15.0, "gbar_adapt": True},
+    "robust": {"lpf_cutoff": 15.0, "gbar_adapt": True, "q2": (1.0, 1.0, 10.0, 1.0, 1.0, 1.0)},
 }
 assert tuple(PROFILES) == GRAPH["profile"].choices
 
