@@ -9,6 +9,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/RotorSpeeds.msg"
   "msg/MpcHorizon.msg"
   "msg/InnerLoopStatus.msg"
+  "msg/RotorEffectiveness.msg"
   DEPENDENCIES std_msgs
 )
 

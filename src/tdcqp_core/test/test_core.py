@@ -82,12 +82,18 @@ def test_units_are_hz_squared():
 
 
 def test_nominal_model_numpy_equals_casadi():
+    """(2) in numpy and casadi, with every rotor's effectiveness 1 and with some rotors weakened
+    (rotor i's thrust and drag times k_i: the same as its input times k_i)."""
     m = NominalModel(load_vehicle())
     f = m.casadi_dynamics()
+    ones = np.ones(6)
     for _ in range(20):
         x = np.concatenate((RNG.normal(size=3), random_quaternion(), RNG.normal(size=3), RNG.normal(size=3)))
         u = RNG.uniform(1000, 9000, size=6)
-        np.testing.assert_allclose(np.array(f(x, u)).ravel(), m.f(x, u), rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(np.array(f(x, u, ones)).ravel(), m.f(x, u), rtol=1e-10, atol=1e-10)
+        k = RNG.uniform(0.5, 1.2, size=6)
+        np.testing.assert_allclose(np.array(f(x, u, k)).ravel(), m.f(x, u, k), rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(m.f(x, u, k), m.f(x, k * u), rtol=1e-12, atol=1e-12)
 
 
 def test_hover_is_an_equilibrium_and_free_fall_falls():

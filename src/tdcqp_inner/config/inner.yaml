@@ -51,6 +51,10 @@ inner_node:
     gbar_adapt_window: 0.05        # s, (0, 1]: the changes are taken over this window
     gbar_adapt_bounds: [0.5, 1.5]  # [lo, hi] of the estimate over the nominal effectiveness
     gbar_adapt_excitation: 1.0     # m/s^2 | rad/s^2: excitation before an axis's estimate is used
+    rotor_adapt: false             # each rotor's column of G scaled by an estimate of its effectiveness
+    rotor_adapt_time: 1.0          # s, (0, 1000]: its forgetting time
+    rotor_adapt_bounds: [0.5, 1.2] # [lo, hi] of a rotor's effectiveness over the median rotor's
+    rotor_adapt_ridge: 0.1         # ridge toward 1, over the mean diagonal of the estimate's information
     # --- input bounds (17) --------------------------------------------------------
     use_vehicle_u_bounds: true     # the nominal vehicle's speed_min^2 / speed_max^2 (as the NMPC)
     u_min: 400.0                   # Hz^2, only if use_vehicle_u_bounds is false (inside the vehicle's)

@@ -74,4 +74,84 @@ class EffectivenessEstimator:
         self._v.clear()
 
 
-__all__ = ["EffectivenessEstimator"]
+#: m above the first estimate's height before RotorEffectiveness takes a sample (off the ground)
+AIRBORNE_HEIGHT = 0.2
+
+
+class RotorEffectiveness:
+    """Each rotor's effectiveness k_i (its thrust and drag over the nominal c_f w_i^2, relative to the
+    typical rotor): a chipped propeller is a column of G scaled, which no per-axis gain describes.
+
+    The wrench the filtered acceleration says the vehicle got, in body axes,
+        w = [m R^T (a_W + g e_z); J omega_dot]     (m, J nominal; x2dot_0 = [a_W; omega_dot])
+    against the model w = c_f G diag(u_f) k + d (u_f: the modelled rotor inputs through the same
+    low-pass; d a constant wrench: a CoM offset's torque, a twisted motor's yaw torque, a payload's
+    weight, which would otherwise read as rotors differing), by exponentially weighted least squares
+    over the forgetting time T, with a ridge toward k = 1 (an axis the inputs do not excite keeps 1):
+        theta = [k; d] = (S + rho P)^-1 (b + rho [1; 0]),  S <- lam S + A^T A,  b <- lam b + A^T w,
+        A = [c_f G diag(u_f), I],  P = diag(1 (n), 0 (6)),  rho = ridge * trace(S_kk) / n,
+    then k divided by its median: what all rotors share (the mass, the thrust coefficient) is the
+    per-axis estimate's (EffectivenessEstimator) and Gbar's; what differs between rotors is this
+    one's. Kept in [lo, hi]. Updated while the loop tracks a horizon (not holding) with the vehicle
+    AIRBORNE_HEIGHT above where it was first seen (no ground reaction in w), also at a speed limit:
+    the relation is one of the applied input, not of increments. omega x J omega
+    is left out (under 1 % of the torques of the chirps here).
+    """
+
+    def __init__(self, G, cf: float, mass: float, inertia, gravity: float, forgetting_time: float, dt: float,
+                 bounds, ridge: float):
+        self.G = np.asarray(G, float)
+        self.n = n = self.G.shape[1]
+        self.cf, self.m, self.g = float(cf), float(mass), float(gravity)
+        self.J = np.asarray(inertia, float)
+        self.lam = math.exp(-dt / forgetting_time)
+        self.lo, self.hi = float(bounds[0]), float(bounds[1])
+        self.ridge = float(ridge)
+        self.S = np.zeros((n + 6, n + 6))
+        self.b = np.zeros(n + 6)
+        self._A = np.zeros((6, n + 6))
+        self._A[:, n:] = np.eye(6)
+        self._P = np.diag(np.r_[np.ones(n), np.zeros(6)])
+        self._prior = np.r_[np.ones(n), np.zeros(6)]
+        self.k = np.ones(n)                # relative effectiveness in use
+        self.updates = 0
+        self._z0 = None                    # the height it was first stepped at (on the ground)
+
+    def step(self, R, x2dot0, u_f, z: float, update: bool) -> None:
+        """One tick: R 9 floats (row-major, body -> world), x2dot0 6 floats, u_f (n) Hz^2, z the
+        estimated height (m)."""
+        if self._z0 is None:
+            self._z0 = z
+        if not update or z < self._z0 + AIRBORNE_HEIGHT:
+            return
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
+        ax, ay, az = x2dot0[0], x2dot0[1], x2dot0[2] + self.g
+        m = self.m
+        w = np.empty(6)
+        w[0] = m * (r00 * ax + r10 * ay + r20 * az)
+        w[1] = m * (r01 * ax + r11 * ay + r21 * az)
+        w[2] = m * (r02 * ax + r12 * ay + r22 * az)
+        w[3:] = self.J.dot(x2dot0[3:6])
+        A = self._A
+        A[:, :self.n] = self.G * (self.cf * np.asarray(u_f, float))[None, :]
+        lam = self.lam
+        self.S *= lam
+        self.S += A.T.dot(A)
+        self.b *= lam
+        self.b += A.T.dot(w)
+        self.updates += 1
+
+    def estimate(self) -> np.ndarray:
+        """k (n): the least-squares estimate over its median, in [lo, hi]; ones before any update."""
+        if self.updates == 0:
+            return self.k
+        n = self.n
+        rho = self.ridge * np.trace(self.S[:n, :n]) / n
+        theta = np.linalg.solve(self.S + rho * self._P + 1e-12 * np.eye(n + 6), self.b + rho * self._prior)
+        k = theta[:n]
+        med = float(np.median(k))
+        if med > 0.0 and np.all(np.isfinite(k)):
+            self.k = np.clip(k / med, self.lo, self.hi)
+        return self.k
+
+__all__ = ["EffectivenessEstimator", "RotorEffectiveness"]

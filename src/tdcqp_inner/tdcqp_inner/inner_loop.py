@@ -46,7 +46,7 @@ from tdcqp_core.filters import FeedbackFilter
 from tdcqp_core.horizon import STATUS_OK, Horizon
 from tdcqp_core.vehicle import Vehicle
 from tdcqp_inner import failsafe, laws, reference, supervisor
-from tdcqp_inner.effectiveness import EffectivenessEstimator
+from tdcqp_inner.effectiveness import EffectivenessEstimator, RotorEffectiveness
 from tdcqp_inner.estimator import EstimatedState, EstimatorParams, StateEstimator
 from tdcqp_inner.params import InnerParams
 from tdcqp_inner.reference import HorizonInterpolator, ModelInverse
@@ -128,6 +128,14 @@ class InnerLoop:
             if not self._u0_model:      # the model's input through the same low-pass, for the regression
                 self._ufilter = FeedbackFilter(params.lpf_cutoff, None, params.rate, n)
             self._w_lim = (vehicle_nominal.speed_min * (1.0 + 1e-6), vehicle_nominal.speed_max * (1.0 - 1e-6))
+        # each rotor's column of G kept near the plant's (rotor_adapt: a weakened rotor)
+        self._G0 = self.G_hat
+        self.rotor_effectiveness = np.ones(n)     # k in use: G_hat = G diag(k) here, published for the NMPC
+        self._rotor = None
+        if params.rotor_adapt:
+            self._rotor = RotorEffectiveness(self._G0, self.cf_hat, vehicle_nominal.mass, vehicle_nominal.inertia,
+                                             vehicle_nominal.gravity, params.rotor_adapt_time, params.dt,
+                                             params.rotor_adapt_bounds, params.rotor_adapt_ridge)
         self._Gp = np.ascontiguousarray(self.G_hat_pinv)              # tdc: G~^+ = Ghat^+ Rbar^T Gbar^-1
         self._Gp_cf = np.ascontiguousarray(self.G_hat_pinv / self.cf_hat)   # indi: Ghat^+ Rbar^T M / c_f
         self._M = np.ascontiguousarray(self.M_hat, dtype=float)
@@ -238,7 +246,7 @@ class InnerLoop:
                           self._kp, self._kv, self._kq, self._kw)
         R = quat.rotation_matrix_floats(*est.q)
         if self._adapt is not None:
-            self._adapt_gbar(R, x2dot0, u_f, holding)
+            self._adapt_gbar(R, x2dot0, u_f, holding, est.p[2])
         law = LAWS[self.mode]
         ul, qp = law.tick(self, R, x2dot0, nu, u0a, u0, u_r, msgs)
         return self._output(t, t_start, law, ul, qp, nu, x2dot0, u0, u0a, u_r, interp, holding, msgs)
@@ -358,7 +366,7 @@ class InnerLoop:
             msgs.append("QP answer not usable: TDC (11) clipped to [u_min, u_max] applied")
         return ul, method
 
-    def _adapt_gbar(self, R, x2dot0, u_f, holding: bool) -> None:
+    def _adapt_gbar(self, R, x2dot0, u_f, holding: bool, z: float) -> None:
         """One tick of the effectiveness estimate (y = x2dot_0, v = Rbar Ghat u_f, frozen while a
         modelled rotor is at a speed limit or the loop holds), and every 10 ticks Gbar of (7) =
         Table I's times the estimate over the nominal effectiveness, per axis."""
@@ -369,13 +377,30 @@ class InnerLoop:
         v = (r00 * f[0] + r01 * f[1] + r02 * f[2], r10 * f[0] + r11 * f[1] + r12 * f[2],
              r20 * f[0] + r21 * f[1] + r22 * f[2], f[3], f[4], f[5])
         ratio = self._adapt.step(x2dot0, v, free)
+        if self._rotor is not None:
+            self._rotor.step(R, x2dot0, u_f, z, not holding)
         if self.counters["ticks"] % 10 == 0:
+            if self._rotor is not None:
+                self._set_rotor_effectiveness(self._rotor.estimate())
             g = self._gbar0 * ratio
             if not np.array_equal(g, self.gbar):
                 self.gbar = g
                 self._inv_gbar = tuple((1.0 / g).tolist())
                 if self._tick_qp is not None:
                     self._tick_qp.set_gbar(g)
+
+    def _set_rotor_effectiveness(self, k) -> None:
+        """G_hat = G diag(k) for the laws, the reference and the per-axis estimate (rotor_adapt)."""
+        if np.array_equal(k, self.rotor_effectiveness):
+            return
+        self.rotor_effectiveness = k.copy()
+        self.G_hat = self._G0 * k[None, :]
+        self.G_hat_pinv = np.linalg.pinv(self.G_hat)
+        self._Gp = np.ascontiguousarray(self.G_hat_pinv)
+        self._Gp_cf = np.ascontiguousarray(self.G_hat_pinv / self.cf_hat)
+        self.model_inv.set_rotor_effectiveness(k)
+        if self._tick_qp is not None:
+            self._tick_qp.set_allocation(self.G_hat)
 
     # ------------------------------------------------------------------ internal functions
     def _fallback(self, ref_u, msgs: list) -> np.ndarray:

@@ -46,7 +46,7 @@ from tdcqp_core.ros.node_util import (WRITER_DEPTH, BoundSenders, hold_cpu_dma_l
                                   RejectCounter, declare_spec, run_node, take_sched_fifo, watch_graph)
 from tdcqp_core.stamp_guard import JumpGuard, StampGuard
 from tdcqp_core.vehicle import load_vehicle
-from tdcqp_msgs.msg import InnerLoopStatus, MpcHorizon, RotorSpeeds
+from tdcqp_msgs.msg import InnerLoopStatus, MpcHorizon, RotorEffectiveness, RotorSpeeds
 
 from tdcqp_inner.inner_loop import InnerLoop
 from tdcqp_inner.params import SPEC, inner_params_from_dict, node_values, profile_defaults
@@ -86,6 +86,9 @@ class InnerNode(Node):
         self.pub_cmd = self.create_publisher(RotorSpeeds, "rotor_speed_cmd", reliable_qos(WRITER_DEPTH))
         self.pub_odom = self.create_publisher(Odometry, "odometry", reliable_qos(WRITER_DEPTH))
         self.pub_status = self.create_publisher(InnerLoopStatus, "inner/status", reliable_qos(WRITER_DEPTH))
+        # rotor_adapt: each rotor's effectiveness for the NMPC's model, sent with each odometry
+        self.pub_rotor = (self.create_publisher(RotorEffectiveness, "inner/rotor_effectiveness", reliable_qos(WRITER_DEPTH))
+                          if self.params.rotor_adapt else None)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", reliable_qos())
         # depth 2: a loop that falls behind works on the newest samples, not on a backlog
         # the 1 kHz topics go as serialized CDR (tdcqp_core.ros.cdr: rclpy's message objects cost
@@ -119,7 +122,7 @@ class InnerNode(Node):
         self._status_encoder = cdr.InnerStatusEncoder(self.p["frame_id.body"])
         self._compute = Samples()       # s, the tick's estimator + law (w1 - w0)
         self.ticks = 0
-        self.published = {"rotor_speed_cmd": 0, "odometry": 0, "inner/status": 0}
+        self.published = {"rotor_speed_cmd": 0, "odometry": 0, "inner/status": 0, "inner/rotor_effectiveness": 0}
         self.qp_failures = 0
         self.hover_ticks = 0
         self.faults_injected = {"cmd_nan": 0, "qp_fail": 0}
@@ -292,6 +295,10 @@ class InnerNode(Node):
         if self._odom_tick is None or tick // self.odom_every != self._odom_tick // self.odom_every:
             self._odom_tick = tick  # first tick of each odometry period
             e = self.loop.estimate()
+            if self.pub_rotor is not None:
+                m = RotorEffectiveness(effectiveness=[float(k) for k in self.loop.rotor_effectiveness])
+                m.header.stamp.sec, m.header.stamp.nanosec = sec, nanosec
+                self._publish(self.pub_rotor, "inner/rotor_effectiveness", m)
             self._odom_msg = self._odom_encoder.encode(sec, nanosec, *rosio.odometry_fields(e.p, e.q, e.v, e.omega))
             self._publish(self.pub_odom, "odometry", self._odom_msg)
         if self.p["publish_status"] and tick % self.status_every == 0:

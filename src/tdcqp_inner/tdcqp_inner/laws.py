@@ -119,10 +119,17 @@ class TdcQp:
         self.u_max = float(u_max)
         self.set_gbar(gbar)
 
+    def set_allocation(self, G_hat) -> None:
+        """Use the allocation matrix G_hat (6 x n, no c_f) from the next call on: the nominal one with
+        each rotor's column scaled by its effectiveness (inner loop option rotor_adapt)."""
+        self._G_hat = np.asarray(G_hat, float)
+        self._GT = np.ascontiguousarray(self._G_hat.T)
+        self.set_gbar(self._gbar)
+
     def set_gbar(self, gbar) -> None:
         """Use diag(Gbar) = gbar (6) of (7) from the next call on (the QP's scaling stays the one of
         the Gbar it was built with: it does not change the minimiser)."""
-        gbar = np.asarray(gbar, float)
+        gbar = self._gbar = np.asarray(gbar, float)
         q2, u2, G_hat, n = self._q2, self._u2, self._G_hat, self.n
         kH, kg = self.qp._kH, self.qp._kg
         Gf, Gtau = G_hat[:3], G_hat[3:]

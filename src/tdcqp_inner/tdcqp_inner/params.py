@@ -30,7 +30,7 @@ U0_MODELS = ("lag", "actuator")
 #: (params file, -p) wins over the profile's.
 PROFILES = {
     "paper": {},
-    "robust": {"lpf_cutoff": 15.0, "gbar_adapt": True, "q2": (1.0, 1.0, 10.0, 1.0, 1.0, 1.0)},
+    "robust": {"lpf_cutoff": 15.0, "gbar_adapt": True, "q2": (1.0, 1.0, 10.0, 1.0, 1.0, 1.0), "rotor_adapt": True},
 }
 assert tuple(PROFILES) == GRAPH["profile"].choices
 
@@ -109,6 +109,14 @@ SPEC = Spec([
     Field("gbar_adapt_excitation", "float", "gbar_adapt: rms change of the acceleration over the window the input "
           "must have caused (at the nominal gain) before an axis's estimate is used", "m/s^2 | rad/s^2",
           0.0, 1000.0, lo_open=True),
+    Field("rotor_adapt", "bool", "each rotor's column of G scaled by an online estimate of its effectiveness "
+          "relative to the others (a weakened rotor; tdcqp_inner.effectiveness.RotorEffectiveness), published "
+          "on inner/rotor_effectiveness for nmpc_node reach.rotor_effectiveness; needs gbar_adapt"),
+    Field("rotor_adapt_time", "float", "rotor_adapt: forgetting time of the estimate", "s", 0.0, 1000.0, lo_open=True),
+    Field("rotor_adapt_bounds", "float[]", "rotor_adapt: [lo, hi] of a rotor's effectiveness over the median rotor's",
+          "", 0.0, _INF, lo_open=True, size=2),
+    Field("rotor_adapt_ridge", "float", "rotor_adapt: ridge toward 1, over the mean diagonal of the estimate's "
+          "information", "", 0.0, 1.0),
     # --- input bounds (17) ----------------------------------------------------
     Field("use_vehicle_u_bounds", "bool", "u_min/u_max from the nominal vehicle's speed limits", live=True),
     Field("u_min", "float", "lower input bound (17) if use_vehicle_u_bounds is false, inside the vehicle's",
@@ -234,6 +242,10 @@ def inner_params_from_dict(d: dict) -> InnerParams:
     if not 0.0 < p.gbar_adapt_bounds[0] <= 1.0 <= p.gbar_adapt_bounds[1]:
         raise ValueError(f"parameter 'gbar_adapt_bounds' = {list(p.gbar_adapt_bounds)}: need 0 < lo <= 1 <= hi "
                          f"(the nominal effectiveness inside)")
+    if p.rotor_adapt and not p.gbar_adapt:
+        raise ValueError("parameter 'rotor_adapt' = true needs 'gbar_adapt' = true (the rotors' modelled input)")
+    if not 0.0 < p.rotor_adapt_bounds[0] <= 1.0 <= p.rotor_adapt_bounds[1]:
+        raise ValueError(f"parameter 'rotor_adapt_bounds' = {list(p.rotor_adapt_bounds)}: need 0 < lo <= 1 <= hi")
     if not p.gbar_adapt_window * p.rate >= 1.0:
         raise ValueError(f"parameter 'gbar_adapt_window' = {p.gbar_adapt_window} s: at least one tick (1 / rate)")
     if not p.u_min < p.u_max:

@@ -26,17 +26,24 @@ from tdcqp_core.vehicle import Vehicle
 
 class ModelInverse:
     """x2dot_ref = [R c_f G_f u / m - g e_z; J^-1 (c_f G_t u - w x J w)]: the nominal model (2)
-    solved for [v_dot; omega_dot], with its constant matrices precomputed."""
+    solved for [v_dot; omega_dot], with its constant matrices precomputed (G diag(k) with the
+    rotors' effectiveness k, `set_rotor_effectiveness`)."""
 
     def __init__(self, vehicle: Vehicle):
         G = vehicle.allocation_matrix()
         cf = vehicle.thrust_coefficient_u
         self.g = vehicle.gravity
         # the 6 x n input gain [c_f G_f / m; J^-1 c_f G_t] stacked, J and J^-1 as floats
-        self._A = np.ascontiguousarray(np.vstack((cf * G[:3] / vehicle.mass,
-                                                  np.linalg.solve(vehicle.inertia, cf * G[3:]))))
+        self._A0 = np.ascontiguousarray(np.vstack((cf * G[:3] / vehicle.mass,
+                                                   np.linalg.solve(vehicle.inertia, cf * G[3:]))))
+        self._A = self._A0
         self._Jl = tuple(tuple(r) for r in np.array(vehicle.inertia).tolist())
         self._Jil = tuple(tuple(r) for r in np.linalg.inv(vehicle.inertia).tolist())
+
+    def set_rotor_effectiveness(self, k) -> None:
+        """The model with rotor i's thrust and drag times k_i (tdcqp_core.model; ones: (2)), the one
+        the plan was made with under nmpc_node reach.rotor_effectiveness."""
+        self._A = np.ascontiguousarray(self._A0 * np.asarray(k, float)[None, :])
 
     def acceleration(self, q, omega, u: np.ndarray) -> list:
         """x2dot_ref (6 floats) at attitude q ([w, x, y, z] unit, floats), body rates omega (3

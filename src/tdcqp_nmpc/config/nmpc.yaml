@@ -45,6 +45,7 @@ nmpc_node:
     codegen.flags: ["-O2"]
     # --- beyond the paper (docs/profiles.md) ----------------------------------
     reach.input_share: 1.0                         # (0, 1]: the plan's input bounds, the range about hover x this (1: the vehicle's)
+    reach.rotor_effectiveness: false               # plan with the inner loop's estimate of each rotor's effectiveness
     # --- node -----------------------------------------------------------------
     trigger: odometry                              # odometry (lockstep) | timer (100 Hz on sim time, realtime)
     max_odometry_age: 0.05                         # s; an older estimate is not solved from (timer trigger)

@@ -25,6 +25,10 @@ kill: this node announces each window on mpc/gaps (std_msgs/Float64MultiArray [s
 of sim time) as the stall begins and just before the kill, so the fault is set here only
 (`tdcqp run --fault` also sets their lockstep.horizon_gaps).
 Odometry is taken from the inner loop named by bound.odometry only (from_bound_sender).
+With reach.rotor_effectiveness (profile robust) it also takes inner/rotor_effectiveness from that
+node (tdcqp_msgs/RotorEffectiveness) and plans with the newest estimate stamped before the odometry
+it solves from (the one sent with the previous odometry), so that a lockstep flight does not depend
+on which of the two topics is delivered first.
 """
 from __future__ import annotations
 
@@ -48,7 +52,7 @@ from tdcqp_core.rtclock import set_cpu_affinity
 from tdcqp_core.stamp_guard import StampGuard
 from tdcqp_core.trajectories import trajectory_from_dict
 from tdcqp_core.vehicle import load_vehicle
-from tdcqp_msgs.msg import MpcHorizon
+from tdcqp_msgs.msg import MpcHorizon, RotorEffectiveness
 
 from tdcqp_nmpc.params import FAULT_WINDOWS, SPEC, nmpc_params_from_dict, node_values, profile_defaults
 from tdcqp_nmpc.solver import Nmpc, first_nodes
@@ -86,6 +90,12 @@ class NmpcNode(Node):
         # odometry from one inner loop only (bound.odometry)
         self.senders = BoundSenders(self)
         self.senders.subscribe(Odometry, "odometry", self._on_odometry, reliable_qos(), node_p["bound.odometry"])
+        # each rotor's effectiveness from the same inner loop (reach.rotor_effectiveness): (stamp, k), newest last
+        self._rotor_k: list = []
+        self.rotor_effectiveness_used = np.ones(self.vehicle.n_rotors)
+        if node_p["reach.rotor_effectiveness"]:
+            self.senders.subscribe(RotorEffectiveness, "inner/rotor_effectiveness", self._on_rotor_effectiveness,
+                                   reliable_qos(), node_p["bound.odometry"])
         self._ref_encoder = cdr.OdometryEncoder(node_p["frame_id.world"], "reference")
         self.rejects = RejectCounter(self.get_logger())
         # ros2 param set: the weights (and max_odometry_age) live, checked by the start-up rules
@@ -125,6 +135,31 @@ class NmpcNode(Node):
         """mpc/gaps [start, end]: no horizon in that window of sim time."""
         self.pub_gaps.publish(Float64MultiArray(data=[float(start), float(end)]))
         self.gaps_announced += 1
+
+    def _on_rotor_effectiveness(self, raw: bytes) -> None:
+        from rclpy.serialization import deserialize_message
+        try:
+            m = deserialize_message(raw, RotorEffectiveness)
+        except Exception as e:  # noqa: BLE001 - any decoding failure is a malformed message
+            self.rejects.reject("rotor_effectiveness", f"malformed message: {e}")
+            return
+        k = np.asarray(m.effectiveness, float)
+        if k.shape != (self.vehicle.n_rotors,) or not np.all(np.isfinite(k)) or np.any(k <= 0.0) or np.any(k > 2.0):
+            self.rejects.reject("rotor_effectiveness", f"{k.size} values {k.tolist()[:8]}: need "
+                                f"{self.vehicle.n_rotors} in (0, 2]")
+            return
+        t = m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+        self._rotor_k = (self._rotor_k + [(t, k)])[-8:]
+
+    def _plan_rotor_effectiveness(self, t: float) -> None:
+        """The newest estimate stamped before t (reach.rotor_effectiveness) into the model."""
+        k = None
+        for t_k, kk in self._rotor_k:
+            if t_k < t - 1e-9:
+                k = kk
+        if k is not None and not np.array_equal(k, self.rotor_effectiveness_used):
+            self.rotor_effectiveness_used = k
+            self.nmpc.set_rotor_effectiveness(k)
 
     def _on_odometry(self, raw: bytes) -> None:
         try:
@@ -197,6 +232,8 @@ class NmpcNode(Node):
             self._stalled = False
             self.get_logger().warning(f"fault.stall over: solving again at t = {t:.3f} s")
         rejoins = self.nmpc.rejoins
+        if self._rotor_k:
+            self._plan_rotor_effectiveness(t)
         h = self.nmpc.solve(t, x)
         if self.nmpc.rejoins != rejoins:
             r = self.nmpc.rejoin
@@ -229,6 +266,7 @@ class NmpcNode(Node):
         return {"solves": self.solves, "failed": self.failed, "rejoins": self.nmpc.rejoins,
                 "rejected": dict(self.rejects.counts), "foreign_senders": self.senders.summary(),
                 "gaps_announced": self.gaps_announced,
+                "rotor_effectiveness": [float(x) for x in self.rotor_effectiveness_used],
                 "graph": dict(self.graph.counts), "parameters": dict(self.live.counts),
                 "published": dict(self.published), "faults_injected": dict(self.faults_injected),
                 "cpu_affinity": self.cpu_affinity, "sched_fifo": self.sched_fifo,

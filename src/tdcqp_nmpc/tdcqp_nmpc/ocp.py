@@ -9,6 +9,10 @@ With input_share rho < 1 (the option `reach.input_share`, beyond the paper) the 
 those of the range about hover shrunk by rho, u_hover + rho (u_min|max - u_hover): the plan
 leaves the rest of each rotor's range to the inner loop.
 
+Each rotor's effectiveness k (n_p; ones: (2) exactly) is a parameter of F: with the option
+`reach.rotor_effectiveness` the plan is made for the vehicle the inner loop measures
+(tdcqp_inner.effectiveness.RotorEffectiveness: a weakened rotor gives k_i < 1 of its thrust).
+
 State x = [p, q (wxyz), v, omega] (13); input u = w^2 in Hz^2 (tdcqp_core.units).
 ||x - x_d||^2_Q = (p-p_d)' Q_p (p-p_d) + e_q' Q_q e_q + (v-v_d)' Q_v (v-v_d) + (w-w_d)' Q_w (w-w_d)
 with e_q = (q (x) q_d^-1)_{x,y,z} the attitude error (4), its sign chosen so that the
@@ -53,7 +57,7 @@ class Ocp:
     """Symbolic pieces of (3) for one nominal vehicle, horizon N and step dt.
 
     Functions (casadi SX, all in the scaled input s):
-      F(x, s) -> x_next                 RK4 step of (2) over dt (3b)
+      F(x, s, k) -> x_next              RK4 step of (2) over dt (3b), rotor effectiveness k (n_p)
       residual(x, s, x_d, s_d) -> r     stage residual (12 + n_p)
       residual_N(x, x_d) -> r_N         terminal residual (12)
     """
@@ -105,13 +109,14 @@ class Ocp:
         f = self.model.casadi_dynamics()
         x = ca.SX.sym("x", nx)
         s = ca.SX.sym("s", nu)
+        k = ca.SX.sym("k", nu)
         u = ca.DM(self.u_hover) + self.u_scale * s
-        k1 = f(x, u)
-        k2 = f(x + 0.5 * dt * k1, u)
-        k3 = f(x + 0.5 * dt * k2, u)
-        k4 = f(x + dt * k3, u)
+        k1 = f(x, u, k)
+        k2 = f(x + 0.5 * dt * k1, u, k)
+        k3 = f(x + 0.5 * dt * k2, u, k)
+        k4 = f(x + dt * k3, u, k)
         x_next = x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-        self.F = ca.Function("F", [x, s], [x_next], ["x", "s"], ["x_next"])
+        self.F = ca.Function("F", [x, s, k], [x_next], ["x", "s", "k"], ["x_next"])
 
         xd = ca.SX.sym("x_d", nx)
         sd = ca.SX.sym("s_d", nu)

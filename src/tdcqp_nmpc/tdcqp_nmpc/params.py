@@ -32,7 +32,7 @@ MODES = ("rti", "converged")
 #: same name; `tdcqp run --profile P` sets both).  `paper`: Sec. III and Table I exactly.  `robust`:
 #: the plan leaves the inner loop a fifth of each rotor's range about hover (docs/profiles.md); a
 #: value set explicitly wins over the profile's.
-PROFILES = {"paper": {}, "robust": {"reach.input_share": 0.8}}
+PROFILES = {"paper": {}, "robust": {"reach.input_share": 0.8, "reach.rotor_effectiveness": True}}
 assert tuple(PROFILES) == GRAPH["profile"].choices
 QP_SOLVERS = ("hpipm", "qrqp", "osqp")
 HPIPM_MODES = ("speed_abs", "speed", "balance", "robust")
@@ -96,6 +96,9 @@ SPEC = Spec([
           "share, u_hover + share (u_min|max - u_hover): the rest of each rotor's range is left to the inner loop "
           "(to make up a plant less effective than the nominal model, and for its feedback); 1 = the vehicle's "
           "bounds (the paper)", "", 0.0, 1.0, lo_open=True, attr="input_share"),
+    Field("reach.rotor_effectiveness", "bool", "plan with each rotor's thrust and drag scaled by the inner loop's "
+          "estimate of its effectiveness (inner/rotor_effectiveness, from the bound.odometry node; inner_node "
+          "rotor_adapt): a weakened rotor in the model (ocp.py)", part="node"),
     # --- the node ------------------------------------------------------------------
     GRAPH.take("nmpc_period"),
     GRAPH.take("cpu_affinity"),

@@ -102,10 +102,11 @@ class CodeCache:
 # The RTI QP
 # ======================================================================================
 def build_qp_data(ocp: Ocp) -> ca.Function:
-    """qp_data(X, S, Xd, Sd, W, WN) -> (H, g, A, b, lbz, ubz, cost): the RTI QP at (X, S).
+    """qp_data(X, S, Xd, Sd, W, WN, K) -> (H, g, A, b, lbz, ubz, cost): the RTI QP at (X, S).
 
     X (nx, N+1) with X[:, 0] = measured state, S (nu, N) scaled inputs, Xd (nx, N+1) and
-    Sd (nu, N) references, W (12+nu) stage weights, WN (12) terminal weights.
+    Sd (nu, N) references, W (12+nu) stage weights, WN (12) terminal weights, K (nu) the rotors'
+    effectiveness of the model (ocp.py; ones: (2)).
     """
     nx, nu, N = ocp.nx, ocp.nu, ocp.N
     x = ca.SX.sym("x", nx)
@@ -114,16 +115,17 @@ def build_qp_data(ocp: Ocp) -> ca.Function:
     xd = ca.SX.sym("xd", nx)
     sd = ca.SX.sym("sd", nu)
     w = ca.SX.sym("w", NR + nu)
+    kr = ca.SX.sym("k", nu)
     xs = ca.vertcat(x, s)
-    x_next = ocp.F(x, s)
+    x_next = ocp.F(x, s, kr)
     r = ocp.residual(x, s, xd, sd)
     J = ca.jacobian(r, xs)
     WJ = ca.diag(w) @ J
     stage = ca.Function(
-        "stage", [x, s, xn, xd, sd, w],
+        "stage", [x, s, xn, xd, sd, w, kr],
         [x_next - xn, ca.jacobian(x_next, x), ca.jacobian(x_next, s),
          2 * J.T @ WJ, 2 * J.T @ (w * r), ca.dot(r, w * r)],
-        ["x", "s", "xn", "xd", "sd", "w"], ["d", "A", "B", "H", "g", "c"])
+        ["x", "s", "xn", "xd", "sd", "w", "k"], ["d", "A", "B", "H", "g", "c"])
     wN = ca.SX.sym("wN", NR)
     rN = ocp.residual_N(x, xd)
     JN = ca.jacobian(rN, x)
@@ -137,7 +139,8 @@ def build_qp_data(ocp: Ocp) -> ca.Function:
     Sd = ca.MX.sym("Sd", nu, N)
     W = ca.MX.sym("W", NR + nu)
     WN = ca.MX.sym("WN", NR)
-    st = stage.map(N)(X[:, :N], S, X[:, 1:], Xd[:, :N], Sd, ca.repmat(W, 1, N))
+    K = ca.MX.sym("K", nu)
+    st = stage.map(N)(X[:, :N], S, X[:, 1:], Xd[:, :N], Sd, ca.repmat(W, 1, N), ca.repmat(K, 1, N))
     d, Aall, Ball, Hall, gall, call = st
     HN, gN, cN = terminal(X[:, N], Xd[:, N], WN)
     nz = nx + nu
@@ -175,9 +178,9 @@ def build_qp_data(ocp: Ocp) -> ca.Function:
     lbz.append(-inf)
     ubz.append(inf)
     cost = ca.sum2(call) + cN
-    return ca.Function("tdcqp_nmpc_qp_data", [X, S, Xd, Sd, W, WN],
+    return ca.Function("tdcqp_nmpc_qp_data", [X, S, Xd, Sd, W, WN, K],
                        [H, g, A, b, ca.vertcat(*lbz), ca.vertcat(*ubz), cost],
-                       ["X", "S", "Xd", "Sd", "W", "WN"], ["H", "g", "A", "b", "lbz", "ubz", "cost"])
+                       ["X", "S", "Xd", "Sd", "W", "WN", "K"], ["H", "g", "A", "b", "lbz", "ubz", "cost"])
 
 
 def qp_layout(N: int, nx: int, nu: int):
@@ -217,7 +220,7 @@ def make_qp_solver(ocp: Ocp, H_sp: ca.Sparsity, A_sp: ca.Sparsity, params: NmpcP
 def build_nlp(ocp: Ocp, params: NmpcParams):
     """The NLP (3) over w = [x_0, s_0, x_1, ..., s_{N-1}, x_N] for ipopt / fatrop.
 
-    Parameters p = [x_hat, vec(Xd), vec(Sd), W, WN]; constraints, stage by stage:
+    Parameters p = [x_hat, vec(Xd), vec(Sd), W, WN, K]; constraints, stage by stage:
     [x_0 - x_hat] then x_{k+1} - F(x_k, s_k) (all equalities); s bounds as variable bounds.
     """
     nx, nu, N = ocp.nx, ocp.nu, ocp.N
@@ -228,16 +231,17 @@ def build_nlp(ocp: Ocp, params: NmpcParams):
     Sd = ca.MX.sym("Sd", nu, N)
     W = ca.MX.sym("W", NR + nu)
     WN = ca.MX.sym("WN", NR)
+    K = ca.MX.sym("K", nu)
     w, g, J = [], [xs[0] - x_hat], 0
     for k in range(N):
         w += [xs[k], ss[k]]
         r = ocp.residual(xs[k], ss[k], Xd[:, k], Sd[:, k])
         J += ca.dot(r, W * r)
-        g.append(xs[k + 1] - ocp.F(xs[k], ss[k]))
+        g.append(xs[k + 1] - ocp.F(xs[k], ss[k], K))
     w.append(xs[N])
     rN = ocp.residual_N(xs[N], Xd[:, N])
     J += ca.dot(rN, WN * rN)
-    p = ca.vertcat(x_hat, ca.vec(Xd), ca.vec(Sd), W, WN)
+    p = ca.vertcat(x_hat, ca.vec(Xd), ca.vec(Sd), W, WN, K)
     nlp = {"x": ca.vertcat(*w), "p": p, "f": J, "g": ca.vertcat(*g)}
     if params.converged_solver == "ipopt":
         opts = {"expand": True, "print_time": False, "error_on_fail": False,
@@ -295,6 +299,7 @@ class Nmpc:
         self.W = ocp.weights(params.Q_diag, params.U_diag(ocp.nu))
         self.WN = params.terminal_scale * params.Q_diag
         self.Sd = np.tile(ocp.s_of_u(ocp.u_hover)[:, None], (1, self.N))  # u_d = u_hover
+        self.rotor_effectiveness = np.ones(ocp.nu)   # k of the model (ocp.py): (2) until set
         self.mode = params.mode
         self.compiled = False
         self.cache_path = None
@@ -347,6 +352,13 @@ class Nmpc:
             self._qd_in[4][:] = self.W
             self._qd_in[5][:] = self.WN
         self.params = params
+
+    def set_rotor_effectiveness(self, k) -> None:
+        """Plan with each rotor's effectiveness k (n_p; ones: (2)) from the next solve on (the option
+        reach.rotor_effectiveness: the inner loop's estimate of the vehicle's)."""
+        self.rotor_effectiveness[:] = k
+        if self.mode == "rti":
+            self._qd_in[6][:] = self.rotor_effectiveness
 
     def reset(self) -> None:
         """Forget the warm start (the next solve starts from hover at the measured state)."""
@@ -517,6 +529,7 @@ class Nmpc:
         self._qd_in[3][:] = self.Sd.T.reshape(-1)
         self._qd_in[4][:] = self.W
         self._qd_in[5][:] = self.WN
+        self._qd_in[6][:] = self.rotor_effectiveness
         self._qd_buf, self._qd_eval = f.buffer()
         for i, a in enumerate(self._qd_in):
             self._qd_buf.set_arg(i, memoryview(a))
@@ -576,7 +589,7 @@ class Nmpc:
         w0[self._wx] = X
         w0[self._wu] = np.clip(S, self.ocp.s_min, self.ocp.s_max)
         # vec() of the (nx, N+1) / (nu, N) parameters is node after node
-        p = np.concatenate([x0, Xd.reshape(-1), self.Sd.T.reshape(-1), self.W, self.WN])
+        p = np.concatenate([x0, Xd.reshape(-1), self.Sd.T.reshape(-1), self.W, self.WN, self.rotor_effectiveness])
         args = dict(x0=w0, p=p, lbx=self._lbw, ubx=self._ubw, lbg=0.0, ubg=0.0)
         if self._lam_g is not None:
             args.update(lam_g0=self._lam_g, lam_x0=self._lam_x)

@@ -154,7 +154,7 @@ def test_converged_solution_satisfies_the_dynamics(converged):
     assert np.allclose(h.states[0], x0)
     X, S = converged.raw_solution
     ocp = converged.ocp
-    gaps = [np.abs(np.asarray(ocp.F(X[k], S[k])).ravel() - X[k + 1]).max() for k in range(ocp.N)]
+    gaps = [np.abs(np.asarray(ocp.F(X[k], S[k], np.ones(ocp.nu))).ravel() - X[k + 1]).max() for k in range(ocp.N)]
     assert max(gaps) < 1e-6
     # the same with the numpy model (2) in Hz^2 (RK4 without the renormalisation of rk4_step)
     for k in range(ocp.N):
