@@ -650,3 +650,40 @@ def test_nmpc_node_takes_odometry_serialized_and_publishes_rclpys_messages(ctx):
         assert node.solves == 1 and sent["h"][1] is sent["h"][0]
     finally:
         node.destroy_node()
+
+
+def test_nmpc_node_plans_with_the_rotor_effectiveness_sent_before_its_odometry_and_refuses_bad_ones(ctx):
+    """reach.rotor_effectiveness: inner/rotor_effectiveness messages of the wrong size, non-finite,
+    non-positive or above 2, or not decodable, are rejected and counted, the plan keeps ones; a good
+    one is planned with from the next odometry stamped after it, never from the one stamped with it
+    (in lockstep that one may still be on its way)."""
+    from nav_msgs.msg import Odometry
+    from tdcqp_msgs.msg import RotorEffectiveness
+    from tdcqp_nmpc.nmpc_node import NmpcNode
+    node = make_node(NmpcNode, ctx, profile="robust")
+    node.pub_horizon.publish = node.pub_reference.publish = lambda m: None
+    try:
+        def eff(t, k):
+            m = RotorEffectiveness(effectiveness=[float(x) for x in k])
+            m.header.stamp.sec, m.header.stamp.nanosec = rosio.sec_nanosec(t)
+            return serialize_message(m)
+
+        def odometry(t):
+            return serialize_message(rosio.fill_odometry(Odometry(), t, np.array([0.0, 0.0, 1.0]),
+                                                         np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3), np.zeros(3)))
+        for bad in (eff(0.0, [0.7] * 5), eff(0.0, [math.nan] + [1.0] * 5), eff(0.0, [0.0] + [1.0] * 5),
+                    eff(0.0, [2.5] + [1.0] * 5), b"\x00\x01"):
+            node._on_rotor_effectiveness(bad)
+        assert node.rejects.counts == {"rotor_effectiveness": 5}
+        node._on_odometry(odometry(0.0))
+        assert node.solves == 1 and node.nmpc.rotor_effectiveness.tolist() == [1.0] * 6
+        k1, k2 = [0.7, 1.0, 1.0, 1.0, 1.0, 1.0], [0.6, 1.0, 1.0, 0.9, 1.0, 1.0]
+        node._on_rotor_effectiveness(eff(0.01, k1))
+        node._on_odometry(odometry(0.01))                       # sent with this odometry: not yet
+        assert node.nmpc.rotor_effectiveness.tolist() == [1.0] * 6
+        node._on_rotor_effectiveness(eff(0.02, k2))
+        node._on_odometry(odometry(0.02))                       # the one of 0.01
+        assert node.solves == 3 and node.nmpc.rotor_effectiveness.tolist() == k1
+        assert node.summary()["rotor_effectiveness"] == k1
+    finally:
+        node.destroy_node()

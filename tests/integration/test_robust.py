@@ -247,10 +247,10 @@ def test_robust_profile_never_leaves_the_bounds():
 
 
 def test_all_options_never_leave_the_bounds_nor_the_slew_box():
-    """Every option at once (u0 from the actuator model, the slew box, Gbar adapted) in a saturated
-    flight: u inside [u_min, u_max] on every tick, inside the slew bound around the modelled rotor
-    speeds, and (14)-(18) of the oracle with that box and the tick's Gbar; u0 is the actuator
-    model's input through the 15 Hz low-pass."""
+    """Every option at once (u0 from the actuator model, the slew box, Gbar adapted, each rotor's
+    column adapted) in a saturated flight: u inside [u_min, u_max] on every tick, inside the slew
+    bound around the modelled rotor speeds, and (14)-(18) of the oracle with that box, the tick's Gbar
+    and G diag(k); u0 is the actuator model's input through the 15 Hz low-pass."""
     ROBUST_ = ALL_OPTIONS
     loop = InnerLoop(VEH, ROBUST_)
     plant = TruthPlant(VEH.perturbed({"mass_scale": 1.15}))
@@ -271,6 +271,9 @@ def test_all_options_never_leave_the_bounds_nor_the_slew_box():
 
         def set_gbar(self, g):
             orig.set_gbar(g)
+
+        def set_allocation(self, G_k):
+            orig.set_allocation(G_k)
     loop._tick_qp = Spy()
     for k, t, out in fly(loop, VEH, plant, sens, Chirp(1.0, 2.4, 4.0), 2000):
         _, u0_ref, _ = filt.step([0.0] * 3, [0.0] * 3, model.step(last_cmd))
@@ -285,8 +288,8 @@ def test_all_options_never_leave_the_bounds_nor_the_slew_box():
         n_sat += bool(out.at_limit.any())
         if k % 97 == 0:
             R = quat.to_rotation_matrix(loop.estimate().q)
-            H, g = oracles.qp_matrices(oracles.tdc_gain_matrix(loop.gbar, R, G), loop.q2, loop.u2, out.acceleration,
-                                       out.nu)
+            H, g = oracles.qp_matrices(oracles.tdc_gain_matrix(loop.gbar, R, loop.G_hat), loop.q2, loop.u2,
+                                       out.acceleration, out.nu)     # G diag(k) of rotor_adapt
             r = qp.solve(H, g, np.array(lo) - out.u0, np.array(hi) - out.u0)
             assert np.max(np.abs(out.u - (out.u0 + r.du))) < 1e-6 * VEH.u_max
     assert n_sat > 100 and n_slew > 100
@@ -415,6 +418,29 @@ def test_heavy_mismatch_flight_crashes_under_paper_and_flies_under_robust(tmp_pa
     assert robust["input_bound_violations"] == 0
     assert float(np.linalg.norm(robust["rms_position_m"])) < 0.05
     assert json.loads((tmp_path / "robust" / "metrics.json").read_text())["profile"] == "robust"
+
+
+# =========================================================================== a weakened rotor
+def test_a_rotor_weakened_in_flight_is_flown_closer_with_rotor_adapt_than_without(tmp_path):
+    """S1's chirp, rotor 1 losing 30 % of its thrust and drag at 5 s (a chipped propeller): with the
+    robust profile (rotor_adapt: the inner loop's estimate of each rotor, the NMPC planning with it)
+    the position error is smaller than with the same profile without it, inside the input bounds."""
+    from tdcqp_bringup import sweep
+    from tdcqp_bringup.runner import run
+    from tdcqp_bringup.scenario import RunConfig
+    short = {"nmpc_node": dict(HEAVY["nmpc_node"])}
+    off = {"nmpc_node": dict(short["nmpc_node"], **{"reach.rotor_effectiveness": False}),
+           "inner_node": {"rotor_adapt": False}}
+    res = {}
+    for name, params in (("adapt", short), ("off", off)):
+        scen = sweep.write_scenario({"id": name, "base": "S1", "params": params, "cell": {}, "sample": 0,
+                                     "draws": {}}, tmp_path / f"{name}.yaml")
+        res[name] = run(RunConfig(str(scen), inner="tdcqp", seed=0, profile="robust", faults=("rotor_loss@5:1:0.3",)),
+                        tmp_path / name, engine="direct", log=lambda s: None)
+    for m in res.values():
+        assert not m["crashed"] and m["input_bound_violations"] == 0
+    e = {k: float(np.linalg.norm(m["rms_position_m"])) for k, m in res.items()}
+    assert e["adapt"] < 0.8 * e["off"], e
 
 
 # =========================================================================== altitude first at a bound

@@ -74,7 +74,7 @@ class EffectivenessEstimator:
         self._v.clear()
 
 
-#: m above the first estimate's height before RotorEffectiveness takes a sample (off the ground)
+#: m above the lowest estimated height before RotorEffectiveness takes a sample (off the ground)
 AIRBORNE_HEIGHT = 0.2
 
 
@@ -92,9 +92,9 @@ class RotorEffectiveness:
         A = [c_f G diag(u_f), I],  P = diag(1 (n), 0 (6)),  rho = ridge * trace(S_kk) / n,
     then k divided by its median: what all rotors share (the mass, the thrust coefficient) is the
     per-axis estimate's (EffectivenessEstimator) and Gbar's; what differs between rotors is this
-    one's. Kept in [lo, hi]. Updated while the loop tracks a horizon (not holding) with the vehicle
-    AIRBORNE_HEIGHT above where it was first seen (no ground reaction in w), also at a speed limit:
-    the relation is one of the applied input, not of increments. omega x J omega
+    one's. Kept in [lo, hi]. Updated while the loop tracks a horizon (not holding), once the vehicle
+    has risen AIRBORNE_HEIGHT above the lowest height it was seen at (off the ground: no ground
+    reaction in w), also at a speed limit: the relation is one of the applied input, not of increments. omega x J omega
     is left out (under 1 % of the torques of the chirps here).
     """
 
@@ -115,14 +115,16 @@ class RotorEffectiveness:
         self._prior = np.r_[np.ones(n), np.zeros(6)]
         self.k = np.ones(n)                # relative effectiveness in use
         self.updates = 0
-        self._z0 = None                    # the height it was first stepped at (on the ground)
+        self._z_low = math.inf             # the lowest height seen (the ground, at take-off)
+        self.airborne = False
 
     def step(self, R, x2dot0, u_f, z: float, update: bool) -> None:
         """One tick: R 9 floats (row-major, body -> world), x2dot0 6 floats, u_f (n) Hz^2, z the
         estimated height (m)."""
-        if self._z0 is None:
-            self._z0 = z
-        if not update or z < self._z0 + AIRBORNE_HEIGHT:
+        if not self.airborne:
+            self._z_low = min(self._z_low, z)
+            self.airborne = z >= self._z_low + AIRBORNE_HEIGHT
+        if not update or not self.airborne:
             return
         r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
         ax, ay, az = x2dot0[0], x2dot0[1], x2dot0[2] + self.g

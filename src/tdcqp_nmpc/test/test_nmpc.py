@@ -475,3 +475,32 @@ def test_a_horizon_cut_to_its_first_nodes_crosses_the_wire_and_is_followed_while
     back = rosio.horizon_from_msg(msg, VEHICLE.n_rotors)
     interp = HorizonInterpolator(back)
     assert interp.t_end == pytest.approx(0.25)
+
+
+def test_a_plan_for_a_weak_rotor_holds_the_vehicle_that_has_it(params):
+    """reach.rotor_effectiveness: with rotor 1 at 0.7 of its thrust and drag in the model (ocp.py), the
+    NMPC holds a plant whose rotor 1 is that weak at hover from a displaced state, with an input that
+    holds that plant still (and would not hold the nominal one), rotor 1's above the others'; with
+    k = ones the horizons are those of the nominal model to the bit."""
+    k = np.array([0.7, 1.0, 1.0, 1.0, 1.0, 1.0])
+    nmpc = Nmpc(VEHICLE, params)
+    x0 = hover_state((0.2, -0.1, 0.9))
+    nmpc.set_trajectory(hover_trajectory((0.0, 0.0, 1.0)))
+    plain = Nmpc(VEHICLE, params)
+    plain.set_trajectory(hover_trajectory((0.0, 0.0, 1.0)))
+    nmpc.set_rotor_effectiveness(np.ones(6))
+    a, b = nmpc.solve(0.0, x0), plain.solve(0.0, x0)
+    assert np.array_equal(a.states, b.states) and np.array_equal(a.inputs, b.inputs)
+    nmpc.reset()
+    nmpc.set_rotor_effectiveness(k)
+    x = x0.copy()
+    for i in range(400):
+        h = nmpc.solve(0.01 * i, x)
+        check_bounds(h)
+        for _ in range(2):
+            x = MODEL.rk4_step(x, k * h.inputs[0], 0.005)        # the plant: rotor 1 gives 0.7
+    assert np.linalg.norm(x[0:3] - [0, 0, 1]) < 5e-3 and np.linalg.norm(x[7:13]) < 5e-3
+    u = h.inputs[0]
+    np.testing.assert_allclose(MODEL.acceleration(x[3:7], x[10:13], u, k), 0.0, atol=0.02)   # it holds that plant still
+    assert np.linalg.norm(MODEL.acceleration(x[3:7], x[10:13], u)) > 0.5      # which the nominal one would not be
+    assert np.argmax(u) == 0 and u[0] > 1.1 * np.median(u)
