@@ -1,6 +1,6 @@
 """tdcqp: the launcher.
 
-  tdcqp run --scenario S1..S4|hover|FILE --inner none|tdc|tdcqp|indi [--duration T]
+  tdcqp run --scenario S1..S4|hover|figure8|FILE --inner none|tdc|tdcqp|indi [--duration T]
             [--seed N] [--clock lockstep|realtime] [--engine graph|direct] [--in-process] [--record]
             [--fault NAME@T[:DURATION] ...] --out DIR
   tdcqp demo [--out DIR]          the paper's headline scenario (S4) with the three controllers
@@ -219,7 +219,7 @@ FAULT_HELP = ("inject a fault (repeatable): NAME@T[:DURATION], T and DURATION in
 
 def add_run_parser(sub) -> None:
     r = sub.add_parser("run", help="run one scenario with one inner loop")
-    r.add_argument("--scenario", required=True, help="S1..S4, hover, or a scenario YAML file")
+    r.add_argument("--scenario", required=True, help="S1..S4, hover, figure8, or a scenario YAML file")
     r.add_argument("--inner", default="tdcqp", choices=INNER_MODES)
     r.add_argument("--profile", default=None, choices=PROFILES,
                    help="inner_node's and nmpc_node's profile: paper (the paper's law, the packages' default) or "

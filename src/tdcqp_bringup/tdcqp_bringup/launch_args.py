@@ -15,7 +15,7 @@ import yaml
 
 #: name -> (default, description) of every launch argument; any other is an error
 ARGUMENTS = {
-    "scenario": ("S1", "S1..S4, hover, or a scenario YAML"),
+    "scenario": ("S1", "S1..S4, hover, figure8, or a scenario YAML"),
     "inner": ("tdcqp", "none | tdc | tdcqp | indi"),
     "clock": ("lockstep", "lockstep | realtime"),
     "seed": ("0", "the simulator's seed"),

@@ -20,7 +20,7 @@ import sys
 from pathlib import Path
 
 #: the composed scenarios (config/scenarios/NAME.yaml from parts/NAME.yaml)
-SCENARIOS = ("S1", "S2", "S3", "S4", "hover")
+SCENARIOS = ("S1", "S2", "S3", "S4", "hover", "figure8")
 #: the blocks, in the order the composed files list them: every node's (GRAPH), then each node's
 NODES = ("/**", "sim_node", "nmpc_node", "inner_node")
 _BLOCK = re.compile(r"^/\*\*(?:/(\w+))?:\s*$")

@@ -93,7 +93,7 @@ class NmpcNode(Node):
         # each rotor's effectiveness from the same inner loop (reach.rotor_effectiveness): (stamp, k), newest last
         self._rotor_k: list = []
         self.rotor_effectiveness_used = np.ones(self.vehicle.n_rotors)
-        if node_p["reach.rotor_effectiveness"]:
+        if self.params.rotor_effectiveness:
             self.senders.subscribe(RotorEffectiveness, "inner/rotor_effectiveness", self._on_rotor_effectiveness,
                                    reliable_qos(), node_p["bound.odometry"])
         self._ref_encoder = cdr.OdometryEncoder(node_p["frame_id.world"], "reference")

@@ -9,9 +9,10 @@ With input_share rho < 1 (the option `reach.input_share`, beyond the paper) the 
 those of the range about hover shrunk by rho, u_hover + rho (u_min|max - u_hover): the plan
 leaves the rest of each rotor's range to the inner loop.
 
-Each rotor's effectiveness k (n_p; ones: (2) exactly) is a parameter of F: with the option
-`reach.rotor_effectiveness` the plan is made for the vehicle the inner loop measures
+Each rotor's effectiveness k (n_p; ones: (2) exactly) is a parameter of F with the option
+`reach.rotor_effectiveness`: the plan is made for the vehicle the inner loop measures
 (tdcqp_inner.effectiveness.RotorEffectiveness: a weakened rotor gives k_i < 1 of its thrust).
+Without it k = 1 is folded into the expressions, which are then those of (2) term for term.
 
 State x = [p, q (wxyz), v, omega] (13); input u = w^2 in Hz^2 (tdcqp_core.units).
 ||x - x_d||^2_Q = (p-p_d)' Q_p (p-p_d) + e_q' Q_q e_q + (v-v_d)' Q_v (v-v_d) + (w-w_d)' Q_w (w-w_d)
@@ -66,6 +67,7 @@ class Ocp:
     N: int
     dt: float
     input_share: float = 1.0     # rho of the module docstring: 1 = the vehicle's bounds (3d)
+    rotor_effectiveness: bool = False   # k a parameter of F; False: k = 1 folded in ((2) as it was, to the bit)
 
     def __post_init__(self):
         v = self.vehicle
@@ -111,10 +113,11 @@ class Ocp:
         s = ca.SX.sym("s", nu)
         k = ca.SX.sym("k", nu)
         u = ca.DM(self.u_hover) + self.u_scale * s
-        k1 = f(x, u, k)
-        k2 = f(x + 0.5 * dt * k1, u, k)
-        k3 = f(x + 0.5 * dt * k2, u, k)
-        k4 = f(x + dt * k3, u, k)
+        kk = k if self.rotor_effectiveness else ca.DM.ones(nu)   # F then takes k and ignores it
+        k1 = f(x, u, kk)
+        k2 = f(x + 0.5 * dt * k1, u, kk)
+        k3 = f(x + 0.5 * dt * k2, u, kk)
+        k4 = f(x + dt * k3, u, kk)
         x_next = x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
         self.F = ca.Function("F", [x, s, k], [x_next], ["x", "s", "k"], ["x_next"])
 

@@ -98,7 +98,7 @@ SPEC = Spec([
           "bounds (the paper)", "", 0.0, 1.0, lo_open=True, attr="input_share"),
     Field("reach.rotor_effectiveness", "bool", "plan with each rotor's thrust and drag scaled by the inner loop's "
           "estimate of its effectiveness (inner/rotor_effectiveness, from the bound.odometry node; inner_node "
-          "rotor_adapt): a weakened rotor in the model (ocp.py)", part="node"),
+          "rotor_adapt): a weakened rotor in the model (ocp.py)", attr="rotor_effectiveness"),
     # --- the node ------------------------------------------------------------------
     GRAPH.take("nmpc_period"),
     GRAPH.take("cpu_affinity"),

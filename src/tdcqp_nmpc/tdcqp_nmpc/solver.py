@@ -293,7 +293,7 @@ class Nmpc:
         t_start = time.perf_counter()
         self.params = params
         self.vehicle = vehicle_nominal
-        self.ocp = ocp = Ocp(vehicle_nominal, params.N, params.dt, params.input_share)
+        self.ocp = ocp = Ocp(vehicle_nominal, params.N, params.dt, params.input_share, params.rotor_effectiveness)
         self.N, self.nx, self.nu, self.dt = ocp.N, ocp.nx, ocp.nu, ocp.dt
         self.u_min, self.u_max, self.u_hover = ocp.u_min, ocp.u_max, ocp.u_hover
         self.W = ocp.weights(params.Q_diag, params.U_diag(ocp.nu))
@@ -355,7 +355,9 @@ class Nmpc:
 
     def set_rotor_effectiveness(self, k) -> None:
         """Plan with each rotor's effectiveness k (n_p; ones: (2)) from the next solve on (the option
-        reach.rotor_effectiveness: the inner loop's estimate of the vehicle's)."""
+        reach.rotor_effectiveness: the inner loop's estimate of the vehicle's; ValueError without it)."""
+        if not self.ocp.rotor_effectiveness:
+            raise ValueError("this NMPC was built without reach.rotor_effectiveness: its model has k = 1")
         self.rotor_effectiveness[:] = k
         if self.mode == "rti":
             self._qd_in[6][:] = self.rotor_effectiveness

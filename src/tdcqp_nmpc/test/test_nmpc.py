@@ -481,16 +481,19 @@ def test_a_plan_for_a_weak_rotor_holds_the_vehicle_that_has_it(params):
     """reach.rotor_effectiveness: with rotor 1 at 0.7 of its thrust and drag in the model (ocp.py), the
     NMPC holds a plant whose rotor 1 is that weak at hover from a displaced state, with an input that
     holds that plant still (and would not hold the nominal one), rotor 1's above the others'; with
-    k = ones the horizons are those of the nominal model to the bit."""
+    k = ones the horizons are those of the model with k = 1 folded in (the paper's) to round-off."""
     k = np.array([0.7, 1.0, 1.0, 1.0, 1.0, 1.0])
-    nmpc = Nmpc(VEHICLE, params)
+    with pytest.raises(ValueError, match="without reach.rotor_effectiveness"):
+        Nmpc(VEHICLE, params).set_rotor_effectiveness(k)
+    nmpc = Nmpc(VEHICLE, params.replace(rotor_effectiveness=True))
     x0 = hover_state((0.2, -0.1, 0.9))
     nmpc.set_trajectory(hover_trajectory((0.0, 0.0, 1.0)))
     plain = Nmpc(VEHICLE, params)
     plain.set_trajectory(hover_trajectory((0.0, 0.0, 1.0)))
     nmpc.set_rotor_effectiveness(np.ones(6))
     a, b = nmpc.solve(0.0, x0), plain.solve(0.0, x0)
-    assert np.array_equal(a.states, b.states) and np.array_equal(a.inputs, b.inputs)
+    np.testing.assert_allclose(a.states, b.states, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(a.inputs, b.inputs, rtol=1e-9, atol=0)
     nmpc.reset()
     nmpc.set_rotor_effectiveness(k)
     x = x0.copy()
