@@ -135,7 +135,8 @@ def test_nmpc_profile_declared_and_checked():
     assert node_values({})["profile"] == "paper" and node_values({"profile": "robust"})["profile"] == "robust"
     paper, robust = nmpc_params_from_dict({}), nmpc_params_from_dict({"profile": "robust"})
     assert paper.input_share == 1.0 and robust.input_share == NMPC_PROFILES["robust"]["reach.input_share"] < 1.0
-    assert robust.replace(input_share=1.0) == paper          # the profile sets nothing else of the OCP
+    assert not paper.rotor_effectiveness and robust.rotor_effectiveness
+    assert robust.replace(input_share=1.0, rotor_effectiveness=False) == paper   # nothing else of the OCP
     assert nmpc_params_from_dict({"profile": "robust", "reach.input_share": 1.0}).input_share == 1.0
     with pytest.raises(ValueError, match="paper, robust"):
         nmpc_params_from_dict({"profile": "other"})

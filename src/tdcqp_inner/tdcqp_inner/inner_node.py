@@ -122,7 +122,9 @@ class InnerNode(Node):
         self._status_encoder = cdr.InnerStatusEncoder(self.p["frame_id.body"])
         self._compute = Samples()       # s, the tick's estimator + law (w1 - w0)
         self.ticks = 0
-        self.published = {"rotor_speed_cmd": 0, "odometry": 0, "inner/status": 0, "inner/rotor_effectiveness": 0}
+        self.published = {"rotor_speed_cmd": 0, "odometry": 0, "inner/status": 0}
+        if self.pub_rotor is not None:
+            self.published["inner/rotor_effectiveness"] = 0
         self.qp_failures = 0
         self.hover_ticks = 0
         self.faults_injected = {"cmd_nan": 0, "qp_fail": 0}
