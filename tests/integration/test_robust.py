@@ -556,6 +556,24 @@ def test_record_internals_puts_every_ticks_loop_signals_in_the_timeseries(tmp_pa
     assert "status_nu" not in np.load(_plain_run(tmp_path))
 
 
+def test_the_internals_figure_measures_the_time_delay_estimates_lag(tmp_path):
+    """--record-internals on S1's chirp writes internals.png and the lag of x2dot_0 behind the true
+    acceleration: about the 2nd-order Butterworth's low-frequency delay sqrt(2) / (2 pi f) plus the
+    loop's own few ms, 45 ms at the paper's 5 Hz and 15 ms at the robust profile's 15 Hz."""
+    from tdcqp_bringup.runner import run
+    from tdcqp_bringup.scenario import RunConfig
+    lag = {}
+    for profile in ("paper", "robust"):
+        m = run(RunConfig("S1", inner="tdcqp", duration=12.0, record_internals=True, profile=profile),
+                tmp_path / profile, engine="direct", log=lambda s: None)
+        assert (tmp_path / profile / "internals.png").stat().st_size > 10000
+        lag[profile] = m["tde_lag_ms"]
+        assert json.loads((tmp_path / profile / "metrics.json").read_text())["tde_lag_ms"] == lag[profile]
+    for axis in ("y", "roll"):
+        assert 40.0 <= lag["paper"][axis] <= 70.0, lag
+        assert 12.0 <= lag["robust"][axis] <= 35.0, lag
+
+
 def _plain_run(tmp_path):
     from tdcqp_bringup.runner import run
     from tdcqp_bringup.scenario import RunConfig

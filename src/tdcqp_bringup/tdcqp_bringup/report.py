@@ -97,6 +97,69 @@ def scenario_figure(scenario: str, runs: dict, trajectory, path: Path, vehicle=N
     return path
 
 
+def true_acceleration(ts) -> tuple:
+    """(t, y acceleration in world axes [m/s^2], roll acceleration in body axes [rad/s^2]) of the
+    ground truth (200 Hz): centred differences of the positions and of the body rates, the rates from
+    consecutive attitudes (2 vec(q_k^-1 q_k+1) / dt). No filter: no lag."""
+    t, p, q = np.asarray(ts["truth_t"]), np.asarray(ts["truth_p"]), np.asarray(ts["truth_q"])
+    a_y = np.gradient(np.gradient(p[:, 1], t), t)
+    dq = np.array([quat.multiply(quat.conjugate(a), b) for a, b in zip(q[:-1], q[1:])])
+    dq *= np.sign(dq[:, :1] + 1e-300)
+    w_x = 2.0 * dq[:, 1] / np.diff(t)                         # body roll rate at the midpoints
+    tm = 0.5 * (t[:-1] + t[1:])
+    return t, a_y, np.interp(t, tm, np.gradient(w_x, tm))
+
+
+def estimate_lag(t, estimate, t_true, truth, max_lag: float = 0.15) -> float:
+    """s by which `estimate` (sampled at t) trails `truth` (at t_true): the shift in [0, max_lag], in
+    1 ms steps, whose shifted truth correlates best with the estimate."""
+    shifts = np.arange(0.0, max_lag + 1e-9, 1e-3)
+    e = estimate - np.mean(estimate)
+    best = [float(np.dot(e, np.interp(t - d, t_true, truth) - np.mean(truth))) for d in shifts]
+    return float(shifts[int(np.argmax(best))])
+
+
+def internals_figure(ts, window, path: Path) -> dict:
+    """The time-delay estimate against the truth (tdcqp run --record-internals): x2dot_0 (the
+    filtered measured acceleration of (9)) and nu (12) against the simulator's true acceleration, y
+    and roll, and rotor 1's u0 against its command; returns the lag of x2dot_0 behind the truth over
+    the tracking window, ms {"y", "roll"} (the figure's titles say it too; None and no figure with
+    under 0.5 s of the window flown)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t0, t1 = window
+    st = np.asarray(ts["status_t"])
+    acc, nu = np.asarray(ts["status_acceleration"]), np.asarray(ts["status_nu"])
+    tt, a_y, a_r = true_acceleration(ts)
+    k = (st >= t0) & (st < t1)
+    if np.count_nonzero(k) < 500:            # under 0.5 s of ticks in the tracking window: nothing to say
+        return {"y": None, "roll": None}
+    lag = {"y": 1e3 * estimate_lag(st[k], acc[k, 1], tt, a_y), "roll": 1e3 * estimate_lag(st[k], acc[k, 3], tt, a_r)}
+    kt = (tt >= t0) & (tt < t1)
+    fig, axes = plt.subplots(3, 1, figsize=(11, 9), sharex=True)
+    for ax, i, truth, name, unit in ((axes[0], 1, a_y, "y", "m/s^2"), (axes[1], 3, a_r, "roll", "rad/s^2")):
+        ax.plot(tt[kt], truth[kt], color="black", lw=1.0, label="true (simulator)")
+        ax.plot(st[k], acc[k, i], color="tab:blue", lw=1.0, label="x2dot_0 (estimate)")
+        ax.plot(st[k], nu[k, i], color="tab:orange", lw=0.8, alpha=0.8, label="nu (12)")
+        ax.set_ylabel(f"{name} [{unit}]")
+        ax.set_title(f"{name}: x2dot_0 lags the true acceleration by {lag[name]:.0f} ms")
+        ax.legend(loc="upper right", fontsize=8)
+    u0 = np.asarray(ts["status_u0"])[:, 0]
+    ct, cmd = np.asarray(ts["cmd_t"]), np.asarray(ts["cmd_speeds"])[:, 0] ** 2
+    kc = (ct >= t0) & (ct < t1)
+    axes[2].plot(ct[kc], cmd[kc], color="black", lw=0.8, label="command u_1")
+    axes[2].plot(st[k], u0[k], color="tab:blue", lw=1.0, label="u0_1 (estimated applied input)")
+    axes[2].set_ylabel("rotor 1 [(rad/s)^2]")
+    axes[2].set_xlabel("t [s]")
+    axes[2].legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return lag
+
+
 def data_from_bag(bag: Path):
     """(RunData, custom_data) of a bag recorded by `tdcqp run --record` (or `ros2 bag record`)."""
     from rosbags.rosbag2 import Reader

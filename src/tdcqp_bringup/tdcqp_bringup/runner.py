@@ -127,7 +127,7 @@ def run(cfg: RunConfig, out_dir: Path, in_process: bool = False, record: bool = 
             result = _run_processes(cfg, overrides, bag if record else None, wall_timeout, executor, out_dir, log,
                                     stop, VEHICLE_EXECUTABLES if vehicle_process else EXECUTABLES)
     metrics = make_metrics(cfg, result, bag if record else None)
-    write_outputs(out_dir, metrics, result["monitor"])
+    write_outputs(out_dir, metrics, result["monitor"], cfg.trajectory().tracking_interval)
     if cfg.clock == "realtime":
         log(realtime_line(metrics))
     return metrics
