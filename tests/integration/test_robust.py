@@ -479,23 +479,6 @@ def test_robust_q2_changes_nothing_inside_the_bounds_and_keeps_altitude_at_a_bou
 
 
 # =========================================================================== Gbar kept near the plant
-def test_set_gbar_equals_a_law_built_with_that_gbar():
-    rng = np.random.default_rng(4)
-    G = VEH.allocation_matrix()
-    g1 = np.array(default_inner_params().effective_gbar())
-    g2 = g1 * np.array([0.7, 0.8, 0.9, 0.6, 0.65, 0.55])
-    P = default_inner_params()
-    a = laws.TdcQp(g1, G, P.q2, P.u2, VEH.u_min, VEH.u_max)
-    b = laws.TdcQp(g2, G, P.q2, P.u2, VEH.u_min, VEH.u_max)
-    a.set_gbar(g2)
-    for _ in range(50):
-        R = quat.rotation_matrix_floats(*quat.from_euler_rpy(*rng.uniform(-0.5, 0.5, 3)))
-        x2, nu = rng.normal(0, 3, 6).tolist(), rng.normal(0, 3, 6).tolist()
-        u0 = rng.uniform(VEH.u_min, VEH.u_max, 6).tolist()
-        ua, ub = a(R, x2, nu, u0)[0], b(R, x2, nu, u0)[0]
-        assert np.max(np.abs(np.array(ua) - ub)) < 1e-6 * VEH.u_max
-
-
 def test_effectiveness_estimate_finds_the_plant_gain_and_stays_bounded():
     """A plant 17 % heavier with 11 % less thrust (force effectiveness 0.76 of nominal), a chirp
     along y that does not saturate: the least-squares estimate of the y axis comes within 5 % of

@@ -307,16 +307,20 @@ class RunData:
             counts.update(diagnostics.section(values, diagnostics.PUBLISHED))
         return counts
 
-    def save(self, path: Path) -> None:
-        """The time series of the figures, as .npz."""
+    def arrays(self) -> dict:
+        """The time series of the figures (timeseries.npz's arrays, by name)."""
         extra = {}
         if self.internals:      # the loop's internals per tick: status_t, status_nu, status_acceleration (x2dot_0), ...
             self.decoded()
             extra = {"status_t": np.asarray(self.status_t), "status_qp": np.asarray(self.status_qp),
                      **{f"status_{k}": np.asarray(v) for k, v in self._internals.items()}}
-        np.savez_compressed(path, truth_t=np.asarray(self.truth_t), truth_p=np.asarray(self.truth_p),
-                            truth_q=np.asarray(self.truth_q), cmd_t=np.asarray(self.cmd_t),
-                            cmd_speeds=np.asarray(self.cmd_speeds), **extra)
+        return dict(truth_t=np.asarray(self.truth_t), truth_p=np.asarray(self.truth_p),
+                    truth_q=np.asarray(self.truth_q), cmd_t=np.asarray(self.cmd_t),
+                    cmd_speeds=np.asarray(self.cmd_speeds), **extra)
+
+    def save(self, path: Path, arrays: dict | None = None) -> None:
+        """The time series of the figures (`arrays()`, or those given), as .npz."""
+        np.savez_compressed(path, **(self.arrays() if arrays is None else arrays))
 
 
 class RunMonitor(Node):

@@ -11,8 +11,6 @@ import json
 import time
 from pathlib import Path
 
-import numpy as np
-
 from tdcqp_core.metrics import percentiles, tracking_errors
 from tdcqp_core.ros import diagnostics
 from tdcqp_bringup.faults import summarize
@@ -24,12 +22,11 @@ def write_outputs(out_dir: Path, metrics: dict, monitor, window=None) -> None:
     (tdcqp run --record-internals) and the tracking window given, OUT/internals.png (the time-delay
     estimate against the truth) and its lags in metrics.json (tde_lag_ms)."""
     out_dir = Path(out_dir)
-    monitor.data.save(out_dir / "timeseries.npz")
-    if monitor.data.internals and window is not None:
+    ts = monitor.data.arrays()
+    monitor.data.save(out_dir / "timeseries.npz", ts)
+    if window is not None and ts.get("status_t") is not None and ts["status_t"].size:
         from tdcqp_bringup.report import internals_figure
-        ts = dict(np.load(out_dir / "timeseries.npz"))
-        if ts.get("status_t") is not None and np.asarray(ts["status_t"]).size:
-            metrics["tde_lag_ms"] = internals_figure(ts, window, out_dir / "internals.png")
+        metrics["tde_lag_ms"] = internals_figure(ts, window, out_dir / "internals.png")
     (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
 
 

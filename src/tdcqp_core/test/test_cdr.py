@@ -13,7 +13,7 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import Imu  # noqa: E402
 
 from tdcqp_core.ros import cdr  # noqa: E402
-from tdcqp_msgs.msg import InnerLoopStatus, RotorSpeeds  # noqa: E402
+from tdcqp_msgs.msg import InnerLoopStatus, RotorEffectiveness, RotorSpeeds  # noqa: E402
 
 FRAMES = ["", "a", "imu", "imu_link", "base_link", "a_rather_long_frame_name_x"]   # every alignment
 
@@ -59,6 +59,9 @@ def test_rotor_speeds_encode_and_decode(frame, n):
     assert cdr.decode_rotor_speeds(raw) == (7, 999, tuple(m.speeds))
     back = deserialize_message(raw, RotorSpeeds)
     assert list(back.speeds) == list(m.speeds) and back.header.frame_id == frame
+    e = RotorEffectiveness(header=m.header, effectiveness=m.speeds)           # the same layout, the same codec
+    assert same_as_rclpy(cdr.RotorEffectivenessEncoder(frame, n).encode(7, 999, m.speeds), e)
+    assert cdr.decode_rotor_effectiveness(serialize_message(e)) == (7, 999, tuple(m.speeds))
 
 
 @pytest.mark.parametrize("frame,mode,message", [("base_link", "tdcqp", ""), ("", "tdc", "qp: max iterations; x"),

@@ -94,8 +94,8 @@ class RotorEffectiveness:
     per-axis estimate's (EffectivenessEstimator) and Gbar's; what differs between rotors is this
     one's. Kept in [lo, hi]. Updated while the loop tracks a horizon (not holding), once the vehicle
     has risen AIRBORNE_HEIGHT above the lowest height it was seen at (off the ground: no ground
-    reaction in w), also at a speed limit: the relation is one of the applied input, not of increments. omega x J omega
-    is left out (under 1 % of the torques of the chirps here).
+    reaction in w), also at a speed limit: the relation is one of the applied input, not of
+    increments. omega x J omega is left out (under 1 % of the torques of the chirps here).
     """
 
     def __init__(self, G, cf: float, mass: float, inertia, gravity: float, forgetting_time: float, dt: float,
@@ -155,5 +155,6 @@ class RotorEffectiveness:
         if med > 0.0 and np.all(np.isfinite(k)):
             self.k = np.clip(k / med, self.lo, self.hi)
         return self.k
+
 
 __all__ = ["EffectivenessEstimator", "RotorEffectiveness"]

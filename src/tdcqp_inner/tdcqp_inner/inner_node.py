@@ -116,6 +116,7 @@ class InnerNode(Node):
         self._last_imu = None
         self._last_tick = None
         self._cmd_encoder = cdr.RotorSpeedsEncoder(self.p["frame_id.body"], self.n_rotors)
+        self._rotor_encoder = cdr.RotorEffectivenessEncoder(self.p["frame_id.body"], self.n_rotors)
         self._cmd_msg = None            # the command last published, serialized (answers a re-sent tick)
         self._odom_encoder = cdr.OdometryEncoder(self.p["frame_id.world"], self.p["frame_id.body"])
         self._odom_msg = None           # the odometry last published, serialized
@@ -298,9 +299,8 @@ class InnerNode(Node):
             self._odom_tick = tick  # first tick of each odometry period
             e = self.loop.estimate()
             if self.pub_rotor is not None:
-                m = RotorEffectiveness(effectiveness=[float(k) for k in self.loop.rotor_effectiveness])
-                m.header.stamp.sec, m.header.stamp.nanosec = sec, nanosec
-                self._publish(self.pub_rotor, "inner/rotor_effectiveness", m)
+                self._publish(self.pub_rotor, "inner/rotor_effectiveness",
+                              self._rotor_encoder.encode(sec, nanosec, self.loop.rotor_effectiveness.tolist()))
             self._odom_msg = self._odom_encoder.encode(sec, nanosec, *rosio.odometry_fields(e.p, e.q, e.v, e.omega))
             self._publish(self.pub_odom, "odometry", self._odom_msg)
         if self.p["publish_status"] and tick % self.status_every == 0:

@@ -1,9 +1,11 @@
 """Each rotor's effectiveness (inner loop option rotor_adapt): the estimate against synthetic
 plants with a weak rotor, a constant wrench, noise and a start on the ground; the law's and the
-reference's G diag(k) against the model (2) with k."""
+reference's G diag(k) against the model (2) with k; the QP's setters (set_gbar, set_allocation)
+against QPs built with the same matrices."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from tdcqp_core import quaternion as quat
 from tdcqp_core.model import NominalModel
@@ -89,14 +91,23 @@ def test_without_excitation_the_ridge_keeps_one_and_the_bounds_hold():
     assert k[0] == lo and k[3] == hi
 
 
-def test_the_qp_with_an_allocation_set_is_the_qp_built_with_it():
-    rng = np.random.default_rng(3)
+@pytest.mark.parametrize("setter", ["set_gbar", "set_allocation"])
+def test_a_qp_set_to_new_matrices_is_the_qp_built_with_them(setter):
+    """TdcQp.set_gbar (gbar_adapt) and TdcQp.set_allocation (rotor_adapt) give the law a QP built
+    with that Gbar / that G diag(k) would give."""
+    rng = np.random.default_rng(4 if setter == "set_gbar" else 3)
     P = default_inner_params()
-    gbar = np.array(P.effective_gbar())
-    Gk = G * np.array([0.7, 1.0, 0.9, 1.0, 1.1, 1.0])[None, :]
-    a = laws.TdcQp(gbar, G, P.q2, P.u2, VEH.u_min, VEH.u_max)
-    b = laws.TdcQp(gbar, Gk, P.q2, P.u2, VEH.u_min, VEH.u_max)
-    a.set_allocation(Gk)
+    g1 = np.array(P.effective_gbar())
+    if setter == "set_gbar":
+        g2 = g1 * np.array([0.7, 0.8, 0.9, 0.6, 0.65, 0.55])
+        a = laws.TdcQp(g1, G, P.q2, P.u2, VEH.u_min, VEH.u_max)
+        b = laws.TdcQp(g2, G, P.q2, P.u2, VEH.u_min, VEH.u_max)
+        a.set_gbar(g2)
+    else:
+        Gk = G * np.array([0.7, 1.0, 0.9, 1.0, 1.1, 1.0])[None, :]
+        a = laws.TdcQp(g1, G, P.q2, P.u2, VEH.u_min, VEH.u_max)
+        b = laws.TdcQp(g1, Gk, P.q2, P.u2, VEH.u_min, VEH.u_max)
+        a.set_allocation(Gk)
     for _ in range(50):
         R = quat.rotation_matrix_floats(*quat.from_euler_rpy(*rng.uniform(-0.5, 0.5, 3)))
         x2, nu = rng.normal(0, 3, 6).tolist(), rng.normal(0, 3, 6).tolist()

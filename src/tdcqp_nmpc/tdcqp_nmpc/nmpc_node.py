@@ -32,6 +32,7 @@ on which of the two topics is delivered first.
 """
 from __future__ import annotations
 
+import collections
 import math
 import os
 import signal
@@ -91,7 +92,7 @@ class NmpcNode(Node):
         self.senders = BoundSenders(self)
         self.senders.subscribe(Odometry, "odometry", self._on_odometry, reliable_qos(), node_p["bound.odometry"])
         # each rotor's effectiveness from the same inner loop (reach.rotor_effectiveness): (stamp, k), newest last
-        self._rotor_k: list = []
+        self._rotor_k: collections.deque = collections.deque(maxlen=8)
         self.rotor_effectiveness_used = np.ones(self.vehicle.n_rotors)
         if self.params.rotor_effectiveness:
             self.senders.subscribe(RotorEffectiveness, "inner/rotor_effectiveness", self._on_rotor_effectiveness,
@@ -137,19 +138,17 @@ class NmpcNode(Node):
         self.gaps_announced += 1
 
     def _on_rotor_effectiveness(self, raw: bytes) -> None:
-        from rclpy.serialization import deserialize_message
         try:
-            m = deserialize_message(raw, RotorEffectiveness)
-        except Exception as e:  # noqa: BLE001 - any decoding failure is a malformed message
+            sec, nanosec, k = cdr.decode_rotor_effectiveness(raw)
+        except ValueError as e:
             self.rejects.reject("rotor_effectiveness", f"malformed message: {e}")
             return
-        k = np.asarray(m.effectiveness, float)
+        k = np.asarray(k, float)
         if k.shape != (self.vehicle.n_rotors,) or not np.all(np.isfinite(k)) or np.any(k <= 0.0) or np.any(k > 2.0):
             self.rejects.reject("rotor_effectiveness", f"{k.size} values {k.tolist()[:8]}: need "
                                 f"{self.vehicle.n_rotors} in (0, 2]")
             return
-        t = m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
-        self._rotor_k = (self._rotor_k + [(t, k)])[-8:]
+        self._rotor_k.append((sec + 1e-9 * nanosec, k))
 
     def _plan_rotor_effectiveness(self, t: float) -> None:
         """The newest estimate stamped before t (reach.rotor_effectiveness) into the model."""

@@ -236,6 +236,11 @@ def decode_rotor_speeds(raw: bytes) -> tuple[int, int, tuple]:
     return sec, nanosec, _doubles(n)(raw, pos)
 
 
+#: tdcqp_msgs/RotorEffectiveness has RotorSpeeds' layout (std_msgs/Header, float64[]): the same codec
+RotorEffectivenessEncoder = RotorSpeedsEncoder
+decode_rotor_effectiveness = decode_rotor_speeds
+
+
 # --- geometry_msgs/PoseStamped ----------------------------------------------------
 class PoseStampedEncoder:
     """geometry_msgs/PoseStamped with a fixed frame_id."""
